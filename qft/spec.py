@@ -1,0 +1,356 @@
+"""YAML spec file -> validated, frozen :class:`Problem`.
+
+The whole file is validated before any work starts and every problem is
+reported at once, each with its key path (``specs[2].upper``).  Unknown keys
+are errors.  Expressions go through the whitelist parser of :mod:`qft.expr`.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import math
+import re
+from dataclasses import dataclass, field
+
+import numpy as np
+import yaml
+
+from .errors import ExpressionError, SpecError
+from .expr import Expression
+from .plant import Parameter, Plant
+
+__all__ = ["Spec", "Problem", "load_spec", "parse_spec", "SPEC_TYPES", "implied_margins"]
+
+SPEC_VERSION = 1
+SPEC_TYPES = ("stability", "output_disturbance", "input_disturbance", "control_effort", "tracking")
+_TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description"}
+_PLANT_KEYS = {"expression", "parameters"}
+_PARAM_KEYS = {"nominal", "range", "points", "spacing"}
+_RESERVED = {"s", "exp"}
+_PERCENT = re.compile(r"^\s*([+-]?\d+(?:\.\d*)?|[+-]?\.\d+)\s*%\s*$")
+
+
+@dataclass(frozen=True)
+class Spec:
+    """One performance spec.
+
+    ``weight`` is the bound ``W`` of ``|quantity| <= W`` (an expression in
+    ``s``, its magnitude taken); tracking has ``lower``/``upper`` instead.
+    ``frequencies`` is ``None`` for all design frequencies.
+    """
+
+    type: str
+    label: str
+    weight: Expression | None = None
+    lower: Expression | None = None
+    upper: Expression | None = None
+    frequencies: tuple | None = None
+
+    def limit(self, omega):
+        """``|W(j omega)|`` (for tracking, ``|TU| / |TL|``), a plain ratio."""
+        omega = np.asarray(omega, dtype=float)
+        if self.type == "tracking":
+            return np.abs(self.upper.freqresp(omega)) / np.abs(self.lower.freqresp(omega))
+        return np.abs(self.weight.freqresp(omega))
+
+    def applies(self, omega):
+        """Boolean mask: does the spec apply at these design frequencies?"""
+        omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        if self.frequencies is None:
+            return np.ones(omega.shape, dtype=bool)
+        return np.isin(omega, np.asarray(self.frequencies))
+
+
+@dataclass(frozen=True)
+class Problem:
+    """A validated QFT problem."""
+
+    name: str
+    plant: Plant
+    frequencies: np.ndarray
+    specs: tuple
+    controller: Expression | None = None
+    prefilter: Expression | None = None
+    source: str | None = None
+    sha256: str | None = None
+    raw: dict = field(default=None, repr=False, compare=False)
+
+    def spec(self, label):
+        for s in self.specs:
+            if s.label == label:
+                return s
+        raise KeyError(label)
+
+
+def implied_margins(weight):
+    """Gain margin (dB) and phase margin (deg) implied by ``|L/(1+L)| <= W``.
+
+    ``GM = 20 log10(1 + 1/W)``, ``PM = 2 asin(1/(2W))`` (PM is 180 deg for W <= 0.5).
+
+    Example
+    -------
+    >>> [round(x, 2) for x in implied_margins(1.2)]
+    [5.26, 49.25]
+    """
+    gm = 20.0 * math.log10(1.0 + 1.0 / weight)
+    pm = 180.0 if weight <= 0.5 else math.degrees(2.0 * math.asin(1.0 / (2.0 * weight)))
+    return gm, pm
+
+
+class _Collector:
+    def __init__(self):
+        self.problems = []
+
+    def add(self, path, msg):
+        self.problems.append(f"{path}: {msg}" if path else msg)
+
+    def unknown(self, path, mapping, allowed):
+        for key in mapping:
+            if key not in allowed:
+                where = f"{path}.{key}" if path else str(key)
+                self.add(where, f"unknown key; valid keys: {', '.join(sorted(allowed))}")
+
+
+def _number(value, path, col, positive=False):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        col.add(path, f"expected a finite number, got {value!r}")
+        return None
+    if positive and value <= 0:
+        col.add(path, f"must be > 0, got {value!r}")
+        return None
+    return float(value)
+
+
+def _expression(value, path, col, allowed=()):
+    if value is None:
+        col.add(path, "missing")
+        return None
+    try:
+        return Expression.parse(value, allowed_names=allowed)
+    except ExpressionError as exc:
+        col.add(path, str(exc))
+        return None
+
+
+def _range_end(value, nominal, path, col):
+    if isinstance(value, str):
+        m = _PERCENT.match(value)
+        if not m:
+            col.add(path, f"expected a number or a percentage such as '-25%', got {value!r}")
+            return None
+        return nominal * (1.0 + float(m.group(1)) / 100.0) if nominal is not None else None
+    return _number(value, path, col)
+
+
+def _parameter(name, body, path, col):
+    if not isinstance(body, dict):
+        col.add(path, f"expected a mapping with nominal, range, points; got {body!r}")
+        return None
+    col.unknown(path, body, _PARAM_KEYS)
+    if "nominal" not in body:
+        col.add(f"{path}.nominal", "missing")
+        nominal = None
+    else:
+        nominal = _number(body["nominal"], f"{path}.nominal", col)
+    rng = body.get("range")
+    lo = hi = nominal
+    if rng is not None:
+        if not isinstance(rng, list) or len(rng) != 2:
+            col.add(f"{path}.range", f"expected [lo, hi], got {rng!r}")
+        else:
+            lo = _range_end(rng[0], nominal, f"{path}.range[0]", col)
+            hi = _range_end(rng[1], nominal, f"{path}.range[1]", col)
+            if lo is not None and hi is not None and lo > hi:
+                col.add(f"{path}.range", f"lower end {lo:g} exceeds upper end {hi:g}")
+            if (lo is not None and hi is not None and nominal is not None
+                    and not (lo <= nominal <= hi)):
+                col.add(f"{path}.nominal", f"{nominal:g} lies outside range [{lo:g}, {hi:g}]")
+    points = body.get("points", 1 if rng is None else 2)
+    if isinstance(points, bool) or not isinstance(points, int) or points < 1:
+        col.add(f"{path}.points", f"expected a whole number >= 1, got {points!r}")
+        points = None
+    spacing = body.get("spacing", "linear")
+    if spacing not in ("linear", "log"):
+        col.add(f"{path}.spacing", f"expected 'linear' or 'log', got {spacing!r}")
+    elif spacing == "log" and lo is not None and lo <= 0:
+        col.add(f"{path}.spacing", "log spacing needs a range above 0")
+    if None in (nominal, lo, hi, points):
+        return None
+    return Parameter(name, nominal, lo, hi, points, spacing)
+
+
+def _frequency_list(value, path, col):
+    if not isinstance(value, list) or not value:
+        col.add(path, f"expected a non-empty list of frequencies in rad/s, got {value!r}")
+        return None
+    out = [_number(v, f"{path}[{i}]", col, positive=True) for i, v in enumerate(value)]
+    if None in out:
+        return None
+    if len(set(out)) != len(out):
+        col.add(path, "frequencies repeat")
+        return None
+    return tuple(sorted(out))
+
+
+def _spec_item(item, index, counts, freqs, col):
+    path = f"specs[{index}]"
+    if not isinstance(item, dict):
+        col.add(path, f"expected a mapping with a type, got {item!r}")
+        return None
+    kind = item.get("type")
+    if kind not in SPEC_TYPES:
+        col.add(f"{path}.type", f"expected one of {', '.join(SPEC_TYPES)}; got {kind!r}")
+        return None
+    allowed = {"type", "frequencies", "lower", "upper"} if kind == "tracking" else {"type", "frequencies", "weight"}
+    col.unknown(path, item, allowed)
+    counts[kind] = counts.get(kind, 0) + 1
+    label = kind if counts[kind] == 1 else f"{kind}#{counts[kind]}"
+    sub = None
+    if "frequencies" in item:
+        sub = _frequency_list(item["frequencies"], f"{path}.frequencies", col)
+        if sub is not None and freqs is not None:
+            extra = sorted(set(sub) - set(freqs))
+            if extra:
+                col.add(f"{path}.frequencies", f"{extra} are not design frequencies {list(freqs)}")
+    if kind == "tracking":
+        lower = _expression(item.get("lower"), f"{path}.lower", col)
+        upper = _expression(item.get("upper"), f"{path}.upper", col)
+        if lower is None or upper is None:
+            return None
+        if freqs is not None:
+            check_at = np.asarray(sub or freqs)
+            spec = Spec(kind, label, lower=lower, upper=upper, frequencies=sub)
+            ratio = spec.limit(check_at)
+            if not np.all(np.isfinite(ratio)):
+                col.add(path, "lower or upper is infinite or zero at a design frequency")
+            elif np.any(ratio < 1.0):
+                bad = check_at[ratio < 1.0]
+                col.add(path, f"upper lies below lower at omega = {[float(w) for w in bad]} rad/s")
+            return spec
+        return Spec(kind, label, lower=lower, upper=upper, frequencies=sub)
+    if "weight" not in item:
+        col.add(f"{path}.weight", "missing")
+        return None
+    weight = _expression(item["weight"], f"{path}.weight", col)
+    if weight is None:
+        return None
+    if freqs is not None:
+        w = np.abs(weight.freqresp(np.asarray(sub or freqs)))
+        if not np.all(np.isfinite(w) & (w > 0)):
+            col.add(f"{path}.weight", "must be finite and above 0 at every design frequency")
+            return None
+    return Spec(kind, label, weight=weight, frequencies=sub)
+
+
+def parse_spec(data, source=None, text=None):
+    """Validate a spec already loaded from YAML (a dict); return a :class:`Problem`."""
+    col = _Collector()
+    if not isinstance(data, dict):
+        raise SpecError(f"the spec must be a mapping of keys, got {type(data).__name__}")
+    col.unknown("", data, _TOP_KEYS)
+    version = data.get("qft")
+    if version != SPEC_VERSION:
+        col.add("qft", f"expected spec format version {SPEC_VERSION}, got {version!r}")
+    name = data.get("name", "unnamed")
+    if not isinstance(name, str):
+        col.add("name", f"expected a string, got {name!r}")
+
+    plant = None
+    body = data.get("plant")
+    if not isinstance(body, dict):
+        col.add("plant", "missing or not a mapping with expression and parameters")
+    else:
+        col.unknown("plant", body, _PLANT_KEYS)
+        params_body = body.get("parameters", {}) or {}
+        params = []
+        if not isinstance(params_body, dict):
+            col.add("plant.parameters", "expected a mapping of parameter names")
+            params_body = {}
+        for pname, pbody in params_body.items():
+            ppath = f"plant.parameters.{pname}"
+            if not isinstance(pname, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", pname):
+                col.add(ppath, "a parameter name must be an identifier")
+                continue
+            if pname in _RESERVED:
+                col.add(ppath, f"{pname!r} is reserved")
+                continue
+            p = _parameter(pname, pbody, ppath, col)
+            if p is not None:
+                params.append(p)
+        expr = _expression(body.get("expression"), "plant.expression", col, allowed=list(params_body))
+        if expr is not None and len(params) == len(params_body):
+            unused = sorted(set(params_body) - set(expr.names))
+            if unused:
+                col.add("plant.parameters", f"{', '.join(unused)} not used in plant.expression")
+            plant = Plant.from_parameters(expr, params)
+
+    freqs = None
+    if "frequencies" not in data:
+        col.add("frequencies", "missing")
+    else:
+        freqs = _frequency_list(data["frequencies"], "frequencies", col)
+
+    specs = []
+    items = data.get("specs")
+    if not isinstance(items, list) or not items:
+        col.add("specs", "expected a non-empty list of specs")
+    else:
+        counts = {}
+        for i, item in enumerate(items):
+            s = _spec_item(item, i, counts, freqs, col)
+            if s is not None:
+                specs.append(s)
+
+    controller = prefilter = None
+    if data.get("controller") is not None:
+        controller = _expression(data["controller"], "controller", col)
+    if data.get("prefilter") is not None:
+        prefilter = _expression(data["prefilter"], "prefilter", col)
+
+    if plant is not None and freqs is not None and not col.problems:
+        p = plant.freqresp(np.asarray(freqs))
+        if not np.all(np.isfinite(p)) or np.any(p == 0):
+            col.add("plant.expression", "the plant is zero or infinite at a design frequency")
+
+    if col.problems:
+        raise SpecError(col.problems)
+    sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
+    return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data)
+
+
+def load_spec(path):
+    """Read and validate a spec file; raise :class:`SpecError` listing every problem.
+
+    Example
+    -------
+    >>> problem = load_spec("specs/pitch.yaml")   # doctest: +SKIP
+    >>> problem.plant.n_plants                    # doctest: +SKIP
+    37
+    """
+    try:
+        with open(path, encoding="utf-8") as fh:
+            text = fh.read()
+    except OSError as exc:
+        raise SpecError(f"{path}: cannot read spec file: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise SpecError(f"{path}: not valid YAML: {exc}") from None
+    return parse_spec(data, source=str(path), text=text)
+
+
+def override(problem, controller=None, prefilter=None):
+    """``problem`` with controller and/or prefilter replaced by expression text."""
+    import dataclasses
+
+    problems, changes = [], {}
+    for key, text in (("controller", controller), ("prefilter", prefilter)):
+        if text is None:
+            continue
+        try:
+            changes[key] = Expression.parse(text, allowed_names=())
+        except ExpressionError as exc:
+            problems.append(f"--{key}: {exc}")
+    if problems:
+        raise SpecError(problems)
+    return dataclasses.replace(problem, **changes)
