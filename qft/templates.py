@@ -37,10 +37,12 @@ class TemplateSet:
     def phase_deg(self):
         """Phases unwrapped continuously from the nominal.
 
-        The nominal's phase is unwrapped along frequency; every other plant
+        The nominal's phase is unwrapped along frequency and shifted by a
+        multiple of 360 deg so that it starts in (-360, 0]; every other plant
         is placed within +-180 deg of the nominal at the same frequency.
         """
         nominal = np.unwrap(np.angle(self.nominal))
+        nominal = nominal - 2 * np.pi * np.ceil(nominal[0] / (2 * np.pi))
         rel = np.angle(self.values / self.nominal[None, :])
         return np.degrees(nominal[None, :] + rel)
 

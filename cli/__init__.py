@@ -1,0 +1,1 @@
+"""The ``qft`` command line (installed as the import package ``qft_cli``)."""

@@ -1,0 +1,260 @@
+"""``qft`` command line: parse options, call the library, format output.
+
+Exit codes: 0 success (or a design that passes), 1 a design that fails its
+specs, 2 bad input or usage.  Heavy modules are imported inside commands so
+that ``qft --help`` starts fast.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+import sys
+import time
+
+import click
+
+EXIT_FAIL = 1
+EXIT_BAD_INPUT = 2
+
+
+def _handle_errors(fn):
+    @functools.wraps(fn)
+    def wrapper(*args, **kwargs):
+        from qft.errors import QFTError
+
+        try:
+            return fn(*args, **kwargs)
+        except QFTError as exc:
+            problems = getattr(exc, "problems", None) or [str(exc)]
+            click.echo(f"error: {len(problems)} problem(s) in the input:" if len(problems) > 1 else
+                       f"error: {problems[0]}", err=True)
+            if len(problems) > 1:
+                for p in problems:
+                    click.echo(f"  - {p}", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+    return wrapper
+
+
+def _load(spec_path, controller=None, prefilter=None):
+    from qft.spec import load_spec, override
+
+    problem = load_spec(spec_path)
+    return override(problem, controller=controller, prefilter=prefilter)
+
+
+def _phase_step(value):
+    from qft.bounds import phase_grid
+
+    phase_grid(value)  # validates; raises SpecError naming the option
+    return value
+
+
+def _save(ax, out, name, svg):
+    from qft.io import save_figure
+
+    paths = [os.path.join(out, f"{name}.png")]
+    save_figure(ax.figure, paths[0])
+    if svg:
+        paths.append(os.path.join(out, f"{name}.svg"))
+        save_figure(ax.figure, paths[1])
+    return paths
+
+
+spec_argument = click.argument("spec", type=click.Path(dir_okay=False))
+out_option = click.option("--out", "out", type=click.Path(file_okay=False), required=True,
+                          help="Output folder (created if missing).")
+phase_option = click.option("--phase-step", "phase_step", type=float, default=1.0, show_default=True,
+                            help="Phase grid of the bounds in degrees (must divide 360).")
+svg_option = click.option("--svg", is_flag=True, help="Also write SVG charts.")
+controller_option = click.option("--controller", default=None, metavar="EXPR",
+                                 help="Controller C(s), overriding the spec's.")
+prefilter_option = click.option("--prefilter", default=None, metavar="EXPR",
+                                help="Prefilter F(s), overriding the spec's.")
+points_option = click.option("--points", type=click.IntRange(min=10), default=1000, show_default=True,
+                             help="Dense-grid points of the closed-loop check (before refinement).")
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option("0.1.0", prog_name="qft")
+def cli():
+    """Quantitative Feedback Theory robust control design.
+
+    A spec file (YAML) describes an uncertain plant, design frequencies and
+    performance specs; qft computes templates, exact bounds on the Nichols
+    chart, and checks a controller and prefilter against them.
+    """
+
+
+@cli.command()
+@spec_argument
+@out_option
+@svg_option
+@_handle_errors
+def templates(spec, out, svg):
+    """Plant templates at the design frequencies: templates.csv, templates.png."""
+    from qft.io import write_templates_csv
+    from qft.plotting import plot_templates
+    from qft.templates import compute_templates
+
+    problem = _load(spec)
+    tpl = compute_templates(problem)
+    write_templates_csv(os.path.join(out, "templates.csv"), tpl)
+    paths = _save(plot_templates(tpl), out, "templates", svg)
+    click.echo(f"{tpl.values.shape[0]} plants x {tpl.omega.size} frequencies -> "
+               f"{os.path.join(out, 'templates.csv')}, {', '.join(paths)}")
+
+
+def _bounds_summary(problem, bounds):
+    from qft.spec import implied_margins
+
+    lines = []
+    for s in problem.specs:
+        if s.type == "stability" and not s.weight.names - {"s"} and "s" not in s.weight.names:
+            gm, pm = implied_margins(float(abs(s.weight.freqresp(1.0))))
+            lines.append(f"{s.label}: W = {float(abs(s.weight.freqresp(1.0))):g} implies gain margin >= "
+                         f"{gm:.2f} dB and phase margin >= {pm:.2f} deg")
+    bad = bounds.infeasible("all")
+    if bad:
+        by_w = {}
+        for w, ph in bad:
+            by_w.setdefault(w, []).append(ph)
+        for w, phs in by_w.items():
+            lines.append(f"no |L0| allowed at omega = {w:g} rad/s for {len(phs)} phase(s) "
+                         f"(from {min(phs):g} to {max(phs):g} deg)")
+    return lines
+
+
+@cli.command()
+@spec_argument
+@out_option
+@phase_option
+@svg_option
+@_handle_errors
+def bounds(spec, out, phase_step, svg):
+    """Exact bounds of every spec and their intersection: bounds.csv, nichols.png."""
+    from qft.bounds import compute_bounds
+    from qft.io import write_bounds_csv
+    from qft.plotting import plot_nichols
+
+    problem = _load(spec)
+    _phase_step(phase_step)
+    b = compute_bounds(problem, phase_step_deg=phase_step)
+    write_bounds_csv(os.path.join(out, "bounds.csv"), b)
+    paths = _save(plot_nichols(problem, b), out, "nichols", svg)
+    for line in _bounds_summary(problem, b):
+        click.echo(line)
+    click.echo(f"{len(b.lo_db)} forbidden intervals -> {os.path.join(out, 'bounds.csv')}, {', '.join(paths)}")
+
+
+@cli.command()
+@spec_argument
+@controller_option
+@prefilter_option
+@click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write the report as JSON to this file.")
+@points_option
+@_handle_errors
+def check(spec, controller, prefilter, json_path, points):
+    """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
+    from qft.check import check_design
+    from qft.io import write_json
+
+    problem = _load(spec, controller, prefilter)
+    report = check_design(problem, points=points)
+    click.echo(report.to_text())
+    if json_path:
+        write_json(json_path, report.to_dict())
+    sys.exit(0 if report.passed else EXIT_FAIL)
+
+
+@cli.command()
+@spec_argument
+@out_option
+@controller_option
+@prefilter_option
+@phase_option
+@points_option
+@svg_option
+@click.option("--time-budget", "time_budget", type=click.FloatRange(min=0, min_open=True), default=None,
+              metavar="S", help="Stop (exit 1, design unverified) if the work takes longer than S seconds.")
+@_handle_errors
+def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget):
+    """Templates, bounds, Nichols chart and check into OUT, with a summary.
+
+    The exit code follows the check: 0 pass, 1 fail.
+    """
+    from qft.bounds import compute_bounds
+    from qft.check import check_design
+    from qft.errors import SpecError
+    from qft.io import write_bounds_csv, write_json, write_templates_csv, write_text
+    from qft.plotting import plot_nichols, plot_templates
+    from qft.templates import compute_templates
+
+    start = time.perf_counter()
+    problem = _load(spec, controller, prefilter)
+    _phase_step(phase_step)
+    if problem.controller is None:
+        raise SpecError("controller: no controller to check; give one in the spec or with --controller")
+    state = {}
+
+    def step_templates():
+        state["tpl"] = compute_templates(problem)
+        write_templates_csv(os.path.join(out, "templates.csv"), state["tpl"])
+        _save(plot_templates(state["tpl"]), out, "templates", svg)
+
+    def step_bounds():
+        state["bounds"] = compute_bounds(problem, phase_step, templates=state["tpl"])
+        write_bounds_csv(os.path.join(out, "bounds.csv"), state["bounds"])
+
+    def step_chart():
+        _save(plot_nichols(problem, state["bounds"]), out, "nichols", svg)
+
+    def step_check():
+        state["report"] = check_design(problem, points=points)
+
+    steps = [("templates", step_templates), ("bounds", step_bounds), ("chart", step_chart), ("check", step_check)]
+    done = []
+    with click.progressbar(steps, label="qft design", item_show_func=lambda s: s[0] if s else "",
+                           file=sys.stderr) as bar:
+        for name, fn in bar:
+            if time_budget is not None and time.perf_counter() - start > time_budget:
+                break
+            fn()
+            done.append(name)
+    elapsed = time.perf_counter() - start
+    if "report" not in state:
+        click.echo(f"time budget of {time_budget:g} s used up after {', '.join(done) or 'nothing'} "
+                   f"({elapsed:.1f} s): the design is NOT verified", err=True)
+        sys.exit(EXIT_FAIL)
+
+    report = state["report"]
+    tpl = state["tpl"]
+    sampling = {p.name: {"points": p.points, "range": [p.lo, p.hi], "spacing": p.spacing}
+                for p in problem.plant.parameters}
+    summary = {
+        "spec": {"name": problem.name, "path": problem.source, "sha256": problem.sha256},
+        "plants": int(tpl.values.shape[0]),
+        "template_sampling": sampling,
+        "phase_step_deg": phase_step,
+        "notes": _bounds_summary(problem, state["bounds"]),
+        "elapsed_s": round(elapsed, 3),
+        "check": report.to_dict(),
+    }
+    grid = ", ".join(f"{k}: {v['points']} points" for k, v in sampling.items())
+    text = "\n".join([f"qft design: {problem.name}", f"spec: {problem.source} (sha256 {problem.sha256})",
+                      f"plants: {tpl.values.shape[0]} ({grid} + nominal); phase step {phase_step:g} deg",
+                      *summary["notes"], "", report.to_text(), ""])
+    write_text(os.path.join(out, "summary.txt"), text)
+    write_json(os.path.join(out, "summary.json"), summary)
+    click.echo(text)
+    click.echo(f"wrote templates.csv, templates.png, bounds.csv, nichols.png, summary.txt, summary.json to {out}")
+    sys.exit(0 if report.passed else EXIT_FAIL)
+
+
+def main():
+    cli(prog_name="qft")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,124 @@
+"""Nichols charts and template plots (the only module importing matplotlib).
+
+Every function draws on an ``ax`` it is given (or on a new figure's axes)
+and returns the axes; nothing depends on pyplot's current figure.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["new_axes", "plot_templates", "plot_bounds", "plot_nichols"]
+
+
+def new_axes(figsize=(11, 7.5)):
+    """A new figure (not registered with pyplot) and its axes."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=figsize, dpi=110, layout="constrained")
+    return fig.add_subplot()
+
+
+def _colours(n):
+    from matplotlib import colormaps
+
+    cmap = colormaps["turbo"]
+    return [cmap(0.05 + 0.9 * k / max(n - 1, 1)) for k in range(n)]
+
+
+def plot_templates(templates, ax=None):
+    """Templates on the Nichols plane, one colour per frequency, nominal marked."""
+    ax = ax if ax is not None else new_axes()
+    mag, ph = templates.mag_db, templates.phase_deg
+    for j, (w, c) in enumerate(zip(templates.omega, _colours(templates.omega.size))):
+        ax.scatter(ph[:, j], mag[:, j], s=10, color=c, label=f"{w:g} rad/s")
+        k = templates.nominal_index
+        ax.scatter(ph[k, j], mag[k, j], s=60, marker="x", color="k", zorder=3)
+    ax.scatter([], [], s=60, marker="x", color="k", label="nominal plant")
+    ax.set_xlabel("phase (deg)")
+    ax.set_ylabel("magnitude (dB)")
+    ax.set_title(f"plant templates ({templates.values.shape[0]} plants)")
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    return ax
+
+
+def _loop_phase_window(phase_deg):
+    """Shift an unwrapped phase curve by 360 k so its middle lies in [-360, 0]."""
+    mid = np.median(phase_deg)
+    return phase_deg - 360.0 * np.ceil(mid / 360.0) if mid > 0 or mid < -360 else phase_deg
+
+
+def plot_bounds(bounds, label="all", ax=None, ylim=None, omega_indices=None):
+    """Forbidden regions (shaded) and their edges per design frequency.
+
+    The shaded side of each edge is forbidden for the nominal loop; labels
+    name the frequency in rad/s.
+    """
+    from matplotlib.collections import LineCollection
+
+    ax = ax if ax is not None else new_axes()
+    idx = range(bounds.omega.size) if omega_indices is None else omega_indices
+    colours = _colours(bounds.omega.size)
+    step = bounds.phase_deg[1] - bounds.phase_deg[0] if bounds.phase_deg.size > 1 else 1.0
+    finite = np.concatenate([bounds.lo_db[np.isfinite(bounds.lo_db)], bounds.hi_db[np.isfinite(bounds.hi_db)]])
+    lo_clip, hi_clip = ylim if ylim is not None else (
+        (finite.min() - 10, finite.max() + 10) if finite.size else (-40, 40))
+    for j in idx:
+        ph, lo, hi = bounds.select(label, j)
+        c = colours[j]
+        if ph.size == 0:
+            continue
+        segs = np.stack([np.c_[ph, np.clip(lo, lo_clip, hi_clip)], np.c_[ph, np.clip(hi, lo_clip, hi_clip)]], axis=1)
+        ax.add_collection(LineCollection(segs, colors=[c], alpha=0.10, linewidths=max(0.5, 400 / bounds.phase_deg.size)))
+        for edge in (lo, hi):
+            ok = np.isfinite(edge)
+            ax.plot(ph[ok], edge[ok], ".", ms=1.6, color=c)
+        top = np.where(np.isfinite(hi), hi, np.where(np.isfinite(lo), lo, np.nan))
+        if np.any(np.isfinite(top)):
+            k = np.nanargmax(np.where(np.isfinite(top), top, -np.inf))
+            ax.annotate(f"{bounds.omega[j]:g}", (ph[k], top[k]), color=c, fontsize=8, fontweight="bold",
+                        xytext=(2, 3), textcoords="offset points")
+        ax.plot([], [], "-", color=c, lw=3, alpha=0.6, label=f"{bounds.omega[j]:g} rad/s")
+    ax.set_xlim(-360, 0)
+    ax.set_ylim(lo_clip, hi_clip)
+    ax.set_xticks(np.arange(-360, 1, 45))
+    ax.set_xlabel("open-loop phase (deg)")
+    ax.set_ylabel("open-loop magnitude (dB)")
+    ax.set_title(f"QFT bounds: {label} (shaded = forbidden for the nominal loop)")
+    return ax
+
+
+def plot_nichols(problem, bounds, label="all", ax=None, omega_dense=None):
+    """The full chart: bounds, M-circle grid and the nominal loop ``C P0``.
+
+    The loop is drawn over a dense frequency range; the design frequencies
+    are marked on it in their bound's colour.
+    """
+    import control
+
+    ax = ax if ax is not None else new_axes()
+    colours = _colours(bounds.omega.size)
+    ylim = None
+    if problem.controller is not None:
+        w = np.geomspace(problem.frequencies.min() / 10, problem.frequencies.max() * 10, 2000) \
+            if omega_dense is None else omega_dense
+        w = np.union1d(w, problem.frequencies)
+        L = problem.controller.freqresp(w) * problem.plant.freqresp(w)[0]
+        mag = 20 * np.log10(np.abs(L))
+        ph = _loop_phase_window(np.degrees(np.unwrap(np.angle(L))))
+        at = np.searchsorted(w, problem.frequencies)
+        finite = np.concatenate([bounds.lo_db[np.isfinite(bounds.lo_db)], bounds.hi_db[np.isfinite(bounds.hi_db)]])
+        lo = min(finite.min() if finite.size else 0, mag[at].min()) - 10
+        hi = max(finite.max() if finite.size else 0, mag[at].max()) + 10
+        ylim = (lo, hi)
+    plot_bounds(bounds, label, ax=ax, ylim=ylim)
+    control.nichols_grid(ax=ax, label_cl_phases=False)
+    if problem.controller is not None:
+        ax.plot(ph, mag, "k-", lw=1.4, label="nominal loop L0 = C P0")
+        for k, j in enumerate(at):
+            ax.plot(ph[j], mag[j], "o", ms=7, mfc=colours[k], mec="k", zorder=4)
+    ax.set_xlim(-360, 0)
+    ax.set_ylim(*(ylim if ylim is not None else ax.get_ylim()))
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="design frequency")
+    return ax
