@@ -45,8 +45,12 @@ def _load(spec_path, controller=None, prefilter=None):
 
 def _phase_step(value):
     from qft.bounds import phase_grid
+    from qft.errors import SpecError
 
-    phase_grid(value)  # validates; raises SpecError naming the option
+    try:
+        phase_grid(value)
+    except SpecError as exc:
+        raise SpecError(f"--phase-step: {exc}") from None
     return value
 
 
@@ -137,8 +141,8 @@ def bounds(spec, out, phase_step, svg):
     from qft.io import write_bounds_csv
     from qft.plotting import plot_nichols
 
-    problem = _load(spec)
     _phase_step(phase_step)
+    problem = _load(spec)
     b = compute_bounds(problem, phase_step_deg=phase_step)
     write_bounds_csv(os.path.join(out, "bounds.csv"), b)
     paths = _save(plot_nichols(problem, b), out, "nichols", svg)
@@ -192,8 +196,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     from qft.templates import compute_templates
 
     start = time.perf_counter()
-    problem = _load(spec, controller, prefilter)
     _phase_step(phase_step)
+    problem = _load(spec, controller, prefilter)
     if problem.controller is None:
         raise SpecError("controller: no controller to check; give one in the spec or with --controller")
     state = {}

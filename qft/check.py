@@ -24,6 +24,12 @@ __all__ = ["Report", "check_design", "closed_loop_values", "dense_grid", "stabil
 
 PADE_ORDER = 8
 
+#: Margins within this many dB of zero count as equality.  Tracking corridors
+#: close at DC (TL(0) = TU(0) = 1): a loop with integral action and F(0) = 1
+#: sits on both edges there, and rounding alone decides the sign of its
+#: ~1e-12 dB margin.  No verdict in this module is looser than this.
+EQUALITY_TOL_DB = 1e-6
+
 
 def dense_grid(problem, points=1000, decades=1.0):
     """Log-spaced grid a ``decades`` beyond the design frequencies each side (rad/s)."""
@@ -124,11 +130,11 @@ def _margin_at(l, lo, hi):
     if lo.size == 0:
         return math.inf
     inside = (lo < l) & (l < hi)
-    if inside.any():
-        k = np.flatnonzero(inside)[0]
-        return -float(min(_db(l / lo[k]), _db(hi[k] / l)))
-    below = hi <= l
-    d = np.where(below, _db(l / hi), _db(lo / l))
+    with np.errstate(divide="ignore"):
+        if inside.any():
+            k = np.flatnonzero(inside)[0]
+            return -float(min(_db(l / lo[k]), _db(hi[k] / l)))
+        d = np.where(hi <= l, _db(l / hi), _db(lo / l))
     return float(d.min())
 
 
@@ -299,7 +305,7 @@ def check_design(problem, points=1000, decades=1.0):
             _, lo, hi = forbidden_intervals(spec.type, P[:, j], P0[j], float(spec.limit(w)), [phase[j]])
             per_freq_intervals[j].append((lo, hi))
             m = _margin_at(mag[j], lo, hi)
-            rows.append({"omega": float(w), "applies": True, "margin_db": m, "passed": m >= 0})
+            rows.append({"omega": float(w), "applies": True, "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
         entry = {"type": spec.type, "label": spec.label, "design_frequencies": rows,
                  "bounds_passed": all(r["passed"] for r in rows)}
         if spec.frequencies is None:
@@ -314,12 +320,12 @@ def check_design(problem, points=1000, decades=1.0):
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
             sp = _worst_on_grid(lambda g: _spread_violation(problem, spec, g), grid)
             entry["spread"] = {"value": sp["value"], "limit": sp["limit"], "margin_db": -sp["violation_db"],
-                               "omega": sp["omega"], "passed": sp["violation_db"] <= 0}
+                               "omega": sp["omega"], "passed": sp["violation_db"] <= EQUALITY_TOL_DB}
             entry["prefilter_used"] = problem.prefilter is not None
         entry["worst"] = {"value": w["value"], "limit": w["limit"], "margin_db": -w["violation_db"],
                           "omega": w["omega"], "parameters": problem.plant.parameters_of(w["plant"]),
                           "kind": kind}
-        entry["dense_passed"] = w["violation_db"] <= 0
+        entry["dense_passed"] = w["violation_db"] <= EQUALITY_TOL_DB
         entry["passed"] = entry["bounds_passed"] and entry["dense_passed"]
         specs.append(entry)
 
@@ -333,7 +339,7 @@ def check_design(problem, points=1000, decades=1.0):
         else:
             m = math.inf
         design.append({"omega": float(w), "mag_db": float(_db(mag[j])), "phase_deg": float(phase_deg[j]),
-                       "margin_db": m, "passed": m >= 0})
+                       "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
 
     st = stability(problem)
     warnings = []

@@ -1,0 +1,10 @@
+import os
+import sys
+
+import matplotlib
+
+matplotlib.use("Agg")
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+SPECS = os.path.join(ROOT, "specs")
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
