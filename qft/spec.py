@@ -126,7 +126,10 @@ def _expression(value, path, col, allowed=()):
         col.add(path, "missing")
         return None
     try:
-        return Expression.parse(value, allowed_names=allowed)
+        expr = Expression.parse(value, allowed_names=allowed)
+        if not allowed:
+            expr.rational()   # a rational function with at most a dead time
+        return expr
     except ExpressionError as exc:
         col.add(path, str(exc))
         return None
@@ -307,6 +310,12 @@ def parse_spec(data, source=None, text=None):
     if data.get("prefilter") is not None:
         prefilter = _expression(data["prefilter"], "prefilter", col)
 
+    if plant is not None:
+        try:
+            for i in range(plant.n_plants):
+                plant.rational(i)
+        except ExpressionError as exc:
+            col.add("plant.expression", f"{exc} (at {plant.parameters_of(i)})")
     if plant is not None and freqs is not None and not col.problems:
         p = plant.freqresp(np.asarray(freqs))
         if not np.all(np.isfinite(p)) or np.any(p == 0):

@@ -1,0 +1,125 @@
+"""The checker against independent evaluations (python-control, hand cases)."""
+
+import copy
+import os
+
+import control
+import numpy as np
+import pytest
+
+import qft
+from qft.check import check_design
+from qft.spec import override, parse_spec
+
+from conftest import SPECS
+
+
+def spec_dict(expression, params, freqs, specs, controller, prefilter=None):
+    d = {"qft": 1, "name": "t", "plant": {"expression": expression, "parameters": params},
+         "frequencies": freqs, "specs": specs, "controller": controller}
+    if prefilter:
+        d["prefilter"] = prefilter
+    return d
+
+
+def test_design_frequency_margin_sign_matches_direct_evaluation():
+    # eq. 20 on the pitch problem: at each design frequency the margin is
+    # negative exactly where some plant's |L/(1+L)| exceeds W there
+    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, points=200)
+    stab = next(s for s in r.specs if s["type"] == "stability")
+    P = p.plant.freqresp(p.frequencies)
+    C = p.controller.freqresp(p.frequencies)
+    T = np.abs(C * P / (1 + C * P)).max(axis=0)
+    for row, t in zip(stab["design_frequencies"], T):
+        assert row["passed"] == (t <= 1.2), (row, t)
+    assert not stab["design_frequencies"][5]["passed"]       # 20 rad/s
+
+
+def test_dense_grid_worst_matches_python_control():
+    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, points=1000)
+    stab = next(s for s in r.specs if s["type"] == "stability")
+    C = control.tf([0.052, 1.3, 5.2, 2.6], [1, 0])
+    w = np.geomspace(1, 100, 200001)
+    worst = 0.0
+    for Iyy, km in p.plant.values:
+        T = control.feedback(C * control.tf([1], [Iyy * km, Iyy, 0, 0]), 1)
+        worst = max(worst, np.abs(T(1j * w)).max())
+    assert stab["worst"]["value"] == pytest.approx(worst, rel=1e-6)
+    assert stab["worst"]["margin_db"] == pytest.approx(20 * np.log10(1.2 / worst), abs=1e-5)
+
+
+def test_violation_between_design_frequencies_is_caught():
+    # a resonant plant whose peak lies between the design frequencies 0.1 and 10
+    d = spec_dict("k/(s^2 + 0.2*s + 1)", {"k": {"nominal": 1, "range": [1, 1.2], "points": 2}},
+                  [0.1, 10], [{"type": "stability", "weight": 1.5}], "0.5")
+    r = check_design(parse_spec(d))
+    assert all(x["passed"] for x in r.design_frequencies)       # fine at 0.1 and 10
+    worst = r.specs[0]["worst"]
+    assert not r.passed and worst["margin_db"] < 0
+    assert 0.5 < worst["omega"] < 2.0
+    # independent: |L/(1 + L)| on a fine grid
+    w = np.geomspace(0.5, 2, 100001)
+    s = 1j * w
+    vals = [np.abs(0.5 * k / (s ** 2 + 0.2 * s + 1 + 0.5 * k)).max() for k in (1.0, 1.2)]
+    assert worst["value"] == pytest.approx(max(vals), rel=1e-6)
+
+
+def test_stability_of_every_plant_against_python_control():
+    # a gain that destabilizes the high-gain plants but not the nominal
+    d = spec_dict("k/(s*(s + 1)*(s + 2))", {"k": {"nominal": 1, "range": [1, 8], "points": 8}},
+                  [1], [{"type": "stability", "weight": 10}], "0.75")
+    p = parse_spec(d)
+    r = check_design(p)
+    unstable = sorted(u["parameters"]["k"] for u in r.stability["unstable_plants"])
+    want = sorted(k for (k,) in p.plant.values
+                  if np.any(control.feedback(0.75 * control.tf([k], [1, 3, 2, 0]), 1).poles().real >= 0))
+    assert unstable == want and unstable == [8.0]    # 0.75 k < 6 is the Routh limit
+    assert r.stability["nominal_stable"] and not r.stability["passed"] and not r.passed
+
+
+@pytest.mark.parametrize("gain,stable", [(2.0, True), (2.4, False)])
+def test_delay_plant_stability_hand_case(gain, stable):
+    # K e^{-s}/(s + 1): critical gain sqrt(1 + w^2) = 2.262 at w + atan(w) = pi
+    d = spec_dict("exp(-s)/(s + 1)", {}, [1], [{"type": "stability", "weight": 100}], str(gain))
+    r = check_design(parse_spec(d))
+    assert r.stability["passed"] is stable
+    assert "Pade" in r.stability["method"]
+
+
+def test_tracking_envelope_and_prefilter_dc_warning():
+    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, points=200)
+    tr = next(s for s in r.specs if s["type"] == "tracking")
+    assert not tr["passed"] and tr["worst"]["margin_db"] < -30      # eq. 21 has F(0) = 75
+    assert any("DC gain is 75" in w for w in r.warnings)
+    # independent: |F T| / |TU| for every plant at the reported omega
+    w = tr["worst"]["omega"]
+    s = 1j * w
+    F = (100 * s + 7500) / ((s + 5) * (s + 20))
+    C = 0.052 * s ** 2 + 1.3 * s + 5.2 + 2.6 / s
+    tu = abs((100 * s + 200) / ((s + 2) * (s ** 2 + 20 * s + 100)))
+    ft = max(abs(F * C / (Iyy * s ** 2 * (km * s + 1)) / (1 + C / (Iyy * s ** 2 * (km * s + 1))))
+             for Iyy, km in p.plant.values)
+    assert tr["worst"]["margin_db"] == pytest.approx(20 * np.log10(tu / ft), abs=1e-9)
+
+
+def test_handshaped_pitch_design_passes_and_report_fields():
+    p = qft.load_spec(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    d = check_design(p).to_dict()
+    assert d["passed"] is True
+    assert {"passed", "specs", "stability", "design_frequencies"} <= set(d)
+    for s in d["specs"]:
+        assert {"type", "passed", "worst", "design_frequencies"} <= set(s)
+        assert {"value", "limit", "margin_db", "omega", "parameters"} <= set(s["worst"])
+        for row in s["design_frequencies"]:
+            assert {"omega", "margin_db", "passed"} <= set(row)
+    assert d["stability"]["passed"] and d["stability"]["unstable_plants"] == []
+
+
+def test_override_controller():
+    p = qft.load_spec(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    q = override(p, controller="0.5")
+    r = check_design(q, points=100)
+    assert not r.passed and not r.stability["passed"]    # P with a double integrator and a gain
