@@ -108,71 +108,97 @@ def spec_coefficients(spec_type, P, P0, W):
 
 
 def _candidates(A, B, C, D, W, psi):
-    """Forbidden intervals of ``l`` per row and phase: ``(lo, hi)`` each ``(3, n, m)``.
+    """Forbidden intervals of ``l``: arrays ``lo, hi`` shaped ``(n_slots, n_phases)``.
 
-    Slots: 0 = ``(0, x)``, 1 = a hole ``(x, y)``, 2 = ``(y, inf)``; NaN where absent.
+    Rows are split by the sign of ``a`` (which does not depend on the phase):
+    ``a > 0`` forbids at most one interval between the roots; ``a < 0``
+    forbids ``(0, r1)`` and ``(r2, inf)`` (everything without real roots);
+    ``a = 0`` forbids ``(0, -c/b)`` or ``(-c/b, inf)``.  Absent slots hold
+    ``lo = inf, hi = -inf``.
     """
     W2 = float(W) ** 2
-    a = (W2 * np.abs(D) ** 2 - np.abs(B) ** 2)[:, None]
-    c = (W2 * np.abs(C) ** 2 - np.abs(A) ** 2)[:, None]
+    a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
+    c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
     K = W2 * np.conj(C) * D - np.conj(A) * B
-    b = 2.0 * (np.outer(K.real, np.cos(psi)) - np.outer(K.imag, np.sin(psi)))
-    a, c = np.broadcast_to(a, b.shape), np.broadcast_to(c, b.shape)
-
-    lo = np.full((3,) + b.shape, np.nan)
-    hi = np.full((3,) + b.shape, np.nan)
+    cos, sin = np.cos(psi), np.sin(psi)
+    out_lo, out_hi = [], []
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        disc = b * b - 4.0 * a * c
-        sq = np.sqrt(np.maximum(disc, 0.0))
-        q = -0.5 * (b + np.copysign(sq, b))
-        x1, x2 = q / a, c / q
-        r1, r2 = np.fmin(x1, x2), np.fmax(x1, x2)
-        lin_root = -c / b
-    two = disc > 0
-    pos, neg, lin = a > 0, a < 0, a == 0
+        for positive, rows in ((True, a > 0), (False, a < 0)):
+            if not rows.any():
+                continue
+            ar, cr, Kr = a[rows][:, None], c[rows][:, None], K[rows]
+            b = 2.0 * (np.outer(Kr.real, cos) - np.outer(Kr.imag, sin))
+            disc = b * b - 4.0 * ar * cr
+            two = disc > 0
+            q = -0.5 * (b + np.copysign(np.sqrt(np.where(two, disc, 0.0)), b))
+            x1, x2 = q / ar, cr / q
+            r1, r2 = np.fmin(x1, x2), np.fmax(x1, x2)
+            if positive:
+                m = two & (r2 > 0)
+                out_lo.append(np.where(m, np.maximum(r1, 0.0), np.inf))
+                out_hi.append(np.where(m, r2, -np.inf))
+            else:
+                m = two & (r1 > 0)
+                out_lo.append(np.where(m | ~two, 0.0, np.inf))
+                out_hi.append(np.where(m, r1, np.where(two, -np.inf, np.inf)))
+                out_lo.append(np.where(two, np.maximum(r2, 0.0), np.inf))
+                out_hi.append(np.where(two, np.inf, -np.inf))
+        rows = a == 0
+        if rows.any():
+            cr, Kr = c[rows][:, None], K[rows]
+            b = 2.0 * (np.outer(Kr.real, cos) - np.outer(Kr.imag, sin))
+            root = -cr / b
+            low = ((b > 0) & (root > 0)) | ((b == 0) & (cr < 0))
+            out_lo.append(np.where(low, 0.0, np.inf))
+            out_hi.append(np.where(b > 0, root, np.where(low, np.inf, -np.inf)))
+            out_lo.append(np.where(b < 0, np.maximum(root, 0.0), np.inf))
+            out_hi.append(np.where(b < 0, np.inf, -np.inf))
+    return np.concatenate(out_lo), np.concatenate(out_hi)
 
-    # a > 0: forbidden between the roots
-    m = pos & two & (r2 > 0)
-    lo[1][m], hi[1][m] = np.maximum(r1[m], 0.0), r2[m]
-    # a < 0: allowed between the roots, nothing allowed without two roots
-    m = neg & two & (r1 > 0)
-    lo[0][m], hi[0][m] = 0.0, r1[m]
-    m = neg & two
-    lo[2][m], hi[2][m] = np.maximum(r2[m], 0.0), np.inf
-    m = neg & ~two
-    lo[0][m], hi[0][m] = 0.0, np.inf
-    # a == 0: b l + c >= 0
-    m = lin & (b > 0) & (lin_root > 0)
-    lo[0][m], hi[0][m] = 0.0, lin_root[m]
-    m = lin & (b < 0)
-    lo[2][m], hi[2][m] = np.maximum(lin_root[m], 0.0), np.inf
-    m = lin & (b == 0) & (c < 0)
-    lo[0][m], hi[0][m] = 0.0, np.inf
-    return lo, hi
 
+def _merge(lo, hi):
+    """Union of intervals per phase (column): disjoint ``(phase, lo, hi)``.
 
-def _merge(phase, lo, hi):
-    """Union of intervals per phase: sorted, disjoint ``(phase, lo, hi)``.
-
-    Exact: values are compared through their ranks (integers), so merging
-    never mixes up phases and never rounds an endpoint.
+    ``lo, hi`` are ``(n, n_phases)``; absent entries have ``lo = inf``.  Exact:
+    a sort of each column and a running maximum, no keys, no rounding.
     """
-    keep = hi > lo  # drops NaN (absent) and empty intervals
-    phase, lo, hi = phase[keep], lo[keep], hi[keep]
+    lo, hi = np.asarray(lo, dtype=float).T, np.asarray(hi, dtype=float).T   # (n_phases, n)
     if lo.size == 0:
         return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
-    values, inverse = np.unique(np.concatenate([lo, hi]), return_inverse=True)
-    n = np.int64(values.size + 1)
-    klo = phase.astype(np.int64) * n + inverse[: lo.size]
-    khi = phase.astype(np.int64) * n + inverse[lo.size:]
-    order = np.argsort(klo, kind="stable")
-    klo, khi = klo[order], khi[order]
-    run = np.maximum.accumulate(khi)
-    start = np.ones(klo.size, dtype=bool)
-    start[1:] = klo[1:] > run[:-1]
-    first = np.flatnonzero(start)
-    last = np.r_[first[1:], klo.size] - 1
-    return (klo[first] // n).astype(int), values[klo[first] % n], values[run[last] % n]
+    valid = hi > lo
+    lo = np.where(valid, lo, np.inf)
+    order = np.argsort(lo, axis=1, kind="stable")
+    lo = np.take_along_axis(lo, order, axis=1)
+    hi = np.take_along_axis(np.where(valid, hi, -np.inf), order, axis=1)
+    run = np.maximum.accumulate(hi, axis=1)
+    ok = lo < np.inf
+    start = ok.copy()
+    start[:, 1:] &= lo[:, 1:] > run[:, :-1]
+    nxt = np.ones_like(ok)
+    nxt[:, :-1] = start[:, 1:] | ~ok[:, 1:]
+    end = ok & nxt
+    ph, k0 = np.nonzero(start)
+    _, k1 = np.nonzero(end)
+    return ph, lo[ph, k0], run[ph, k1]
+
+
+def _dense(ph, lo, hi, n_phases):
+    """Flat ``(phase, lo, hi)`` intervals back to ``(k, n_phases)`` columns."""
+    if ph.size == 0:
+        return np.full((1, n_phases), np.inf), np.full((1, n_phases), -np.inf)
+    counts = np.bincount(ph, minlength=n_phases)
+    first = np.r_[0, np.cumsum(counts)[:-1]]
+    rank = np.arange(ph.size) - first[ph]
+    out_lo = np.full((counts.max(), n_phases), np.inf)
+    out_hi = np.full((counts.max(), n_phases), -np.inf)
+    out_lo[rank, ph], out_hi[rank, ph] = lo, hi
+    return out_lo, out_hi
+
+
+def union(*flat, n_phases):
+    """Exact union of several flat interval lists (each ``(phase, lo, hi)``)."""
+    cols = [_dense(*f, n_phases) for f in flat]
+    return _merge(np.concatenate([c[0] for c in cols]), np.concatenate([c[1] for c in cols]))
 
 
 def forbidden_intervals(spec_type, P, P0, W, psi):
@@ -195,9 +221,7 @@ def forbidden_intervals(spec_type, P, P0, W, psi):
         sorted by phase then ``lo``.
     """
     A, B, C, D, W = spec_coefficients(spec_type, P, P0, W)
-    lo, hi = _candidates(A, B, C, D, W, np.asarray(psi, dtype=float))
-    phase = np.broadcast_to(np.arange(lo.shape[2]), lo.shape)
-    return _merge(phase.ravel(), lo.ravel(), hi.ravel())
+    return _merge(*_candidates(A, B, C, D, W, np.atleast_1d(np.asarray(psi, dtype=float))))
 
 
 @dataclass(frozen=True)
@@ -276,8 +300,7 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
             parts.append((s_idx, j, ph, lo, hi))
             per_freq.append((ph, lo, hi))
         if per_freq:
-            ph, lo, hi = (np.concatenate(x) for x in zip(*per_freq))
-            parts.append((len(labels) - 1, j) + _merge(ph, lo, hi))
+            parts.append((len(labels) - 1, j) + union(*per_freq, n_phases=psi.size))
     cols = [[], [], [], [], []]
     for s_idx, j, ph, lo, hi in parts:
         cols[0].append(np.full(ph.size, s_idx))

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .bounds import _merge, forbidden_intervals
+from .bounds import forbidden_intervals, union
 from .errors import SpecError
 
 __all__ = ["Report", "check_design", "closed_loop_values", "dense_grid", "stability"]
@@ -302,8 +302,9 @@ def check_design(problem, points=1000, decades=1.0):
             if not applies[j]:
                 rows.append({"omega": float(w), "applies": False, "margin_db": None, "passed": True})
                 continue
-            _, lo, hi = forbidden_intervals(spec.type, P[:, j], P0[j], float(spec.limit(w)), [phase[j]])
-            per_freq_intervals[j].append((lo, hi))
+            flat = forbidden_intervals(spec.type, P[:, j], P0[j], float(spec.limit(w)), [phase[j]])
+            per_freq_intervals[j].append(flat)
+            _, lo, hi = flat
             m = _margin_at(mag[j], lo, hi)
             rows.append({"omega": float(w), "applies": True, "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
         entry = {"type": spec.type, "label": spec.label, "design_frequencies": rows,
@@ -332,9 +333,7 @@ def check_design(problem, points=1000, decades=1.0):
     design = []
     for j, w in enumerate(omega):
         if per_freq_intervals[j]:
-            lo = np.concatenate([x[0] for x in per_freq_intervals[j]])
-            hi = np.concatenate([x[1] for x in per_freq_intervals[j]])
-            _, lo, hi = _merge(np.zeros(lo.size, dtype=int), lo, hi)
+            _, lo, hi = union(*per_freq_intervals[j], n_phases=1)
             m = _margin_at(mag[j], lo, hi)
         else:
             m = math.inf

@@ -170,9 +170,7 @@ def test_tracking_hull_pruning_equals_all_pairs():
         r = P / P[0]
         psi = np.radians(phase_grid(2.0))
         ri, rk = np.repeat(r, r.size), np.tile(r, r.size)
-        lo, hi = _candidates(ri, ri * rk, rk, ri * rk, 3.0, psi)
-        ph = np.broadcast_to(np.arange(psi.size), lo.shape)
-        full = _merge(ph.ravel(), lo.ravel(), hi.ravel())
+        full = _merge(*_candidates(ri, ri * rk, rk, ri * rk, 3.0, psi))
         pruned = forbidden_intervals("tracking", P, P[0], 3.0, psi)
         for a, b in zip(full, pruned):
             np.testing.assert_allclose(a, b, rtol=1e-12)
