@@ -55,7 +55,7 @@ def plot_bounds(bounds, label="all", ax=None, ylim=None, omega_indices=None):
     The shaded side of each edge is forbidden for the nominal loop; labels
     name the frequency in rad/s.
     """
-    from matplotlib.collections import LineCollection
+    from matplotlib.collections import PolyCollection
 
     ax = ax if ax is not None else new_axes()
     idx = range(bounds.omega.size) if omega_indices is None else omega_indices
@@ -69,8 +69,10 @@ def plot_bounds(bounds, label="all", ax=None, ylim=None, omega_indices=None):
         c = colours[j]
         if ph.size == 0:
             continue
-        segs = np.stack([np.c_[ph, np.clip(lo, lo_clip, hi_clip)], np.c_[ph, np.clip(hi, lo_clip, hi_clip)]], axis=1)
-        ax.add_collection(LineCollection(segs, colors=[c], alpha=0.10, linewidths=max(0.5, 400 / bounds.phase_deg.size)))
+        y0, y1 = np.clip(lo, lo_clip, hi_clip), np.clip(hi, lo_clip, hi_clip)
+        x0, x1 = np.maximum(ph - step / 2, -360), np.minimum(ph + step / 2, 0)
+        rects = np.stack([np.c_[x0, y0], np.c_[x1, y0], np.c_[x1, y1], np.c_[x0, y1]], axis=1)
+        ax.add_collection(PolyCollection(rects, facecolors=[c], edgecolors="none", alpha=0.08))
         for edge in (lo, hi):
             ok = np.isfinite(edge)
             ax.plot(ph[ok], edge[ok], ".", ms=1.6, color=c)

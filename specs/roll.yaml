@@ -1,8 +1,7 @@
-# Quadrotor roll attitude loop (thesis eq. 15a/15b; same specs and design as pitch).
-# (chapter 4.1.2): plant eq. 15a/15b with Table 2 ranges, design frequencies
-# of section 4.1.2, robust stability eq. 16 (W = 1.2), tracking eq. 18a/18b,
-# disturbance eq. 19 (W = 1.2 on |P/(1+L)|, disturbance at the plant input),
-# controller eq. 20 and prefilter eq. 21.
+# Quadrotor roll attitude loop, as printed in the 2016 MSc thesis (chapter
+# 4.1.2): plant eq. 15a/15b (Ixx, Table 2 ranges); the thesis designs pitch
+# only and states that roll is identical, so the design frequencies, specs
+# (eq. 16, 18, 19), controller (eq. 20) and prefilter (eq. 21) are pitch's.
 #
 # Choices (see README, "The thesis design"):
 # - eq. 15a's km is the motor time constant: 1/(km*s + 1), km = 0.1 s +-25 %.
