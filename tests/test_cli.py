@@ -137,3 +137,15 @@ def test_console_script_runs_and_help_is_light():
             "print(sorted(m for m in ('numpy', 'matplotlib', 'control', 'scipy') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip().endswith("[]")
+
+
+def test_readme_spec_example_is_valid():
+    from conftest import ROOT
+    from qft.spec import parse_spec
+
+    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
+    problem = parse_spec(yaml.safe_load(block))
+    assert [s.type for s in problem.specs] == ["stability", "input_disturbance", "output_disturbance",
+                                               "control_effort", "tracking"]
+    assert problem.plant.n_plants == 37
