@@ -143,7 +143,8 @@ def test_readme_spec_example_is_valid():
     from conftest import ROOT
     from qft.spec import parse_spec
 
-    text = open(os.path.join(ROOT, "README.md"), encoding="utf-8").read()
+    with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:
+        text = fh.read()
     block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
     problem = parse_spec(yaml.safe_load(block))
     assert [s.type for s in problem.specs] == ["stability", "input_disturbance", "output_disturbance",
