@@ -107,98 +107,107 @@ def spec_coefficients(spec_type, P, P0, W):
     raise ValueError(f"unknown spec type {spec_type!r}")
 
 
-def _candidates(A, B, C, D, W, psi):
-    """Forbidden intervals of ``l``: arrays ``lo, hi`` shaped ``(n_slots, n_phases)``.
+def _lexi(real, imag):
+    """Complex keys ``real + j imag`` (numpy orders complex numbers lexicographically)."""
+    z = np.empty(np.shape(real), dtype=complex)
+    z.real, z.imag = real, imag
+    return z
 
-    Rows are split by the sign of ``a`` (which does not depend on the phase):
-    ``a > 0`` forbids at most one interval between the roots; ``a < 0``
-    forbids ``(0, r1)`` and ``(r2, inf)`` (everything without real roots);
-    ``a = 0`` forbids ``(0, -c/b)`` or ``(-c/b, inf)``.  Absent slots hold
-    ``lo = inf, hi = -inf``.
+
+def _roots(a, b, c):
+    """Both real roots of ``a x^2 + b x + c`` (``disc >= 0``), cancellation-free, ordered."""
+    q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0)), b))
+    x1, x2 = q / a, c / q
+    return np.fmin(x1, x2), np.fmax(x1, x2)
+
+
+def _pieces(A, B, C, D, W, psi):
+    """Forbidden intervals of ``l = |L0|`` for one spec at one frequency.
+
+    Returns ``low`` and ``high`` (per phase: every row's forbidden ``(0, x)``
+    merge into ``(0, low)``, every ``(y, inf)`` into ``(high, inf)``) and the
+    holes ``(phase_index, lo, hi)`` with ``0 < lo < hi < inf``.
+
+    Rows split by the signs of ``a`` and ``c``, which do not depend on the phase:
+
+    - ``a > 0, c > 0``: both roots have the sign of ``-b``: a hole where
+      ``b < -2 sqrt(a c)`` (only those phases are evaluated);
+    - ``a > 0, c <= 0``: ``(0, r2)``;
+    - ``a < 0``: allowed ``[r1, r2]`` with real roots, else nothing allowed;
+    - ``a = 0``: ``b l + c >= 0``.
     """
     W2 = float(W) ** 2
     a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
     c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
     K = W2 * np.conj(C) * D - np.conj(A) * B
     cos, sin = np.cos(psi), np.sin(psi)
-    out_lo, out_hi = [], []
+    m = psi.size
+    low, high = np.zeros(m), np.full(m, np.inf)
+    holes = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
+
+    def rows_b(rows):
+        k = K[rows]
+        return a[rows][:, None], 2.0 * (np.outer(k.real, cos) - np.outer(k.imag, sin)), c[rows][:, None]
+
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        for positive, rows in ((True, a > 0), (False, a < 0)):
-            if not rows.any():
-                continue
-            ar, cr, Kr = a[rows][:, None], c[rows][:, None], K[rows]
-            b = 2.0 * (np.outer(Kr.real, cos) - np.outer(Kr.imag, sin))
-            disc = b * b - 4.0 * ar * cr
-            two = disc > 0
-            q = -0.5 * (b + np.copysign(np.sqrt(np.where(two, disc, 0.0)), b))
-            x1, x2 = q / ar, cr / q
-            r1, r2 = np.fmin(x1, x2), np.fmax(x1, x2)
-            if positive:
-                m = two & (r2 > 0)
-                out_lo.append(np.where(m, np.maximum(r1, 0.0), np.inf))
-                out_hi.append(np.where(m, r2, -np.inf))
-            else:
-                m = two & (r1 > 0)
-                out_lo.append(np.where(m | ~two, 0.0, np.inf))
-                out_hi.append(np.where(m, r1, np.where(two, -np.inf, np.inf)))
-                out_lo.append(np.where(two, np.maximum(r2, 0.0), np.inf))
-                out_hi.append(np.where(two, np.inf, -np.inf))
+        rows = (a > 0) & (c > 0)
+        if rows.any():
+            ar, b, cr = rows_b(rows)
+            i, k = np.nonzero(b < -2.0 * np.sqrt(ar * cr))
+            r1, r2 = _roots(ar[i, 0], b[i, k], cr[i, 0])
+            holes = (k, r1, r2)
+        rows = (a > 0) & (c <= 0)
+        if rows.any():
+            ar, b, cr = rows_b(rows)
+            _, r2 = _roots(ar, b, cr)
+            low = np.fmax(low, r2.max(axis=0, initial=0.0))
+        rows = a < 0
+        if rows.any():
+            ar, b, cr = rows_b(rows)
+            two = b * b - 4.0 * ar * cr > 0
+            r1, r2 = _roots(ar, b, cr)
+            low = np.maximum(low, np.where(two, np.maximum(r1, 0.0), np.inf).max(axis=0))
+            high = np.minimum(high, np.where(two, np.maximum(r2, 0.0), np.inf).min(axis=0))
         rows = a == 0
         if rows.any():
-            cr, Kr = c[rows][:, None], K[rows]
-            b = 2.0 * (np.outer(Kr.real, cos) - np.outer(Kr.imag, sin))
-            root = -cr / b
-            low = ((b > 0) & (root > 0)) | ((b == 0) & (cr < 0))
-            out_lo.append(np.where(low, 0.0, np.inf))
-            out_hi.append(np.where(b > 0, root, np.where(low, np.inf, -np.inf)))
-            out_lo.append(np.where(b < 0, np.maximum(root, 0.0), np.inf))
-            out_hi.append(np.where(b < 0, np.inf, -np.inf))
-    return np.concatenate(out_lo), np.concatenate(out_hi)
+            _, b, cr = rows_b(rows)
+            root = np.maximum(-cr / b, 0.0)
+            low = np.maximum(low, np.where(b > 0, root, np.where((b == 0) & (cr < 0), np.inf, 0.0)).max(axis=0))
+            high = np.minimum(high, np.where(b < 0, root, np.inf).min(axis=0))
+    return low, high, holes
 
 
-def _merge(lo, hi):
-    """Union of intervals per phase (column): disjoint ``(phase, lo, hi)``.
+def _merge(ph, lo, hi):
+    """Union of intervals per phase: sorted, disjoint ``(phase_index, lo, hi)``.
 
-    ``lo, hi`` are ``(n, n_phases)``; absent entries have ``lo = inf``.  Exact:
-    a sort of each column and a running maximum, no keys, no rounding.
+    Exact: one sort on the lexicographic keys ``(phase, lo)`` and a running
+    lexicographic maximum of ``(phase, hi)``; no endpoint is rounded.
     """
-    lo, hi = np.asarray(lo, dtype=float).T, np.asarray(hi, dtype=float).T   # (n_phases, n)
+    keep = hi > lo
+    ph, lo, hi = ph[keep], lo[keep], hi[keep]
     if lo.size == 0:
-        return np.zeros(0, dtype=int), np.zeros(0), np.zeros(0)
-    valid = hi > lo
-    lo = np.where(valid, lo, np.inf)
-    order = np.argsort(lo, axis=1, kind="stable")
-    lo = np.take_along_axis(lo, order, axis=1)
-    hi = np.take_along_axis(np.where(valid, hi, -np.inf), order, axis=1)
-    run = np.maximum.accumulate(hi, axis=1)
-    ok = lo < np.inf
-    start = ok.copy()
-    start[:, 1:] &= lo[:, 1:] > run[:, :-1]
-    nxt = np.ones_like(ok)
-    nxt[:, :-1] = start[:, 1:] | ~ok[:, 1:]
-    end = ok & nxt
-    ph, k0 = np.nonzero(start)
-    _, k1 = np.nonzero(end)
-    return ph, lo[ph, k0], run[ph, k1]
+        return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0)
+    order = np.argsort(_lexi(ph, lo), kind="stable")
+    ph, lo, hi = ph[order], lo[order], hi[order]
+    run = np.maximum.accumulate(_lexi(ph, hi))
+    start = np.ones(ph.size, dtype=bool)
+    start[1:] = (ph[1:] != ph[:-1]) | (lo[1:] > run[:-1].imag)
+    first = np.flatnonzero(start)
+    last = np.r_[first[1:], ph.size] - 1
+    return ph[first], lo[first], run[last].imag
 
 
-def _dense(ph, lo, hi, n_phases):
-    """Flat ``(phase, lo, hi)`` intervals back to ``(k, n_phases)`` columns."""
-    if ph.size == 0:
-        return np.full((1, n_phases), np.inf), np.full((1, n_phases), -np.inf)
-    counts = np.bincount(ph, minlength=n_phases)
-    first = np.r_[0, np.cumsum(counts)[:-1]]
-    rank = np.arange(ph.size) - first[ph]
-    out_lo = np.full((counts.max(), n_phases), np.inf)
-    out_hi = np.full((counts.max(), n_phases), -np.inf)
-    out_lo[rank, ph], out_hi[rank, ph] = lo, hi
-    return out_lo, out_hi
+def _assemble(low, high, holes):
+    idx = np.arange(low.size)
+    ph = np.concatenate([idx, holes[0], idx])
+    lo = np.concatenate([np.zeros(low.size), holes[1], high])
+    hi = np.concatenate([low, holes[2], np.full(low.size, np.inf)])
+    return _merge(ph, lo, hi)
 
 
-def union(*flat, n_phases):
-    """Exact union of several flat interval lists (each ``(phase, lo, hi)``)."""
-    cols = [_dense(*f, n_phases) for f in flat]
-    return _merge(np.concatenate([c[0] for c in cols]), np.concatenate([c[1] for c in cols]))
+def union(*flat):
+    """Exact union of several ``(phase_index, lo, hi)`` interval lists."""
+    return _merge(*(np.concatenate(x) for x in zip(*flat)))
 
 
 def forbidden_intervals(spec_type, P, P0, W, psi):
@@ -221,7 +230,7 @@ def forbidden_intervals(spec_type, P, P0, W, psi):
         sorted by phase then ``lo``.
     """
     A, B, C, D, W = spec_coefficients(spec_type, P, P0, W)
-    return _merge(*_candidates(A, B, C, D, W, np.atleast_1d(np.asarray(psi, dtype=float))))
+    return _assemble(*_pieces(A, B, C, D, W, np.atleast_1d(np.asarray(psi, dtype=float))))
 
 
 @dataclass(frozen=True)
@@ -300,7 +309,7 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
             parts.append((s_idx, j, ph, lo, hi))
             per_freq.append((ph, lo, hi))
         if per_freq:
-            parts.append((len(labels) - 1, j) + union(*per_freq, n_phases=psi.size))
+            parts.append((len(labels) - 1, j) + union(*per_freq))
     cols = [[], [], [], [], []]
     for s_idx, j, ph, lo, hi in parts:
         cols[0].append(np.full(ph.size, s_idx))

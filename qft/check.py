@@ -333,7 +333,7 @@ def check_design(problem, points=1000, decades=1.0):
     design = []
     for j, w in enumerate(omega):
         if per_freq_intervals[j]:
-            _, lo, hi = union(*per_freq_intervals[j], n_phases=1)
+            _, lo, hi = union(*per_freq_intervals[j])
             m = _margin_at(mag[j], lo, hi)
         else:
             m = math.inf

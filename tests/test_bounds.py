@@ -164,13 +164,13 @@ def test_hull_vertices():
 
 
 def test_tracking_hull_pruning_equals_all_pairs():
-    from qft.bounds import _candidates, _merge
+    from qft.bounds import _assemble, _pieces
     for name, omega in (("pitch", 20.0), ("integrating", 2.0), ("delay", 5.0)):
         P = template(name, omega)
         r = P / P[0]
         psi = np.radians(phase_grid(2.0))
         ri, rk = np.repeat(r, r.size), np.tile(r, r.size)
-        full = _merge(*_candidates(ri, ri * rk, rk, ri * rk, 3.0, psi))
+        full = _assemble(*_pieces(ri, ri * rk, rk, ri * rk, 3.0, psi))
         pruned = forbidden_intervals("tracking", P, P[0], 3.0, psi)
         for a, b in zip(full, pruned):
             np.testing.assert_allclose(a, b, rtol=1e-12)
