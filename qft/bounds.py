@@ -100,11 +100,37 @@ def spec_coefficients(spec_type, P, P0, W):
     if spec_type == "control_effort":
         return zero, one / P0, one, r, W
     if spec_type == "tracking":
-        k = hull_vertices(1.0 / r)
-        ri = np.repeat(r, k.size)
-        rk = np.tile(r[k], r.size)
+        ri, rk = _tracking_pairs(r, hull_vertices(1.0 / r))
         return ri, ri * rk, rk, ri * rk, W
     raise ValueError(f"unknown spec type {spec_type!r}")
+
+
+def _tracking_pairs(r, k):
+    """Rows (i, k): i over every plant (major), k over the hull vertices (minor)."""
+    return np.repeat(r, k.size), np.tile(r[k], r.size)
+
+
+def _upper_envelope_mask(q, psi):
+    """``(len(q), len(psi))``: may ``|q_k + l e^{j psi}|`` be the largest over k for some l > 0?
+
+    ``|q + l u|^2 = l^2 + l A + B`` with ``A = 2 Re(q conj(u))``, ``B = |q|^2``:
+    the common ``l^2`` drops out, so k matters only where its line ``A_k l + B_k``
+    is on the upper envelope of the lines for some ``l > 0``.  A pair whose k is
+    off the envelope forbids a subset of what the envelope's pairs forbid, so
+    skipping it leaves the bound unchanged.  The test keeps ties and carries a
+    relative slack of 1e-9, so it can only keep too many lines, never too few.
+    """
+    A = 2.0 * (np.outer(q.real, np.cos(psi)) + np.outer(q.imag, np.sin(psi)))   # (H, m)
+    B = np.abs(q) ** 2
+    dA = A[:, None, :] - A[None, :, :]                     # A_k - A_j
+    dB = (B[None, :] - B[:, None])[:, :, None]             # B_j - B_k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = dB / dA
+    slack = 1e-9 * (np.abs(B).max() + 1.0)
+    lower = np.where(dA > 0, t, -np.inf).max(axis=1)
+    upper = np.where(dA < 0, t, np.inf).min(axis=1)
+    never = ((dA == 0) & (dB > slack)).any(axis=1)
+    return ~never & (np.maximum(lower, 0.0) <= upper + slack * (1.0 + np.abs(upper))) & (upper > -slack)
 
 
 def _lexi(real, imag):
@@ -114,81 +140,97 @@ def _lexi(real, imag):
     return z
 
 
-def _roots(a, b, c):
-    """Both real roots of ``a x^2 + b x + c`` (``disc >= 0``), cancellation-free, ordered."""
-    q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(b * b - 4.0 * a * c, 0.0)), b))
-    x1, x2 = q / a, c / q
-    return np.fmin(x1, x2), np.fmax(x1, x2)
+def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None):
+    """Forbidden intervals of ``l = |L0|`` of many rows over a phase grid.
 
-
-def _pieces(A, B, C, D, W, psi):
-    """Forbidden intervals of ``l = |L0|`` for one spec at one frequency.
-
-    Returns ``low`` and ``high`` (per phase: every row's forbidden ``(0, x)``
-    merge into ``(0, low)``, every ``(y, inf)`` into ``(high, inf)``) and the
-    holes ``(phase_index, lo, hi)`` with ``0 < lo < hi < inf``.
-
-    Rows split by the signs of ``a`` and ``c``, which do not depend on the phase:
+    Rows belong to groups (design frequencies), ``group`` ascending; ``W`` is
+    per row or scalar.  Returns ``low`` and ``high``, shape
+    ``(n_groups * n_phases,)`` (per segment ``g * n_phases + phase``, every
+    row's forbidden ``(0, x)`` merged into ``(0, low)`` and every ``(y, inf)``
+    into ``(high, inf)``), and the holes ``(segment, lo, hi)``,
+    ``0 < lo < hi < inf``.  Rows split by the signs of ``a`` and ``c``, which
+    do not depend on the phase:
 
     - ``a > 0, c > 0``: both roots have the sign of ``-b``: a hole where
-      ``b < -2 sqrt(a c)`` (only those phases are evaluated);
+      ``b < -2 sqrt(a c)`` (roots are computed only there);
     - ``a > 0, c <= 0``: ``(0, r2)``;
     - ``a < 0``: allowed ``[r1, r2]`` with real roots, else nothing allowed;
     - ``a = 0``: ``b l + c >= 0``.
+
+    ``mask`` (rows x phases), when given, marks the rows that can matter at
+    each phase; the others are ignored.
     """
-    W2 = float(W) ** 2
+    W2 = np.asarray(W, dtype=float) ** 2
     a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
     c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
     K = W2 * np.conj(C) * D - np.conj(A) * B
-    cos, sin = np.cos(psi), np.sin(psi)
     m = psi.size
-    low, high = np.zeros(m), np.full(m, np.inf)
+    cos, sin = np.cos(psi), np.sin(psi)
+    low, high = np.zeros((n_groups, m)), np.full((n_groups, m), np.inf)
     holes = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
 
-    def rows_b(rows):
+    def coefficients(rows):
         k = K[rows]
-        return a[rows][:, None], 2.0 * (np.outer(k.real, cos) - np.outer(k.imag, sin)), c[rows][:, None]
+        b = 2.0 * (np.outer(k.real, cos) - np.outer(k.imag, sin))
+        return a[rows][:, None], b, c[rows][:, None]
+
+    def reduce(values, rows, ufunc, out, neutral):
+        if mask is not None:
+            values = np.where(mask[rows], values, neutral)
+        g = group[rows]
+        first = np.flatnonzero(np.r_[True, g[1:] != g[:-1]])
+        out[g[first]] = ufunc(out[g[first]], ufunc.reduceat(values, first, axis=0))
 
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-        rows = (a > 0) & (c > 0)
-        if rows.any():
-            ar, b, cr = rows_b(rows)
-            i, k = np.nonzero(b < -2.0 * np.sqrt(ar * cr))
-            r1, r2 = _roots(ar[i, 0], b[i, k], cr[i, 0])
-            holes = (k, r1, r2)
-        rows = (a > 0) & (c <= 0)
-        if rows.any():
-            ar, b, cr = rows_b(rows)
-            _, r2 = _roots(ar, b, cr)
-            low = np.fmax(low, r2.max(axis=0, initial=0.0))
-        rows = a < 0
-        if rows.any():
-            ar, b, cr = rows_b(rows)
-            two = b * b - 4.0 * ar * cr > 0
-            r1, r2 = _roots(ar, b, cr)
-            low = np.maximum(low, np.where(two, np.maximum(r1, 0.0), np.inf).max(axis=0))
-            high = np.minimum(high, np.where(two, np.maximum(r2, 0.0), np.inf).min(axis=0))
-        rows = a == 0
-        if rows.any():
-            _, b, cr = rows_b(rows)
+        rows = np.flatnonzero((a > 0) & (c > 0))
+        if rows.size:
+            ar, b, cr = coefficients(rows)
+            cand = b < -2.0 * np.sqrt(ar * cr)
+            if mask is not None:
+                cand &= mask[rows]
+            i, k = np.nonzero(cand)
+            bb, aa, cc = b[i, k], ar[i, 0], cr[i, 0]
+            q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
+            x1, x2 = q / aa, cc / q
+            holes = (group[rows][i] * m + k, np.minimum(x1, x2), np.maximum(x1, x2))
+        rows = np.flatnonzero((a > 0) & (c <= 0))
+        if rows.size:
+            ar, b, cr = coefficients(rows)
+            q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(b * b - 4.0 * ar * cr, 0.0)), b))
+            r2 = np.nan_to_num(np.fmax(q / ar, cr / q), nan=0.0)
+            reduce(r2, rows, np.maximum, low, 0.0)
+        rows = np.flatnonzero(a < 0)
+        if rows.size:
+            ar, b, cr = coefficients(rows)
+            disc = b * b - 4.0 * ar * cr
+            two = disc > 0
+            q = -0.5 * (b + np.copysign(np.sqrt(np.maximum(disc, 0.0)), b))
+            x1, x2 = q / ar, cr / q
+            r1, r2 = np.fmin(x1, x2), np.fmax(x1, x2)
+            reduce(np.where(two, np.maximum(r1, 0.0), np.inf), rows, np.maximum, low, 0.0)
+            reduce(np.where(two, np.maximum(r2, 0.0), np.inf), rows, np.minimum, high, np.inf)
+        rows = np.flatnonzero(a == 0)
+        if rows.size:
+            _, b, cr = coefficients(rows)
             root = np.maximum(-cr / b, 0.0)
-            low = np.maximum(low, np.where(b > 0, root, np.where((b == 0) & (cr < 0), np.inf, 0.0)).max(axis=0))
-            high = np.minimum(high, np.where(b < 0, root, np.inf).min(axis=0))
-    return low, high, holes
+            reduce(np.where(b > 0, root, np.where((b == 0) & (cr < 0), np.inf, 0.0)), rows, np.maximum, low, 0.0)
+            reduce(np.where(b < 0, root, np.inf), rows, np.minimum, high, np.inf)
+    return low.ravel(), high.ravel(), holes
 
 
-def _merge(ph, lo, hi):
-    """Union of intervals per phase: sorted, disjoint ``(phase_index, lo, hi)``.
+def _merge(ph, lo, hi, presorted=False):
+    """Union of intervals per segment: sorted, disjoint ``(segment, lo, hi)``.
 
-    Exact: one sort on the lexicographic keys ``(phase, lo)`` and a running
-    lexicographic maximum of ``(phase, hi)``; no endpoint is rounded.
+    Exact: one sort on the lexicographic keys ``(segment, lo)`` and a running
+    lexicographic maximum of ``(segment, hi)``; no endpoint is rounded.
     """
     keep = hi > lo
     ph, lo, hi = ph[keep], lo[keep], hi[keep]
     if lo.size == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0)
-    order = np.argsort(_lexi(ph, lo), kind="stable")
-    ph, lo, hi = ph[order], lo[order], hi[order]
+    if not presorted:
+        order = np.argsort(_lexi(ph, lo), kind="stable")
+        ph, lo, hi = ph[order], lo[order], hi[order]
     run = np.maximum.accumulate(_lexi(ph, hi))
     start = np.ones(ph.size, dtype=bool)
     start[1:] = (ph[1:] != ph[:-1]) | (lo[1:] > run[:-1].imag)
@@ -198,16 +240,65 @@ def _merge(ph, lo, hi):
 
 
 def _assemble(low, high, holes):
-    idx = np.arange(low.size)
-    ph = np.concatenate([idx, holes[0], idx])
-    lo = np.concatenate([np.zeros(low.size), holes[1], high])
-    hi = np.concatenate([low, holes[2], np.full(low.size, np.inf)])
-    return _merge(ph, lo, hi)
+    """Disjoint intervals from per-segment ``(0, low)``, ``(high, inf)`` and holes.
+
+    Holes inside ``(0, low]`` or ``[high, inf)`` are dropped first, so only
+    the holes need sorting; ``(0, low)`` then sorts first in its segment and
+    ``(high, inf)`` last.
+    """
+    ph, lo, hi = holes
+    keep = (hi > low[ph]) & (lo < high[ph]) & (hi > lo)
+    ph, lo, hi = ph[keep], lo[keep], hi[keep]
+    order = np.argsort(lo)
+    order = order[np.argsort(ph[order], kind="stable")]       # by segment, then lo
+    ph, lo, hi = ph[order], lo[order], hi[order]
+    n = low.size
+    counts = np.bincount(ph, minlength=n)
+    start = np.r_[0, np.cumsum(counts + 2)[:-1]]               # each segment: low, holes..., high
+    out_ph, out_lo, out_hi = np.empty(ph.size + 2 * n, dtype=np.intp), np.empty(ph.size + 2 * n), \
+        np.empty(ph.size + 2 * n)
+    idx = np.arange(n)
+    out_ph[start], out_lo[start], out_hi[start] = idx, 0.0, low
+    pos = start[ph] + 1 + (np.arange(ph.size) - np.r_[0, np.cumsum(counts)[:-1]][ph])
+    out_ph[pos], out_lo[pos], out_hi[pos] = ph, lo, hi
+    end = start + counts + 1
+    out_ph[end], out_lo[end], out_hi[end] = idx, high, np.inf
+    return _merge(out_ph, out_lo, out_hi, presorted=True)
 
 
 def union(*flat):
     """Exact union of several ``(phase_index, lo, hi)`` interval lists."""
     return _merge(*(np.concatenate(x) for x in zip(*flat)))
+
+
+def spec_pieces(spec_type, P, P0, W, psi):
+    """``(low, high, holes)`` of one spec at several frequencies at once.
+
+    ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
+    value per frequency.  Segments are ``freq_index * len(psi) + phase_index``.
+    """
+    psi = np.atleast_1d(np.asarray(psi, dtype=float))
+    P = np.asarray(P, dtype=complex)
+    P = P[:, None] if P.ndim == 1 else P
+    P0 = np.broadcast_to(np.asarray(P0, dtype=complex), P.shape[1:])
+    W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
+    cols, masks = [], []
+    for g in range(P.shape[1]):
+        if spec_type == "tracking":
+            r = P[:, g] / P0[g]
+            q = 1.0 / r
+            k = hull_vertices(q)
+            ri, rk = _tracking_pairs(r, k)
+            cols.append((ri, ri * rk, rk, ri * rk, np.full(ri.size, W[g])))
+            # rows: i major, k minor
+            masks.append(np.tile(_upper_envelope_mask(q[k], psi), (r.size, 1)))
+        else:
+            A, B, C, D, w = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
+            cols.append((A, B, C, D, np.full(A.size, w)))
+    A, B, C, D, Wr = (np.concatenate(x) for x in zip(*cols))
+    group = np.repeat(np.arange(len(cols)), [c[0].size for c in cols])
+    mask = np.concatenate(masks) if masks else None
+    return _pieces(A, B, C, D, Wr, psi, group, len(cols), mask)
 
 
 def forbidden_intervals(spec_type, P, P0, W, psi):
@@ -229,8 +320,7 @@ def forbidden_intervals(spec_type, P, P0, W, psi):
         Disjoint open intervals ``lo < |L0| < hi`` (``0``/``inf`` for open ends),
         sorted by phase then ``lo``.
     """
-    A, B, C, D, W = spec_coefficients(spec_type, P, P0, W)
-    return _assemble(*_pieces(A, B, C, D, W, np.atleast_1d(np.asarray(psi, dtype=float))))
+    return _assemble(*spec_pieces(spec_type, np.asarray(P)[:, None], [P0], [W], psi))
 
 
 @dataclass(frozen=True)
@@ -295,33 +385,32 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
     """
     phase_deg = phase_grid(phase_step_deg)
     psi = np.radians(phase_deg)
+    m = psi.size
     tpl = templates if templates is not None else compute_templates(problem)
+    n_freqs = tpl.omega.size
     labels = tuple(s.label for s in problem.specs) + ("all",)
-    parts = []
-    for j, omega in enumerate(tpl.omega):
-        P, P0 = tpl.values[:, j], tpl.nominal[j]
-        per_freq = []
-        for s_idx, spec in enumerate(problem.specs):
-            if not spec.applies(omega)[0]:
-                continue
-            W = float(spec.limit(omega))
-            ph, lo, hi = forbidden_intervals(spec.type, P, P0, W, psi)
-            parts.append((s_idx, j, ph, lo, hi))
-            per_freq.append((ph, lo, hi))
-        if per_freq:
-            parts.append((len(labels) - 1, j) + union(*per_freq))
-    cols = [[], [], [], [], []]
-    for s_idx, j, ph, lo, hi in parts:
-        cols[0].append(np.full(ph.size, s_idx))
-        cols[1].append(np.full(ph.size, j))
-        cols[2].append(ph)
-        cols[3].append(lo)
-        cols[4].append(hi)
-    cat = [np.concatenate(c) if c else np.zeros(0) for c in cols]
-    # sort rows by label, omega, phase, lo for a stable, readable table
-    order = np.lexsort((cat[3], cat[2], cat[1], cat[0]))
+    parts, merged = [], []
+    for s_idx, spec in enumerate(problem.specs):
+        at = np.flatnonzero(spec.applies(tpl.omega))
+        if at.size == 0:
+            continue
+        low, high, (seg, lo, hi) = spec_pieces(spec.type, tpl.values[:, at], tpl.nominal[at],
+                                               spec.limit(tpl.omega[at]), psi)
+        # local frequency index -> global
+        glow, ghigh = np.zeros((n_freqs, m)), np.full((n_freqs, m), np.inf)
+        glow[at], ghigh[at] = low.reshape(at.size, m), high.reshape(at.size, m)
+        seg, lo, hi = _assemble(glow.ravel(), ghigh.ravel(), (at[seg // m] * m + seg % m, lo, hi))
+        merged.append((seg, lo, hi))
+        parts.append((s_idx, seg // m, seg % m, lo, hi))
+    if merged:
+        seg, lo, hi = union(*merged)       # the intersection of the specs forbids the union
+        parts.append((len(labels) - 1, seg // m, seg % m, lo, hi))
+    # parts come sorted by label, then (frequency, phase), then lo
+    label = np.concatenate([np.full(p[1].size, p[0]) for p in parts]) if parts else np.zeros(0, int)
+    w_idx, ph_idx, lo, hi = ([np.concatenate([p[k] for p in parts]) if parts else np.zeros(0)]
+                             for k in (1, 2, 3, 4))
+    w_idx, ph_idx, lo, hi = w_idx[0], ph_idx[0], lo[0], hi[0]
     with np.errstate(divide="ignore"):
-        lo_db, hi_db = 20.0 * np.log10(cat[3][order]), 20.0 * np.log10(cat[4][order])
-    return Bounds(_readonly(tpl.omega), _readonly(phase_deg), labels,
-                  _readonly(cat[0][order].astype(int)), _readonly(cat[1][order].astype(int)),
-                  _readonly(cat[2][order].astype(int)), _readonly(lo_db), _readonly(hi_db))
+        lo_db, hi_db = 20.0 * np.log10(lo), 20.0 * np.log10(hi)
+    return Bounds(_readonly(tpl.omega), _readonly(phase_deg), labels, _readonly(label.astype(int)),
+                  _readonly(w_idx.astype(int)), _readonly(ph_idx.astype(int)), _readonly(lo_db), _readonly(hi_db))

@@ -170,7 +170,7 @@ def test_tracking_hull_pruning_equals_all_pairs():
         r = P / P[0]
         psi = np.radians(phase_grid(2.0))
         ri, rk = np.repeat(r, r.size), np.tile(r, r.size)
-        full = _assemble(*_pieces(ri, ri * rk, rk, ri * rk, 3.0, psi))
+        full = _assemble(*_pieces(ri, ri * rk, rk, ri * rk, 3.0, psi, np.zeros(ri.size, dtype=int), 1))
         pruned = forbidden_intervals("tracking", P, P[0], 3.0, psi)
         for a, b in zip(full, pruned):
             np.testing.assert_allclose(a, b, rtol=1e-12)
