@@ -65,6 +65,17 @@ def _save(ax, out, name, svg):
     return paths
 
 
+def _save_charts(problem, bounds, out, svg):
+    """nichols.png (all specs) and nichols_<spec>.png (one per spec)."""
+    from qft.plotting import plot_nichols
+
+    paths = _save(plot_nichols(problem, bounds), out, "nichols", svg)
+    for label in bounds.labels[:-1]:
+        name = "nichols_" + label.replace("#", "_")
+        paths += _save(plot_nichols(problem, bounds, label=label), out, name, svg)
+    return paths
+
+
 spec_argument = click.argument("spec", type=click.Path(dir_okay=False))
 out_option = click.option("--out", "out", type=click.Path(file_okay=False), required=True,
                           help="Output folder (created if missing).")
@@ -139,13 +150,12 @@ def bounds(spec, out, phase_step, svg):
     """Exact bounds of every spec and their intersection: bounds.csv, nichols.png."""
     from qft.bounds import compute_bounds
     from qft.io import write_bounds_csv
-    from qft.plotting import plot_nichols
 
     _phase_step(phase_step)
     problem = _load(spec)
     b = compute_bounds(problem, phase_step_deg=phase_step)
     write_bounds_csv(os.path.join(out, "bounds.csv"), b)
-    paths = _save(plot_nichols(problem, b), out, "nichols", svg)
+    paths = _save_charts(problem, b, out, svg)
     for line in _bounds_summary(problem, b):
         click.echo(line)
     click.echo(f"{len(b.lo_db)} forbidden intervals -> {os.path.join(out, 'bounds.csv')}, {', '.join(paths)}")
@@ -192,7 +202,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     from qft.check import check_design
     from qft.errors import SpecError
     from qft.io import write_bounds_csv, write_json, write_templates_csv, write_text
-    from qft.plotting import plot_nichols, plot_templates
+    from qft.plotting import plot_templates
     from qft.templates import compute_templates
 
     start = time.perf_counter()
@@ -212,7 +222,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         write_bounds_csv(os.path.join(out, "bounds.csv"), state["bounds"])
 
     def step_chart():
-        _save(plot_nichols(problem, state["bounds"]), out, "nichols", svg)
+        _save_charts(problem, state["bounds"], out, svg)
 
     def step_check():
         state["report"] = check_design(problem, points=points)
@@ -252,7 +262,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     write_text(os.path.join(out, "summary.txt"), text)
     write_json(os.path.join(out, "summary.json"), summary)
     click.echo(text)
-    click.echo(f"wrote templates.csv, templates.png, bounds.csv, nichols.png, summary.txt, summary.json to {out}")
+    click.echo(f"wrote templates.csv, templates.png, bounds.csv, nichols*.png, summary.txt, summary.json to {out}")
     sys.exit(0 if report.passed else EXIT_FAIL)
 
 

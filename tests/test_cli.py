@@ -55,6 +55,23 @@ def test_bounds_command_csv(tmp_path):
     phases = {r[2] for r in rows}
     assert phases <= set(np.arange(-360, 1, 5.0))
     assert (tmp_path / "nichols.png").stat().st_size > 20000
+    for label in ("stability", "tracking", "input_disturbance"):
+        assert (tmp_path / f"nichols_{label}.png").exists()
+
+
+def test_bounds_without_controller_and_check_needs_one(tmp_path):
+    path = write_spec(tmp_path, lambda d: (d.pop("controller"), d.pop("prefilter")))
+    res = run("bounds", path, "--out", tmp_path / "b", "--svg")
+    assert res.exit_code == 0, res.output
+    assert (tmp_path / "b" / "nichols.svg").exists()
+    res = CliRunner().invoke(cli, ["check", str(path)])
+    assert res.exit_code == 2 and "controller" in res.output
+
+
+def test_design_time_budget(tmp_path):
+    res = CliRunner().invoke(cli, ["design", GATE, "--out", str(tmp_path / "o"), "--time-budget", "0.000001"])
+    assert res.exit_code == 1 and "NOT verified" in res.output
+    assert not (tmp_path / "o" / "summary.json").exists()
 
 
 def test_check_gate_passes_and_thesis_design_fails(tmp_path):
