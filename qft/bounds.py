@@ -28,17 +28,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import readonly
+
 from .errors import SpecError
 from .templates import compute_templates
 
 __all__ = ["Bounds", "compute_bounds", "forbidden_intervals", "phase_grid", "spec_coefficients",
            "hull_vertices"]
-
-
-def _readonly(a):
-    a = np.array(a)
-    a.setflags(write=False)
-    return a
 
 
 def phase_grid(phase_step_deg=1.0):
@@ -412,5 +408,5 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
     w_idx, ph_idx, lo, hi = w_idx[0], ph_idx[0], lo[0], hi[0]
     with np.errstate(divide="ignore"):
         lo_db, hi_db = 20.0 * np.log10(lo), 20.0 * np.log10(hi)
-    return Bounds(_readonly(tpl.omega), _readonly(phase_deg), labels, _readonly(label.astype(int)),
-                  _readonly(w_idx.astype(int)), _readonly(ph_idx.astype(int)), _readonly(lo_db), _readonly(hi_db))
+    return Bounds(readonly(tpl.omega), readonly(phase_deg), labels, readonly(label.astype(int)),
+                  readonly(w_idx.astype(int)), readonly(ph_idx.astype(int)), readonly(lo_db), readonly(hi_db))

@@ -11,15 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import readonly
+
 from .expr import Expression
 
 __all__ = ["Parameter", "Plant"]
-
-
-def _readonly(a):
-    a = np.array(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -65,7 +61,7 @@ class Plant:
             values = np.vstack([nominal[None, :], grid[keep]])
         else:
             values = np.zeros((1, 0))
-        return cls(expression, parameters, _readonly(values))
+        return cls(expression, parameters, readonly(values))
 
     @property
     def names(self):

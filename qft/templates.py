@@ -6,13 +6,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._arrays import readonly
+
 __all__ = ["TemplateSet", "compute_templates"]
-
-
-def _readonly(a):
-    a = np.array(a)
-    a.setflags(write=False)
-    return a
 
 
 @dataclass(frozen=True)
@@ -65,5 +61,5 @@ def compute_templates(problem, omega=None):
     """
     omega = problem.frequencies if omega is None else np.asarray(omega, dtype=float)
     plant = problem.plant
-    return TemplateSet(_readonly(omega), _readonly(plant.freqresp(omega)),
+    return TemplateSet(readonly(omega), readonly(plant.freqresp(omega)),
                        plant.names, plant.values, 0)
