@@ -171,14 +171,18 @@ def bounds(spec, out, phase_step, svg):
 @_handle_errors
 def check(spec, controller, prefilter, json_path, points):
     """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
-    from qft.check import check_design
+    from qft.check import check_problem, cost_text
     from qft.io import write_json
 
     problem = _load(spec, controller, prefilter)
-    report = check_design(problem, points=points)
+    report, cost = check_problem(problem, points=points)
     click.echo(report.to_text())
+    data = report.to_dict()
+    if cost is not None:
+        click.echo("\n".join(cost_text(cost)))
+        data["realization"] = cost
     if json_path:
-        write_json(json_path, report.to_dict())
+        write_json(json_path, data)
     sys.exit(0 if report.passed else EXIT_FAIL)
 
 
@@ -199,7 +203,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     The exit code follows the check: 0 pass, 1 fail.
     """
     from qft.bounds import compute_bounds
-    from qft.check import check_design
+    from qft.check import check_problem, cost_text
     from qft.errors import SpecError
     from qft.io import write_bounds_csv, write_json, write_templates_csv, write_text
     from qft.plotting import plot_templates
@@ -225,7 +229,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         _save_charts(problem, state["bounds"], out, svg)
 
     def step_check():
-        state["report"] = check_design(problem, points=points)
+        state["report"], state["cost"] = check_problem(problem, points=points)
 
     steps = [("templates", step_templates), ("bounds", step_bounds), ("chart", step_chart), ("check", step_check)]
     done = []
@@ -255,10 +259,14 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         "elapsed_s": round(elapsed, 3),
         "check": report.to_dict(),
     }
+    cost_lines = []
+    if state["cost"] is not None:
+        summary["check"]["realization"] = state["cost"]
+        cost_lines = cost_text(state["cost"])
     grid = ", ".join(f"{k}: {v['points']} points" for k, v in sampling.items())
     text = "\n".join([f"qft design: {problem.name}", f"spec: {problem.source} (sha256 {problem.sha256})",
                       f"plants: {tpl.values.shape[0]} ({grid} + nominal); phase step {phase_step:g} deg",
-                      *summary["notes"], "", report.to_text(), ""])
+                      *summary["notes"], "", report.to_text(), *cost_lines, ""])
     write_text(os.path.join(out, "summary.txt"), text)
     write_json(os.path.join(out, "summary.json"), summary)
     click.echo(text)

@@ -20,7 +20,8 @@ import numpy as np
 from .bounds import forbidden_intervals, union
 from .errors import SpecError
 
-__all__ = ["Report", "check_design", "closed_loop_values", "dense_grid", "stability"]
+__all__ = ["Report", "LoopController", "check_design", "closed_loop_values", "continuous_controller",
+           "dense_grid", "stability", "rolloff_cost"]
 
 PADE_ORDER = 8
 
@@ -58,10 +59,29 @@ def closed_loop_values(spec_type, P, C):
     raise ValueError(spec_type)
 
 
-def _violation_db(problem, spec, omega):
-    """Excess over the limit in dB, ``(n_plants, n_omega)``, and a detail function."""
+@dataclass(frozen=True)
+class LoopController:
+    """What the checker needs of a controller.
+
+    ``freqresp(omega)`` is its frequency response (a sampled-data controller
+    includes its hold), ``stability(problem)`` the closed-loop stability of
+    every plant (a dict as :func:`stability` returns).
+    """
+
+    description: str
+    freqresp: object
+    stability: object
+
+
+def continuous_controller(expr):
+    """A continuous controller given by an expression in ``s``."""
+    return LoopController(str(expr), expr.freqresp, lambda problem: stability(problem, expr))
+
+
+def _violation_db(problem, controller, spec, omega):
+    """Excess over the limit in dB, ``(n_plants, n_omega)``, with values and limits."""
     P = problem.plant.freqresp(omega)
-    C = problem.controller.freqresp(omega)[None, :]
+    C = controller.freqresp(omega)[None, :]
     if spec.type != "tracking":
         value = closed_loop_values(spec.type, P, C)
         limit = np.abs(spec.weight.freqresp(omega))[None, :]
@@ -82,9 +102,9 @@ def _violation_db(problem, spec, omega):
     return np.maximum(over, under), FT, limit
 
 
-def _spread_violation(problem, spec, omega):
+def _spread_violation(problem, controller, spec, omega):
     P = problem.plant.freqresp(omega)
-    L = problem.controller.freqresp(omega)[None, :] * P
+    L = controller.freqresp(omega)[None, :] * P
     with np.errstate(divide="ignore", invalid="ignore"):
         T = np.abs(L / (1 + L))
     ratio = T.max(axis=0) / T.min(axis=0)
@@ -138,15 +158,15 @@ def _margin_at(l, lo, hi):
     return float(d.min())
 
 
-def stability(problem):
-    """Closed-loop stability of every plant with the problem's controller.
+def stability(problem, controller_expr):
+    """Closed-loop stability of every plant with a continuous controller.
 
     Returns a dict with ``passed``, ``nominal_stable``, ``unstable_plants``
     (parameter values and the largest pole real part) and the method used.
     """
     import control
 
-    plant, C = problem.plant, problem.controller.rational()
+    plant, C = problem.plant, controller_expr.rational()
     unstable, nominal_stable, worst = [], True, -math.inf
     pade = False
     for i in range(plant.n_plants):
@@ -266,8 +286,8 @@ def _fmt(m):
     return "none" if m is None or m == math.inf else f"{m:+.2f}"
 
 
-def check_design(problem, points=1000, decades=1.0):
-    """Check ``problem.controller`` (and ``problem.prefilter``) against every spec.
+def check_design(problem, points=1000, decades=1.0, controller=None):
+    """Check a controller (and ``problem.prefilter``) against every spec.
 
     Parameters
     ----------
@@ -277,17 +297,21 @@ def check_design(problem, points=1000, decades=1.0):
         Dense grid size before refinement (>= 1000 recommended).
     decades : float
         How far beyond the design frequencies the dense grid reaches, in decades.
+    controller : LoopController, optional
+        Default: the problem's controller with its realization roll-off, if any.
 
     Returns
     -------
     Report
     """
-    if problem.controller is None:
-        raise SpecError("controller: no controller to check; give one in the spec or with --controller")
+    if controller is None:
+        if problem.controller is None:
+            raise SpecError("controller: no controller to check; give one in the spec or with --controller")
+        controller = continuous_controller(problem.realized_controller)
     omega = problem.frequencies
     P = problem.plant.freqresp(omega)
     P0 = P[0]
-    L0 = problem.controller.freqresp(omega) * P0
+    L0 = controller.freqresp(omega) * P0
     mag = np.abs(L0)
     phase = np.angle(L0)
     phase_deg = np.degrees(phase)
@@ -309,17 +333,21 @@ def check_design(problem, points=1000, decades=1.0):
             rows.append({"omega": float(w), "applies": True, "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
         entry = {"type": spec.type, "label": spec.label, "design_frequencies": rows,
                  "bounds_passed": all(r["passed"] for r in rows)}
-        if spec.frequencies is None:
+        if spec.frequencies is None and spec.type != "tracking":
             grid = dense_grid(problem, points, decades)
         else:
-            f = np.asarray(spec.frequencies)
-            grid = np.geomspace(f.min(), f.max(), int(points)) if f.size > 1 else f
-        w = _worst_on_grid(lambda g: _violation_db(problem, spec, g), grid)
+            # a spec restricted to some design frequencies, and tracking, hold
+            # over the span of their frequencies: TL has relative degree 2
+            # (eq. 18a) while any proper loop's |F T| falls faster, so no
+            # realizable design meets TL far above the band it is designed for
+            f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
+            grid = np.union1d(np.geomspace(f.min(), f.max(), int(points)), f) if f.size > 1 else f
+        w = _worst_on_grid(lambda g: _violation_db(problem, controller, spec, g), grid)
         kind = spec.type
         if spec.type == "tracking":
             kind = "prefilter envelope TL <= |F T| <= TU" if problem.prefilter is not None \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
-            sp = _worst_on_grid(lambda g: _spread_violation(problem, spec, g), grid)
+            sp = _worst_on_grid(lambda g: _spread_violation(problem, controller, spec, g), grid)
             entry["spread"] = {"value": sp["value"], "limit": sp["limit"], "margin_db": -sp["violation_db"],
                                "omega": sp["omega"], "passed": sp["violation_db"] <= EQUALITY_TOL_DB}
             entry["prefilter_used"] = problem.prefilter is not None
@@ -340,7 +368,7 @@ def check_design(problem, points=1000, decades=1.0):
         design.append({"omega": float(w), "mag_db": float(_db(mag[j])), "phase_deg": float(phase_deg[j]),
                        "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
 
-    st = stability(problem)
+    st = controller.stability(problem)
     warnings = []
     if problem.prefilter is not None:
         dc = _dc_gain(problem.prefilter)
@@ -351,9 +379,10 @@ def check_design(problem, points=1000, decades=1.0):
         warnings.append("no prefilter: tracking is judged on the closed-loop spread only")
     grid = dense_grid(problem, points, decades)
     dense = {"points": int(grid.size), "omega_min": float(grid.min()), "omega_max": float(grid.max()),
-             "refined": "3 rounds around the 8 highest peaks"}
+             "refined": "3 rounds around the 8 highest peaks",
+             "tracking_span": "tracking is checked over the span of its design frequencies"}
     passed = all(s["passed"] for s in specs) and st["passed"] and all(d["passed"] for d in design)
-    return Report(passed, specs, st, design, dense, str(problem.controller),
+    return Report(passed, specs, st, design, dense, controller.description,
                   None if problem.prefilter is None else str(problem.prefilter), warnings)
 
 
@@ -366,3 +395,54 @@ def _dc_gain(expr):
     if den[-1] == 0:
         return None
     return float(num[-1] / den[-1])
+
+
+def rolloff_cost(ideal, realized):
+    """What the realization costs: margins (dB) of the ideal and realized controllers.
+
+    Returns a dict with, per spec, the dense-grid worst margins and their
+    difference, and the smallest design-frequency margins and their difference
+    (positive cost = the realized controller has less margin).
+    """
+    def smallest(report):
+        vals = [d["margin_db"] for d in report.design_frequencies]
+        return min(vals) if vals else math.inf
+
+    out = {"ideal_passed": ideal.passed, "realized_passed": realized.passed,
+           "design_margin_db": {"ideal": smallest(ideal), "realized": smallest(realized),
+                                "cost": smallest(ideal) - smallest(realized)},
+           "specs": []}
+    for a, b in zip(ideal.specs, realized.specs):
+        out["specs"].append({"label": a["label"], "ideal_margin_db": a["worst"]["margin_db"],
+                             "realized_margin_db": b["worst"]["margin_db"],
+                             "cost_db": a["worst"]["margin_db"] - b["worst"]["margin_db"]})
+    return out
+
+
+def check_problem(problem, points=1000, decades=1.0):
+    """Check the problem's (realized) controller.
+
+    Returns ``(report, cost)``: with a realization roll-off, ``cost`` compares
+    the ideal and the realized controller (:func:`rolloff_cost`), else None.
+    """
+    report = check_design(problem, points, decades)
+    if problem.realization is None or problem.realization.rolloff == "none":
+        return report, None
+    ideal = check_design(problem, points, decades, continuous_controller(problem.controller))
+    cost = rolloff_cost(ideal, report)
+    cost["realization"] = problem.realization.to_dict()
+    return report, cost
+
+
+def cost_text(cost):
+    """Lines describing what the roll-off costs."""
+    r = cost["realization"]
+    d = cost["design_margin_db"]
+    lines = [f"realization: {r['rolloff']} roll-off at {r['wf_rad_s']:g} rad/s, R(s) = {r['filter']}",
+             f"  ideal controller {'passes' if cost['ideal_passed'] else 'fails'}, realized "
+             f"{'passes' if cost['realized_passed'] else 'fails'}; smallest design-frequency margin "
+             f"{_fmt(d['ideal'])} -> {_fmt(d['realized'])} dB"]
+    for s in cost["specs"]:
+        lines.append(f"  {s['label']:<20} dense-grid margin {s['ideal_margin_db']:+.2f} -> "
+                     f"{s['realized_margin_db']:+.2f} dB (roll-off costs {s['cost_db']:+.2f} dB)")
+    return lines

@@ -18,12 +18,16 @@ import yaml
 from .errors import ExpressionError, SpecError
 from .expr import Expression
 from .plant import Parameter, Plant
+from .realize import FRAMES, ROLLOFFS, Realization, Vehicle
 
 __all__ = ["Spec", "Problem", "load_spec", "parse_spec", "SPEC_TYPES", "implied_margins"]
 
 SPEC_VERSION = 1
 SPEC_TYPES = ("stability", "output_disturbance", "input_disturbance", "control_effort", "tracking")
-_TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description"}
+_TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description",
+             "realization", "vehicle"}
+_REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
+_VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax"}
 _PLANT_KEYS = {"expression", "parameters"}
 _PARAM_KEYS = {"nominal", "range", "points", "spacing"}
 _RESERVED = {"s", "exp"}
@@ -74,6 +78,15 @@ class Problem:
     source: str | None = None
     sha256: str | None = None
     raw: dict = field(default=None, repr=False, compare=False)
+    realization: Realization | None = None
+    vehicle: Vehicle | None = None
+
+    @property
+    def realized_controller(self):
+        """The controller with the realization roll-off (the one that is checked)."""
+        if self.controller is None or self.realization is None:
+            return self.controller
+        return self.realization.apply(self.controller)
 
     def spec(self, label):
         for s in self.specs:
@@ -245,6 +258,67 @@ def _spec_item(item, index, counts, freqs, col):
     return Spec(kind, label, weight=weight, frequencies=sub)
 
 
+def _realization(body, col):
+    if not isinstance(body, dict):
+        col.add("realization", f"expected a mapping with rolloff and wf_rad_s, got {body!r}")
+        return None
+    col.unknown("realization", body, _REALIZATION_KEYS)
+    rolloff = body.get("rolloff", "double_pole")
+    if rolloff not in ROLLOFFS:
+        col.add("realization.rolloff", f"expected one of {', '.join(ROLLOFFS)}; got {rolloff!r}")
+        return None
+    wf = None
+    if rolloff != "none":
+        if "wf_rad_s" not in body:
+            col.add("realization.wf_rad_s", "missing")
+            return None
+        wf = _number(body["wf_rad_s"], "realization.wf_rad_s", col, positive=True)
+        if wf is None:
+            return None
+    return Realization(rolloff, wf)
+
+
+def _vehicle(body, col):
+    if not isinstance(body, dict):
+        col.add("vehicle", f"expected a mapping, got {body!r}")
+        return None
+    col.unknown("vehicle", body, _VEHICLE_KEYS)
+    ok = True
+    axis = body.get("axis", "pitch")
+    if axis not in ("pitch", "roll"):
+        col.add("vehicle.axis", f"expected 'pitch' or 'roll', got {axis!r}")
+        ok = False
+    frame = body.get("frame", "x")
+    if frame not in FRAMES:
+        col.add("vehicle.frame", f"expected one of {', '.join(FRAMES)}; got {frame!r}")
+        ok = False
+    vals = {}
+    for key in ("arm_length_m", "kT"):
+        if key not in body:
+            col.add(f"vehicle.{key}", "missing")
+            ok = False
+        else:
+            vals[key] = _number(body[key], f"vehicle.{key}", col, positive=True)
+            ok &= vals[key] is not None
+    kq = _number(body.get("kQ", 0.0), "vehicle.kQ", col) if "kQ" in body else 0.0
+    imax = _number(body.get("imax", 0.5), "vehicle.imax", col, positive=True)
+    if imax is not None and imax > 1:
+        col.add("vehicle.imax", f"must be in (0, 1] (a fraction of full-scale output), got {imax!r}")
+        ok = False
+    has_speed, has_thrust = "max_motor_speed_rad_s" in body, "max_thrust_n" in body
+    if has_speed == has_thrust:
+        col.add("vehicle", "give exactly one of max_motor_speed_rad_s and max_thrust_n")
+        return None
+    if has_speed:
+        w = _number(body["max_motor_speed_rad_s"], "vehicle.max_motor_speed_rad_s", col, positive=True)
+        thrust = None if w is None or vals.get("kT") is None else vals["kT"] * w * w
+    else:
+        thrust = _number(body["max_thrust_n"], "vehicle.max_thrust_n", col, positive=True)
+    if not ok or thrust is None or kq is None or imax is None:
+        return None
+    return Vehicle(axis, frame, vals["arm_length_m"], vals["kT"], kq, thrust, imax)
+
+
 def parse_spec(data, source=None, text=None):
     """Validate a spec already loaded from YAML (a dict); return a :class:`Problem`."""
     col = _Collector()
@@ -309,6 +383,8 @@ def parse_spec(data, source=None, text=None):
         controller = _expression(data["controller"], "controller", col)
     if data.get("prefilter") is not None:
         prefilter = _expression(data["prefilter"], "prefilter", col)
+    realization = _realization(data["realization"], col) if "realization" in data else None
+    vehicle = _vehicle(data["vehicle"], col) if "vehicle" in data else None
 
     if plant is not None:
         try:
@@ -324,7 +400,8 @@ def parse_spec(data, source=None, text=None):
     if col.problems:
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
-    return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data)
+    return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data,
+                   realization, vehicle)
 
 
 def load_spec(path):
