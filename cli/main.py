@@ -274,6 +274,41 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     sys.exit(0 if report.passed else EXIT_FAIL)
 
 
+@cli.command("export")
+@spec_argument
+@out_option
+@click.option("--rate", "rate_hz", type=click.FloatRange(min=0, min_open=True), default=400.0, show_default=True,
+              help="Loop rate in Hz.")
+@click.option("--method", type=click.Choice(["tustin", "zoh", "matched"]), default="tustin", show_default=True)
+@click.option("--prewarp", "prewarp_rad_s", type=float, default=None, metavar="RAD_S",
+              help="Tustin prewarp frequency (rad/s).")
+@click.option("--target", "targets", default="yaml,c", show_default=True,
+              help="Comma-separated: yaml, c, ardupilot, px4.")
+@points_option
+@_handle_errors
+def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
+    """Discrete controller and prefilter for a flight stack, re-verified.
+
+    Exit 0 when every exported loop meets what the continuous design met,
+    1 when one does not (the files are still written, with the figures),
+    2 when the design cannot be exported as asked (nothing is written).
+    """
+    from qft.export import run_export
+    from qft.io import write_text
+
+    problem = _load(spec)
+    names = [t.strip() for t in targets.split(",") if t.strip()]
+    stem = os.path.splitext(os.path.basename(spec))[0]
+    with click.progressbar(length=4 + len(names), label="qft export", file=sys.stderr) as bar:
+        result = run_export(problem, rate_hz, method, prewarp_rad_s, tuple(names), points, spec_name=stem,
+                            progress=lambda label: bar.update(1))
+    for fname, text in result.files.items():
+        write_text(os.path.join(out, fname), text)
+    click.echo("\n".join(result.lines))
+    click.echo(f"wrote {', '.join(result.files)} to {out}")
+    sys.exit(0 if result.passed else EXIT_FAIL)
+
+
 def main():
     cli(prog_name="qft")
 

@@ -1,0 +1,243 @@
+"""Export: discretization, SOS, C header (compiled with gcc), flight-stack parameters."""
+
+import json
+import os
+import shutil
+import subprocess
+
+import control
+import numpy as np
+import pytest
+import yaml
+from click.testing import CliRunner
+from scipy.signal import sosfilt, tf2sos
+
+import qft
+from qft.check import check_design
+from qft.export import Discrete, ExportError, _sos, discretize, firmware_controller, pidd2_cascade, \
+    sampled_controller
+from qft.expr import Expression
+from qft_cli.main import cli
+
+from conftest import ROOT, SPECS
+
+GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
+GOLDEN = os.path.join(ROOT, "tests", "data", "golden")
+EPOCH = "1765497600"   # the golden files' export date
+
+
+def test_tustin_hand_case():
+    # 1/(s + 1) by Tustin: (T/2)(z + 1)/((1 + T/2) z - (1 - T/2))
+    T = 0.01
+    d = discretize(Expression.parse("1/(s + 1)"), 1 / T, "tustin")
+    np.testing.assert_allclose(d.num, np.array([T / 2, T / 2]) / (1 + T / 2), rtol=1e-12)
+    np.testing.assert_allclose(d.den, [1, -(1 - T / 2) / (1 + T / 2)], rtol=1e-12)
+
+
+def test_prewarp_matches_at_the_prewarp_frequency():
+    expr = Expression.parse("100/(s^2 + 10*s + 100)")
+    d = discretize(expr, 50.0, "tustin", prewarp_rad_s=60.0)
+    assert d.freqresp([60.0])[0] == pytest.approx(complex(expr.freqresp(60.0)), rel=1e-9)
+
+
+def test_sos_keeps_the_delay_scipy_tf2sos_drops():
+    # ZOH of 1/(s + 1): (1 - a)/(z - a) = (1 - a) z^-1 / (1 - a z^-1): one sample of delay
+    d = discretize(Expression.parse("1/(s + 1)"), 100.0, "zoh")
+    w = np.geomspace(0.1, 300, 50)
+    np.testing.assert_allclose(d.sos_freqresp(w), d.freqresp(w), rtol=1e-9)
+    naive = tf2sos(d.num, d.den)         # the trap: leading z^-1 lost
+    from scipy.signal import sosfreqz
+    assert not np.allclose(sosfreqz(naive, worN=w * d.dt)[1], d.freqresp(w), rtol=1e-3)
+
+
+def test_improper_and_matched_integrator_refused():
+    with pytest.raises(ExportError, match="improper"):
+        discretize(Expression.parse("0.052*s^2 + 1.3*s + 5.2 + 2.6/s"), 400.0)
+    with pytest.raises(ExportError, match="matched"):
+        discretize(Expression.parse("(s + 1)/(s*(s/100 + 1))"), 400.0, "matched")
+
+
+def test_pidd2_factorizations_reproduce_the_controller():
+    c = Expression.parse("0.052*s^2 + 1.3*s + 5.2 + 2.6/s")       # eq. 20
+    cands = pidd2_cascade(c, "error")
+    assert [round(x.Ka, 4) for x in cands] == [20.1635, 4.2535, 0.583]
+    for x in cands:   # (s + Ka)(Kd s^2 + Kp s + Ki) == numerator
+        np.testing.assert_allclose(np.polymul([1, x.Ka], [x.Kd, x.Kp, x.Ki]), [0.052, 1.3, 5.2, 2.6], rtol=1e-9)
+    for x in pidd2_cascade(c, "measurement"):   # (s + Ka)(Kp s + Ki) + Kd s^3 == numerator
+        np.testing.assert_allclose(np.polyadd(np.polymul([1, x.Ka], [x.Kp, x.Ki]), [x.Kd, 0, 0, 0]),
+                                   [0.052, 1.3, 5.2, 2.6], rtol=1e-9)
+    with pytest.raises(ExportError, match="no real negative root"):
+        pidd2_cascade(Expression.parse("(s^2 + 2*s + 5)*(s - 1)/s"))  # a cubic always has a real root: here +1
+    with pytest.raises(ExportError, match="not a PIDD"):
+        pidd2_cascade(Expression.parse("(s + 1)/(s + 2)"))
+
+
+def test_firmware_cascade_equals_design_at_low_frequency():
+    p = qft.load_spec(GATE)
+    w = np.array([0.1, 1.0, 3.0])
+    want = p.controller.freqresp(w)
+    for stack, d_on in (("ardupilot", "error"), ("px4", "measurement")):
+        cas = pidd2_cascade(p.controller, d_on)[0]
+        fw = firmware_controller(cas, stack, 1 / 4000, p.vehicle.torque_full_scale_nm, 500.0,
+                                 target_filter_hz=500.0 if stack == "ardupilot" else None)
+        np.testing.assert_allclose(fw.freqresp(w), want, rtol=2e-2)
+
+
+def test_sampled_loop_fails_at_a_low_rate():
+    p = qft.load_spec(GATE)
+    d = discretize(p.realized_controller, 40.0, "tustin")
+    r = check_design(p, points=300, controller=sampled_controller(d))
+    assert not r.passed
+
+
+def export(tmp_path, *args, spec=GATE):
+    env = {"SOURCE_DATE_EPOCH": EPOCH}
+    return CliRunner(env=env).invoke(cli, ["export", spec, "--out", str(tmp_path), *map(str, args)])
+
+
+def test_export_matches_golden_files(tmp_path):
+    res = export(tmp_path, "--target", "yaml,c,ardupilot,px4")
+    assert res.exit_code == 0, res.output
+    for name in ("pitch_handshaped.param", "pitch_handshaped.params", "pitch_handshaped_qft.h",
+                 "pitch_handshaped.qftexport.yaml"):
+        with open(os.path.join(GOLDEN, name)) as g, open(tmp_path / name) as f:
+            assert f.read() == g.read(), name
+    data = json.loads((tmp_path / "pitch_handshaped.qftexport.json").read_text())
+    assert data == yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+
+
+def test_param_file_formats(tmp_path):
+    assert export(tmp_path, "--target", "ardupilot,px4").exit_code == 0
+    ap = [l for l in (tmp_path / "pitch_handshaped.param").read_text().splitlines() if not l.startswith("#")]
+    names = [l.split(",")[0] for l in ap]
+    assert names == ["ATC_ANG_PIT_P", "ATC_RAT_PIT_P", "ATC_RAT_PIT_I", "ATC_RAT_PIT_D", "ATC_RAT_PIT_FLTD",
+                     "ATC_RAT_PIT_FLTT", "ATC_RAT_PIT_FF", "ATC_RAT_PIT_IMAX"]
+    assert all(len(l.split(",")) == 2 for l in ap)
+    px = [l for l in (tmp_path / "pitch_handshaped.params").read_text().splitlines() if not l.startswith("#")]
+    for line in px:
+        cols = line.split("\t")
+        assert len(cols) == 5 and cols[:2] == ["1", "1"] and cols[4] == "9"
+    vals = {l.split("\t")[2]: float(l.split("\t")[3]) for l in px}
+    # normalized torque gains: design gains / full-scale torque
+    p = qft.load_spec(GATE)
+    cas = pidd2_cascade(p.controller, "measurement")[0]
+    assert vals["MC_PITCHRATE_P"] == pytest.approx(cas.Kp / p.vehicle.torque_full_scale_nm, rel=1e-8)
+    assert vals["MC_PITCH_P"] == pytest.approx(cas.Ka, rel=1e-8)
+
+
+def test_export_round_trip(tmp_path):
+    assert export(tmp_path).exit_code == 0
+    data = yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+    dt = 1 / data["sample_rate_hz"]
+    c = data["discrete"]["controller"]
+    reloaded = Discrete(np.array(c["num_z"]), np.array(c["den_z"]), np.array(c["sos"]), dt)
+    p = qft.load_spec(GATE)
+    fresh = discretize(p.realized_controller, data["sample_rate_hz"], data["method"])
+    w = np.geomspace(0.01, 1000, 200)
+    np.testing.assert_allclose(reloaded.freqresp(w), fresh.freqresp(w), rtol=1e-12)
+    np.testing.assert_allclose(reloaded.sos_freqresp(w), fresh.freqresp(w), rtol=1e-9)
+    # and python-control's own discrete system agrees
+    sysd = control.sample_system(control.tf(*(lambda r: (r.num, r.den))(p.realized_controller.rational())),
+                                 dt, "tustin")
+    np.testing.assert_allclose(reloaded.freqresp(w), sysd(np.exp(1j * w * dt)), rtol=1e-9)
+    assert check_design(p, points=300, controller=sampled_controller(reloaded)).passed
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_c_header_compiles_and_reproduces_the_test_vector(tmp_path):
+    assert export(tmp_path, "--target", "c").exit_code == 0
+    prog = tmp_path / "main.c"
+    prog.write_text(r'''
+#include <math.h>
+#include <stdio.h>
+#include "pitch_handshaped_qft.h"
+/* CMSIS-DSP arm_biquad_cascade_df2T_f32 semantics: y = b0 x + d1; d1 = b1 x + a1 y + d2; d2 = b2 x + a2 y */
+static float cmsis_step(const float *c, float *d, int stages, float x) {
+    for (int i = 0; i < stages; ++i, c += 5, d += 2) {
+        float y = c[0] * x + d[0];
+        d[0] = c[1] * x + c[3] * y + d[1];
+        d[1] = c[2] * x + c[4] * y;
+        x = y;
+    }
+    return x;
+}
+int main(void) {
+    float s1[QFT_PITCH_HANDSHAPED_C_STATE_LEN] = {0}, s2[QFT_PITCH_HANDSHAPED_C_STATE_LEN] = {0};
+    double worst = 0.0, full = 1.0;
+    for (int k = 0; k < QFT_PITCH_HANDSHAPED_TEST_LEN; ++k)
+        if (fabs(qft_pitch_handshaped_test_out[k]) > full) full = fabs(qft_pitch_handshaped_test_out[k]);
+    for (int k = 0; k < QFT_PITCH_HANDSHAPED_TEST_LEN; ++k) {
+        float x = qft_pitch_handshaped_test_in[k];
+        float y1 = qft_pitch_handshaped_sos_step(qft_pitch_handshaped_c_sos, s1, QFT_PITCH_HANDSHAPED_C_STAGES, x);
+        float y2 = cmsis_step(qft_pitch_handshaped_c_cmsis, s2, QFT_PITCH_HANDSHAPED_C_STAGES, x);
+        float want = qft_pitch_handshaped_test_out[k];
+        double e = fmax(fabs(y1 - want), fabs(y2 - want)) / full;   /* float32 vs double, of full scale */
+        if (e > worst) worst = e;
+    }
+    printf("%.3e\n", worst);
+    return worst < 1e-4 ? 0 : 1;
+}
+''')
+    exe = tmp_path / "main"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-I", str(tmp_path), str(prog), "-o", str(exe),
+                    "-lm"], check=True, capture_output=True)
+    out = subprocess.run([str(exe)], capture_output=True, text=True)
+    assert out.returncode == 0, out.stdout
+    assert float(out.stdout) < 1e-4
+
+
+def test_header_test_vector_is_sosfilt_of_the_exported_sos(tmp_path):
+    assert export(tmp_path, "--target", "yaml,c").exit_code == 0
+    data = yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+    sos = np.array(data["discrete"]["controller"]["sos"])
+    text = (tmp_path / "pitch_handshaped_qft.h").read_text()
+
+    def array(name):
+        body = text.split(f"{name}[", 1)[1].split("{", 1)[1].split("};", 1)[0]
+        return np.array([float(v.strip().rstrip("f")) for v in body.replace("\n", " ").split(",") if v.strip()])
+
+    x, y = array("qft_pitch_handshaped_test_in"), array("qft_pitch_handshaped_test_out")
+    np.testing.assert_allclose(y, sosfilt(sos, x), rtol=1e-7, atol=1e-9 * np.abs(y).max())
+
+
+def write_spec(tmp_path, mutate):
+    with open(GATE) as fh:
+        data = yaml.safe_load(fh)
+    mutate(data)
+    path = tmp_path / "spec.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+@pytest.mark.parametrize("mutate,target,message", [
+    (lambda d: d.pop("vehicle"), "ardupilot", "no vehicle block"),
+    (lambda d: d.update(controller="2*(s^2 + 2*s + 5)*(s - 1)/s"), "ardupilot", "no real negative root"),
+    (lambda d: d["vehicle"].update(max_motor_speed_rad_s=600), "ardupilot", "outside its documented range"),
+    (lambda d: d["vehicle"].update(max_motor_speed_rad_s=600), "px4", "outside its documented range"),
+    (lambda d: d.pop("realization"), "c", "improper"),
+    (lambda d: d, "betaflight", "--target"),
+])
+def test_export_refusals_exit_2_and_write_nothing(tmp_path, mutate, target, message):
+    spec = write_spec(tmp_path, mutate)
+    out = tmp_path / "out"
+    res = export(out, "--target", target, spec=spec)
+    assert res.exit_code == 2, res.output
+    assert message in res.output and "Traceback" not in res.output
+    assert not out.exists()
+
+
+def test_export_exit_1_when_the_discrete_loop_fails(tmp_path):
+    res = export(tmp_path, "--rate", 40)
+    assert res.exit_code == 1, res.output
+    assert "export FAILS" in res.output
+    data = yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+    assert data["verification"]["regressions"]["sampled_data"]
+
+
+def test_sos_of_higher_order_with_delays():
+    # num of lower degree than den by 2: two samples of delay survive
+    num, den = np.array([0.5]), np.poly([0.5, 0.2, -0.3])
+    sos = _sos(num, den)
+    d = Discrete(num, den, sos, 0.01)
+    w = np.geomspace(0.1, 300, 40)
+    np.testing.assert_allclose(d.sos_freqresp(w), d.freqresp(w), rtol=1e-9)
