@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from qft.io import BOUNDS_HEADER, read_bounds_csv
 from qft_cli.main import cli
 
-from conftest import SPECS
+from conftest import SPECS, write_spec
 
 PITCH = os.path.join(SPECS, "pitch.yaml")
 GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
@@ -103,15 +103,6 @@ def test_design_command(tmp_path):
     assert summary["check"]["passed"] is True and summary["plants"] == 37
     assert not [p for p in os.listdir(out) if p.startswith(".tmp")]
     assert run("design", PITCH, "--out", tmp_path / "o2").exit_code == 1
-
-
-def write_spec(tmp_path, mutate):
-    with open(GATE) as fh:
-        data = yaml.safe_load(fh)
-    mutate(data)
-    path = tmp_path / "bad.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return path
 
 
 @pytest.mark.parametrize("mutate,key", [

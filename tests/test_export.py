@@ -19,7 +19,7 @@ from qft.export import Discrete, ExportError, _sos, discretize, firmware_control
 from qft.expr import Expression
 from qft_cli.main import cli
 
-from conftest import ROOT, SPECS
+from conftest import ROOT, SPECS, write_spec
 
 GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
 GOLDEN = os.path.join(ROOT, "tests", "data", "golden")
@@ -198,15 +198,6 @@ def test_header_test_vector_is_sosfilt_of_the_exported_sos(tmp_path):
 
     x, y = array("qft_pitch_handshaped_test_in"), array("qft_pitch_handshaped_test_out")
     np.testing.assert_allclose(y, sosfilt(sos, x), rtol=1e-7, atol=1e-9 * np.abs(y).max())
-
-
-def write_spec(tmp_path, mutate):
-    with open(GATE) as fh:
-        data = yaml.safe_load(fh)
-    mutate(data)
-    path = tmp_path / "spec.yaml"
-    path.write_text(yaml.safe_dump(data))
-    return str(path)
 
 
 @pytest.mark.parametrize("mutate,target,message", [
