@@ -71,11 +71,18 @@ class LoopController:
     description: str
     freqresp: object
     stability: object
+    expression: object = None
 
 
 def continuous_controller(expr):
     """A continuous controller given by an expression in ``s``."""
-    return LoopController(str(expr), expr.freqresp, lambda problem: stability(problem, expr))
+    return LoopController(str(expr), expr.freqresp, lambda problem: stability(problem, expr), expr)
+
+
+def high_frequency_gain(expr):
+    """``(lim s^r C(s), r)`` for ``s -> inf``, ``r`` the relative degree (den minus num degree)."""
+    r = expr.rational()
+    return float(r.num[0] / r.den[0]), int(r.relative_degree)
 
 
 def _violation_db(problem, controller, spec, omega):
@@ -201,6 +208,8 @@ class Report:
     controller: str
     prefilter: str | None
     warnings: list = field(default_factory=list)
+    hf_gain: float | None = None
+    relative_degree: int | None = None
 
     def to_dict(self):
         def clean(x):
@@ -214,7 +223,9 @@ class Report:
 
         return clean({
             "passed": self.passed,
-            "controller": {"expression": self.controller},
+            "controller": {"expression": self.controller, "hf_gain": self.hf_gain,
+                           "hf_gain_db": None if not self.hf_gain else 20 * math.log10(abs(self.hf_gain)),
+                           "relative_degree": self.relative_degree},
             "prefilter": None if self.prefilter is None else {"expression": self.prefilter},
             "specs": self.specs,
             "stability": self.stability,
@@ -225,6 +236,9 @@ class Report:
 
     def to_text(self):
         out = [f"controller: {self.controller}"]
+        if self.hf_gain is not None:
+            out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
+                       f" ({20 * math.log10(abs(self.hf_gain)):.2f} dB), relative degree {self.relative_degree}")
         if self.prefilter:
             out.append(f"prefilter:  {self.prefilter}")
         out.append("")
@@ -382,8 +396,9 @@ def check_design(problem, points=1000, decades=1.0, controller=None):
              "refined": "3 rounds around the 8 highest peaks",
              "tracking_span": "tracking is checked over the span of its design frequencies"}
     passed = all(s["passed"] for s in specs) and st["passed"] and all(d["passed"] for d in design)
+    hf = high_frequency_gain(controller.expression) if controller.expression is not None else (None, None)
     return Report(passed, specs, st, design, dense, controller.description,
-                  None if problem.prefilter is None else str(problem.prefilter), warnings)
+                  None if problem.prefilter is None else str(problem.prefilter), warnings, *hf)
 
 
 def _dc_gain(expr):
