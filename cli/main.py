@@ -195,12 +195,20 @@ def check(spec, controller, prefilter, json_path, points):
 @points_option
 @svg_option
 @click.option("--time-budget", "time_budget", type=click.FloatRange(min=0, min_open=True), default=None,
-              metavar="S", help="Stop (exit 1, design unverified) if the work takes longer than S seconds.")
+              metavar="S", help="Stop (exit 1, design unverified) if the work takes longer than S seconds; "
+                                "with --auto, the search budget (default 30 s).")
+@click.option("--auto", is_flag=True, help="Design the controller (and prefilter) automatically from the "
+                                           "spec's element structure.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Seed of the automatic search.")
+@click.option("--design-frequencies-only", "df_only", is_flag=True,
+              help="With --auto: enforce the bounds at the design frequencies only (the dense check may fail).")
 @_handle_errors
-def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget):
+def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
-    The exit code follows the check: 0 pass, 1 fail.
+    With --auto, first find the controller of least high-frequency gain for
+    the spec's structure, then the prefilter, and write them as
+    OUT/design.yaml.  The exit code follows the check: 0 pass, 1 fail.
     """
     from qft.bounds import compute_bounds
     from qft.check import check_problem, cost_text
@@ -212,6 +220,13 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     start = time.perf_counter()
     _phase_step(phase_step)
     problem = _load(spec, controller, prefilter)
+    auto_info = None
+    if auto:
+        problem, auto_info = _auto_design(problem, out, time_budget or 30.0, seed, not df_only, points)
+        start = time.perf_counter()
+        time_budget = None
+    if problem.controller is None and problem.controller_structure is not None:
+        raise SpecError("controller: the controller has free parameters or an auto gain: run qft design --auto")
     if problem.controller is None:
         raise SpecError("controller: no controller to check; give one in the spec or with --controller")
     state = {}
@@ -260,6 +275,9 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         "check": report.to_dict(),
     }
     cost_lines = []
+    if auto_info is not None:
+        summary["auto"] = auto_info
+        cost_lines.append(auto_info["text"])
     if state["cost"] is not None:
         summary["check"]["realization"] = state["cost"]
         cost_lines = cost_text(state["cost"])
@@ -307,6 +325,59 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     click.echo("\n".join(result.lines))
     click.echo(f"wrote {', '.join(result.files)} to {out}")
     sys.exit(0 if result.passed else EXIT_FAIL)
+
+
+def _auto_design(problem, out, budget, seed, dense, points):
+    """Run the automatic design; write OUT/design.yaml; return the designed problem and a summary."""
+    import dataclasses
+    import math
+
+    import yaml
+
+    from qft.errors import SpecError
+    from qft.io import write_text
+    from qft.shaping import design_controller, design_prefilter
+
+    if problem.controller_structure is None or not problem.controller_structure.auto_gain:
+        raise SpecError("controller: --auto needs the controller as a list of elements with 'gain: auto'")
+    f_struct = problem.prefilter_structure
+    c_budget = budget * (0.85 if f_struct is not None and f_struct.free else 1.0)
+    with click.progressbar(length=1000, label="qft design --auto", file=sys.stderr) as bar:
+        done = [0]
+
+        def progress(frac):
+            step = int(frac * 1000) - done[0]
+            if step > 0:
+                bar.update(step)
+                done[0] += step
+
+        cd = design_controller(problem, time_budget_s=c_budget, seed=seed, dense=dense, progress=progress,
+                               points=points)
+    pf_info, F = None, problem.prefilter
+    if f_struct is not None and not f_struct.is_fixed:
+        F, vals, pos, mdb = design_prefilter(problem, cd.realized, f_struct, time_budget_s=max(budget - c_budget, 2.0),
+                                             seed=seed)
+        pf_info = {"expression": str(F), "worst_normalized_position": pos, "worst_margin_db": mdb}
+    designed = dataclasses.replace(problem, controller=cd.expression, prefilter=F,
+                                   controller_structure=None, prefilter_structure=None)
+    data = dict(problem.raw)
+    data["controller"] = cd.to_yaml()
+    if f_struct is not None and not f_struct.is_fixed:
+        data["prefilter"] = f_struct.instantiate(vals).to_yaml()
+    info = {"hf_gain": cd.hf_gain, "hf_gain_db": 20 * math.log10(abs(cd.hf_gain)), "relative_degree": cd.relative_degree,
+            "mode": cd.mode, "seed": seed, "evaluations": cd.evaluations, "elapsed_s": round(cd.elapsed_s, 2),
+            "margin_db": cd.margin_db, "controller": str(cd.expression), "prefilter": pf_info}
+    info["text"] = (f"automatic design ({cd.mode}, seed {seed}, {cd.evaluations} shapes in {cd.elapsed_s:.1f} s): "
+                    f"C(s) = {cd.expression}; realized high-frequency gain {cd.hf_gain:.6g} "
+                    f"({info['hf_gain_db']:.2f} dB), relative degree {cd.relative_degree}")
+    header = (f"# Designed by `qft design --auto` (seed {seed}, {cd.mode}); realized high-frequency gain "
+              f"{cd.hf_gain:.6g} (lim s^{cd.relative_degree} C(s)).\n")
+    write_text(os.path.join(out, "design.yaml"), header + yaml.safe_dump(data, sort_keys=False, width=100))
+    click.echo(info["text"])
+    if pf_info:
+        click.echo(f"prefilter F(s) = {F}: worst normalized position in the corridor {pf_info['worst_normalized_position']:.3f}"
+                   f" (0.5 = centred), worst margin {pf_info['worst_margin_db']:+.3f} dB")
+    return designed, info
 
 
 def main():

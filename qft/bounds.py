@@ -136,7 +136,7 @@ def _lexi(real, imag):
     return z
 
 
-def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None):
+def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None, row_phase=False):
     """Forbidden intervals of ``l = |L0|`` of many rows over a phase grid.
 
     Rows belong to groups (design frequencies), ``group`` ascending; ``W`` is
@@ -154,20 +154,26 @@ def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None):
     - ``a = 0``: ``b l + c >= 0``.
 
     ``mask`` (rows x phases), when given, marks the rows that can matter at
-    each phase; the others are ignored.
+    each phase; the others are ignored.  With ``row_phase``, ``psi`` holds one
+    phase per group (a loop's own phase at each frequency) and there is one
+    segment per group.
     """
     W2 = np.asarray(W, dtype=float) ** 2
     a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
     c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
     K = W2 * np.conj(C) * D - np.conj(A) * B
-    m = psi.size
+    m = 1 if row_phase else psi.size
     cos, sin = np.cos(psi), np.sin(psi)
     low, high = np.zeros((n_groups, m)), np.full((n_groups, m), np.inf)
     holes = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
 
     def coefficients(rows):
         k = K[rows]
-        b = 2.0 * (np.outer(k.real, cos) - np.outer(k.imag, sin))
+        if row_phase:
+            g = group[rows]
+            b = (2.0 * (k.real * cos[g] - k.imag * sin[g]))[:, None]
+        else:
+            b = 2.0 * (np.outer(k.real, cos) - np.outer(k.imag, sin))
         return a[rows][:, None], b, c[rows][:, None]
 
     def reduce(values, rows, ufunc, out, neutral):
@@ -267,11 +273,13 @@ def union(*flat):
     return _merge(*(np.concatenate(x) for x in zip(*flat)))
 
 
-def spec_pieces(spec_type, P, P0, W, psi):
+def spec_pieces(spec_type, P, P0, W, psi, own_phase=False):
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
     ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
-    value per frequency.  Segments are ``freq_index * len(psi) + phase_index``.
+    value per frequency.  Segments are ``freq_index * len(psi) + phase_index``;
+    with ``own_phase``, ``psi`` is one phase per frequency and segments are the
+    frequency indices.
     """
     psi = np.atleast_1d(np.asarray(psi, dtype=float))
     P = np.asarray(P, dtype=complex)
@@ -287,14 +295,19 @@ def spec_pieces(spec_type, P, P0, W, psi):
             ri, rk = _tracking_pairs(r, k)
             cols.append((ri, ri * rk, rk, ri * rk, np.full(ri.size, W[g])))
             # rows: i major, k minor
-            masks.append(np.tile(_upper_envelope_mask(q[k], psi), (r.size, 1)))
+            masks.append(np.tile(_upper_envelope_mask(q[k], psi[g:g + 1] if own_phase else psi), (r.size, 1)))
         else:
             A, B, C, D, w = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
             cols.append((A, B, C, D, np.full(A.size, w)))
     A, B, C, D, Wr = (np.concatenate(x) for x in zip(*cols))
     group = np.repeat(np.arange(len(cols)), [c[0].size for c in cols])
     mask = np.concatenate(masks) if masks else None
-    return _pieces(A, B, C, D, Wr, psi, group, len(cols), mask)
+    return _pieces(A, B, C, D, Wr, psi, group, len(cols), mask, row_phase=own_phase)
+
+
+def forbidden_at_own_phase(spec_type, P, P0, W, psi):
+    """Forbidden ``|L0|`` intervals at one phase per frequency: ``(freq_index, lo, hi)``."""
+    return _assemble(*spec_pieces(spec_type, P, P0, W, np.asarray(psi, dtype=float), own_phase=True))
 
 
 def forbidden_intervals(spec_type, P, P0, W, psi):

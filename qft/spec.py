@@ -17,6 +17,7 @@ import yaml
 
 from .errors import ExpressionError, SpecError
 from .expr import Expression
+from .controller import parse_elements
 from .plant import Parameter, Plant
 from .realize import FRAMES, ROLLOFFS, Realization, Vehicle
 
@@ -80,6 +81,8 @@ class Problem:
     raw: dict = field(default=None, repr=False, compare=False)
     realization: Realization | None = None
     vehicle: Vehicle | None = None
+    controller_structure: object = None
+    prefilter_structure: object = None
 
     @property
     def realized_controller(self):
@@ -258,6 +261,25 @@ def _spec_item(item, index, counts, freqs, col):
     return Spec(kind, label, weight=weight, frequencies=sub)
 
 
+def _filter(value, key, col):
+    """A controller or prefilter: an expression, or a list of elements -> (expression, structure)."""
+    if value is None:
+        return None, None
+    if isinstance(value, list):
+        n = len(col.problems)
+        structure = parse_elements(value, key, col)
+        if len(col.problems) > n:
+            return None, None
+        if structure.is_fixed:
+            try:
+                return structure.expression(), structure
+            except ExpressionError as exc:
+                col.add(key, str(exc))
+                return None, None
+        return None, structure
+    return _expression(value, key, col), None
+
+
 def _realization(body, col):
     if not isinstance(body, dict):
         col.add("realization", f"expected a mapping with rolloff and wf_rad_s, got {body!r}")
@@ -378,11 +400,8 @@ def parse_spec(data, source=None, text=None):
             if s is not None:
                 specs.append(s)
 
-    controller = prefilter = None
-    if data.get("controller") is not None:
-        controller = _expression(data["controller"], "controller", col)
-    if data.get("prefilter") is not None:
-        prefilter = _expression(data["prefilter"], "prefilter", col)
+    controller, c_struct = _filter(data.get("controller"), "controller", col)
+    prefilter, f_struct = _filter(data.get("prefilter"), "prefilter", col)
     realization = _realization(data["realization"], col) if "realization" in data else None
     vehicle = _vehicle(data["vehicle"], col) if "vehicle" in data else None
 
@@ -401,7 +420,7 @@ def parse_spec(data, source=None, text=None):
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data,
-                   realization, vehicle)
+                   realization, vehicle, c_struct, f_struct)
 
 
 def load_spec(path):

@@ -1,0 +1,202 @@
+"""Controller and prefilter elements: the spec language for loop shaping.
+
+A controller (or prefilter) is written either as an expression in ``s`` or
+as a list of elements, each a one-key mapping::
+
+    - gain: 0.052                    # or gain: auto (solved exactly by qft design --auto)
+    - integrator: 1                  # s^-n
+    - differentiator: 1              # s^n
+    - real_zero: 4.25                # (s/w + 1), w in rad/s
+    - real_pole: 300                 # 1/(s/w + 1)
+    - complex_zero: {wn: 10, zeta: 0.5}    # s^2/wn^2 + 2 zeta s/wn + 1
+    - complex_pole: {wn: 10, zeta: 0.5}
+    - lead_lag: {zero: 1, pole: 10}  # (s/zero + 1)/(s/pole + 1)
+    - notch: {wn: 50, zeta_zero: 0.05, zeta_pole: 0.5}
+    - pid: {kp: 1, ki: 0.5, kd: 0.1}
+    - pidd2: {k2: 0.05, k1: 1.3, k0: 5.2, ki: 2.6}
+
+Any number may instead be ``{free: [lo, hi]}``: a parameter for automatic
+design, searched on a log scale.  Every element but ``gain``, ``pid`` and
+``pidd2`` has unit DC (or unit low-frequency) gain, so the ``gain`` element
+alone sets the level.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from .errors import ExpressionError
+from .expr import Expression
+
+__all__ = ["Free", "Element", "Structure", "ELEMENTS", "parse_elements"]
+
+#: element -> (field names; a scalar element has one field, given without a mapping)
+ELEMENTS = {
+    "gain": ("k",), "integrator": ("n",), "differentiator": ("n",), "real_zero": ("w",), "real_pole": ("w",),
+    "complex_zero": ("wn", "zeta"), "complex_pole": ("wn", "zeta"), "lead_lag": ("zero", "pole"),
+    "notch": ("wn", "zeta_zero", "zeta_pole"), "pid": ("kp", "ki", "kd"), "pidd2": ("k2", "k1", "k0", "ki"),
+}
+_POSITIVE = {"w", "wn", "zero", "pole"}
+_INTEGER = {"n"}
+
+
+@dataclass(frozen=True)
+class Free:
+    """A free parameter searched on a log scale in ``[lo, hi]``."""
+
+    lo: float
+    hi: float
+
+
+AUTO = "auto"
+
+
+@dataclass(frozen=True)
+class Element:
+    kind: str
+    values: tuple        # numbers, Free or AUTO, in ELEMENTS[kind] order
+
+    def text(self, values=None):
+        v = [repr(float(x)) if not isinstance(x, int) else str(x) for x in (values or self.values)]
+        k = self.kind
+        if k == "gain":
+            return v[0]
+        if k == "integrator":
+            return f"s^-{v[0]}"
+        if k == "differentiator":
+            return f"s^{v[0]}"
+        if k == "real_zero":
+            return f"(s/{v[0]} + 1)"
+        if k == "real_pole":
+            return f"1/(s/{v[0]} + 1)"
+        if k == "complex_zero":
+            return f"(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)"
+        if k == "complex_pole":
+            return f"1/(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)"
+        if k == "lead_lag":
+            return f"(s/{v[0]} + 1)/(s/{v[1]} + 1)"
+        if k == "notch":
+            return f"(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)/(s^2/{v[0]}^2 + 2*{v[2]}*s/{v[0]} + 1)"
+        if k == "pid":
+            return f"({v[0]} + {v[1]}/s + {v[2]}*s)"
+        return f"({v[0]}*s^2 + {v[1]}*s + {v[2]} + {v[3]}/s)"
+
+    def to_yaml(self, values=None):
+        vals = values or self.values
+        fields = ELEMENTS[self.kind]
+        plain = [int(x) if f in _INTEGER else float(x) for f, x in zip(fields, vals)]
+        return {self.kind: plain[0] if len(fields) == 1 else dict(zip(fields, plain))}
+
+
+@dataclass(frozen=True)
+class Structure:
+    """A product of elements, possibly with free parameters and an ``auto`` gain."""
+
+    elements: tuple
+
+    @property
+    def free(self):
+        """``[(element index, field index, Free)]`` in order."""
+        return [(i, j, v) for i, e in enumerate(self.elements) for j, v in enumerate(e.values)
+                if isinstance(v, Free)]
+
+    @property
+    def auto_gain(self):
+        return any(e.kind == "gain" and e.values[0] == AUTO for e in self.elements)
+
+    @property
+    def is_fixed(self):
+        return not self.free and not self.auto_gain
+
+    def instantiate(self, free_values=(), gain=1.0):
+        """Elements with numbers: ``free_values`` in :attr:`free` order, ``gain`` for an auto gain."""
+        it = iter(free_values)
+        out = []
+        for e in self.elements:
+            vals = []
+            for v in e.values:
+                vals.append(next(it) if isinstance(v, Free) else (gain if v == AUTO else v))
+            out.append(Element(e.kind, tuple(vals)))
+        return Structure(tuple(out))
+
+    def expression(self, free_values=(), gain=1.0):
+        s = self.instantiate(free_values, gain) if not self.is_fixed else self
+        return Expression.parse("*".join(e.text() for e in s.elements) or "1")
+
+    def to_yaml(self):
+        return [e.to_yaml() for e in self.elements]
+
+
+def parse_elements(items, path, col):
+    """A list of element mappings -> :class:`Structure` (problems reported to ``col``)."""
+    elements = []
+    for i, item in enumerate(items):
+        where = f"{path}[{i}]"
+        if not isinstance(item, dict) or len(item) != 1:
+            col.add(where, f"expected a one-key mapping such as {{real_zero: 4.0}}; valid elements: "
+                           f"{', '.join(ELEMENTS)}")
+            continue
+        kind, body = next(iter(item.items()))
+        if kind not in ELEMENTS:
+            col.add(where, f"unknown element {kind!r}; valid elements: {', '.join(ELEMENTS)}")
+            continue
+        fields = ELEMENTS[kind]
+        if len(fields) == 1 and not (isinstance(body, dict) and "free" not in body and set(body) <= set(fields)):
+            body = {fields[0]: body}
+        if not isinstance(body, dict):
+            col.add(f"{where}.{kind}", f"expected a mapping with {', '.join(fields)}, got {body!r}")
+            continue
+        col.unknown(f"{where}.{kind}", body, set(fields))
+        values, ok = [], True
+        for f in fields:
+            key = f"{where}.{kind}.{f}" if len(fields) > 1 else f"{where}.{kind}"
+            if f not in body:
+                col.add(key, "missing")
+                ok = False
+                continue
+            v = _value(body[f], f, kind, key, col)
+            ok &= v is not None
+            values.append(v)
+        if ok:
+            elements.append(Element(kind, tuple(values)))
+    return Structure(tuple(elements))
+
+
+def _value(raw, field, kind, key, col):
+    if raw == AUTO:
+        if kind != "gain":
+            col.add(key, "'auto' is for the gain element only")
+            return None
+        return AUTO
+    if isinstance(raw, dict):
+        if set(raw) != {"free"} or not isinstance(raw["free"], list) or len(raw["free"]) != 2:
+            col.add(key, f"expected a number or {{free: [lo, hi]}}, got {raw!r}")
+            return None
+        lo, hi = raw["free"]
+        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in (lo, hi)) or lo >= hi:
+            col.add(key, f"free range must be [lo, hi] with 0 < lo < hi, got {raw['free']!r}")
+            return None
+        if field in _INTEGER:
+            col.add(key, "an integer order cannot be free")
+            return None
+        return Free(float(lo), float(hi))
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
+        col.add(key, f"expected a number, 'auto' or {{free: [lo, hi]}}, got {raw!r}")
+        return None
+    if field in _INTEGER and (raw != int(raw) or raw < 1):
+        col.add(key, f"expected a whole number >= 1, got {raw!r}")
+        return None
+    if field in _POSITIVE and raw <= 0:
+        col.add(key, f"must be > 0 rad/s, got {raw!r}")
+        return None
+    return int(raw) if field in _INTEGER else float(raw)
+
+
+def check_expression(structure, path, col):
+    """The structure's expression (fixed structures), or None with problems reported."""
+    try:
+        return structure.expression()
+    except ExpressionError as exc:
+        col.add(path, str(exc))
+        return None

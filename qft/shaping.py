@@ -1,0 +1,330 @@
+"""Automatic loop shaping and prefilter synthesis.
+
+Controller: for a structure with an ``auto`` gain and free shape parameters
+(zeros, poles, damping...), the shape fixes the loop phase at every
+frequency, so the admissible gains are an exact union of intervals: the
+bounds recomputed at the loop's own phase (:func:`qft.bounds.forbidden_at_own_phase`),
+divided by the shape's magnitude.  The smallest admissible gain that
+stabilizes every plant is exact for that shape; an outer global search
+(scipy's differential evolution, seeded, then Nelder-Mead) looks for the
+shape with the least high-frequency gain.  Bounds are enforced at the design
+frequencies and, in the default ``dense`` mode, also on a grid reaching a
+decade beyond them for every spec but tracking, so that the design passes
+the dense check between design frequencies.
+
+Prefilter: with the loop fixed, ``F`` (unit DC gain elements) is chosen to
+put ``|F T|`` of every plant as centred as possible in the tracking corridor
+on a dense grid: it maximizes the worst normalized position
+``min(p, 1 - p)``, ``p = log(|F T| / TL) / log(TU / TL)``.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from .bounds import _merge, forbidden_at_own_phase
+from .check import check_design, continuous_controller, dense_grid, high_frequency_gain
+from .errors import QFTError
+
+__all__ = ["ShapingError", "ControllerDesign", "design_controller", "design_prefilter", "admissible_gains"]
+
+
+class ShapingError(QFTError):
+    """No design was found, or the structure cannot be searched."""
+
+
+def _realize(problem, expr):
+    return problem.realization.apply(expr) if problem.realization is not None else expr
+
+
+class _Problem:
+    """Everything precomputed for fast gain solving."""
+
+    def __init__(self, problem, dense=True, dense_points=120, tracking_points=40, tracking_share=1.0):
+        self.problem = problem
+        w = problem.frequencies
+        self.groups = []
+        if dense:
+            extra = dense_grid(problem, dense_points, 1.0)
+            band = np.geomspace(w.min(), w.max(), tracking_points)
+        for spec in problem.specs:
+            omega = w[spec.applies(w)]
+            if dense and spec.frequencies is None:
+                # tracking holds over the design band (as in the checker), the others beyond it
+                omega = np.union1d(omega, band if spec.type == "tracking" else extra)
+            if omega.size == 0:
+                continue
+            P = problem.plant.freqresp(omega)
+            W = spec.limit(omega)
+            if spec.type == "tracking":
+                # the loop's spread may use only part of the corridor (in dB): the rest is
+                # left for a prefilter of low order to fit in
+                W = W ** tracking_share
+            self.groups.append((spec, omega, P, W))
+        self.omega_all = np.unique(np.concatenate([g[1] for g in self.groups]))
+        # plant polynomials for the stability test
+        self.plant_polys = []
+        for i in range(problem.plant.n_plants):
+            r = problem.plant.rational(i)
+            if r.delay:
+                import control
+
+                pn, pd = control.pade(r.delay, 8)
+                self.plant_polys.append((np.polymul(r.num, pn), np.polymul(r.den, pd)))
+            else:
+                self.plant_polys.append((r.num, r.den))
+
+    def stable(self, num, den):
+        """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
+        polys = [np.polyadd(np.polymul(den, d), np.polymul(num, n)) for n, d in self.plant_polys]
+        deg = max(p.size for p in polys) - 1
+        mats = np.zeros((len(polys), deg, deg))
+        for k, p in enumerate(polys):
+            p = np.r_[np.zeros(deg + 1 - p.size), p]
+            if p[0] == 0:
+                return False            # degree drop: a pole at infinity moved
+            mats[k, 0, :] = -p[1:] / p[0]
+            mats[k, 1:, :-1] = np.eye(deg - 1)
+        ev = np.linalg.eigvals(mats)
+        return bool(np.all(ev.real < -1e-9 * np.maximum(1.0, np.abs(ev))))
+
+
+def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None):
+    """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
+
+    Each spec's forbidden ``|L0|`` at the loop's own phase, at every
+    enforced frequency, divided by ``|shape(j w) P0(j w)|``; the complement of
+    their union in ``(0, inf)``, each piece shrunk by ``margin_db`` at both
+    ends (pieces narrower than that are dropped).
+    """
+    pre = _pre or _Problem(problem, dense)
+    shape = _realize(problem, shape_expr)
+    los, his = [], []
+    for spec, omega, P, W in pre.groups:
+        g = shape.freqresp(omega) * P[0]
+        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g))
+        mag = np.abs(g)[seg]
+        los.append(lo / mag)
+        his.append(hi / mag)
+    lo, hi = np.concatenate(los), np.concatenate(his)
+    _, lo, hi = _merge(np.zeros(lo.size, dtype=np.intp), lo, hi)
+    # complement in (0, inf)
+    starts = np.r_[0.0, hi]
+    ends = np.r_[lo, np.inf]
+    f = 10 ** (margin_db / 20)
+    starts, ends = starts * f, ends / f
+    keep = (ends > starts) & (ends > 0)
+    return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
+
+
+@dataclass
+class ControllerDesign:
+    structure: object
+    free_values: tuple
+    gain: float
+    expression: object            # ideal controller
+    realized: object
+    hf_gain: float
+    relative_degree: int
+    report: object
+    evaluations: int
+    elapsed_s: float
+    mode: str
+    margin_db: float
+
+    def to_yaml(self):
+        return self.structure.instantiate(self.free_values, self.gain).to_yaml()
+
+
+def _solve_gain(pre, problem, shape_expr, margin_db):
+    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre)
+    real = _realize(problem, shape_expr).rational()
+    for a, b in pieces[:6]:
+        k = a if a > 0 else None
+        if k is None:
+            continue
+        if pre.stable(k * real.num, real.den):
+            return k
+        # the stabilizing set may start inside the piece: try its geometric middle
+        if np.isfinite(b):
+            mid = math.sqrt(a * b)
+            if pre.stable(mid * real.num, real.den):
+                return mid
+    return None
+
+
+def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margin_db=0.2, dense=True,
+                      maxiter=60, popsize=12, progress=None, points=1000, tracking_share=0.8):
+    """Search the structure's free parameters for the least high-frequency gain.
+
+    Returns a :class:`ControllerDesign` whose controller passes
+    :func:`qft.check.check_design`, or raises :class:`ShapingError` saying
+    why none was found.  Deterministic for a given ``seed`` unless the time
+    budget cuts the search short.
+    """
+    from scipy.optimize import differential_evolution, minimize
+
+    structure = structure or problem.controller_structure
+    if structure is None or not structure.auto_gain:
+        raise ShapingError("controller: automatic design needs a controller given as elements with "
+                           "'gain: auto' (and free parameters {free: [lo, hi]})")
+    free = structure.free
+    t0 = time.perf_counter()
+    pre = _Problem(problem, dense, tracking_share=tracking_share if problem.prefilter_structure or
+                   problem.prefilter is not None else 1.0)
+    bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
+    count = [0]
+    cache = {}
+
+    lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+
+    def clip(x):
+        return np.clip(np.asarray(x, dtype=float), lo_b, hi_b)
+
+    def shape_of(x):
+        return structure.expression(tuple(10 ** clip(x)), 1.0)
+
+    def objective(x):
+        x = clip(x)
+        key = tuple(np.round(x, 12))
+        if key in cache:
+            return cache[key]
+        count[0] += 1
+        shape = shape_of(x)
+        k = _solve_gain(pre, problem, shape, margin_db)
+        if k is None:
+            val = 1e3
+        else:
+            hf, _ = high_frequency_gain(_realize(problem, shape))
+            val = math.log10(k * abs(hf))
+        cache[key] = val
+        return val
+
+    def budget_left():
+        return time_budget_s - (time.perf_counter() - t0)
+
+    if free:
+        def callback(xk, convergence=0.0):
+            if progress:
+                progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
+            return budget_left() < 0.35 * time_budget_s
+
+        res = differential_evolution(objective, bounds, seed=seed, maxiter=maxiter, popsize=popsize,
+                                     init="sobol", polish=False, tol=1e-7, callback=callback, updating="deferred")
+        best = res.x
+        if budget_left() > 0.2 * time_budget_s and res.fun < 1e3:
+            loc = minimize(objective, best, method="Nelder-Mead", bounds=bounds,
+                           options={"maxfev": 400, "xatol": 1e-5, "fatol": 1e-7})
+            if loc.fun <= objective(best):
+                best = clip(loc.x)
+        ranked = sorted(cache.items(), key=lambda kv: kv[1])
+        candidates = [np.array(best)] + [np.array(k) for k, v in ranked[:8] if v < 1e3]
+    else:
+        candidates = [np.zeros(0)]
+    # verify with the full checker, raising the margin if a peak slips between grid points
+    for x in candidates:
+        x = clip(x) if free else x
+        shape = shape_of(x)
+        for m in (margin_db, 2 * margin_db, 4 * margin_db, 8 * margin_db):
+            k = _solve_gain(pre, problem, shape, m)
+            if k is None:
+                break
+            expr = structure.expression(tuple(10 ** np.asarray(x)), k)
+            realized = _realize(problem, expr)
+            import dataclasses
+
+            report = check_design(dataclasses.replace(problem, controller=expr, prefilter=None), points,
+                                  controller=continuous_controller(realized))
+            ok = report.stability["passed"] and all(
+                s["dense_passed"] and s["bounds_passed"] for s in report.specs if s["type"] != "tracking")
+            spread_ok = all(s.get("spread", {}).get("passed", True) and s["bounds_passed"]
+                            for s in report.specs if s["type"] == "tracking")
+            if ok and spread_ok:
+                hf, rd = high_frequency_gain(realized)
+                if progress:
+                    progress(1.0)
+                return ControllerDesign(structure, tuple(10 ** np.asarray(x)), k, expr, realized, hf, rd, report,
+                                        count[0], time.perf_counter() - t0, "dense" if dense else
+                                        "design frequencies only", m)
+    raise ShapingError(_why(pre, problem, structure, candidates[0] if candidates else None, shape_of))
+
+
+def _why(pre, problem, structure, x, shape_of):
+    """Which specs block the best shape: the frequencies where no gain is admissible."""
+    if x is None:
+        return "no shape was evaluated"
+    shape = _realize(problem, shape_of(x))
+    blocked = []
+    for spec, omega, P, W in pre.groups:
+        g = shape.freqresp(omega) * P[0]
+        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g))
+        full = seg[(lo == 0) & np.isinf(hi)]
+        if full.size:
+            blocked.append(f"{spec.label} at omega = {', '.join(f'{w:g}' for w in omega[np.unique(full)][:6])} rad/s")
+    msg = "no controller of this structure meets every bound and stabilizes every plant"
+    return msg + (": nothing is admissible for " + "; ".join(blocked) if blocked else
+                  " (the admissible gains do not stabilize the plant set, or the dense check fails)")
+
+
+def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, seed=0, points=600,
+                     maxiter=80, popsize=15):
+    """Prefilter elements (unit DC gain) centring ``|F T|`` in the tracking corridor.
+
+    Returns ``(expression, free_values, worst_normalized, worst_margin_db)``.
+    """
+    from scipy.optimize import differential_evolution, minimize
+
+    tracking = [s for s in problem.specs if s.type == "tracking"]
+    if not tracking:
+        raise ShapingError("prefilter: there is no tracking spec to design a prefilter for")
+    spec = tracking[0]
+    f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
+    w = np.union1d(np.geomspace(f.min(), f.max(), points), f)
+    P = problem.plant.freqresp(w)
+    C = controller_expr.freqresp(w)[None, :]
+    T = np.abs(C * P / (1 + C * P))
+    tmin, tmax = np.log(T.min(axis=0)), np.log(T.max(axis=0))
+    ltl, ltu = np.log(np.abs(spec.lower.freqresp(w))), np.log(np.abs(spec.upper.freqresp(w)))
+    width = ltu - ltl
+    use = width > math.log(10 ** (0.01 / 20))          # the corridor is open (not at DC)
+    target = np.minimum(math.log(10 ** (0.05 / 20)), 0.25 * width)
+    free = structure.free
+    if structure.auto_gain:
+        raise ShapingError("prefilter: use unit-DC-gain elements (no gain: auto); F(0) = 1 is imposed")
+    t0 = time.perf_counter()
+
+    def log_f(x):
+        return np.log(np.abs(structure.expression(tuple(10 ** np.asarray(x))).freqresp(w)))
+
+    def position(x, lf=None):
+        lf = log_f(x) if lf is None else lf
+        lo = (lf + tmin - ltl)[use] / width[use]
+        hi = (lf + tmax - ltl)[use] / width[use]
+        return np.minimum(lo, 1 - hi)
+
+    def objective(x):
+        # centring where the corridor is open; a hard penalty for leaving it anywhere
+        # (where it closes, at low frequency, the margin is ~0 and only its sign matters)
+        lf = log_f(x)
+        margin = np.minimum(lf + tmin - ltl, ltu - lf - tmax)
+        # where the corridor is open, aim for at least 0.05 dB inside it
+        short = np.maximum(0.0, np.where(use, target, 0.0) - margin).max()
+        return -float(position(x, lf).min()) + 1e3 * short
+
+    if free:
+        bounds = [(math.log10(v.lo), math.log10(v.hi)) for _, _, v in free]
+        res = differential_evolution(objective, bounds, seed=seed, maxiter=maxiter, popsize=popsize, init="sobol",
+                                     polish=False, tol=1e-9,
+                                     callback=lambda xk, convergence=0.0: time.perf_counter() - t0 > time_budget_s)
+        loc = minimize(objective, res.x, method="Nelder-Mead", bounds=bounds, options={"maxfev": 600, "xatol": 1e-6})
+        x = loc.x if loc.fun <= res.fun else res.x
+    else:
+        x = np.zeros(0)
+    expr = structure.expression(tuple(10 ** np.asarray(x)))
+    lf = np.log(np.abs(expr.freqresp(w)))
+    margin_db = 20 / math.log(10) * float(np.minimum(lf + tmin - ltl, ltu - lf - tmax).min())
+    return expr, tuple(10 ** np.asarray(x)), float(position(x).min()), margin_db

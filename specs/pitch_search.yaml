@@ -1,0 +1,26 @@
+qft: 1
+name: quadrotor pitch attitude, automatic design
+plant:
+  expression: "1/(Iyy*s^2*(km*s + 1))"
+  parameters:
+    Iyy: {nominal: 12.3e-3, range: ["-25%", "+25%"], points: 6}
+    km:  {nominal: 0.1,     range: ["-25%", "+25%"], points: 6}
+frequencies: [0.01, 0.06, 1, 5, 10, 20, 50, 100, 200, 400]
+specs:
+  - {type: stability, weight: 1.2}
+  - type: tracking
+    lower: "(7.5*s + 750)/((s + 7.5)*(s^2 + 20*s + 100))"
+    upper: "(100*s + 200)/((s + 2)*(s^2 + 20*s + 100))"
+  - {type: input_disturbance, weight: 1.2}
+controller:
+  - gain: auto
+  - integrator: 1
+  - real_zero: {free: [0.1, 100]}
+  - real_zero: {free: [0.1, 100]}
+  - real_zero: {free: [0.1, 100]}
+prefilter:
+  - real_zero: {free: [1, 1000]}
+  - real_zero: {free: [1, 1000]}
+  - real_pole: {free: [0.5, 100]}
+  - real_pole: {free: [0.5, 100]}
+realization: {rolloff: double_pole, wf_rad_s: 300}
