@@ -336,12 +336,12 @@ def _auto_design(problem, out, budget, seed, dense, points):
 
     from qft.errors import SpecError
     from qft.io import write_text
-    from qft.shaping import design_controller, design_prefilter
+    from qft.shaping import design_controller, design_prefilter, synthesize_prefilter
 
     if problem.controller_structure is None or not problem.controller_structure.auto_gain:
         raise SpecError("controller: --auto needs the controller as a list of elements with 'gain: auto'")
     f_struct = problem.prefilter_structure
-    c_budget = budget * (0.85 if f_struct is not None and f_struct.free else 1.0)
+    c_budget = budget * (0.85 if f_struct is not None and f_struct.free else 0.95)
     with click.progressbar(length=1000, label="qft design --auto", file=sys.stderr) as bar:
         done = [0]
 
@@ -354,7 +354,12 @@ def _auto_design(problem, out, budget, seed, dense, points):
         cd = design_controller(problem, time_budget_s=c_budget, seed=seed, dense=dense, progress=progress,
                                points=points)
     pf_info, F = None, problem.prefilter
-    if f_struct is not None and not f_struct.is_fixed:
+    if problem.prefilter_synthesis is not None:
+        nn, nd = problem.prefilter_synthesis
+        F, t = synthesize_prefilter(problem, cd.realized, nn, nd)
+        pf_info = {"expression": str(F), "method": f"LP on |F|^2, degrees {nn}/{nd} in w^2",
+                   "window_kept": t}
+    elif f_struct is not None and not f_struct.is_fixed:
         F, vals, pos, mdb = design_prefilter(problem, cd.realized, f_struct, time_budget_s=max(budget - c_budget, 2.0),
                                              seed=seed)
         pf_info = {"expression": str(F), "worst_normalized_position": pos, "worst_margin_db": mdb}
@@ -362,7 +367,9 @@ def _auto_design(problem, out, budget, seed, dense, points):
                                    controller_structure=None, prefilter_structure=None)
     data = dict(problem.raw)
     data["controller"] = cd.to_yaml()
-    if f_struct is not None and not f_struct.is_fixed:
+    if problem.prefilter_synthesis is not None:
+        data["prefilter"] = str(F)
+    elif f_struct is not None and not f_struct.is_fixed:
         data["prefilter"] = f_struct.instantiate(vals).to_yaml()
     info = {"hf_gain": cd.hf_gain, "hf_gain_db": 20 * math.log10(abs(cd.hf_gain)), "relative_degree": cd.relative_degree,
             "mode": cd.mode, "seed": seed, "evaluations": cd.evaluations, "elapsed_s": round(cd.elapsed_s, 2),
@@ -374,7 +381,10 @@ def _auto_design(problem, out, budget, seed, dense, points):
               f"{cd.hf_gain:.6g} (lim s^{cd.relative_degree} C(s)).\n")
     write_text(os.path.join(out, "design.yaml"), header + yaml.safe_dump(data, sort_keys=False, width=100))
     click.echo(info["text"])
-    if pf_info:
+    if pf_info and "window_kept" in pf_info:
+        click.echo(f"prefilter F(s) = {F}: centred with {pf_info['window_kept']:.3f} of the free window kept on "
+                   "each side (1 = exactly centred, 0 = touching an edge)")
+    elif pf_info:
         click.echo(f"prefilter F(s) = {F}: worst normalized position in the corridor {pf_info['worst_normalized_position']:.3f}"
                    f" (0.5 = centred), worst margin {pf_info['worst_margin_db']:+.3f} dB")
     return designed, info

@@ -93,7 +93,7 @@ class _Problem:
         return bool(np.all(ev.real < -1e-9 * np.maximum(1.0, np.abs(ev))))
 
 
-def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None):
+def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None, coverage=None):
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
@@ -111,6 +111,8 @@ def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None):
         los.append(lo / mag)
         his.append(hi / mag)
     lo, hi = np.concatenate(los), np.concatenate(his)
+    if coverage is not None:
+        coverage.append(_fewest_forbidding(lo, hi))
     _, lo, hi = _merge(np.zeros(lo.size, dtype=np.intp), lo, hi)
     # complement in (0, inf)
     starts = np.r_[0.0, hi]
@@ -119,6 +121,29 @@ def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None):
     starts, ends = starts * f, ends / f
     keep = (ends > starts) & (ends > 0)
     return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
+
+
+def _fewest_forbidding(lo, hi):
+    """Fewest intervals ``(lo, hi)`` covering any one point of ``(0, inf)`` (open intervals).
+
+    Each (spec, frequency) forbids disjoint intervals, so this counts the
+    constraints that the best gain still violates: a graded infeasibility.
+    """
+    keep = hi > lo
+    lo, hi = lo[keep], hi[keep]
+    if lo.size == 0:
+        return 0.0
+    pos = np.r_[lo, hi]
+    step = np.r_[np.ones(lo.size), -np.ones(hi.size)]
+    order = np.lexsort((step, pos))            # at a tie, closing (-1) before opening (+1)
+    pos, count = pos[order], np.cumsum(step[order])
+    gaps = pos[1:] > pos[:-1]
+    best = count[:-1][gaps].min() if gaps.any() else count[-1]
+    if pos[0] > 0:
+        best = 0.0
+    if np.isfinite(pos[-1]):
+        best = min(best, count[-1])
+    return float(best)
 
 
 @dataclass
@@ -140,8 +165,8 @@ class ControllerDesign:
         return self.structure.instantiate(self.free_values, self.gain).to_yaml()
 
 
-def _solve_gain(pre, problem, shape_expr, margin_db):
-    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre)
+def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
+    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage)
     real = _realize(problem, shape_expr).rational()
     for a, b in pieces[:6]:
         k = a if a > 0 else None
@@ -175,7 +200,7 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
     free = structure.free
     t0 = time.perf_counter()
     pre = _Problem(problem, dense, tracking_share=tracking_share if problem.prefilter_structure or
-                   problem.prefilter is not None else 1.0)
+                   problem.prefilter_synthesis or problem.prefilter is not None else 1.0)
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
     cache = {}
@@ -195,9 +220,10 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
             return cache[key]
         count[0] += 1
         shape = shape_of(x)
-        k = _solve_gain(pre, problem, shape, margin_db)
+        cov = []
+        k = _solve_gain(pre, problem, shape, margin_db, coverage=cov)
         if k is None:
-            val = 1e3
+            val = 1e3 + (cov[0] if cov else 0.0)
         else:
             hf, _ = high_frequency_gain(_realize(problem, shape))
             val = math.log10(k * abs(hf))
@@ -290,7 +316,9 @@ def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, se
     tmin, tmax = np.log(T.min(axis=0)), np.log(T.max(axis=0))
     ltl, ltu = np.log(np.abs(spec.lower.freqresp(w))), np.log(np.abs(spec.upper.freqresp(w)))
     width = ltu - ltl
-    use = width > math.log(10 ** (0.01 / 20))          # the corridor is open (not at DC)
+    # the corridor is open everywhere but at DC; where it is narrow (low frequency) the
+    # normalized position measures the curvature of |F T| against that of TL and TU
+    use = width > 1e-10
     target = np.minimum(math.log(10 ** (0.05 / 20)), 0.25 * width)
     free = structure.free
     if structure.auto_gain:
@@ -328,3 +356,96 @@ def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, se
     lf = np.log(np.abs(expr.freqresp(w)))
     margin_db = 20 / math.log(10) * float(np.minimum(lf + tmin - ltl, ltu - lf - tmax).min())
     return expr, tuple(10 ** np.asarray(x)), float(position(x).min()), margin_db
+
+
+def _lp_window(nn, nd, u, a, b, u_extra):
+    """Coefficients ``n_1.., d_1..`` of ``N(u) = 1 + sum n_k u^k``, ``D(u) = 1 + sum d_k u^k`` with
+    ``exp(2a) <= N/D <= exp(2b)`` on the grid ``u`` and ``N, D > 0`` on ``u_extra``; None if infeasible."""
+    from scipy.optimize import linprog
+
+    ea, eb = np.expm1(2 * a), np.expm1(2 * b)
+    kmax = max(nn, nd)
+    U = np.stack([u ** k for k in range(1, kmax + 1)], 1)
+    Ue = np.stack([u_extra ** k for k in range(1, kmax + 1)], 1)
+    Un, Ud = U[:, :nn], U[:, :nd]
+    # N - D - ea D >= 0  and  eb D - (N - D) >= 0, written in the coefficients (no cancellation at u -> 0)
+    A = np.vstack([np.hstack([-Un, (1 + ea)[:, None] * Ud]),
+                   np.hstack([Un, -(1 + eb)[:, None] * Ud]),
+                   np.hstack([-Ue[:, :nn], np.zeros((u_extra.size, nd))]),
+                   np.hstack([np.zeros((u_extra.size, nn)), -Ue[:, :nd]])])
+    rhs = np.r_[-ea, eb, np.full(2 * u_extra.size, 1.0 - 1e-3)]
+    scale = np.maximum(np.abs(A).max(axis=1), 1e-300)
+    res = linprog(np.zeros(nn + nd), A_ub=A / scale[:, None], b_ub=rhs / scale,
+                  bounds=[(None, None)] * (nn + nd), method="highs")
+    return res.x if res.status == 0 else None
+
+
+def _spectral_factor(coeffs_u, w_ref):
+    """Stable minimum-phase polynomial ``q(s)`` with ``|q(jw)|^2 = 1 + sum c_k (w/w_ref)^(2k)``, ``q(0) = 1``."""
+    c = np.r_[1.0, coeffs_u]                       # ascending powers of u
+    # u = -s^2 / w_ref^2: polynomial in s, descending
+    poly_s = np.zeros(2 * (c.size - 1) + 1)
+    for k, ck in enumerate(c):
+        poly_s[-(2 * k + 1)] += ck * (-1.0) ** k / w_ref ** (2 * k)
+    roots = np.roots(np.trim_zeros(poly_s, "f"))
+    left = roots[roots.real < 0]
+    q = np.real(np.poly(left))
+    return q / q[-1]
+
+
+def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, points=800, w_ref=None):
+    """A prefilter ``F`` (``F(0) = 1``, stable, minimum phase) centring ``|F T|`` in the corridor.
+
+    ``|F(j w)|^2 = N(w^2)/D(w^2)`` is linear in the coefficients of ``N`` and
+    ``D``, so "every plant's ``|F T|`` inside ``[TL, TU]`` shrunk by a fraction
+    ``t`` of the free window" is a linear feasibility problem: bisection on
+    ``t`` (scipy's HiGHS LP) gives the most centred ``F`` of those degrees,
+    and spectral factorization gives ``F`` itself.
+
+    Returns ``(expression, t)``: ``t`` in (0, 1] is how much of the free
+    window is kept on each side (0 = touching an edge).
+    """
+    tracking = [s for s in problem.specs if s.type == "tracking"]
+    if not tracking:
+        raise ShapingError("prefilter: there is no tracking spec to design a prefilter for")
+    spec = tracking[0]
+    f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
+    w = np.union1d(np.geomspace(f.min(), f.max(), points), f)
+    P = problem.plant.freqresp(w)
+    C = controller_expr.freqresp(w)[None, :]
+    T = np.abs(C * P / (1 + C * P))
+    lo = np.log(np.abs(spec.lower.freqresp(w))) - np.log(T.min(axis=0))
+    hi = np.log(np.abs(spec.upper.freqresp(w))) - np.log(T.max(axis=0))
+    if np.any(hi < lo):
+        k = int(np.argmax(lo - hi))
+        raise ShapingError(f"prefilter: the loop's spread max|T|/min|T| exceeds the corridor TU/TL at "
+                           f"omega = {w[k]:.4g} rad/s: no prefilter can fit (redesign the loop)")
+    w_ref = w_ref or float(np.sqrt(f.min() * f.max()))
+    u = (w / w_ref) ** 2
+    u_extra = np.geomspace(1e-6 * u.min(), 1e6 * u.max(), 300)
+    best, t_lo, t_hi = None, 0.0, 1.0
+    x = _lp_window(num_degree, den_degree, u, lo, hi, u_extra)
+    if x is None:
+        raise ShapingError(f"prefilter: no |F|^2 of numerator degree {num_degree} and denominator degree "
+                           f"{den_degree} (in w^2) fits the corridor; try higher degrees")
+    best = x
+    for _ in range(16):
+        t = 0.5 * (t_lo + t_hi)
+        x = _lp_window(num_degree, den_degree, u, lo + t * (hi - lo) / 2, hi - t * (hi - lo) / 2, u_extra)
+        if x is None:
+            t_hi = t
+        else:
+            t_lo, best = t, x
+    num = _spectral_factor(best[:num_degree], w_ref)
+    den = _spectral_factor(best[num_degree:], w_ref)
+    from .expr import Expression
+
+    return Expression.parse(f"({_poly_text(num)})/({_poly_text(den)})"), t_lo
+
+
+def _poly_text(c):
+    """``c`` (descending) as text in ``s``."""
+    n = len(c) - 1
+    terms = [f"{float(v)!r}" + ("" if n - k == 0 else "*s" if n - k == 1 else f"*s^{n - k}")
+             for k, v in enumerate(c)]
+    return " + ".join(terms)

@@ -83,6 +83,7 @@ class Problem:
     vehicle: Vehicle | None = None
     controller_structure: object = None
     prefilter_structure: object = None
+    prefilter_synthesis: tuple | None = None
 
     @property
     def realized_controller(self):
@@ -280,6 +281,27 @@ def _filter(value, key, col):
     return _expression(value, key, col), None
 
 
+def _synthesis(body, col):
+    """``prefilter: {synthesize: {numerator_degree: 2, denominator_degree: 3}}`` (degrees in w^2)."""
+    col.unknown("prefilter", body, {"synthesize"})
+    inner = body.get("synthesize")
+    if not isinstance(inner, dict):
+        col.add("prefilter.synthesize", "expected a mapping with numerator_degree and denominator_degree")
+        return None
+    col.unknown("prefilter.synthesize", inner, {"numerator_degree", "denominator_degree"})
+    out = []
+    for key, default in (("numerator_degree", 2), ("denominator_degree", 3)):
+        v = inner.get(key, default)
+        if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 8:
+            col.add(f"prefilter.synthesize.{key}", f"expected a whole number from 0 to 8, got {v!r}")
+            return None
+        out.append(v)
+    if out[0] > out[1]:
+        col.add("prefilter.synthesize", "numerator_degree must not exceed denominator_degree (a proper F)")
+        return None
+    return tuple(out)
+
+
 def _realization(body, col):
     if not isinstance(body, dict):
         col.add("realization", f"expected a mapping with rolloff and wf_rad_s, got {body!r}")
@@ -401,7 +423,11 @@ def parse_spec(data, source=None, text=None):
                 specs.append(s)
 
     controller, c_struct = _filter(data.get("controller"), "controller", col)
-    prefilter, f_struct = _filter(data.get("prefilter"), "prefilter", col)
+    f_synth = None
+    if isinstance(data.get("prefilter"), dict):
+        prefilter, f_struct, f_synth = None, None, _synthesis(data["prefilter"], col)
+    else:
+        prefilter, f_struct = _filter(data.get("prefilter"), "prefilter", col)
     realization = _realization(data["realization"], col) if "realization" in data else None
     vehicle = _vehicle(data["vehicle"], col) if "vehicle" in data else None
 
@@ -420,7 +446,7 @@ def parse_spec(data, source=None, text=None):
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data,
-                   realization, vehicle, c_struct, f_struct)
+                   realization, vehicle, c_struct, f_struct, f_synth)
 
 
 def load_spec(path):

@@ -19,8 +19,5 @@ controller:
   - real_zero: {free: [0.1, 100]}
   - real_zero: {free: [0.1, 100]}
 prefilter:
-  - real_zero: {free: [1, 1000]}
-  - real_zero: {free: [1, 1000]}
-  - real_pole: {free: [0.5, 100]}
-  - real_pole: {free: [0.5, 100]}
+  synthesize: {numerator_degree: 2, denominator_degree: 3}
 realization: {rolloff: double_pole, wf_rad_s: 300}
