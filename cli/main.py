@@ -202,8 +202,12 @@ def check(spec, controller, prefilter, json_path, points):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the automatic search.")
 @click.option("--design-frequencies-only", "df_only", is_flag=True,
               help="With --auto: enforce the bounds at the design frequencies only (the dense check may fail).")
+@click.option("--tracking-share", type=click.FloatRange(min=0, max=1, min_open=True), default=None,
+              help="With --auto: the share (in dB) of the tracking corridor the loop's spread may use; the rest "
+                   "is left for the prefilter. Default 0.8 when a prefilter is designed, else 1.")
 @_handle_errors
-def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only):
+def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only,
+           tracking_share):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
     With --auto, first find the controller of least high-frequency gain for
@@ -222,7 +226,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     problem = _load(spec, controller, prefilter)
     auto_info = None
     if auto:
-        problem, auto_info = _auto_design(problem, out, time_budget or 30.0, seed, not df_only, points)
+        problem, auto_info = _auto_design(problem, out, time_budget or 30.0, seed, not df_only, points,
+                                          tracking_share)
         start = time.perf_counter()
         time_budget = None
     if problem.controller is None and problem.controller_structure is not None:
@@ -327,7 +332,7 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     sys.exit(0 if result.passed else EXIT_FAIL)
 
 
-def _auto_design(problem, out, budget, seed, dense, points):
+def _auto_design(problem, out, budget, seed, dense, points, tracking_share=None):
     """Run the automatic design; write OUT/design.yaml; return the designed problem and a summary."""
     import dataclasses
     import math
@@ -352,7 +357,7 @@ def _auto_design(problem, out, budget, seed, dense, points):
                 done[0] += step
 
         cd = design_controller(problem, time_budget_s=c_budget, seed=seed, dense=dense, progress=progress,
-                               points=points)
+                               points=points, tracking_share=tracking_share)
     pf_info, F = None, problem.prefilter
     if problem.prefilter_synthesis is not None:
         nn, nd = problem.prefilter_synthesis

@@ -273,13 +273,14 @@ def union(*flat):
     return _merge(*(np.concatenate(x) for x in zip(*flat)))
 
 
-def spec_pieces(spec_type, P, P0, W, psi, own_phase=False):
+def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
     ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
     value per frequency.  Segments are ``freq_index * len(psi) + phase_index``;
     with ``own_phase``, ``psi`` is one phase per frequency and segments are the
-    frequency indices.
+    frequency indices.  ``hulls`` may hold each frequency's hull vertices of
+    ``P0/P`` (tracking), when the caller has them already.
     """
     psi = np.atleast_1d(np.asarray(psi, dtype=float))
     P = np.asarray(P, dtype=complex)
@@ -291,11 +292,15 @@ def spec_pieces(spec_type, P, P0, W, psi, own_phase=False):
         if spec_type == "tracking":
             r = P[:, g] / P0[g]
             q = 1.0 / r
-            k = hull_vertices(q)
+            k = hull_vertices(q) if hulls is None else hulls[g]
+            if own_phase:
+                # one phase: keep only the k on the upper envelope there (no mask needed)
+                k = k[_upper_envelope_mask(q[k], psi[g:g + 1])[:, 0]]
             ri, rk = _tracking_pairs(r, k)
             cols.append((ri, ri * rk, rk, ri * rk, np.full(ri.size, W[g])))
-            # rows: i major, k minor
-            masks.append(np.tile(_upper_envelope_mask(q[k], psi[g:g + 1] if own_phase else psi), (r.size, 1)))
+            if not own_phase:
+                # rows: i major, k minor
+                masks.append(np.tile(_upper_envelope_mask(q[k], psi), (r.size, 1)))
         else:
             A, B, C, D, w = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
             cols.append((A, B, C, D, np.full(A.size, w)))
@@ -305,9 +310,9 @@ def spec_pieces(spec_type, P, P0, W, psi, own_phase=False):
     return _pieces(A, B, C, D, Wr, psi, group, len(cols), mask, row_phase=own_phase)
 
 
-def forbidden_at_own_phase(spec_type, P, P0, W, psi):
+def forbidden_at_own_phase(spec_type, P, P0, W, psi, hulls=None):
     """Forbidden ``|L0|`` intervals at one phase per frequency: ``(freq_index, lo, hi)``."""
-    return _assemble(*spec_pieces(spec_type, P, P0, W, np.asarray(psi, dtype=float), own_phase=True))
+    return _assemble(*spec_pieces(spec_type, P, P0, W, np.asarray(psi, dtype=float), own_phase=True, hulls=hulls))
 
 
 def forbidden_intervals(spec_type, P, P0, W, psi):

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .bounds import _merge, forbidden_at_own_phase
+from .bounds import _merge, forbidden_at_own_phase, hull_vertices
 from .check import check_design, continuous_controller, dense_grid, high_frequency_gain
 from .errors import QFTError
 
@@ -44,7 +44,8 @@ def _realize(problem, expr):
 class _Problem:
     """Everything precomputed for fast gain solving."""
 
-    def __init__(self, problem, dense=True, dense_points=120, tracking_points=40, tracking_share=1.0):
+    def __init__(self, problem, dense=True, dense_points=300, tracking_points=40, tracking_share=1.0,
+                 dense_tracking=True):
         self.problem = problem
         w = problem.frequencies
         self.groups = []
@@ -53,7 +54,7 @@ class _Problem:
             band = np.geomspace(w.min(), w.max(), tracking_points)
         for spec in problem.specs:
             omega = w[spec.applies(w)]
-            if dense and spec.frequencies is None:
+            if dense and spec.frequencies is None and (dense_tracking or spec.type != "tracking"):
                 # tracking holds over the design band (as in the checker), the others beyond it
                 omega = np.union1d(omega, band if spec.type == "tracking" else extra)
             if omega.size == 0:
@@ -64,31 +65,48 @@ class _Problem:
                 # the loop's spread may use only part of the corridor (in dB): the rest is
                 # left for a prefilter of low order to fit in
                 W = W ** tracking_share
-            self.groups.append((spec, omega, P, W))
+            hulls = [hull_vertices(1.0 / (P[:, j] / P[0, j])) for j in range(omega.size)] \
+                if spec.type == "tracking" else None
+            self.groups.append((spec, omega, P, W, hulls))
         self.omega_all = np.unique(np.concatenate([g[1] for g in self.groups]))
-        # plant polynomials for the stability test
-        self.plant_polys = []
+        # plant polynomials for the stability test, padded to common lengths
+        polys = []
         for i in range(problem.plant.n_plants):
             r = problem.plant.rational(i)
             if r.delay:
                 import control
 
                 pn, pd = control.pade(r.delay, 8)
-                self.plant_polys.append((np.polymul(r.num, pn), np.polymul(r.den, pd)))
+                polys.append((np.polymul(r.num, pn), np.polymul(r.den, pd)))
             else:
-                self.plant_polys.append((r.num, r.den))
+                polys.append((r.num, r.den))
+        ln = max(max(n.size for n, _ in polys), max(d.size for _, d in polys))
+        self.Np = np.array([np.r_[np.zeros(ln - n.size), n] for n, _ in polys])
+        self.Dp = np.array([np.r_[np.zeros(ln - d.size), d] for _, d in polys])
 
     def stable(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
-        polys = [np.polyadd(np.polymul(den, d), np.polymul(num, n)) for n, d in self.plant_polys]
-        deg = max(p.size for p in polys) - 1
-        mats = np.zeros((len(polys), deg, deg))
-        for k, p in enumerate(polys):
-            p = np.r_[np.zeros(deg + 1 - p.size), p]
-            if p[0] == 0:
-                return False            # degree drop: a pole at infinity moved
-            mats[k, 0, :] = -p[1:] / p[0]
-            mats[k, 1:, :-1] = np.eye(deg - 1)
+        num, den = np.atleast_1d(num), np.atleast_1d(den)
+        lc = max(num.size, den.size)
+        num, den = np.r_[np.zeros(lc - num.size), num], np.r_[np.zeros(lc - den.size), den]
+        # convolution with every plant at once: a Toeplitz matrix times the stacked polynomials
+        L = self.Np.shape[1]
+        M = np.zeros((lc + L - 1, L))
+        Mn = np.zeros((lc + L - 1, L))
+        for j in range(L):
+            M[j:j + lc, j] = den
+            Mn[j:j + lc, j] = num
+        polys = self.Dp @ M.T + self.Np @ Mn.T                 # (n_plants, lc + L - 1)
+        lead = np.argmax(np.abs(polys).max(axis=0) > 0)
+        polys = polys[:, lead:]
+        if np.any(polys[:, 0] == 0):
+            return False                                       # a degree drop for some plant
+        deg = polys.shape[1] - 1
+        if deg == 0:
+            return True
+        mats = np.zeros((polys.shape[0], deg, deg))
+        mats[:, 0, :] = -polys[:, 1:] / polys[:, :1]
+        mats[:, 1:, :-1] = np.eye(deg - 1)
         ev = np.linalg.eigvals(mats)
         return bool(np.all(ev.real < -1e-9 * np.maximum(1.0, np.abs(ev))))
 
@@ -104,9 +122,9 @@ def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None, 
     pre = _pre or _Problem(problem, dense)
     shape = _realize(problem, shape_expr)
     los, his = [], []
-    for spec, omega, P, W in pre.groups:
+    for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]
-        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g))
+        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g), hulls)
         mag = np.abs(g)[seg]
         los.append(lo / mag)
         his.append(hi / mag)
@@ -183,7 +201,8 @@ def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
 
 
 def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margin_db=0.2, dense=True,
-                      maxiter=60, popsize=12, progress=None, points=1000, tracking_share=0.8):
+                      dense_tracking=True,
+                      maxiter=60, popsize=12, progress=None, points=1000, tracking_share=None):
     """Search the structure's free parameters for the least high-frequency gain.
 
     Returns a :class:`ControllerDesign` whose controller passes
@@ -199,8 +218,11 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
     free = structure.free
     t0 = time.perf_counter()
-    pre = _Problem(problem, dense, tracking_share=tracking_share if problem.prefilter_structure or
-                   problem.prefilter_synthesis or problem.prefilter is not None else 1.0)
+    if tracking_share is None:
+        designs_prefilter = bool(problem.prefilter_synthesis or (problem.prefilter_structure is not None
+                                                                 and not problem.prefilter_structure.is_fixed))
+        tracking_share = 0.8 if designs_prefilter else 1.0
+    pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking)
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
     cache = {}
@@ -248,26 +270,35 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
             if loc.fun <= objective(best):
                 best = clip(loc.x)
         ranked = sorted(cache.items(), key=lambda kv: kv[1])
-        candidates = [np.array(best)] + [np.array(k) for k, v in ranked[:8] if v < 1e3]
+        # the best shape first, then the next best distinct ones (near the optimum the
+        # admissible gain piece can be too narrow to survive a larger margin)
+        candidates = [np.array(best)] + [np.array(k) for k, v in ranked[:60:3] if v < 1e3]
     else:
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
+    best_val = min(cache.values()) if cache else None
     for x in candidates:
         x = clip(x) if free else x
         shape = shape_of(x)
-        for m in (margin_db, 2 * margin_db, 4 * margin_db, 8 * margin_db):
+        hf_unit = abs(high_frequency_gain(_realize(problem, shape))[0])
+        for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
             k = _solve_gain(pre, problem, shape, m)
-            if k is None:
-                break
+            if k is None or (best_val is not None and best_val < 1e3
+                             and math.log10(k * hf_unit) > best_val + math.log10(1.5)):
+                break           # the cheap piece vanished: a far costlier gain is no answer
             expr = structure.expression(tuple(10 ** np.asarray(x)), k)
             realized = _realize(problem, expr)
             import dataclasses
 
             report = check_design(dataclasses.replace(problem, controller=expr, prefilter=None), points,
                                   controller=continuous_controller(realized))
+            # dense mode: the dense check must pass (tracking: the spread, before any prefilter);
+            # design-frequencies mode: the bounds at the design frequencies and stability only
             ok = report.stability["passed"] and all(
-                s["dense_passed"] and s["bounds_passed"] for s in report.specs if s["type"] != "tracking")
-            spread_ok = all(s.get("spread", {}).get("passed", True) and s["bounds_passed"]
+                s["bounds_passed"] and (s["dense_passed"] or not dense)
+                for s in report.specs if s["type"] != "tracking")
+            spread_ok = all(s["bounds_passed"] and (s.get("spread", {}).get("passed", True)
+                                                    or not (dense and dense_tracking))
                             for s in report.specs if s["type"] == "tracking")
             if ok and spread_ok:
                 hf, rd = high_frequency_gain(realized)
@@ -285,9 +316,9 @@ def _why(pre, problem, structure, x, shape_of):
         return "no shape was evaluated"
     shape = _realize(problem, shape_of(x))
     blocked = []
-    for spec, omega, P, W in pre.groups:
+    for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]
-        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g))
+        seg, lo, hi = forbidden_at_own_phase(spec.type, P, P[0], W, np.angle(g), hulls)
         full = seg[(lo == 0) & np.isinf(hi)]
         if full.size:
             blocked.append(f"{spec.label} at omega = {', '.join(f'{w:g}' for w in omega[np.unique(full)][:6])} rad/s")
