@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import datetime as _dt
 import math
 import os
@@ -141,6 +142,24 @@ def discretize(expr, fs_hz, method="tustin", prewarp_rad_s=None):
     if not np.allclose(d.sos_freqresp(w), d.freqresp(w), rtol=1e-6, atol=1e-9):
         raise ExportError("internal: second-order sections do not match the transfer function")
     return d
+
+
+class _DiscreteFilter:
+    """A discrete prefilter where the checker expects an expression (frequency response only)."""
+
+    def __init__(self, d):
+        self.d = d
+
+    def freqresp(self, omega):
+        return self.d.freqresp(omega)
+
+    def rational(self):
+        from .errors import SpecError
+
+        raise SpecError("a discrete filter has no continuous rational form")
+
+    def __str__(self):
+        return f"discrete prefilter at {1 / self.d.dt:g} Hz"
 
 
 def _zoh(omega, dt):
@@ -561,7 +580,8 @@ def run_export(problem, fs_hz=400.0, method="tustin", prewarp_rad_s=None, target
     tick("check continuous")
     cont = check_continuous(problem, points)
     tick("check sampled-data")
-    disc = check_design(problem, points, controller=sampled_controller(dc))
+    sampled = problem if df is None else dataclasses.replace(problem, prefilter=_DiscreteFilter(df))
+    disc = check_design(sampled, points, controller=sampled_controller(dc))
     checks = {"continuous": summarize(cont), "sampled_data": summarize(disc)}
     failures = {"sampled_data": regressions(cont, disc)}
     lines = [f"continuous (realized) design: {'PASS' if cont.passed else 'FAIL'}",

@@ -45,7 +45,7 @@ class _Problem:
     """Everything precomputed for fast gain solving."""
 
     def __init__(self, problem, dense=True, dense_points=300, tracking_points=40, tracking_share=1.0,
-                 dense_tracking=True):
+                 dense_tracking=True, spec_margin_db=0.0):
         self.problem = problem
         w = problem.frequencies
         self.groups = []
@@ -65,6 +65,10 @@ class _Problem:
                 # the loop's spread may use only part of the corridor (in dB): the rest is
                 # left for a prefilter of low order to fit in
                 W = W ** tracking_share
+            else:
+                # closed-loop margin kept below every weight (for the hold and delay of a
+                # sampled implementation, and for peaks between grid points)
+                W = W * 10 ** (-spec_margin_db / 20)
             hulls = [hull_vertices(1.0 / (P[:, j] / P[0, j])) for j in range(omega.size)] \
                 if spec.type == "tracking" else None
             self.groups.append((spec, omega, P, W, hulls))
@@ -200,10 +204,15 @@ def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     return None
 
 
-def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margin_db=0.2, dense=True,
-                      dense_tracking=True,
+def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margin_db=0.05, dense=True,
+                      dense_tracking=True, spec_margin_db=0.2,
                       maxiter=60, popsize=12, progress=None, points=1000, tracking_share=None):
     """Search the structure's free parameters for the least high-frequency gain.
+
+    ``margin_db`` keeps the gain that far (dB of |L0|) inside its admissible
+    piece; ``spec_margin_db`` lowers every weight but tracking by that much,
+    so that the closed loops keep a margin (for a sampled implementation's
+    hold and delay, and between grid points).
 
     Returns a :class:`ControllerDesign` whose controller passes
     :func:`qft.check.check_design`, or raises :class:`ShapingError` saying
@@ -222,7 +231,8 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
         designs_prefilter = bool(problem.prefilter_synthesis or (problem.prefilter_structure is not None
                                                                  and not problem.prefilter_structure.is_fixed))
         tracking_share = 0.8 if designs_prefilter else 1.0
-    pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking)
+    pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
+                   spec_margin_db=spec_margin_db)
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
     cache = {}
@@ -454,15 +464,19 @@ def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, p
     w_ref = w_ref or float(np.sqrt(f.min() * f.max()))
     u = (w / w_ref) ** 2
     u_extra = np.geomspace(1e-6 * u.min(), 1e6 * u.max(), 300)
-    best, t_lo, t_hi = None, 0.0, 1.0
     x = _lp_window(num_degree, den_degree, u, lo, hi, u_extra)
     if x is None:
         raise ShapingError(f"prefilter: no |F|^2 of numerator degree {num_degree} and denominator degree "
                            f"{den_degree} (in w^2) fits the corridor; try higher degrees")
-    best = x
+    # where the free window is wide, also ask for up to 1 dB (a quarter of the window) on each
+    # side, so that the prefilter is not left touching an edge where there is room
+    room = np.minimum(math.log(10 ** (1 / 20)), (hi - lo) / 4)
+    floor = room if _lp_window(num_degree, den_degree, u, lo + room, hi - room, u_extra) is not None else 0 * room
+    best, t_lo, t_hi = x, 0.0, 1.0
     for _ in range(16):
         t = 0.5 * (t_lo + t_hi)
-        x = _lp_window(num_degree, den_degree, u, lo + t * (hi - lo) / 2, hi - t * (hi - lo) / 2, u_extra)
+        shrink = np.maximum(t * (hi - lo) / 2, floor)
+        x = _lp_window(num_degree, den_degree, u, lo + shrink, hi - shrink, u_extra)
         if x is None:
             t_hi = t
         else:

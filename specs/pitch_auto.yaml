@@ -4,7 +4,7 @@
 # C(s): PIDD^2 (gain, integrator, three real zeros searched in [0.1, 100] rad/s)
 # realized with a double pole at 300 rad/s; F(s) from the LP prefilter synthesis.
 # This is the CI gate's passing spec (tests/test_shaping.py, tests/test_cli.py).
-# Designed by `qft design --auto` (seed 1, dense); realized high-frequency gain 2335.62 (lim s^0 C(s)).
+# Designed by `qft design --auto` (seed 1, dense); realized high-frequency gain 2527.49 (lim s^0 C(s)).
 qft: 1
 name: quadrotor pitch attitude, automatic design
 plant:
@@ -42,13 +42,13 @@ specs:
 - type: input_disturbance
   weight: 1.2
 controller:
-- gain: 0.0871143625221858
+- gain: 0.08548997428562037
 - integrator: 1
-- real_zero: 0.1
-- real_zero: 11.760568125655364
-- real_zero: 2.854317676755778
-prefilter: (0.30639450226012155*s^2 + 19.061631103614985*s + 1.0)/(0.17475808622168773*s^3 + 5.1859939819376555*s^2
-  + 19.316457069803825*s + 1.0)
+- real_zero: 2.7926413763707973
+- real_zero: 0.10000014475822155
+- real_zero: 10.900630996319444
+prefilter: (0.22984634556823066*s^2 + 20.744587094556827*s + 1.0)/(0.15950454686625046*s^3 + 5.536356061063645*s^2
+  + 20.99928524021553*s + 1.0)
 realization:
   rolloff: double_pole
   wf_rad_s: 300

@@ -18,6 +18,7 @@ from conftest import SPECS, write_spec
 
 PITCH = os.path.join(SPECS, "pitch.yaml")
 GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
+AUTO_GATE = os.path.join(SPECS, "pitch_auto.yaml")     # the automatic design: the CI gate's passing spec
 
 
 def run(*args):
@@ -75,6 +76,7 @@ def test_design_time_budget(tmp_path):
 
 
 def test_check_gate_passes_and_thesis_design_fails(tmp_path):
+    assert run("check", AUTO_GATE).exit_code == 0
     ok = run("check", GATE, "--json", tmp_path / "ok.json")
     assert ok.exit_code == 0, ok.output
     assert "verdict: PASS" in ok.output

@@ -98,12 +98,30 @@ def export(tmp_path, *args, spec=GATE):
 def test_export_matches_golden_files(tmp_path):
     res = export(tmp_path, "--target", "yaml,c,ardupilot,px4")
     assert res.exit_code == 0, res.output
-    for name in ("pitch_handshaped.param", "pitch_handshaped.params", "pitch_handshaped_qft.h",
-                 "pitch_handshaped.qftexport.yaml"):
+    for name in ("pitch_handshaped.param", "pitch_handshaped.params", "pitch_handshaped_qft.h"):
         with open(os.path.join(GOLDEN, name)) as g, open(tmp_path / name) as f:
             assert f.read() == g.read(), name
+    # the YAML holds check figures computed by refined searches: equal to 1e-6 relative
+    with open(os.path.join(GOLDEN, "pitch_handshaped.qftexport.yaml")) as g:
+        golden = yaml.safe_load(g)
+    assert_close(yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text()), golden)
     data = json.loads((tmp_path / "pitch_handshaped.qftexport.json").read_text())
     assert data == yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+
+
+def assert_close(got, want, path="$"):
+    if isinstance(want, dict):
+        assert isinstance(got, dict) and set(got) == set(want), path
+        for k in want:
+            assert_close(got[k], want[k], f"{path}.{k}")
+    elif isinstance(want, list):
+        assert isinstance(got, list) and len(got) == len(want), path
+        for i, (a, b) in enumerate(zip(got, want)):
+            assert_close(a, b, f"{path}[{i}]")
+    elif isinstance(want, float):
+        assert got == pytest.approx(want, rel=1e-6, abs=1e-8), path
+    else:
+        assert got == want, path
 
 
 def test_param_file_formats(tmp_path):

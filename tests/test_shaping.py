@@ -148,5 +148,6 @@ def test_cli_auto_design(tmp_path):
     assert summary["check"]["controller"]["relative_degree"] == 0
     # at least 40 % below eq. 20's high-frequency gain (0.052 s^2, the same roll-off)
     assert summary["auto"]["hf_gain"] <= 0.6 * 0.052 * 300 ** 2
-    # the shipped automatic design is the CI gate's passing spec
+    # the shipped automatic designs pass the checker; pitch_auto is the CI gate's passing spec
     assert CliRunner().invoke(cli, ["check", AUTO]).exit_code == 0
+    assert CliRunner().invoke(cli, ["check", os.path.join(SPECS, "toolbox_ex2_auto.yaml")]).exit_code == 0

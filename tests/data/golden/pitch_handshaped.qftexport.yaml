@@ -110,7 +110,7 @@ verification:
           design_margin_db: 1.8540929683239464
         tracking:
           passed: true
-          margin_db: 3.2029413561872975e-09
+          margin_db: 3.2016790515331137e-09
           design_margin_db: 8.884943900991486
         input_disturbance:
           passed: true
