@@ -337,14 +337,8 @@ def _why(pre, problem, structure, x, shape_of):
                   " (the admissible gains do not stabilize the plant set, or the dense check fails)")
 
 
-def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, seed=0, points=600,
-                     maxiter=80, popsize=15):
-    """Prefilter elements (unit DC gain) centring ``|F T|`` in the tracking corridor.
-
-    Returns ``(expression, free_values, worst_normalized, worst_margin_db)``.
-    """
-    from scipy.optimize import differential_evolution, minimize
-
+def _corridor(problem, controller_expr, points):
+    """Grid over the tracking band and the logs of min|T|, max|T| (over plants), |TL|, |TU|."""
     tracking = [s for s in problem.specs if s.type == "tracking"]
     if not tracking:
         raise ShapingError("prefilter: there is no tracking spec to design a prefilter for")
@@ -354,8 +348,19 @@ def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, se
     P = problem.plant.freqresp(w)
     C = controller_expr.freqresp(w)[None, :]
     T = np.abs(C * P / (1 + C * P))
-    tmin, tmax = np.log(T.min(axis=0)), np.log(T.max(axis=0))
-    ltl, ltu = np.log(np.abs(spec.lower.freqresp(w))), np.log(np.abs(spec.upper.freqresp(w)))
+    return (w, f, np.log(T.min(axis=0)), np.log(T.max(axis=0)), np.log(np.abs(spec.lower.freqresp(w))),
+            np.log(np.abs(spec.upper.freqresp(w))))
+
+
+def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, seed=0, points=600,
+                     maxiter=80, popsize=15):
+    """Prefilter elements (unit DC gain) centring ``|F T|`` in the tracking corridor.
+
+    Returns ``(expression, free_values, worst_normalized, worst_margin_db)``.
+    """
+    from scipy.optimize import differential_evolution, minimize
+
+    w, f, tmin, tmax, ltl, ltu = _corridor(problem, controller_expr, points)
     width = ltu - ltl
     # the corridor is open everywhere but at DC; where it is narrow (low frequency) the
     # normalized position measures the curvature of |F T| against that of TL and TU
@@ -446,17 +451,8 @@ def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, p
     Returns ``(expression, t)``: ``t`` in (0, 1] is how much of the free
     window is kept on each side (0 = touching an edge).
     """
-    tracking = [s for s in problem.specs if s.type == "tracking"]
-    if not tracking:
-        raise ShapingError("prefilter: there is no tracking spec to design a prefilter for")
-    spec = tracking[0]
-    f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
-    w = np.union1d(np.geomspace(f.min(), f.max(), points), f)
-    P = problem.plant.freqresp(w)
-    C = controller_expr.freqresp(w)[None, :]
-    T = np.abs(C * P / (1 + C * P))
-    lo = np.log(np.abs(spec.lower.freqresp(w))) - np.log(T.min(axis=0))
-    hi = np.log(np.abs(spec.upper.freqresp(w))) - np.log(T.max(axis=0))
+    w, f, tmin, tmax, ltl, ltu = _corridor(problem, controller_expr, points)
+    lo, hi = ltl - tmin, ltu - tmax
     if np.any(hi < lo):
         k = int(np.argmax(lo - hi))
         raise ShapingError(f"prefilter: the loop's spread max|T|/min|T| exceeds the corridor TU/TL at "
