@@ -332,6 +332,96 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     sys.exit(0 if result.passed else EXIT_FAIL)
 
 
+@cli.command()
+@spec_argument
+@click.option("--scenario", type=click.Choice(["step", "disturbance", "square"]), required=True)
+@out_option
+@click.option("--attitude", type=click.Choice(["qft", "ardupilot"]), default="qft", show_default=True,
+              help="Attitude controller: the exported QFT design or the ArduCopter-style baseline.")
+@click.option("--position", type=click.Choice(["fuzzy", "ardupilot"]), default="fuzzy", show_default=True,
+              help="Position controller (square scenario).")
+@_handle_errors
+def simulate(spec, scenario, out, attitude, position):
+    """Fly the nonlinear quadrotor for every case of the family (flight spec).
+
+    step: exit 1 if a normalized response leaves the TL/TU step envelope.
+    square: also flies the baselines and writes the comparison table.
+    """
+    from qft.flight import fly, load_flight_spec, step_envelope
+    from qft.io import save_figure, write_csv, write_json, write_text
+    from qft.export import run_export
+    from qft.plotting import plot_all_cases, plot_step_envelope, plot_time_series, plot_trajectories
+    from qft.spec import load_spec
+
+    flight = load_flight_spec(spec)
+    design = load_spec(flight["_design_path"])
+    exp = flight.get("export", {})
+    export_data = run_export(design, exp.get("rate_hz", 400.0), exp.get("method", "tustin"), targets=("yaml",),
+                             points=400).data
+    runs = [(attitude, position)]
+    if scenario == "square":
+        runs = [("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot")]
+    results = {}
+    with click.progressbar(length=1000 * len(runs), label=f"qft simulate {scenario}", file=sys.stderr) as bar:
+        for i, (a, p) in enumerate(runs):
+            done = [0]
+
+            def progress(frac, done=done):
+                step = int(frac * 1000) - done[0]
+                if step > 0:
+                    bar.update(step)
+                    done[0] += step
+            results[(a, p)] = fly(flight, scenario, export_data, a, p, progress)
+    hist, metrics = results[runs[0]]
+    status = 0
+    lines = [f"{scenario}: {hist['x'].shape[0]} cases, attitude {runs[0][0]}, position {runs[0][1]}"]
+    if scenario == "step":
+        tt, y, lo, up, exc = step_envelope(metrics, design)
+        ok = exc <= 1e-12
+        metrics = {"scenario": "step", "cases": [{"case": k, "worst_excursion": float(e), "inside": bool(o)}
+                                                 for k, (e, o) in enumerate(zip(exc, ok))],
+                   "summary": {"worst_excursion": float(exc.max()), "passed": bool(ok.all()),
+                               "cases_outside": int((~ok).sum())}}
+        ax = plot_step_envelope(tt, y, lo, up, title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
+        save_figure(ax.figure, os.path.join(out, "step_envelope.png"))
+        lines.append(f"worst excursion outside the TL/TU step envelope: {exc.max():.4g} (of the step); "
+                     f"{int((~ok).sum())} of {ok.size} responses outside -> {'PASS' if ok.all() else 'FAIL'}")
+        status = 0 if ok.all() else EXIT_FAIL
+    elif scenario == "disturbance":
+        sm = metrics["summary"]
+        ax = plot_all_cases(hist, "pitch", title="pitch under the 100 g pendulum disturbance", scale=57.29577951308232,
+                            ylabel="pitch (deg)")
+        save_figure(ax.figure, os.path.join(out, "disturbance_pitch.png"))
+        lines.append(f"peak pitch deviation {sm['peak_deg_max']:.3g} deg; time to attenuate (worst case) "
+                     f"{sm['attenuation_s_max']:.3f} s ({sm['attenuation_definition']})")
+    else:
+        save_figure(plot_trajectories(hist, title="square trajectory at 5 m, QFT-fuzzy").figure,
+                    os.path.join(out, "trajectory_xy.png"))
+        save_figure(plot_time_series(hist, [("roll_d", "roll desired"), ("roll", "roll"), ("pitch_d", "pitch desired"),
+                                            ("pitch", "pitch")], scale=57.29577951308232, ylabel="deg",
+                                     title="attitude tracking (nominal-like case)", case=hist["x"].shape[0] // 2).figure,
+                    os.path.join(out, "attitude.png"))
+        save_figure(plot_time_series(hist, [("U1", "U1 (N)"), ("U2", "U2 (N m)"), ("U3", "U3 (N m)"), ("U4", "U4 (N m)")],
+                                     title="control signals", case=hist["x"].shape[0] // 2).figure,
+                    os.path.join(out, "controls.png"))
+        header = ["controller", "axis", "MSE (mean over cases)", "MSE (worst case)", "error average deviation"]
+        rows = []
+        for (a, p), (_, m) in results.items():
+            for axis, r in m["summary"].items():
+                rows.append([f"{a} attitude + {p} position", axis, r["mse_mean"], r["mse_max"], r["avg_dev_mean"]])
+        write_csv(os.path.join(out, "comparison.csv"), header, rows)
+        md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        md += [f"| {r[0]} | {r[1]} | {r[2]:.4g} | {r[3]:.4g} | {r[4]:.4g} |" for r in rows]
+        write_text(os.path.join(out, "comparison.md"), "\n".join(md) + "\n")
+        lines += [" ".join(f"{c}" for c in r[:2]) + f": MSE {r[2]:.4g}, avg dev {r[4]:.4g}" for r in rows]
+    write_json(os.path.join(out, "metrics.json"), metrics)
+    if metrics.get("cases"):
+        keys = sorted({k for c in metrics["cases"] for k in c})
+        write_csv(os.path.join(out, "metrics.csv"), keys, [[c.get(k, "") for k in keys] for c in metrics["cases"]])
+    click.echo("\n".join(lines))
+    sys.exit(status)
+
+
 def _auto_design(problem, out, budget, seed, dense, points, tracking_share=None):
     """Run the automatic design; write OUT/design.yaml; return the designed problem and a summary."""
     import dataclasses
