@@ -168,8 +168,12 @@ def bounds(spec, out, phase_step, svg):
 @click.option("--json", "json_path", type=click.Path(dir_okay=False), default=None,
               help="Also write the report as JSON to this file.")
 @points_option
+@click.option("--time", "time_dir", type=click.Path(file_okay=False), default=None, metavar="DIR",
+              help="Also validate in the time domain: step responses of F T of every plant against the TL/TU "
+                   "steps, and the disturbance step response (PNG and JSON into DIR); a response outside the "
+                   "envelope fails the check.")
 @_handle_errors
-def check(spec, controller, prefilter, json_path, points):
+def check(spec, controller, prefilter, json_path, points, time_dir):
     """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
     from qft.check import check_problem, cost_text
     from qft.io import write_json
@@ -178,12 +182,45 @@ def check(spec, controller, prefilter, json_path, points):
     report, cost = check_problem(problem, points=points)
     click.echo(report.to_text())
     data = report.to_dict()
+    passed = report.passed
+    if time_dir is not None:
+        td = _time_validation(problem, time_dir)
+        data["time"] = td
+        passed = passed and td["passed"]
     if cost is not None:
         click.echo("\n".join(cost_text(cost)))
         data["realization"] = cost
     if json_path:
         write_json(json_path, data)
-    sys.exit(0 if report.passed else EXIT_FAIL)
+    sys.exit(0 if passed else EXIT_FAIL)
+
+
+def _time_validation(problem, out):
+    """Run the time-domain validation, write its PNGs and JSON, print a line; return the summary."""
+    from qft.check import time_validation
+    from qft.io import save_figure, write_json
+    from qft.plotting import new_axes, plot_step_envelope
+
+    r = time_validation(problem)
+    ax = plot_step_envelope(r["t"], r["responses"], r["lower"], r["upper"],
+                            title=f"step responses of F T, {r['n_plants']} plants, vs TL/TU steps")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("output / reference step")
+    save_figure(ax.figure, os.path.join(out, "step_envelope.png"))
+    ax = new_axes((10, 5))
+    for row in r["disturbance"]:
+        ax.plot(r["t"], row, color="tab:red", lw=0.6, alpha=0.5)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("output per unit input-disturbance step")
+    ax.set_title("plant-input disturbance step, every plant")
+    ax.grid(True, alpha=0.3)
+    save_figure(ax.figure, os.path.join(out, "disturbance_step.png"))
+    summary = {k: v for k, v in r.items() if k not in ("t", "responses", "lower", "upper", "disturbance")}
+    write_json(os.path.join(out, "time.json"), summary)
+    click.echo(f"time domain: {'PASS' if r['passed'] else 'FAIL'}: worst excursion outside the TL/TU step envelope "
+               f"{r['worst_excursion']:.4g} at t = {r['at_time_s']:.3g} s ({r['cases_outside']} of {r['n_plants']} "
+               f"plants outside); disturbance step peak {r['disturbance_peak']:.4g}")
+    return summary
 
 
 @cli.command()

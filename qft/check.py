@@ -461,3 +461,53 @@ def cost_text(cost):
         lines.append(f"  {s['label']:<20} dense-grid margin {s['ideal_margin_db']:+.2f} -> "
                      f"{s['realized_margin_db']:+.2f} dB (roll-off costs {s['cost_db']:+.2f} dB)")
     return lines
+
+
+def time_validation(problem, duration_s=None, points=2000):
+    """Step responses of ``F T`` for every plant against the steps of TL and TU.
+
+    Uses the realized controller and the prefilter (python-control).  Returns
+    a dict: ``passed`` (every response inside the envelope), ``worst_excursion``
+    (largest distance outside, in units of the step), where and for which
+    plant, the time grid and responses (for plotting), and the step response
+    of the plant-input disturbance ``P/(1+L)`` of every plant.
+    """
+    import control
+
+    tracking = [s for s in problem.specs if s.type == "tracking"]
+    if not tracking:
+        raise SpecError("specs: time-domain validation needs a tracking spec (TL, TU)")
+    if problem.controller is None or problem.prefilter is None:
+        raise SpecError("controller/prefilter: time-domain validation needs both")
+    spec = tracking[0]
+
+    def tf(expr):
+        r = expr.rational()
+        if r.delay:
+            raise SpecError(f"{expr}: a dead time is not supported in the time-domain validation")
+        return control.tf(r.num, r.den)
+
+    tl, tu = tf(spec.lower), tf(spec.upper)
+    if duration_s is None:
+        poles = np.r_[tl.poles(), tu.poles()]
+        slow = np.abs(poles.real[poles.real < 0]).min() if np.any(poles.real < 0) else 1.0
+        duration_s = 8.0 / slow
+    t = np.linspace(0.0, duration_s, points)
+    C, F = tf(problem.realized_controller), tf(problem.prefilter)
+    lo = control.step_response(tl, t).outputs
+    up = control.step_response(tu, t).outputs
+    ys, ds = [], []
+    for i in range(problem.plant.n_plants):
+        r = problem.plant.rational(i)
+        P = control.tf(r.num, r.den)
+        L = C * P
+        ys.append(control.step_response(F * control.feedback(L, 1), t).outputs)
+        ds.append(control.step_response(control.feedback(P, C), t).outputs)
+    Y = np.array(ys)
+    exc = np.maximum(Y - up, lo - Y)
+    i, j = np.unravel_index(np.argmax(exc), exc.shape)
+    worst = float(exc[i, j])
+    return {"passed": bool(worst <= 1e-9), "worst_excursion": worst, "at_time_s": float(t[j]),
+            "parameters": problem.plant.parameters_of(int(i)), "cases_outside": int((exc.max(axis=1) > 1e-9).sum()),
+            "n_plants": problem.plant.n_plants, "disturbance_peak": float(np.abs(np.array(ds)).max()),
+            "t": t, "responses": Y, "lower": lo, "upper": up, "disturbance": np.array(ds)}

@@ -4,7 +4,8 @@
   thrust and torque eq. 4, first-order motors with time constant ``km``
   (``dOmega/dt = (Omega_d - Omega)/km``, as eq. 14a uses ``km``), the mixer of
   eq. 9 inverted, motor speed limits.
-- Fixed-step RK4 at 1 ms; attitude loop at 400 Hz running the *exported*
+- Fixed-step RK4 at 0.5 ms (the thesis's 1 ms cannot hold a 400 Hz loop);
+  attitude loop at 400 Hz running the *exported*
   discrete controller and prefilter (second-order sections from
   :mod:`qft.export`); position loop at 100 Hz (fuzzy, section 4.2, or an
   ArduCopter-style cascade); yaw by a PD loop.
@@ -203,15 +204,21 @@ def run_scenario(name, vehicle, att_step, pos_ctrl, scenario, progress=None):
     """Fly ``scenario`` for every case; returns time histories (dict of arrays ``(n, steps)``)."""
     v = vehicle
     n = v.n
-    dt = 1e-3
-    att_every, pos_every = int(round(1 / (400 * dt))), int(round(1 / (100 * dt)))
+    # RK4 step: 0.5 ms.  The thesis's 1 ms step cannot hold a 400 Hz loop (2.5 ms is not a
+    # multiple of 1 ms); sampling alternately 2 and 3 ms apart distorts the high-gain
+    # controller (0.22 of a step response, measured).  0.5 ms divides 2.5 ms and 10 ms.
+    dt = scenario.get("dt_s", 5e-4)
+    # each loop runs at the first plant step at or after each of its ticks (exact when the
+    # step divides the loop period, as the default does)
+    att_hz, pos_every = 400.0, int(round(1 / (100 * dt)))
+    last_tick = -1
     Minv = np.linalg.inv(v.mixer())
     x = np.zeros((n, 16))
     x[:, 2] = scenario.get("altitude_m", 5.0)
     x[:, 12:16] = np.sqrt(v.m * G / (4 * v.kT))[:, None]
     duration = scenario["duration_s"]
     steps = int(round(duration / dt))
-    rec_every = 10
+    rec_every = int(round(0.01 / dt))
     keys = ("t", "x", "y", "z", "xd", "yd", "zd", "roll", "pitch", "yaw", "roll_d", "pitch_d", "U1", "U2", "U3", "U4")
     hist = {k: [] for k in keys}
     roll_d = np.zeros(n)
@@ -232,7 +239,9 @@ def run_scenario(name, vehicle, att_step, pos_ctrl, scenario, progress=None):
                 roll_d, pitch_d = ref["roll_ref"], ref["pitch_ref"]
                 U1 = pos_ctrl(x, ref, altitude_only=True)[2]
             U[:, 0] = U1
-        if k % att_every == 0:
+        tick = int(math.floor(t * att_hz + 1e-9))
+        if tick > last_tick:
+            last_tick = tick
             u2, u3 = att_step(roll_d, pitch_d, x[:, 6], x[:, 7], x[:, 9], x[:, 10])
             U[:, 1], U[:, 2] = u2, u3
             U[:, 3] = v.I[:, 2] * (kp_yaw * (0.0 - x[:, 8]) - kd_yaw * x[:, 11])
@@ -243,7 +252,7 @@ def run_scenario(name, vehicle, att_step, pos_ctrl, scenario, progress=None):
                     x[:, 8], roll_d, pitch_d, U[:, 0], U[:, 1], U[:, 2], U[:, 3])
             for key, val in zip(keys, vals):
                 hist[key].append(np.broadcast_to(np.asarray(val, dtype=float), (n,)).copy())
-        if progress and k % 1000 == 0:
+        if progress and k % 2000 == 0:
             progress(k / steps)
     if progress:
         progress(1.0)
