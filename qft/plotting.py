@@ -126,6 +126,16 @@ def plot_nichols(problem, bounds, label="all", ax=None, omega_dense=None):
     return ax
 
 
+def _finish(ax, xlabel, ylabel, title, legend=True):
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.grid(True, alpha=0.3)
+    if legend:
+        ax.legend()
+    return ax
+
+
 def plot_step_envelope(t, y, lower, upper, ax=None, title="normalized pitch steps"):
     """Normalized step responses of every case between the TL and TU step responses."""
     ax = ax if ax is not None else new_axes((10, 6))
@@ -134,12 +144,7 @@ def plot_step_envelope(t, y, lower, upper, ax=None, title="normalized pitch step
     ax.plot(t, lower, "k--", lw=1.5, label="TL step")
     ax.plot(t, upper, "k-", lw=1.5, label="TU step")
     ax.plot([], [], color="tab:blue", label=f"{y.shape[0]} cases")
-    ax.set_xlabel("time after the step (s)")
-    ax.set_ylabel("pitch / commanded step")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return ax
+    return _finish(ax, "time after the step (s)", "pitch / commanded step", title)
 
 
 def plot_trajectories(hist, ax=None, title="XY trajectory"):
@@ -148,13 +153,8 @@ def plot_trajectories(hist, ax=None, title="XY trajectory"):
         ax.plot(hist["x"][k], hist["y"][k], color="tab:blue", lw=0.5, alpha=0.4)
     ax.plot(hist["xd"][0], hist["yd"][0], "k--", lw=1.5, label="desired")
     ax.plot([], [], color="tab:blue", label=f"actual ({hist['x'].shape[0]} cases)")
-    ax.set_xlabel("X (m)")
-    ax.set_ylabel("Y (m)")
     ax.set_aspect("equal")
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return ax
+    return _finish(ax, "X (m)", "Y (m)", title)
 
 
 def plot_time_series(hist, names, case=0, ax=None, title="", scale=1.0, ylabel=""):
@@ -162,20 +162,11 @@ def plot_time_series(hist, names, case=0, ax=None, title="", scale=1.0, ylabel="
     ax = ax if ax is not None else new_axes((11, 5))
     for key, label in names:
         ax.plot(hist["t"][case], hist[key][case] * scale, label=label)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    ax.legend()
-    return ax
+    return _finish(ax, "time (s)", ylabel, title)
 
 
 def plot_all_cases(hist, key, ax=None, title="", scale=1.0, ylabel=""):
     ax = ax if ax is not None else new_axes((11, 5))
     for k in range(hist[key].shape[0]):
         ax.plot(hist["t"][k], hist[key][k] * scale, color="tab:blue", lw=0.6, alpha=0.5)
-    ax.set_xlabel("time (s)")
-    ax.set_ylabel(ylabel)
-    ax.set_title(title)
-    ax.grid(True, alpha=0.3)
-    return ax
+    return _finish(ax, "time (s)", ylabel, title, legend=False)
