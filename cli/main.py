@@ -239,12 +239,14 @@ def _time_validation(problem, out):
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the automatic search.")
 @click.option("--design-frequencies-only", "df_only", is_flag=True,
               help="With --auto: enforce the bounds at the design frequencies only (the dense check may fail).")
+@click.option("--time", "time_check", is_flag=True,
+              help="Also validate in the time domain (step envelope, disturbance step) into OUT/time.")
 @click.option("--tracking-share", type=click.FloatRange(min=0, max=1, min_open=True), default=None,
               help="With --auto: the share (in dB) of the tracking corridor the loop's spread may use; the rest "
                    "is left for the prefilter. Default 0.8 when a prefilter is designed, else 1.")
 @_handle_errors
 def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only,
-           tracking_share):
+           time_check, tracking_share):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
     With --auto, first find the controller of least high-frequency gain for
@@ -305,6 +307,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
 
     report = state["report"]
     tpl = state["tpl"]
+    time_summary = _time_validation(problem, os.path.join(out, "time")) if time_check else None
     sampling = {p.name: {"points": p.points, "range": [p.lo, p.hi], "spacing": p.spacing}
                 for p in problem.plant.parameters}
     summary = {
@@ -317,6 +320,10 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         "check": report.to_dict(),
     }
     cost_lines = []
+    if time_summary is not None:
+        summary["time"] = time_summary
+        cost_lines.append(f"time domain: {'PASS' if time_summary['passed'] else 'FAIL'} (worst excursion "
+                          f"{time_summary['worst_excursion']:.4g} of the step)")
     if auto_info is not None:
         summary["auto"] = auto_info
         cost_lines.append(auto_info["text"])
@@ -331,7 +338,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     write_json(os.path.join(out, "summary.json"), summary)
     click.echo(text)
     click.echo(f"wrote templates.csv, templates.png, bounds.csv, nichols*.png, summary.txt, summary.json to {out}")
-    sys.exit(0 if report.passed else EXIT_FAIL)
+    sys.exit(0 if report.passed and (time_summary is None or time_summary["passed"]) else EXIT_FAIL)
 
 
 @cli.command("export")

@@ -163,3 +163,11 @@ def test_cli_check_time(tmp_path):
     assert "time domain:" in res.output
     assert (tmp_path / "step_envelope.png").exists() and (tmp_path / "time.json").exists()
     assert res.exit_code == (0 if "time domain: PASS" in res.output else 1)
+
+
+def test_cli_design_time(tmp_path):
+    res = CliRunner().invoke(cli, ["design", os.path.join(SPECS, "pitch_handshaped.yaml"), "--out", str(tmp_path),
+                                   "--time"])
+    assert (tmp_path / "time" / "step_envelope.png").exists()
+    summary = __import__("json").loads((tmp_path / "summary.json").read_text())
+    assert res.exit_code == (0 if summary["check"]["passed"] and summary["time"]["passed"] else 1)
