@@ -463,7 +463,7 @@ def c_header(name, title, fs_hz, controller, prefilter, torque_limit_nm, test_in
         lines += ["", "/* Prefilter F: applied to the reference r before the error is formed. */",
                   f"#define QFT_{up}_F_STAGES {prefilter.sos.shape[0]}"]
         lines += arrays("f", prefilter)
-    lines += ["", f"/* Test vector: input and expected controller output (scipy sosfilt, zero initial state). */",
+    lines += ["", "/* Test vector: input and expected controller output (scipy sosfilt, zero initial state). */",
               f"#define QFT_{up}_TEST_LEN {len(test_in)}",
               f"static const float qft_{low}_test_in[{len(test_in)}] = {{"]
     lines += ["    " + ", ".join(_cf(x) for x in test_in[k:k + 6]) + "," for k in range(0, len(test_in), 6)]
@@ -597,7 +597,7 @@ def run_export(problem, fs_hz=400.0, method="tustin", prewarp_rad_s=None, target
 
     v = problem.vehicle
     torque_limit = v.torque_full_scale_nm if v is not None else None
-    files, notes_common = {}, []
+    files = {}
     fw = {}
     for t, (cas, params, fd_hz) in stack.items():
         tick(f"check {t}")

@@ -137,8 +137,6 @@ def fly(flight, scenario, export_data, attitude="qft", position="fuzzy", progres
 def _metrics(scenario, h, cases, sc):
     out = {"scenario": scenario, "cases": []}
     if scenario == "step":
-        import control
-
         t = h["t"][0]
         amp = np.array([c["amplitude_deg"] for c in cases])
         y = np.degrees(h["pitch"]) / amp[:, None]

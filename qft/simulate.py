@@ -24,7 +24,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .fuzzy import FuzzyPD
 
 __all__ = ["Vehicle6DOF", "SOSBank", "family", "run_scenario", "SCENARIOS", "mse", "error_average_deviation",
            "fuzzy_position", "cascade_position", "step_scenario", "disturbance_scenario", "square_scenario"]

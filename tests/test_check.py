@@ -1,6 +1,5 @@
 """The checker against independent evaluations (python-control, hand cases)."""
 
-import copy
 import os
 
 import control
