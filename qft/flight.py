@@ -17,7 +17,7 @@ from .errors import SpecError
 from .fuzzy import FuzzyPD
 from .simulate import (SCENARIOS, _attitude_cascade, _attitude_qft, cascade_position, disturbance_scenario,
                        error_average_deviation, family, fuzzy_position, mse, run_scenario, square_scenario,
-                       step_scenario)
+                       step_scenario, wind_force)
 
 __all__ = ["load_flight_spec", "fly", "SCENARIOS"]
 
@@ -129,6 +129,10 @@ def fly(flight, scenario, export_data, attitude="qft", position="fuzzy", progres
                (h, side, False), (0, side, True), (0, h, False), (0, 0, True)]
         sc = square_scenario(wps, cfg.get("speed_m_s", 2.5), cfg.get("reach_m", 0.3), cfg.get("altitude_m", 5.0),
                              cfg.get("duration_s", 45.0))
+    w = flight["scenarios"].get("wind")
+    if w and scenario in w.get("applies_to", ["square"]):
+        sc["wind"] = wind_force(w.get("constant_n", (0, 0, 0)), w.get("gust_n", (0, 0, 0)),
+                                w.get("gust_start_s", 10.0), w.get("gust_duration_s", 3.0))
     att, pos = _controllers(flight, veh.n, export_data, attitude, position)
     hist = run_scenario(scenario, veh, att, pos, sc, progress)
     return hist, _metrics(scenario, hist, cases, sc)

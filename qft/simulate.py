@@ -26,7 +26,8 @@ import numpy as np
 
 
 __all__ = ["Vehicle6DOF", "SOSBank", "family", "run_scenario", "SCENARIOS", "mse", "error_average_deviation",
-           "fuzzy_position", "cascade_position", "step_scenario", "disturbance_scenario", "square_scenario"]
+           "fuzzy_position", "cascade_position", "step_scenario", "disturbance_scenario", "square_scenario",
+           "wind_force"]
 
 G = 9.81
 SCENARIOS = ("step", "disturbance", "square")
@@ -82,7 +83,7 @@ def rotation(phi, theta, psi):
         np.stack([-cf * st, sf, cf * ct], -1)], -2)
 
 
-def derivatives(v, x, omega_d, torque_dist):
+def derivatives(v, x, omega_d, torque_dist, force_dist=None):
     """State derivative; ``x`` is ``(n, 16)``: position, velocity, Euler angles, body rates, rotor speeds."""
     vel = x[:, 3:6]
     phi, theta, psi = x[:, 6], x[:, 7], x[:, 8]
@@ -93,6 +94,8 @@ def derivatives(v, x, omega_d, torque_dist):
     R = rotation(phi, theta, psi)
     acc = R[:, :, 2] * (T.sum(axis=1) / v.m)[:, None]
     acc[:, 2] -= G
+    if force_dist is not None:
+        acc = acc + force_dist / v.m[:, None]
     tau = np.stack([v.l * (T[:, 1] - T[:, 3]), v.l * (T[:, 2] - T[:, 0]),
                     -Q[:, 0] + Q[:, 1] - Q[:, 2] + Q[:, 3]], -1) + torque_dist
     Iw = v.I * w
@@ -107,11 +110,11 @@ def derivatives(v, x, omega_d, torque_dist):
     return np.concatenate([vel, acc, eul, wdot, Omdot], axis=1)
 
 
-def rk4(v, x, dt, omega_d, dist):
-    k1 = derivatives(v, x, omega_d, dist)
-    k2 = derivatives(v, x + 0.5 * dt * k1, omega_d, dist)
-    k3 = derivatives(v, x + 0.5 * dt * k2, omega_d, dist)
-    k4 = derivatives(v, x + dt * k3, omega_d, dist)
+def rk4(v, x, dt, omega_d, dist, force=None):
+    k1 = derivatives(v, x, omega_d, dist, force)
+    k2 = derivatives(v, x + 0.5 * dt * k1, omega_d, dist, force)
+    k3 = derivatives(v, x + 0.5 * dt * k2, omega_d, dist, force)
+    k4 = derivatives(v, x + dt * k3, omega_d, dist, force)
     return x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
 
 
@@ -226,6 +229,7 @@ def run_scenario(name, vehicle, att_step, pos_ctrl, scenario, progress=None):
     U[:, 0] = v.m * G
     target = scenario["target"]                      # callable (t, state) -> (xd, yd, zd, vxd, vyd, vzd, roll_ref, pitch_ref)
     disturbance = scenario.get("disturbance", lambda t, n: np.zeros((n, 3)))
+    wind = scenario.get("wind")
     kp_yaw, kd_yaw = 25.0, 10.0          # yaw PD, rad/s^2 per rad and per rad/s (times Izz)
     ref = target(0.0, x)
     for k in range(steps):
@@ -245,7 +249,7 @@ def run_scenario(name, vehicle, att_step, pos_ctrl, scenario, progress=None):
             U[:, 1], U[:, 2] = u2, u3
             U[:, 3] = v.I[:, 2] * (kp_yaw * (0.0 - x[:, 8]) - kd_yaw * x[:, 11])
             om_d = np.sqrt(np.clip(np.einsum("nij,nj->ni", Minv, U), 0.0, v.omega_max ** 2))
-        x = rk4(v, x, dt, om_d, disturbance(t, n))
+        x = rk4(v, x, dt, om_d, disturbance(t, n), None if wind is None else wind(t, n))
         if k % rec_every == 0:
             vals = (np.full(n, t), x[:, 0], x[:, 1], x[:, 2], ref["xd"], ref["yd"], ref["zd"], x[:, 6], x[:, 7],
                     x[:, 8], roll_d, pitch_d, U[:, 0], U[:, 1], U[:, 2], U[:, 3])
@@ -387,3 +391,14 @@ def square_scenario(waypoints, speed=2.5, reach_m=0.3, altitude=5.0, duration=40
         return {"mode": "position", "xd": np.full(n, xd), "yd": np.full(n, yd), "zd": np.full(n, altitude),
                 "vxd": np.full(n, vx), "vyd": np.full(n, vy), "vzd": z, "roll_ref": z, "pitch_ref": z}
     return {"duration_s": duration, "altitude_m": altitude, "target": target}
+
+
+def wind_force(constant_n=(0.0, 0.0, 0.0), gust_n=(0.0, 0.0, 0.0), gust_start_s=10.0, gust_duration_s=3.0):
+    """World-frame wind force (N): a constant part plus a (1 - cos) gust, the same on every case."""
+    c, g = np.asarray(constant_n, dtype=float), np.asarray(gust_n, dtype=float)
+
+    def force(t, n):
+        tau = (t - gust_start_s) / gust_duration_s
+        shape = 0.5 * (1 - math.cos(2 * math.pi * tau)) if 0.0 <= tau <= 1.0 else 0.0
+        return np.broadcast_to(c + shape * g, (n, 3))
+    return force

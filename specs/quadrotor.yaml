@@ -39,3 +39,5 @@ scenarios:
   step: {amplitudes_deg: [5, 15, 25], t_step_s: 0.5, duration_s: 3.5}
   disturbance: {duration_s: 6.0, release_s: 2.0, altitude_m: 5.0}
   square: {side_m: 10.0, speed_m_s: 2.5, reach_m: 0.3, altitude_m: 5.0, duration_s: 45.0}
+  # optional wind on the square flight (world-frame force, N): a constant plus a (1 - cos) gust
+  # wind: {constant_n: [0.5, 0.0, 0.0], gust_n: [0.0, 2.0, 0.0], gust_start_s: 20.0, gust_duration_s: 3.0}

@@ -171,3 +171,25 @@ def test_cli_design_time(tmp_path):
     assert (tmp_path / "time" / "step_envelope.png").exists()
     summary = __import__("json").loads((tmp_path / "summary.json").read_text())
     assert res.exit_code == (0 if summary["check"]["passed"] and summary["time"]["passed"] else 1)
+
+
+def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
+    from qft.simulate import derivatives, family as fam, wind_force
+
+    f = wind_force((1.0, 0.0, 0.0), (0.0, 2.0, 0.0), gust_start_s=1.0, gust_duration_s=2.0)
+    np.testing.assert_allclose(f(0.0, 2)[0], [1, 0, 0])
+    np.testing.assert_allclose(f(2.0, 2)[0], [1, 2, 0])          # gust peak at mid-duration
+    veh = {"mass_kg": 1.26, "arm_length_m": 0.26, "kT": 1.5e-6, "kQ": 2.5e-8, "Ixx": 12.3e-3, "Iyy": 12.3e-3,
+           "Izz": 23e-3, "km": 0.1, "max_motor_speed_rad_s": 2030}
+    v, _ = fam(veh, 1, 1, 0.0)
+    x = np.zeros((1, 16))
+    x[:, 12:] = math.sqrt(1.26 * 9.81 / (4 * 1.5e-6))
+    d = derivatives(v, x, x[:, 12:], np.zeros((1, 3)), f(0.0, 1))
+    assert d[0, 3] == pytest.approx(1.0 / 1.26)
+    # in the square flight with wind, the position loop holds the track
+    fl, _, export = small_flight
+    fl = copy.deepcopy(fl)
+    fl["scenarios"]["square"]["duration_s"] = 4.0
+    fl["scenarios"]["wind"] = {"constant_n": [0.0, 1.0, 0.0], "gust_n": [0.0, 0.0, 0.0]}
+    hist, _ = fly(fl, "square", export)
+    assert np.abs(hist["y"][:, -1]).max() < 1.0
