@@ -193,3 +193,27 @@ def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
     fl["scenarios"]["wind"] = {"constant_n": [0.0, 1.0, 0.0], "gust_n": [0.0, 0.0, 0.0]}
     hist, _ = fly(fl, "square", export)
     assert np.abs(hist["y"][:, -1]).max() < 1.0
+
+
+def test_cli_simulate_writes_metrics_and_figures(tmp_path):
+    import json
+
+    import yaml
+
+    with open(FLIGHT) as fh:
+        data = yaml.safe_load(fh)
+    data["design"] = os.path.join(SPECS, data["design"])
+    data["family"] = {"inertia_points": 1, "km_points": 2, "spread": 0.25}
+    data["scenarios"]["disturbance"]["duration_s"] = 4.0
+    data["scenarios"]["step"] = {"amplitudes_deg": [5], "t_step_s": 0.2, "duration_s": 1.5}
+    path = tmp_path / "flight.yaml"
+    path.write_text(yaml.safe_dump(data))
+    res = CliRunner().invoke(cli, ["simulate", str(path), "--scenario", "disturbance", "--out", str(tmp_path / "d")])
+    assert res.exit_code == 0, res.output
+    m = json.loads((tmp_path / "d" / "metrics.json").read_text())
+    assert len(m["cases"]) == 2 and m["summary"]["peak_deg_max"] > 0
+    assert (tmp_path / "d" / "disturbance_pitch.png").exists() and (tmp_path / "d" / "metrics.csv").exists()
+    res = CliRunner().invoke(cli, ["simulate", str(path), "--scenario", "step", "--out", str(tmp_path / "s")])
+    m = json.loads((tmp_path / "s" / "metrics.json").read_text())
+    assert res.exit_code == (0 if m["summary"]["passed"] else 1)
+    assert (tmp_path / "s" / "step_envelope.png").exists()
