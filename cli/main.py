@@ -495,8 +495,10 @@ def _auto_design(problem, out, budget, seed, dense, points, tracking_share=None)
     pf_info, F = None, problem.prefilter
     if problem.prefilter_synthesis is not None:
         nn, nd = problem.prefilter_synthesis
-        F, t = synthesize_prefilter(problem, cd.realized, nn, nd)
-        pf_info = {"expression": str(F), "method": f"LP on |F|^2, degrees {nn}/{nd} in w^2",
+        F, t = synthesize_prefilter(problem, cd.realized, nn, nd, extra_degrees=2)
+        used = F.rational()
+        pf_info = {"expression": str(F), "method": f"LP on |F|^2, asked degrees {nn}/{nd} in w^2, used "
+                                                   f"{used.num.size - 1}/{used.den.size - 1}",
                    "window_kept": t}
     elif f_struct is not None and not f_struct.is_fixed:
         F, vals, pos, mdb = design_prefilter(problem, cd.realized, f_struct, time_budget_s=max(budget - c_budget, 2.0),
@@ -521,8 +523,8 @@ def _auto_design(problem, out, budget, seed, dense, points, tracking_share=None)
     write_text(os.path.join(out, "design.yaml"), header + yaml.safe_dump(data, sort_keys=False, width=100))
     click.echo(info["text"])
     if pf_info and "window_kept" in pf_info:
-        click.echo(f"prefilter F(s) = {F}: centred with {pf_info['window_kept']:.3f} of the free window kept on "
-                   "each side (1 = exactly centred, 0 = touching an edge)")
+        click.echo(f"prefilter F(s) = {F} ({pf_info['method']}): centred with {pf_info['window_kept']:.3f} of the "
+                   "free window kept on each side (1 = exactly centred, 0 = touching an edge)")
     elif pf_info:
         click.echo(f"prefilter F(s) = {F}: worst normalized position in the corridor {pf_info['worst_normalized_position']:.3f}"
                    f" (0.5 = centred), worst margin {pf_info['worst_margin_db']:+.3f} dB")

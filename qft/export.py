@@ -139,8 +139,16 @@ def discretize(expr, fs_hz, method="tustin", prewarp_rad_s=None):
     sos = _sos(d.num, d.den)
     d = Discrete(d.num, d.den, sos, dt)
     w = np.geomspace(1e-2, 0.95 * math.pi / dt, 400)
-    if not np.allclose(d.sos_freqresp(w), d.freqresp(w), rtol=1e-6, atol=1e-9):
-        raise ExportError("internal: second-order sections do not match the transfer function")
+    if method == "tustin":
+        # exact reference: Tustin maps z = e^{j w T} to s = j (2/T) tan(w T/2), or with a prewarp
+        # frequency wp to s = j wp tan(w T/2) / tan(wp T/2)
+        k = 2.0 / dt if prewarp_rad_s is None else prewarp_rad_s / math.tan(prewarp_rad_s * dt / 2)
+        want = expr.freqresp(k * np.tan(w * dt / 2))
+    else:
+        want = d.freqresp(w)
+    if not np.allclose(d.sos_freqresp(w), want, rtol=1e-6, atol=1e-12 * np.abs(want).max()):
+        raise ExportError("the second-order sections do not reproduce the discretized filter to 1e-6 "
+                          f"(a badly conditioned {r.den.size - 1}th-order filter?)")
     return d
 
 

@@ -439,7 +439,8 @@ def _spectral_factor(coeffs_u, w_ref):
     return q / q[-1]
 
 
-def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, points=800, w_ref=None):
+def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, points=800, w_ref=None,
+                         extra_degrees=0):
     """A prefilter ``F`` (``F(0) = 1``, stable, minimum phase) centring ``|F T|`` in the corridor.
 
     ``|F(j w)|^2 = N(w^2)/D(w^2)`` is linear in the coefficients of ``N`` and
@@ -448,8 +449,10 @@ def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, p
     ``t`` (scipy's HiGHS LP) gives the most centred ``F`` of those degrees,
     and spectral factorization gives ``F`` itself.
 
-    Returns ``(expression, t)``: ``t`` in (0, 1] is how much of the free
-    window is kept on each side (0 = touching an edge).
+    With ``extra_degrees``, both degrees are raised by up to that much when
+    the asked ones admit no fit.  Returns ``(expression, t)``: ``t`` in
+    (0, 1] is how much of the free window is kept on each side (0 = touching
+    an edge).
     """
     w, f, tmin, tmax, ltl, ltu = _corridor(problem, controller_expr, points)
     lo, hi = ltl - tmin, ltu - tmax
@@ -460,10 +463,17 @@ def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, p
     w_ref = w_ref or float(np.sqrt(f.min() * f.max()))
     u = (w / w_ref) ** 2
     u_extra = np.geomspace(1e-6 * u.min(), 1e6 * u.max(), 300)
-    x = _lp_window(num_degree, den_degree, u, lo, hi, u_extra)
-    if x is None:
-        raise ShapingError(f"prefilter: no |F|^2 of numerator degree {num_degree} and denominator degree "
-                           f"{den_degree} (in w^2) fits the corridor; try higher degrees")
+    tried = []
+    for extra in range(extra_degrees + 1):
+        nn, nd = num_degree + extra, den_degree + extra
+        tried.append(f"{nn}/{nd}")
+        x = _lp_window(nn, nd, u, lo, hi, u_extra)
+        if x is not None:
+            num_degree, den_degree = nn, nd
+            break
+    else:
+        raise ShapingError(f"prefilter: no |F|^2 of degrees {', '.join(tried)} (numerator/denominator, in w^2) "
+                           "fits the corridor")
     # where the free window is wide, also ask for up to 1 dB (a quarter of the window) on each
     # side, so that the prefilter is not left touching an edge where there is room
     room = np.minimum(math.log(10 ** (1 / 20)), (hi - lo) / 4)
