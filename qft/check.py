@@ -87,22 +87,17 @@ def high_frequency_gain(expr):
 
 def _violation_db(problem, controller, spec, omega):
     """Excess over the limit in dB, ``(n_plants, n_omega)``, with values and limits."""
+    if spec.type == "tracking" and problem.prefilter is None:
+        return _spread_violation(problem, controller, spec, omega)
     P = problem.plant.freqresp(omega)
     C = controller.freqresp(omega)[None, :]
     if spec.type != "tracking":
         value = closed_loop_values(spec.type, P, C)
         limit = np.abs(spec.weight.freqresp(omega))[None, :]
         return _db(value / limit), value, np.broadcast_to(limit, value.shape)
-    L = C * P
-    with np.errstate(divide="ignore", invalid="ignore"):
-        T = np.abs(L / (1 + L))
+    T = closed_loop_values("stability", P, C)
     tl = np.abs(spec.lower.freqresp(omega))[None, :]
     tu = np.abs(spec.upper.freqresp(omega))[None, :]
-    if problem.prefilter is None:
-        spread = T.max(axis=0, keepdims=True) / T.min(axis=0, keepdims=True)
-        limit = tu / tl
-        return np.broadcast_to(_db(spread / limit), T.shape), np.broadcast_to(spread, T.shape), \
-            np.broadcast_to(limit, T.shape)
     FT = np.abs(problem.prefilter.freqresp(omega))[None, :] * T
     over, under = _db(FT / tu), _db(tl / FT)
     limit = np.where(over >= under, tu, tl)
@@ -110,10 +105,8 @@ def _violation_db(problem, controller, spec, omega):
 
 
 def _spread_violation(problem, controller, spec, omega):
-    P = problem.plant.freqresp(omega)
-    L = controller.freqresp(omega)[None, :] * P
-    with np.errstate(divide="ignore", invalid="ignore"):
-        T = np.abs(L / (1 + L))
+    """``max|T| / min|T|`` over plants against ``|TU| / |TL|``, shaped ``(1, n_omega)``."""
+    T = closed_loop_values("stability", problem.plant.freqresp(omega), controller.freqresp(omega)[None, :])
     ratio = T.max(axis=0) / T.min(axis=0)
     limit = spec.limit(omega)
     return _db(ratio / limit)[None, :], ratio[None, :], limit[None, :]

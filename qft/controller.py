@@ -26,7 +26,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .errors import ExpressionError
 from .expr import Expression
 
 __all__ = ["Free", "Element", "Structure", "ELEMENTS", "parse_elements"]
@@ -38,6 +37,15 @@ ELEMENTS = {
     "notch": ("wn", "zeta_zero", "zeta_pole"), "pid": ("kp", "ki", "kd"), "pidd2": ("k2", "k1", "k0", "ki"),
 }
 _POSITIVE = {"w", "wn", "zero", "pole"}
+_QUAD = "(s^2/{0}^2 + 2*{%d}*s/{0} + 1)"
+#: element -> expression template over its fields
+_TEXT = {
+    "gain": "{0}", "integrator": "s^-{0}", "differentiator": "s^{0}",
+    "real_zero": "(s/{0} + 1)", "real_pole": "1/(s/{0} + 1)",
+    "complex_zero": _QUAD % 1, "complex_pole": "1/" + _QUAD % 1,
+    "lead_lag": "(s/{0} + 1)/(s/{1} + 1)", "notch": _QUAD % 1 + "/" + _QUAD % 2,
+    "pid": "({0} + {1}/s + {2}*s)", "pidd2": "({0}*s^2 + {1}*s + {2} + {3}/s)",
+}
 _INTEGER = {"n"}
 
 
@@ -59,28 +67,7 @@ class Element:
 
     def text(self, values=None):
         v = [repr(float(x)) if not isinstance(x, int) else str(x) for x in (values or self.values)]
-        k = self.kind
-        if k == "gain":
-            return v[0]
-        if k == "integrator":
-            return f"s^-{v[0]}"
-        if k == "differentiator":
-            return f"s^{v[0]}"
-        if k == "real_zero":
-            return f"(s/{v[0]} + 1)"
-        if k == "real_pole":
-            return f"1/(s/{v[0]} + 1)"
-        if k == "complex_zero":
-            return f"(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)"
-        if k == "complex_pole":
-            return f"1/(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)"
-        if k == "lead_lag":
-            return f"(s/{v[0]} + 1)/(s/{v[1]} + 1)"
-        if k == "notch":
-            return f"(s^2/{v[0]}^2 + 2*{v[1]}*s/{v[0]} + 1)/(s^2/{v[0]}^2 + 2*{v[2]}*s/{v[0]} + 1)"
-        if k == "pid":
-            return f"({v[0]} + {v[1]}/s + {v[2]}*s)"
-        return f"({v[0]}*s^2 + {v[1]}*s + {v[2]} + {v[3]}/s)"
+        return _TEXT[self.kind].format(*v)
 
     def to_yaml(self, values=None):
         vals = values or self.values
@@ -191,12 +178,3 @@ def _value(raw, field, kind, key, col):
         col.add(key, f"must be > 0 rad/s, got {raw!r}")
         return None
     return int(raw) if field in _INTEGER else float(raw)
-
-
-def check_expression(structure, path, col):
-    """The structure's expression (fixed structures), or None with problems reported."""
-    try:
-        return structure.expression()
-    except ExpressionError as exc:
-        col.add(path, str(exc))
-        return None
