@@ -1,7 +1,14 @@
 """Atomic writers for the CSV, JSON, text and image artefacts.
 
 Every file is written to a temporary file in the destination folder, flushed
-and renamed over the target, so a reader never sees a half-written file.
+and renamed over the target, so a reader never sees a half-written file.  The
+temporary file is created with mode ``0o666`` less the umask (not the ``0600``
+of :func:`tempfile.mkstemp`), so the result has the permissions of a file made
+by ``open()``.  Targets that a rename cannot replace by a regular file -- device
+nodes, FIFOs, sockets, folders, anything under ``/proc``, ``/sys`` or ``/dev`` --
+are refused with :class:`qft.outdir.OutputError` (see
+:func:`qft.outdir.check_output_file`).  For a whole ``--out DIR`` use
+:class:`qft.outdir.OutputDir` and pass ``out.path(name)`` to these writers.
 """
 
 from __future__ import annotations
@@ -12,9 +19,12 @@ import io
 import json
 import math
 import os
-import tempfile
+from collections.abc import Iterable, Iterator, Sequence
+from typing import Any, Protocol
 
 import numpy as np
+
+from qft.outdir import OutputError, _check_file_target, _show, create_temp_file
 
 __all__ = ["atomic_path", "write_text", "write_csv", "write_json", "save_figure",
            "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
@@ -22,24 +32,95 @@ __all__ = ["atomic_path", "write_text", "write_csv", "write_json", "save_figure"
 BOUNDS_HEADER = ("spec", "omega", "phase_deg", "forbidden_lo_db", "forbidden_hi_db")
 
 
+class _HasRows(Protocol):
+    def rows(self) -> Iterable[Sequence[Any]]: ...
+
+
+class _HasTable(Protocol):
+    def table(self) -> tuple[Sequence[str], Iterable[Sequence[Any]]]: ...
+
+
+class _Figure(Protocol):
+    def savefig(self, fname: Any, **kwargs: Any) -> Any: ...
+
+
 @contextlib.contextmanager
-def atomic_path(path):
-    """Yield a temporary path next to ``path``; rename it over ``path`` on success."""
+def atomic_path(path: str | os.PathLike[str], option: str = "output file") -> Iterator[str]:
+    """Yield a temporary path next to ``path``; rename it over ``path`` on success.
+
+    The folder of ``path`` is created if missing.  If the block raises, the
+    temporary file is removed and ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.  ``"-"`` is an ordinary file name here.
+    option : str
+        How to name the target in error messages (``"--json"``).
+
+    Yields
+    ------
+    str
+        A new empty file in the same folder, with the suffix of ``path`` and
+        mode ``0o666 & ~umask``; write it (or replace it) inside the block.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a device, FIFO, socket, folder or under ``/proc``,
+        ``/sys``, ``/dev``; or an ``OSError`` occurred while writing (disk
+        full, no permission).  ``OutputError`` is an ``OSError``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     target = os.path.join(d, "out.txt")
+    ...     with atomic_path(target) as tmp:
+    ...         with open(tmp, "w") as fh:
+    ...             _ = fh.write("done\\n")
+    ...     open(target).read()
+    'done\\n'
+    """
     path = os.fspath(path)
+    _check_file_target(path, option)
     folder = os.path.dirname(os.path.abspath(path))
-    os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=os.path.splitext(path)[1], dir=folder)
-    os.close(fd)
+    tmp = None
     try:
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = create_temp_file(folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+        os.close(fd)
         yield tmp
         os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(tmp)
-        raise
+        tmp = None
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"{option} {_show(path)}: cannot write: {exc.strerror or exc}") from exc
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
 
 
-def write_text(path, text):
+def write_text(path: str | os.PathLike[str], text: str) -> None:
+    """Write ``text`` to ``path`` atomically (UTF-8, ``\\n`` line ends, synced to disk).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file; see :func:`atomic_path` for what is refused.
+    text : str
+        The whole content.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_text(os.path.join(d, "a.txt"), "x\\n")
+    ...     open(os.path.join(d, "a.txt")).read()
+    'x\\n'
+    """
     with atomic_path(path) as tmp:
         with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
             fh.write(text)
@@ -47,7 +128,7 @@ def write_text(path, text):
             os.fsync(fh.fileno())
 
 
-def _cell(x):
+def _cell(x: Any) -> str:
     if isinstance(x, (float, np.floating)):
         x = float(x)
         if math.isinf(x):
@@ -56,7 +137,26 @@ def _cell(x):
     return str(x)
 
 
-def write_csv(path, header, rows):
+def write_csv(path: str | os.PathLike[str], header: Sequence[str], rows: Iterable[Sequence[Any]]) -> None:
+    """Write a CSV file atomically; floats keep full precision, infinities are ``inf``/``-inf``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.
+    header : sequence of str
+        Column names.
+    rows : iterable of sequences
+        One sequence per row; floats are written with ``repr`` (round-trip exact).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_csv(os.path.join(d, "t.csv"), ["omega", "mag_db"], [(1.0, float("-inf"))])
+    ...     open(os.path.join(d, "t.csv")).read()
+    'omega,mag_db\\n1.0,-inf\\n'
+    """
     buf = io.StringIO()
     w = csv.writer(buf, lineterminator="\n")
     w.writerow(header)
@@ -65,23 +165,93 @@ def write_csv(path, header, rows):
     write_text(path, buf.getvalue())
 
 
-def write_json(path, data):
+def write_json(path: str | os.PathLike[str], data: Any) -> None:
+    """Write ``data`` as indented JSON atomically; NaN and infinities are refused.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.
+    data : object
+        JSON-serializable data (``ValueError`` for NaN/inf floats).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     write_json(os.path.join(d, "r.json"), {"passed": True})
+    ...     open(os.path.join(d, "r.json")).read()
+    '{\\n  "passed": true\\n}\\n'
+    """
     write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
 
 
-def save_figure(fig, path, **kwargs):
-    """``fig.savefig`` through a temporary file (format from ``path``'s suffix)."""
+def save_figure(fig: _Figure, path: str | os.PathLike[str], **kwargs: Any) -> None:
+    """``fig.savefig`` through a temporary file (format from ``path``'s suffix).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure to save.
+    path : str or os.PathLike
+        Target file; its suffix (``.png``, ``.svg``) picks the format, ``png`` if none.
+    **kwargs
+        Passed to ``savefig`` (``dpi``, ``bbox_inches`` ...).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> from matplotlib.figure import Figure
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     save_figure(Figure(), os.path.join(d, "f.svg"))
+    ...     open(os.path.join(d, "f.svg")).read(5)
+    '<?xml'
+    """
     fmt = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format=fmt, **kwargs)
 
 
-def write_bounds_csv(path, bounds):
+def write_bounds_csv(path: str | os.PathLike[str], bounds: _HasRows) -> None:
+    """Write ``bounds.csv`` (columns :data:`BOUNDS_HEADER`; omega in rad/s, phase in deg, dB).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.
+    bounds : qft.bounds.Bounds
+        Bounds whose ``rows()`` give ``(spec, omega, phase_deg, lo_db, hi_db)``.
+    """
     write_csv(path, BOUNDS_HEADER, bounds.rows())
 
 
-def read_bounds_csv(path):
-    """Rows of a ``bounds.csv`` as tuples ``(spec, omega, phase_deg, lo_db, hi_db)``."""
+def read_bounds_csv(path: str | os.PathLike[str]) -> list[tuple[str, float, float, float, float]]:
+    """Rows of a ``bounds.csv`` as tuples ``(spec, omega, phase_deg, lo_db, hi_db)``.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A file written by :func:`write_bounds_csv`.
+
+    Returns
+    -------
+    list of tuple
+        ``(spec, omega [rad/s], phase_deg [deg], forbidden_lo_db [dB], forbidden_hi_db [dB])``.
+
+    Raises
+    ------
+    ValueError
+        The header is not :data:`BOUNDS_HEADER`.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     p = os.path.join(d, "bounds.csv")
+    ...     write_csv(p, BOUNDS_HEADER, [("all", 1.0, -180.0, -3.0, float("inf"))])
+    ...     read_bounds_csv(p)
+    [('all', 1.0, -180.0, -3.0, inf)]
+    """
     with open(path, newline="", encoding="utf-8") as fh:
         reader = csv.reader(fh)
         header = tuple(next(reader))
@@ -90,6 +260,15 @@ def read_bounds_csv(path):
         return [(r[0], float(r[1]), float(r[2]), float(r[3]), float(r[4])) for r in reader]
 
 
-def write_templates_csv(path, templates):
+def write_templates_csv(path: str | os.PathLike[str], templates: _HasTable) -> None:
+    """Write ``templates.csv``: omega [rad/s], parameters, is_nominal, mag_db [dB], phase_deg [deg].
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.
+    templates : qft.templates.TemplateSet
+        Templates whose ``table()`` gives ``(header, rows)``.
+    """
     header, rows = templates.table()
     write_csv(path, header, rows)
