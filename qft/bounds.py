@@ -31,6 +31,7 @@ import numpy as np
 from ._arrays import readonly
 
 from .errors import SpecError
+from .spectypes import SPEC_TABLE, TRACKING
 from .templates import compute_templates
 
 __all__ = ["Bounds", "compute_bounds", "forbidden_intervals", "phase_grid", "spec_coefficients",
@@ -85,20 +86,13 @@ def spec_coefficients(spec_type, P, P0, W):
     """
     P = np.asarray(P, dtype=complex)
     r = P / P0
-    one = np.ones_like(r)
-    zero = np.zeros_like(r)
-    if spec_type == "stability":
-        return zero, r, one, r, W
-    if spec_type == "output_disturbance":
-        return one, zero, one, r, W
-    if spec_type == "input_disturbance":
-        return P, zero, one, r, W
-    if spec_type == "control_effort":
-        return zero, one / P0, one, r, W
-    if spec_type == "tracking":
+    if spec_type == TRACKING:
         ri, rk = _tracking_pairs(r, hull_vertices(1.0 / r))
         return ri, ri * rk, rk, ri * rk, W
-    raise ValueError(f"unknown spec type {spec_type!r}")
+    kind = SPEC_TABLE.get(spec_type)
+    if kind is None or kind.coefficients is None:
+        raise ValueError(f"unknown spec type {spec_type!r}")
+    return (*kind.coefficients(P, P0, r), W)
 
 
 def _tracking_pairs(r, k):

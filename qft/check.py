@@ -13,17 +13,18 @@ Three independent checks:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
 from .bounds import forbidden_intervals, union
-from .errors import SpecError
+from .loop import ContinuousLoop, Design, Loop, continuous_stability, high_frequency_gain
+from .report import (DenseGrid, DesignFrequencyRow, FrequencyMargin, Report, SpecResult, Spread, Stability,
+                     WorstPoint, json_clean)
+from .spectypes import SPEC_TABLE, TRACKING
 
-__all__ = ["Report", "LoopController", "check_design", "closed_loop_values", "continuous_controller",
-           "dense_grid", "stability", "rolloff_cost"]
-
-PADE_ORDER = 8
+__all__ = ["Report", "check_design", "check_problem", "closed_loop_values", "dense_grid", "stability",
+           "rolloff_cost", "RolloffCost", "as_loop", "high_frequency_gain", "EQUALITY_TOL_DB"]
 
 #: Margins within this many dB of zero count as equality.  Tracking corridors
 #: close at DC (TL(0) = TU(0) = 1): a loop with integral action and F(0) = 1
@@ -46,67 +47,48 @@ def _db(x):
 
 def closed_loop_values(spec_type, P, C):
     """``|quantity|`` of a weight spec for plants ``P`` and controller ``C`` (complex arrays)."""
-    L = C * P
-    with np.errstate(divide="ignore", invalid="ignore"):
-        if spec_type == "stability":
-            return np.abs(L / (1 + L))
-        if spec_type == "output_disturbance":
-            return np.abs(1 / (1 + L))
-        if spec_type == "input_disturbance":
-            return np.abs(P / (1 + L))
-        if spec_type == "control_effort":
-            return np.abs(C / (1 + L))
-    raise ValueError(spec_type)
+    kind = SPEC_TABLE.get(spec_type)
+    if kind is None or kind.value is None:
+        raise ValueError(spec_type)
+    return kind.value(P, C)
 
 
-@dataclass(frozen=True)
-class LoopController:
-    """What the checker needs of a controller.
-
-    ``freqresp(omega)`` is its frequency response (a sampled-data controller
-    includes its hold), ``stability(problem)`` the closed-loop stability of
-    every plant (a dict as :func:`stability` returns).
-    """
-
-    description: str
-    freqresp: object
-    stability: object
-    expression: object = None
+def stability(problem, controller_expr) -> Stability:
+    """Closed-loop stability of every plant of ``problem`` with a continuous controller expression."""
+    return continuous_stability(problem.plant, controller_expr)
 
 
-def continuous_controller(expr):
-    """A continuous controller given by an expression in ``s``."""
-    return LoopController(str(expr), expr.freqresp, lambda problem: stability(problem, expr), expr)
+def as_loop(design_or_loop) -> Loop:
+    """A :class:`Loop` from a loop (returned as is) or a :class:`Design` (its realized loop)."""
+    if isinstance(design_or_loop, Loop):
+        return design_or_loop
+    if isinstance(design_or_loop, Design):
+        return design_or_loop.loop()
+    raise TypeError(f"expected a qft.loop.Design or Loop, got {type(design_or_loop).__name__}")
 
 
-def high_frequency_gain(expr):
-    """``(lim s^r C(s), r)`` for ``s -> inf``, ``r`` the relative degree (den minus num degree)."""
-    r = expr.rational()
-    return float(r.num[0] / r.den[0]), int(r.relative_degree)
-
-
-def _violation_db(problem, controller, spec, omega):
+def _violation_db(problem, loop, spec, omega):
     """Excess over the limit in dB, ``(n_plants, n_omega)``, with values and limits."""
-    if spec.type == "tracking" and problem.prefilter is None:
-        return _spread_violation(problem, controller, spec, omega)
+    if spec.type == TRACKING and not loop.has_prefilter:
+        return _spread_violation(problem, loop, spec, omega)
     P = problem.plant.freqresp(omega)
-    C = controller.freqresp(omega)[None, :]
-    if spec.type != "tracking":
+    C = loop.controller_response(omega)[None, :]
+    if spec.type != TRACKING:
         value = closed_loop_values(spec.type, P, C)
         limit = np.abs(spec.weight.freqresp(omega))[None, :]
         return _db(value / limit), value, np.broadcast_to(limit, value.shape)
     T = closed_loop_values("stability", P, C)
     tl = np.abs(spec.lower.freqresp(omega))[None, :]
     tu = np.abs(spec.upper.freqresp(omega))[None, :]
-    FT = np.abs(problem.prefilter.freqresp(omega))[None, :] * T
+    FT = np.abs(loop.prefilter_response(omega))[None, :] * T
     over, under = _db(FT / tu), _db(tl / FT)
     limit = np.where(over >= under, tu, tl)
     return np.maximum(over, under), FT, limit
 
 
-def _spread_violation(problem, controller, spec, omega):
+def _spread_violation(problem, loop, spec, omega):
     """``max|T| / min|T|`` over plants against ``|TU| / |TL|``, shaped ``(1, n_omega)``."""
-    T = closed_loop_values("stability", problem.plant.freqresp(omega), controller.freqresp(omega)[None, :])
+    T = closed_loop_values("stability", problem.plant.freqresp(omega), loop.controller_response(omega)[None, :])
     ratio = T.max(axis=0) / T.min(axis=0)
     limit = spec.limit(omega)
     return _db(ratio / limit)[None, :], ratio[None, :], limit[None, :]
@@ -158,189 +140,58 @@ def _margin_at(l, lo, hi):
     return float(d.min())
 
 
-def stability(problem, controller_expr):
-    """Closed-loop stability of every plant with a continuous controller.
-
-    Returns a dict with ``passed``, ``nominal_stable``, ``unstable_plants``
-    (parameter values and the largest pole real part) and the method used.
-    """
-    import control
-
-    plant, C = problem.plant, controller_expr.rational()
-    unstable, nominal_stable, worst = [], True, -math.inf
-    pade = False
-    for i in range(plant.n_plants):
-        L = C * plant.rational(i)
-        num, den = L.num, L.den
-        if L.delay > 0:
-            pade = True
-            pn, pd = control.pade(L.delay, PADE_ORDER)
-            num, den = np.polymul(num, pn), np.polymul(den, pd)
-        poles = np.roots(np.polyadd(num, den))
-        re = float(poles.real.max()) if poles.size else -math.inf
-        worst = max(worst, re)
-        tol = 1e-9 * max(1.0, float(np.abs(poles).max()) if poles.size else 1.0)
-        if not re < -tol:
-            unstable.append({"parameters": plant.parameters_of(i), "max_pole_real": re})
-            if i == 0:
-                nominal_stable = False
-    method = "roots of num(CP) + den(CP)" + (f", dead time by Pade order {PADE_ORDER}" if pade else "")
-    return {"passed": not unstable, "nominal_stable": nominal_stable, "unstable_plants": unstable,
-            "n_plants": plant.n_plants, "max_pole_real": worst, "method": method}
-
-
-@dataclass
-class Report:
-    """The checker's verdict; :meth:`to_dict` gives the JSON report."""
-
-    passed: bool
-    specs: list
-    stability: dict
-    design_frequencies: list
-    dense: dict
-    controller: str
-    prefilter: str | None
-    warnings: list = field(default_factory=list)
-    hf_gain: float | None = None
-    relative_degree: int | None = None
-
-    def to_dict(self):
-        def clean(x):
-            if isinstance(x, float) and not math.isfinite(x):
-                return None
-            if isinstance(x, dict):
-                return {k: clean(v) for k, v in x.items()}
-            if isinstance(x, list):
-                return [clean(v) for v in x]
-            return x
-
-        return clean({
-            "passed": self.passed,
-            "controller": {"expression": self.controller, "hf_gain": self.hf_gain,
-                           "hf_gain_db": None if not self.hf_gain else 20 * math.log10(abs(self.hf_gain)),
-                           "relative_degree": self.relative_degree},
-            "prefilter": None if self.prefilter is None else {"expression": self.prefilter},
-            "specs": self.specs,
-            "stability": self.stability,
-            "design_frequencies": self.design_frequencies,
-            "dense_grid": self.dense,
-            "warnings": self.warnings,
-        })
-
-    def to_text(self):
-        out = [f"controller: {self.controller}"]
-        if self.hf_gain is not None:
-            out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
-                       f" ({20 * math.log10(abs(self.hf_gain)):.2f} dB), relative degree {self.relative_degree}")
-        if self.prefilter:
-            out.append(f"prefilter:  {self.prefilter}")
-        out.append("")
-        out.append("1. nominal loop at the design frequencies (margin to the nearest forbidden edge, dB)")
-        head = "   omega rad/s  |L0| dB  phase deg  " + "  ".join(f"{s['label']:>18}" for s in self.specs)
-        out.append(head + "   all")
-        for k, row in enumerate(self.design_frequencies):
-            cells = []
-            for s in self.specs:
-                m = s["design_frequencies"][k]["margin_db"]
-                cells.append(f"{'-':>18}" if m is None and not s["design_frequencies"][k]["applies"]
-                             else f"{_fmt(m):>18}")
-            out.append(f"   {row['omega']:>11g}  {row['mag_db']:>7.2f}  {row['phase_deg']:>9.2f}  "
-                       + "  ".join(cells) + f"   {_fmt(row['margin_db'])} {'ok' if row['passed'] else 'FAIL'}")
-        out.append("")
-        d = self.dense
-        out.append(f"2. every plant on a dense grid ({d['points']} points, {d['omega_min']:g} to "
-                   f"{d['omega_max']:g} rad/s, refined at peaks)")
-        for s in self.specs:
-            w = s["worst"]
-            where = ", ".join(f"{k}={v:.6g}" for k, v in w["parameters"].items())
-            out.append(f"   {s['label']:<20} {'ok  ' if s['dense_passed'] else 'FAIL'} worst {w['value']:.4g}"
-                       f" vs limit {w['limit']:.4g} (margin {w['margin_db']:+.2f} dB) at omega="
-                       f"{w['omega']:.4g} rad/s [{where}] ({w['kind']})")
-            if "spread" in s and s.get("prefilter_used"):
-                sp = s["spread"]
-                out.append(f"   {'':<20}      spread max|T|/min|T| margin {sp['margin_db']:+.2f} dB at "
-                           f"omega={sp['omega']:.4g} rad/s")
-        out.append("")
-        st = self.stability
-        out.append(f"3. closed-loop stability of all {st['n_plants']} plants: "
-                   + ("ok" if st["passed"] else f"FAIL ({len(st['unstable_plants'])} unstable)")
-                   + f"; nominal {'stable' if st['nominal_stable'] else 'UNSTABLE'}; "
-                   f"largest pole real part {st['max_pole_real']:.4g} ({st['method']})")
-        for u in st["unstable_plants"][:10]:
-            out.append(f"   unstable: {u['parameters']} max Re(pole) = {u['max_pole_real']:.4g}")
-        for w in self.warnings:
-            out.append(f"warning: {w}")
-        out.append("")
-        out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self._failures())))
-        return "\n".join(out)
-
-    def _failures(self):
-        fails = []
-        for s in self.specs:
-            bad = [d for d in s["design_frequencies"] if d["applies"] and not d["passed"]]
-            if bad:
-                at = ", ".join(f"{d['omega']:g}" for d in bad)
-                fails.append(f"{s['label']} bounds at omega = {at}")
-            if not s["dense_passed"]:
-                w = s["worst"]
-                fails.append(f"{s['label']} dense grid by {-w['margin_db']:.2f} dB at {w['omega']:.4g} rad/s")
-        if not self.stability["passed"]:
-            fails.append(f"{len(self.stability['unstable_plants'])} unstable plants")
-        return fails
-
-
-def _fmt(m):
-    return "none" if m is None or m == math.inf else f"{m:+.2f}"
-
-
-def check_design(problem, points=1000, decades=1.0, controller=None):
-    """Check a controller (and ``problem.prefilter``) against every spec.
+def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> Report:
+    """Check a design (or one loop form of it) against every spec of ``problem``.
 
     Parameters
     ----------
     problem : qft.spec.Problem
-        Must have a controller.
+        Plant set, design frequencies and specs.
+    design : qft.loop.Design or qft.loop.Loop
+        A :class:`~qft.loop.Design` is checked as its realized continuous loop
+        (the controller with its roll-off); any :class:`~qft.loop.Loop`
+        (sampled-data, firmware cascade) is checked as it is.
     points : int
         Dense grid size before refinement (>= 1000 recommended).
     decades : float
         How far beyond the design frequencies the dense grid reaches, in decades.
-    controller : LoopController, optional
-        Default: the problem's controller with its realization roll-off, if any.
 
     Returns
     -------
     Report
+        Typed, frozen; ``report.to_dict()`` is the documented JSON.
+
+    Example
+    -------
+    >>> problem, design = qft.load("specs/pitch.yaml")      # doctest: +SKIP
+    >>> check_design(problem, design).passed                 # doctest: +SKIP
+    False
     """
-    if controller is None:
-        if problem.controller is None:
-            raise SpecError("controller: no controller to check; give one in the spec or with --controller")
-        controller = continuous_controller(problem.realized_controller)
+    loop = as_loop(design)
     omega = problem.frequencies
     P = problem.plant.freqresp(omega)
     P0 = P[0]
-    L0 = controller.freqresp(omega) * P0
+    L0 = loop.controller_response(omega) * P0
     mag = np.abs(L0)
     phase = np.angle(L0)
     phase_deg = np.degrees(phase)
     phase_deg = np.where(phase_deg > 0, phase_deg - 360.0, phase_deg)
 
     specs = []
-    per_freq_intervals = [[] for _ in omega]
+    per_freq_intervals: list[list] = [[] for _ in omega]
     for spec in problem.specs:
         rows = []
         applies = spec.applies(omega)
         for j, w in enumerate(omega):
             if not applies[j]:
-                rows.append({"omega": float(w), "applies": False, "margin_db": None, "passed": True})
+                rows.append(FrequencyMargin(float(w), False, None, True))
                 continue
             flat = forbidden_intervals(spec.type, P[:, j], P0[j], float(spec.limit(w)), [phase[j]])
             per_freq_intervals[j].append(flat)
             _, lo, hi = flat
             m = _margin_at(mag[j], lo, hi)
-            rows.append({"omega": float(w), "applies": True, "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
-        entry = {"type": spec.type, "label": spec.label, "design_frequencies": rows,
-                 "bounds_passed": all(r["passed"] for r in rows)}
-        if spec.frequencies is None and spec.type != "tracking":
+            rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB))
+        if spec.frequencies is None and spec.type != TRACKING:
             grid = dense_grid(problem, points, decades)
         else:
             # a spec restricted to some design frequencies, and tracking, hold
@@ -349,158 +200,117 @@ def check_design(problem, points=1000, decades=1.0, controller=None):
             # realizable design meets TL far above the band it is designed for
             f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
             grid = np.union1d(np.geomspace(f.min(), f.max(), int(points)), f) if f.size > 1 else f
-        w = _worst_on_grid(lambda g: _violation_db(problem, controller, spec, g), grid)
+        w = _worst_on_grid(lambda g, spec=spec: _violation_db(problem, loop, spec, g), grid)
         kind = spec.type
-        if spec.type == "tracking":
-            kind = "prefilter envelope TL <= |F T| <= TU" if problem.prefilter is not None \
+        spread, used = None, None
+        if spec.type == TRACKING:
+            used = loop.has_prefilter
+            kind = "prefilter envelope TL <= |F T| <= TU" if used \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
-            sp = _worst_on_grid(lambda g: _spread_violation(problem, controller, spec, g), grid)
-            entry["spread"] = {"value": sp["value"], "limit": sp["limit"], "margin_db": -sp["violation_db"],
-                               "omega": sp["omega"], "passed": sp["violation_db"] <= EQUALITY_TOL_DB}
-            entry["prefilter_used"] = problem.prefilter is not None
-        entry["worst"] = {"value": w["value"], "limit": w["limit"], "margin_db": -w["violation_db"],
-                          "omega": w["omega"], "parameters": problem.plant.parameters_of(w["plant"]),
-                          "kind": kind}
-        entry["dense_passed"] = w["violation_db"] <= EQUALITY_TOL_DB
-        entry["passed"] = entry["bounds_passed"] and entry["dense_passed"]
-        specs.append(entry)
+            sp = _worst_on_grid(lambda g, spec=spec: _spread_violation(problem, loop, spec, g), grid)
+            spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
+                            sp["violation_db"] <= EQUALITY_TOL_DB)
+        worst = WorstPoint(w["value"], w["limit"], -w["violation_db"], w["omega"],
+                           problem.plant.parameters_of(w["plant"]), kind)
+        specs.append(SpecResult(spec.type, spec.label, tuple(rows), all(r.passed for r in rows), worst,
+                                w["violation_db"] <= EQUALITY_TOL_DB, spread, used))
 
-    design = []
+    rows_all = []
     for j, w in enumerate(omega):
         if per_freq_intervals[j]:
             _, lo, hi = union(*per_freq_intervals[j])
             m = _margin_at(mag[j], lo, hi)
         else:
             m = math.inf
-        design.append({"omega": float(w), "mag_db": float(_db(mag[j])), "phase_deg": float(phase_deg[j]),
-                       "margin_db": m, "passed": m >= -EQUALITY_TOL_DB})
+        rows_all.append(DesignFrequencyRow(float(w), float(_db(mag[j])), float(phase_deg[j]), m,
+                                           m >= -EQUALITY_TOL_DB))
 
-    st = controller.stability(problem)
+    st = loop.stability(problem.plant)
     warnings = []
-    if problem.prefilter is not None:
-        dc = _dc_gain(problem.prefilter)
+    if loop.has_prefilter:
+        dc = loop.prefilter_dc_gain()
         if dc is not None and abs(dc - 1.0) > 1e-6:
             warnings.append(f"the prefilter's DC gain is {dc:.6g}, not 1: the tracked output "
                             f"settles at {dc:.6g} times the reference")
-    if any(s.type == "tracking" for s in problem.specs) and problem.prefilter is None:
+    if any(s.type == TRACKING for s in problem.specs) and not loop.has_prefilter:
         warnings.append("no prefilter: tracking is judged on the closed-loop spread only")
     grid = dense_grid(problem, points, decades)
-    dense = {"points": int(grid.size), "omega_min": float(grid.min()), "omega_max": float(grid.max()),
-             "refined": "3 rounds around the 8 highest peaks",
-             "tracking_span": "tracking is checked over the span of its design frequencies"}
-    passed = all(s["passed"] for s in specs) and st["passed"] and all(d["passed"] for d in design)
-    hf = high_frequency_gain(controller.expression) if controller.expression is not None else (None, None)
-    return Report(passed, specs, st, design, dense, controller.description,
-                  None if problem.prefilter is None else str(problem.prefilter), warnings, *hf)
+    dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
+    passed = all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
+    hf, rd = loop.hf_gain()
+    return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
+                  loop.kind, tuple(warnings), hf, rd)
 
 
-def _dc_gain(expr):
-    try:
-        r = expr.rational()
-    except SpecError:
-        return None
-    num, den = r.num, r.den
-    if den[-1] == 0:
-        return None
-    return float(num[-1] / den[-1])
+@dataclass(frozen=True)
+class SpecCost:
+    """What the roll-off costs one spec on the dense grid (positive = less margin when realized)."""
+
+    label: str
+    ideal_margin_db: float
+    realized_margin_db: float
+
+    @property
+    def cost_db(self) -> float:
+        return self.ideal_margin_db - self.realized_margin_db
 
 
-def rolloff_cost(ideal, realized):
-    """What the realization costs: margins (dB) of the ideal and realized controllers.
+@dataclass(frozen=True)
+class RolloffCost:
+    """The ideal and the realized controller compared (:func:`rolloff_cost`)."""
 
-    Returns a dict with, per spec, the dense-grid worst margins and their
-    difference, and the smallest design-frequency margins and their difference
-    (positive cost = the realized controller has less margin).
+    ideal_passed: bool
+    realized_passed: bool
+    ideal_design_margin_db: float
+    realized_design_margin_db: float
+    specs: tuple[SpecCost, ...]
+    realization: dict | None = None
+
+    def to_dict(self) -> dict:
+        d = {"ideal_passed": self.ideal_passed, "realized_passed": self.realized_passed,
+             "design_margin_db": {"ideal": self.ideal_design_margin_db, "realized": self.realized_design_margin_db,
+                                  "cost": self.ideal_design_margin_db - self.realized_design_margin_db},
+             "specs": [{"label": s.label, "ideal_margin_db": s.ideal_margin_db,
+                        "realized_margin_db": s.realized_margin_db, "cost_db": s.cost_db} for s in self.specs]}
+        if self.realization is not None:
+            d["realization"] = self.realization
+        return json_clean(d)
+
+    def lines(self) -> list[str]:
+        """Lines describing what the roll-off costs."""
+        out = []
+        if self.realization is not None:
+            r = self.realization
+            out.append(f"realization: {r['rolloff']} roll-off at {r['wf_rad_s']:g} rad/s, R(s) = {r['filter']}")
+        out.append(f"  ideal controller {'passes' if self.ideal_passed else 'fails'}, realized "
+                   f"{'passes' if self.realized_passed else 'fails'}; smallest design-frequency margin "
+                   f"{_fmt(self.ideal_design_margin_db)} -> {_fmt(self.realized_design_margin_db)} dB")
+        for s in self.specs:
+            out.append(f"  {s.label:<20} dense-grid margin {s.ideal_margin_db:+.2f} -> "
+                       f"{s.realized_margin_db:+.2f} dB (roll-off costs {s.cost_db:+.2f} dB)")
+        return out
+
+
+def _fmt(m):
+    return "none" if m is None or m == math.inf else f"{m:+.2f}"
+
+
+def rolloff_cost(ideal: Report, realized: Report, realization: dict | None = None) -> RolloffCost:
+    """What the realization costs: margins (dB) of the ideal and realized controllers."""
+    return RolloffCost(ideal.passed, realized.passed, ideal.smallest_design_margin_db,
+                       realized.smallest_design_margin_db,
+                       tuple(SpecCost(a.label, a.worst.margin_db, b.worst.margin_db)
+                             for a, b in zip(ideal.specs, realized.specs)), realization)
+
+
+def check_problem(problem, design: Design, points: int = 1000,
+                  decades: float = 1.0) -> tuple[Report, RolloffCost | None]:
+    """Check the design's realized loop; with a roll-off, also what it costs against the ideal one.
+
+    Returns ``(report, cost)``; ``cost`` is None without a realization roll-off.
     """
-    def smallest(report):
-        vals = [d["margin_db"] for d in report.design_frequencies]
-        return min(vals) if vals else math.inf
-
-    out = {"ideal_passed": ideal.passed, "realized_passed": realized.passed,
-           "design_margin_db": {"ideal": smallest(ideal), "realized": smallest(realized),
-                                "cost": smallest(ideal) - smallest(realized)},
-           "specs": []}
-    for a, b in zip(ideal.specs, realized.specs):
-        out["specs"].append({"label": a["label"], "ideal_margin_db": a["worst"]["margin_db"],
-                             "realized_margin_db": b["worst"]["margin_db"],
-                             "cost_db": a["worst"]["margin_db"] - b["worst"]["margin_db"]})
-    return out
-
-
-def check_problem(problem, points=1000, decades=1.0):
-    """Check the problem's (realized) controller.
-
-    Returns ``(report, cost)``: with a realization roll-off, ``cost`` compares
-    the ideal and the realized controller (:func:`rolloff_cost`), else None.
-    """
-    report = check_design(problem, points, decades)
-    if problem.realization is None or problem.realization.rolloff == "none":
+    report = check_design(problem, design.loop(), points, decades)
+    if not design.has_rolloff:
         return report, None
-    ideal = check_design(problem, points, decades, continuous_controller(problem.controller))
-    cost = rolloff_cost(ideal, report)
-    cost["realization"] = problem.realization.to_dict()
-    return report, cost
-
-
-def cost_text(cost):
-    """Lines describing what the roll-off costs."""
-    r = cost["realization"]
-    d = cost["design_margin_db"]
-    lines = [f"realization: {r['rolloff']} roll-off at {r['wf_rad_s']:g} rad/s, R(s) = {r['filter']}",
-             f"  ideal controller {'passes' if cost['ideal_passed'] else 'fails'}, realized "
-             f"{'passes' if cost['realized_passed'] else 'fails'}; smallest design-frequency margin "
-             f"{_fmt(d['ideal'])} -> {_fmt(d['realized'])} dB"]
-    for s in cost["specs"]:
-        lines.append(f"  {s['label']:<20} dense-grid margin {s['ideal_margin_db']:+.2f} -> "
-                     f"{s['realized_margin_db']:+.2f} dB (roll-off costs {s['cost_db']:+.2f} dB)")
-    return lines
-
-
-def time_validation(problem, duration_s=None, points=2000):
-    """Step responses of ``F T`` for every plant against the steps of TL and TU.
-
-    Uses the realized controller and the prefilter (python-control).  Returns
-    a dict: ``passed`` (every response inside the envelope), ``worst_excursion``
-    (largest distance outside, in units of the step), where and for which
-    plant, the time grid and responses (for plotting), and the step response
-    of the plant-input disturbance ``P/(1+L)`` of every plant.
-    """
-    import control
-
-    tracking = [s for s in problem.specs if s.type == "tracking"]
-    if not tracking:
-        raise SpecError("specs: time-domain validation needs a tracking spec (TL, TU)")
-    if problem.controller is None or problem.prefilter is None:
-        raise SpecError("controller/prefilter: time-domain validation needs both")
-    spec = tracking[0]
-
-    def tf(expr):
-        r = expr.rational()
-        if r.delay:
-            raise SpecError(f"{expr}: a dead time is not supported in the time-domain validation")
-        return control.tf(r.num, r.den)
-
-    tl, tu = tf(spec.lower), tf(spec.upper)
-    if duration_s is None:
-        poles = np.r_[tl.poles(), tu.poles()]
-        slow = np.abs(poles.real[poles.real < 0]).min() if np.any(poles.real < 0) else 1.0
-        duration_s = 8.0 / slow
-    t = np.linspace(0.0, duration_s, points)
-    C, F = tf(problem.realized_controller), tf(problem.prefilter)
-    lo = control.step_response(tl, t).outputs
-    up = control.step_response(tu, t).outputs
-    ys, ds = [], []
-    for i in range(problem.plant.n_plants):
-        r = problem.plant.rational(i)
-        P = control.tf(r.num, r.den)
-        L = C * P
-        ys.append(control.step_response(F * control.feedback(L, 1), t).outputs)
-        ds.append(control.step_response(control.feedback(P, C), t).outputs)
-    Y = np.array(ys)
-    exc = np.maximum(Y - up, lo - Y)
-    i, j = np.unravel_index(np.argmax(exc), exc.shape)
-    worst = float(exc[i, j])
-    return {"passed": bool(worst <= 1e-9), "worst_excursion": worst, "at_time_s": float(t[j]),
-            "parameters": problem.plant.parameters_of(int(i)), "cases_outside": int((exc.max(axis=1) > 1e-9).sum()),
-            "n_plants": problem.plant.n_plants, "disturbance_peak": float(np.abs(np.array(ds)).max()),
-            "t": t, "responses": Y, "lower": lo, "upper": up, "disturbance": np.array(ds)}
+    ideal = check_design(problem, design.ideal_loop(), points, decades)
+    return report, rolloff_cost(ideal, report, design.realization.to_dict())

@@ -24,3 +24,7 @@ class SpecError(QFTError, ValueError):
 
 class ExpressionError(SpecError):
     """An expression could not be parsed or evaluated."""
+
+
+class ExportError(QFTError):
+    """The design cannot be exported as asked (the message says why)."""

@@ -26,7 +26,7 @@ import numpy as np
 
 from qft.outdir import OutputError, _check_file_target, _show, create_temp_file
 
-__all__ = ["atomic_path", "write_text", "write_csv", "write_json", "save_figure",
+__all__ = ["csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text", "write_csv", "write_json", "save_figure",
            "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
 
 BOUNDS_HEADER = ("spec", "omega", "phase_deg", "forbidden_lo_db", "forbidden_hi_db")
@@ -157,12 +157,7 @@ def write_csv(path: str | os.PathLike[str], header: Sequence[str], rows: Iterabl
     ...     open(os.path.join(d, "t.csv")).read()
     'omega,mag_db\\n1.0,-inf\\n'
     """
-    buf = io.StringIO()
-    w = csv.writer(buf, lineterminator="\n")
-    w.writerow(header)
-    for row in rows:
-        w.writerow([_cell(x) for x in row])
-    write_text(path, buf.getvalue())
+    write_text(path, csv_text(header, rows))
 
 
 def write_json(path: str | os.PathLike[str], data: Any) -> None:
@@ -272,3 +267,24 @@ def write_templates_csv(path: str | os.PathLike[str], templates: _HasTable) -> N
     """
     header, rows = templates.table()
     write_csv(path, header, rows)
+
+
+def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:
+    """The text of a CSV table (as :func:`write_csv` writes it), for writers such as :class:`qft.outdir.OutputDir`."""
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(header)
+    for row in rows:
+        w.writerow([_cell(x) for x in row])
+    return buf.getvalue()
+
+
+def bounds_csv_text(bounds: _HasRows) -> str:
+    """The text of ``bounds.csv`` (header :data:`BOUNDS_HEADER`)."""
+    return csv_text(BOUNDS_HEADER, bounds.rows())
+
+
+def templates_csv_text(templates: _HasTable) -> str:
+    """The text of ``templates.csv``."""
+    header, rows = templates.table()
+    return csv_text(header, rows)

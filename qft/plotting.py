@@ -91,22 +91,27 @@ def plot_bounds(bounds, label="all", ax=None, ylim=None, omega_indices=None):
     return ax
 
 
-def plot_nichols(problem, bounds, label="all", ax=None, omega_dense=None):
-    """The full chart: bounds, M-circle grid and the nominal loop ``C P0``.
+def plot_nichols(problem, bounds, loop=None, label="all", ax=None, omega_dense=None):
+    """The full chart: bounds, M-circle grid and the nominal loop ``C P0`` of ``loop``.
 
-    The loop is drawn over a dense frequency range; the design frequencies
-    are marked on it in their bound's colour.
+    ``loop`` is a :class:`qft.loop.Loop` (or a :class:`qft.loop.Design`,
+    drawn as its realized loop: the loop the checker judges); None draws the
+    bounds only.  The loop is drawn over a dense frequency range; the design
+    frequencies are marked on it in their bound's colour.
     """
     import control
 
+    from .check import as_loop
+
+    loop = None if loop is None else as_loop(loop)
     ax = ax if ax is not None else new_axes()
     colours = _colours(bounds.omega.size)
     ylim = None
-    if problem.controller is not None:
+    if loop is not None:
         w = np.geomspace(problem.frequencies.min() / 10, problem.frequencies.max() * 10, 2000) \
             if omega_dense is None else omega_dense
         w = np.union1d(w, problem.frequencies)
-        L = problem.controller.freqresp(w) * problem.plant.freqresp(w)[0]
+        L = loop.open_loop(problem.plant, w)[0]
         mag = 20 * np.log10(np.abs(L))
         ph = _loop_phase_window(np.degrees(np.unwrap(np.angle(L))))
         at = np.searchsorted(w, problem.frequencies)
@@ -116,8 +121,8 @@ def plot_nichols(problem, bounds, label="all", ax=None, omega_dense=None):
         ylim = (lo, hi)
     plot_bounds(bounds, label, ax=ax, ylim=ylim)
     control.nichols_grid(ax=ax, label_cl_phases=False)
-    if problem.controller is not None:
-        ax.plot(ph, mag, "k-", lw=1.4, label="nominal loop L0 = C P0")
+    if loop is not None:
+        ax.plot(ph, mag, "k-", lw=1.4, label=f"nominal loop L0 = C P0 ({loop.kind})")
         for k, j in enumerate(at):
             ax.plot(ph[j], mag[j], "o", ms=7, mfc=colours[k], mec="k", zorder=4)
     ax.set_xlim(-360, 0)
@@ -170,3 +175,29 @@ def plot_all_cases(hist, key, ax=None, title="", scale=1.0, ylabel=""):
     for k in range(hist[key].shape[0]):
         ax.plot(hist["t"][k], hist[key][k] * scale, color="tab:blue", lw=0.6, alpha=0.5)
     return _finish(ax, "time (s)", ylabel, title, legend=False)
+
+
+def time_figures(tv):
+    """``{name: Figure}`` of a :class:`qft.timedomain.TimeValidation`: step envelope and disturbance step."""
+    ax = plot_step_envelope(tv.t, tv.responses, tv.lower, tv.upper,
+                            title=f"step responses of F T, {tv.n_plants} plants, vs TL/TU steps")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("output / reference step")
+    figs = {"step_envelope": ax.figure}
+    ax = new_axes((10, 5))
+    for row in tv.disturbance:
+        ax.plot(tv.t, row, color="tab:red", lw=0.6, alpha=0.5)
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("output per unit input-disturbance step")
+    ax.set_title("plant-input disturbance step, every plant")
+    ax.grid(True, alpha=0.3)
+    figs["disturbance_step"] = ax.figure
+    return figs
+
+
+def nichols_figures(problem, bounds, loop=None):
+    """``{name: Figure}``: ``nichols`` (every spec) and ``nichols_<spec>`` (one per spec), of ``loop``."""
+    figs = {"nichols": plot_nichols(problem, bounds, loop).figure}
+    for label in bounds.labels[:-1]:
+        figs["nichols_" + label.replace("#", "_")] = plot_nichols(problem, bounds, loop, label=label).figure
+    return figs

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import _merge, forbidden_at_own_phase, hull_vertices
-from .check import check_design, continuous_controller, dense_grid, high_frequency_gain
+from .check import check_design, dense_grid
+from .loop import ContinuousLoop, Design, PADE_ORDER, high_frequency_gain
 from .errors import QFTError
 
 __all__ = ["ShapingError", "ControllerDesign", "design_controller", "design_prefilter", "admissible_gains"]
@@ -37,16 +38,17 @@ class ShapingError(QFTError):
     """No design was found, or the structure cannot be searched."""
 
 
-def _realize(problem, expr):
-    return problem.realization.apply(expr) if problem.realization is not None else expr
+def _realize(realization, expr):
+    return realization.apply(expr) if realization is not None else expr
 
 
 class _Problem:
     """Everything precomputed for fast gain solving."""
 
     def __init__(self, problem, dense=True, dense_points=300, tracking_points=40, tracking_share=1.0,
-                 dense_tracking=True, spec_margin_db=0.0):
+                 dense_tracking=True, spec_margin_db=0.0, realization=None):
         self.problem = problem
+        self.realization = realization
         w = problem.frequencies
         self.groups = []
         if dense:
@@ -80,7 +82,7 @@ class _Problem:
             if r.delay:
                 import control
 
-                pn, pd = control.pade(r.delay, 8)
+                pn, pd = control.pade(r.delay, PADE_ORDER)
                 polys.append((np.polymul(r.num, pn), np.polymul(r.den, pd)))
             else:
                 polys.append((r.num, r.den))
@@ -115,7 +117,7 @@ class _Problem:
         return bool(np.all(ev.real < -1e-9 * np.maximum(1.0, np.abs(ev))))
 
 
-def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None, coverage=None):
+def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, realization=None, _pre=None, coverage=None):
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
@@ -123,8 +125,8 @@ def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, _pre=None, 
     their union in ``(0, inf)``, each piece shrunk by ``margin_db`` at both
     ends (pieces narrower than that are dropped).
     """
-    pre = _pre or _Problem(problem, dense)
-    shape = _realize(problem, shape_expr)
+    pre = _pre or _Problem(problem, dense, realization=realization)
+    shape = _realize(pre.realization, shape_expr)
     los, his = [], []
     for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]
@@ -168,8 +170,10 @@ def _fewest_forbidding(lo, hi):
     return float(best)
 
 
-@dataclass
+@dataclass(frozen=True)
 class ControllerDesign:
+    """An automatically designed controller, verified by the full checker."""
+
     structure: object
     free_values: tuple
     gain: float
@@ -189,7 +193,7 @@ class ControllerDesign:
 
 def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage)
-    real = _realize(problem, shape_expr).rational()
+    real = _realize(pre.realization, shape_expr).rational()
     for a, b in pieces[:6]:
         k = a if a > 0 else None
         if k is None:
@@ -204,7 +208,7 @@ def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     return None
 
 
-def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margin_db=0.05, dense=True,
+def design_controller(problem, design: Design, structure=None, time_budget_s=30.0, seed=0, margin_db=0.05, dense=True,
                       dense_tracking=True, spec_margin_db=0.2,
                       maxiter=60, popsize=12, progress=None, points=1000, tracking_share=None):
     """Search the structure's free parameters for the least high-frequency gain.
@@ -221,18 +225,18 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
     """
     from scipy.optimize import differential_evolution, minimize
 
-    structure = structure or problem.controller_structure
+    structure = structure or design.controller_structure
     if structure is None or not structure.auto_gain:
         raise ShapingError("controller: automatic design needs a controller given as elements with "
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
     free = structure.free
     t0 = time.perf_counter()
     if tracking_share is None:
-        designs_prefilter = bool(problem.prefilter_synthesis or (problem.prefilter_structure is not None
-                                                                 and not problem.prefilter_structure.is_fixed))
+        designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
+                                                                and not design.prefilter_structure.is_fixed))
         tracking_share = 0.8 if designs_prefilter else 1.0
     pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
-                   spec_margin_db=spec_margin_db)
+                   spec_margin_db=spec_margin_db, realization=design.realization)
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
     cache = {}
@@ -257,7 +261,7 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
         if k is None:
             val = 1e3 + (cov[0] if cov else 0.0)
         else:
-            hf, _ = high_frequency_gain(_realize(problem, shape))
+            hf, _ = high_frequency_gain(_realize(design.realization, shape))
             val = math.log10(k * abs(hf))
         cache[key] = val
         return val
@@ -290,26 +294,23 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
     for x in candidates:
         x = clip(x) if free else x
         shape = shape_of(x)
-        hf_unit = abs(high_frequency_gain(_realize(problem, shape))[0])
+        hf_unit = abs(high_frequency_gain(_realize(design.realization, shape))[0])
         for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
             k = _solve_gain(pre, problem, shape, m)
             if k is None or (best_val is not None and best_val < 1e3
                              and math.log10(k * hf_unit) > best_val + math.log10(1.5)):
                 break           # the cheap piece vanished: a far costlier gain is no answer
             expr = structure.expression(tuple(10 ** np.asarray(x)), k)
-            realized = _realize(problem, expr)
-            import dataclasses
-
-            report = check_design(dataclasses.replace(problem, controller=expr, prefilter=None), points,
-                                  controller=continuous_controller(realized))
+            realized = _realize(design.realization, expr)
+            report = check_design(problem, ContinuousLoop(realized), points)
             # dense mode: the dense check must pass (tracking: the spread, before any prefilter);
             # design-frequencies mode: the bounds at the design frequencies and stability only
-            ok = report.stability["passed"] and all(
-                s["bounds_passed"] and (s["dense_passed"] or not dense)
-                for s in report.specs if s["type"] != "tracking")
-            spread_ok = all(s["bounds_passed"] and (s.get("spread", {}).get("passed", True)
-                                                    or not (dense and dense_tracking))
-                            for s in report.specs if s["type"] == "tracking")
+            ok = report.stability.passed and all(
+                s.bounds_passed and (s.dense_passed or not dense)
+                for s in report.specs if s.type != "tracking")
+            spread_ok = all(s.bounds_passed and (s.spread is None or s.spread.passed
+                                                 or not (dense and dense_tracking))
+                            for s in report.specs if s.type == "tracking")
             if ok and spread_ok:
                 hf, rd = high_frequency_gain(realized)
                 if progress:
@@ -317,14 +318,14 @@ def design_controller(problem, structure=None, time_budget_s=30.0, seed=0, margi
                 return ControllerDesign(structure, tuple(10 ** np.asarray(x)), k, expr, realized, hf, rd, report,
                                         count[0], time.perf_counter() - t0, "dense" if dense else
                                         "design frequencies only", m)
-    raise ShapingError(_why(pre, problem, structure, candidates[0] if candidates else None, shape_of))
+    raise ShapingError(_why(pre, candidates[0] if candidates else None, shape_of))
 
 
-def _why(pre, problem, structure, x, shape_of):
+def _why(pre, x, shape_of):
     """Which specs block the best shape: the frequencies where no gain is admissible."""
     if x is None:
         return "no shape was evaluated"
-    shape = _realize(problem, shape_of(x))
+    shape = _realize(pre.realization, shape_of(x))
     blocked = []
     for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]

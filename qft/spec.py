@@ -18,13 +18,14 @@ import yaml
 from .errors import ExpressionError, SpecError
 from .expr import Expression
 from .controller import parse_elements
+from .loop import Design
 from .plant import Parameter, Plant
+from .spectypes import SPEC_TYPES
 from .realize import FRAMES, ROLLOFFS, Realization, Vehicle
 
-__all__ = ["Spec", "Problem", "load_spec", "parse_spec", "SPEC_TYPES", "implied_margins"]
+__all__ = ["Spec", "Problem", "load", "load_spec", "parse", "parse_spec", "SPEC_TYPES", "implied_margins"]
 
 SPEC_VERSION = 1
-SPEC_TYPES = ("stability", "output_disturbance", "input_disturbance", "control_effort", "tracking")
 _TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description",
              "realization", "vehicle"}
 _REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
@@ -68,29 +69,21 @@ class Spec:
 
 @dataclass(frozen=True)
 class Problem:
-    """A validated QFT problem."""
+    """A validated QFT problem: the plant set, design frequencies and specs.
+
+    The candidate design (controller, prefilter, realization) is a separate
+    :class:`qft.loop.Design`; :func:`load` returns both.  ``vehicle`` is the
+    airframe's actuation (for export), part of the hardware, not of the design.
+    """
 
     name: str
     plant: Plant
     frequencies: np.ndarray
     specs: tuple
-    controller: Expression | None = None
-    prefilter: Expression | None = None
     source: str | None = None
     sha256: str | None = None
     raw: dict = field(default=None, repr=False, compare=False)
-    realization: Realization | None = None
     vehicle: Vehicle | None = None
-    controller_structure: object = None
-    prefilter_structure: object = None
-    prefilter_synthesis: tuple | None = None
-
-    @property
-    def realized_controller(self):
-        """The controller with the realization roll-off (the one that is checked)."""
-        if self.controller is None or self.realization is None:
-            return self.controller
-        return self.realization.apply(self.controller)
 
     def spec(self, label):
         for s in self.specs:
@@ -363,8 +356,8 @@ def _vehicle(body, col):
     return Vehicle(axis, frame, vals["arm_length_m"], vals["kT"], kq, thrust, imax)
 
 
-def parse_spec(data, source=None, text=None):
-    """Validate a spec already loaded from YAML (a dict); return a :class:`Problem`."""
+def parse(data, source=None, text=None):
+    """Validate a spec already loaded from YAML (a dict); return ``(Problem, Design)``."""
     col = _Collector()
     if not isinstance(data, dict):
         raise SpecError(f"the spec must be a mapping of keys, got {type(data).__name__}")
@@ -445,17 +438,22 @@ def parse_spec(data, source=None, text=None):
     if col.problems:
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
-    return Problem(name, plant, np.asarray(freqs), tuple(specs), controller, prefilter, source, sha, data,
-                   realization, vehicle, c_struct, f_struct, f_synth)
+    problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
+    return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth)
 
 
-def load_spec(path):
-    """Read and validate a spec file; raise :class:`SpecError` listing every problem.
+def parse_spec(data, source=None, text=None):
+    """Validate a spec already loaded from YAML (a dict); return its :class:`Problem` only."""
+    return parse(data, source, text)[0]
+
+
+def load(path):
+    """Read and validate a spec file: ``(Problem, Design)``; :class:`SpecError` lists every problem.
 
     Example
     -------
-    >>> problem = load_spec("specs/pitch.yaml")   # doctest: +SKIP
-    >>> problem.plant.n_plants                    # doctest: +SKIP
+    >>> problem, design = load("specs/pitch.yaml")   # doctest: +SKIP
+    >>> problem.plant.n_plants                       # doctest: +SKIP
     37
     """
     try:
@@ -467,21 +465,9 @@ def load_spec(path):
         data = yaml.safe_load(text)
     except yaml.YAMLError as exc:
         raise SpecError(f"{path}: not valid YAML: {exc}") from None
-    return parse_spec(data, source=str(path), text=text)
+    return parse(data, source=str(path), text=text)
 
 
-def override(problem, controller=None, prefilter=None):
-    """``problem`` with controller and/or prefilter replaced by expression text."""
-    import dataclasses
-
-    problems, changes = [], {}
-    for key, text in (("controller", controller), ("prefilter", prefilter)):
-        if text is None:
-            continue
-        try:
-            changes[key] = Expression.parse(text, allowed_names=())
-        except ExpressionError as exc:
-            problems.append(f"--{key}: {exc}")
-    if problems:
-        raise SpecError(problems)
-    return dataclasses.replace(problem, **changes)
+def load_spec(path):
+    """Read and validate a spec file; its :class:`Problem` (see :func:`load` for the design too)."""
+    return load(path)[0]

@@ -1,0 +1,105 @@
+"""``qft design --auto``: controller search, then the prefilter, as one library call.
+
+:func:`auto_design` returns the designed :class:`qft.loop.Design` and the text
+of ``design.yaml`` (the spec with the designed controller and prefilter); it
+writes nothing.  The CLI prints and writes what it returns.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import yaml
+
+from .errors import SpecError
+from .loop import Design
+
+__all__ = ["AutoDesign", "auto_design"]
+
+
+@dataclass(frozen=True)
+class AutoDesign:
+    """The result of an automatic design: the fixed design, a summary and ``design.yaml``."""
+
+    design: Design
+    info: dict
+    yaml_text: str
+    lines: tuple
+
+
+def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int = 0, dense: bool = True,
+                points: int = 1000, tracking_share: float | None = None,
+                progress: Callable[[float], None] | None = None) -> AutoDesign:
+    """Design the controller of least high-frequency gain for ``design``'s structure, then its prefilter.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+    design : qft.loop.Design
+        With ``controller_structure`` (elements with ``gain: auto``) and
+        optionally a prefilter structure or a prefilter to synthesize.
+    time_budget_s : float
+        Search budget in s (the controller search takes 85-95 % of it).
+    seed : int
+        Seed of the differential evolution (deterministic unless the budget cuts it).
+    dense : bool
+        Enforce the bounds on a dense grid (default) or at the design frequencies only.
+    points : int
+        Dense-grid points of the verifying check.
+    tracking_share : float, optional
+        Share (in dB) of the tracking corridor the loop's spread may use.
+    progress : callable, optional
+        Called with the fraction done, in [0, 1].
+
+    Returns
+    -------
+    AutoDesign
+    """
+    from .shaping import design_controller, design_prefilter, synthesize_prefilter
+
+    if design.controller_structure is None or not design.controller_structure.auto_gain:
+        raise SpecError("controller: --auto needs the controller as a list of elements with 'gain: auto'")
+    f_struct = design.prefilter_structure
+    c_budget = time_budget_s * (0.85 if f_struct is not None and f_struct.free else 0.95)
+    cd = design_controller(problem, design, time_budget_s=c_budget, seed=seed, dense=dense, progress=progress,
+                           points=points, tracking_share=tracking_share)
+    pf_info, F, f_vals = None, design.prefilter, None
+    if design.prefilter_synthesis is not None:
+        nn, nd = design.prefilter_synthesis
+        F, t = synthesize_prefilter(problem, cd.realized, nn, nd, extra_degrees=2)
+        used = F.rational()
+        pf_info = {"expression": str(F), "method": f"LP on |F|^2, asked degrees {nn}/{nd} in w^2, used "
+                                                   f"{used.num.size - 1}/{used.den.size - 1}",
+                   "window_kept": t}
+    elif f_struct is not None and not f_struct.is_fixed:
+        F, f_vals, pos, mdb = design_prefilter(problem, cd.realized, f_struct,
+                                               time_budget_s=max(time_budget_s - c_budget, 2.0), seed=seed)
+        pf_info = {"expression": str(F), "worst_normalized_position": pos, "worst_margin_db": mdb}
+    designed = replace(design, controller=cd.expression, prefilter=F, controller_structure=None,
+                       prefilter_structure=None, prefilter_synthesis=None)
+    data = dict(problem.raw or {})
+    data["controller"] = cd.to_yaml()
+    if design.prefilter_synthesis is not None:
+        data["prefilter"] = str(F)
+    elif f_vals is not None:
+        data["prefilter"] = f_struct.instantiate(f_vals).to_yaml()
+    hf_db = 20 * math.log10(abs(cd.hf_gain))
+    info = {"hf_gain": cd.hf_gain, "hf_gain_db": hf_db, "relative_degree": cd.relative_degree,
+            "mode": cd.mode, "seed": seed, "evaluations": cd.evaluations, "elapsed_s": round(cd.elapsed_s, 2),
+            "margin_db": cd.margin_db, "controller": str(cd.expression), "prefilter": pf_info}
+    info["text"] = (f"automatic design ({cd.mode}, seed {seed}, {cd.evaluations} shapes in {cd.elapsed_s:.1f} s): "
+                    f"C(s) = {cd.expression}; realized high-frequency gain {cd.hf_gain:.6g} "
+                    f"({hf_db:.2f} dB), relative degree {cd.relative_degree}")
+    header = (f"# Designed by `qft design --auto` (seed {seed}, {cd.mode}); realized high-frequency gain "
+              f"{cd.hf_gain:.6g} (lim s^{cd.relative_degree} C(s)).\n")
+    lines = [info["text"]]
+    if pf_info and "window_kept" in pf_info:
+        lines.append(f"prefilter F(s) = {F} ({pf_info['method']}): centred with {pf_info['window_kept']:.3f} of the "
+                     "free window kept on each side (1 = exactly centred, 0 = touching an edge)")
+    elif pf_info:
+        lines.append(f"prefilter F(s) = {F}: worst normalized position in the corridor "
+                     f"{pf_info['worst_normalized_position']:.3f} (0.5 = centred), worst margin "
+                     f"{pf_info['worst_margin_db']:+.3f} dB")
+    return AutoDesign(designed, info, header + yaml.safe_dump(data, sort_keys=False, width=100), tuple(lines))

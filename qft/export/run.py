@@ -1,0 +1,197 @@
+"""``qft export``: discretize, re-verify every loop form, render every target (nothing written here)."""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..check import check_design
+from ..errors import ExportError
+from ..loop import Design
+from ..report import Report, json_clean
+from .discretize import METHODS, discretize, verification
+from .loops import CascadeLoop, SampledDataLoop
+from .render import ardupilot_param_text, c_header, export_date, px4_params_text, slug
+from .stacks import stack_parameters
+
+__all__ = ["ExportResult", "run_export", "summarize", "regressions", "TARGETS", "MAX_RATE_HZ"]
+
+TARGETS = ("yaml", "c", "ardupilot", "px4")
+#: Highest loop rate accepted (Hz): far above any flight stack's 8 kHz; above
+#: it the state-space sampled-data test is ill-conditioned for slow plants.
+MAX_RATE_HZ = 100_000.0
+
+
+def summarize(report: Report) -> dict:
+    """The compact check summary the export YAML records for each loop form."""
+    return json_clean({"passed": report.passed, "controller": report.controller,
+                       "specs": {s.label: {"passed": s.passed, "margin_db": s.worst.margin_db,
+                                           "design_margin_db": s.smallest_design_margin_db}
+                                 for s in report.specs},
+                       "stability": {"passed": report.stability.passed,
+                                     "unstable": len(report.stability.unstable_plants)},
+                       "design_frequencies_passed": all(d.passed for d in report.design_frequencies)})
+
+
+def regressions(reference, other):
+    """What ``other`` fails that ``reference`` met (list of strings)."""
+    out = []
+    for a, b in zip(reference.specs, other.specs):
+        if a.passed and not b.passed:
+            out.append(f"{a.label} (margin {a.worst.margin_db:+.2f} -> {b.worst.margin_db:+.2f} dB)")
+    if reference.stability.passed and not other.stability.passed:
+        out.append("closed-loop stability")
+    return out
+
+
+@dataclass(frozen=True)
+class ExportResult:
+    """Everything ``qft export`` writes: ``files`` maps file names to text; ``lines`` what it prints.
+
+    ``loops`` holds the loop forms that were checked (``sampled_data`` and one
+    per flight stack), ``reports`` their check reports (and ``continuous``).
+    """
+
+    files: dict
+    data: dict
+    passed: bool
+    lines: tuple
+    loops: dict
+    reports: dict
+
+
+def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_rad_s=None, targets=("yaml", "c"),
+               points=1000, spec_name=None, progress=None):
+    """Discretize, verify and render every requested target (nothing is written here).
+
+    Raises :class:`ExportError` before anything is rendered when a target
+    cannot be produced.  ``passed`` is False when a sampled-data or firmware
+    loop fails a spec that the continuous (realized) design met.
+    """
+    from .. import __version__
+
+    tick = progress or (lambda label: None)
+    bad = [t for t in targets if t not in TARGETS]
+    if bad:
+        raise ExportError(f"--target: unknown {', '.join(bad)}; valid targets: {', '.join(TARGETS)}")
+    if design.controller is None:
+        raise ExportError("controller: no controller to export")
+    if method not in METHODS:
+        raise ExportError(f"--method: expected one of {', '.join(METHODS)}, got {method!r}")
+    if isinstance(fs_hz, bool) or not (isinstance(fs_hz, (int, float)) and math.isfinite(fs_hz)
+                                       and 0 < fs_hz <= MAX_RATE_HZ):
+        raise ExportError(f"--rate must be a finite rate in (0, {MAX_RATE_HZ:g}] Hz, got {fs_hz!r}")
+    nyquist = math.pi * fs_hz
+    realized = design.realized_controller
+    name = spec_name or slug(problem.name)
+    # refuse early: every target must be producible before anything is computed at length
+    stack = {t: stack_parameters(problem, design, t, fs_hz) for t in ("ardupilot", "px4") if t in targets}
+    tick("discretize")
+    dc = discretize(realized, fs_hz, method, prewarp_rad_s)
+    df = discretize(design.prefilter, fs_hz, method, prewarp_rad_s) if design.prefilter is not None else None
+    below = problem.frequencies[problem.frequencies < nyquist]
+    up_to = float(below.max()) if below.size else 0.5 * nyquist
+    ver = {"controller": verification(dc, realized, up_to)}
+    if df is not None:
+        ver["prefilter"] = verification(df, design.prefilter, up_to)
+
+    tick("check continuous")
+    cont = check_design(problem, design.loop(), points)
+    tick("check sampled-data")
+    sampled_loop = SampledDataLoop(dc, df)
+    disc = check_design(problem, sampled_loop, points)
+    loops, reports = {"sampled_data": sampled_loop}, {"continuous": cont, "sampled_data": disc}
+    checks = {"continuous": summarize(cont), "sampled_data": summarize(disc)}
+    failures = {"sampled_data": regressions(cont, disc)}
+    lines = [f"continuous (realized) design: {'PASS' if cont.passed else 'FAIL'}",
+             f"sampled-data loop at {fs_hz:g} Hz ({method}): {'PASS' if disc.passed else 'FAIL'}",
+             f"  controller error up to {up_to:g} rad/s: gain {ver['controller']['max_gain_error_pct']:.3f} %, "
+             f"phase {ver['controller']['max_phase_error_deg']:.3f} deg"]
+    if df is not None:
+        lines.append(f"  prefilter error up to {up_to:g} rad/s: gain {ver['prefilter']['max_gain_error_pct']:.3f} %, "
+                     f"phase {ver['prefilter']['max_phase_error_deg']:.3f} deg")
+    for s_c, s_d in zip(cont.specs, disc.specs):
+        lines.append(f"  {s_c.label:<20} margin {s_c.worst.margin_db:+.2f} dB continuous, "
+                     f"{s_d.worst.margin_db:+.2f} dB sampled-data")
+
+    v = problem.vehicle
+    torque_limit = v.torque_full_scale_nm if v is not None else None
+    files = {}
+    fw = {}
+    for t, (cas, params, fd_hz) in stack.items():
+        tick(f"check {t}")
+        ctrl = CascadeLoop(cas, t, 1.0 / fs_hz, v.torque_full_scale_nm, fd_hz,
+                           target_filter_hz=fd_hz if t == "ardupilot" else None, prefilter=design.prefilter)
+        rep = check_design(problem, ctrl, points)
+        loops[t], reports[t] = ctrl, rep
+        fw[t] = {"parameters": dict(params), "cascade_torque_units": cas.__dict__, "check": summarize(rep)}
+        failures[t] = regressions(cont, rep)
+        lines.append(f"{t} cascade (firmware-equivalent, {fs_hz:g} Hz): {'PASS' if rep.passed else 'FAIL'}"
+                     + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB" for s in rep.specs))
+        form = ("(s + Ka)(Kd s^2 + Kp s + Ki)/s" if t == "ardupilot" else "(s + Ka)(Kp + Ki/s) + Kd s^2")
+        notes = [f"Design: C(s) = {design.controller}  (torque N m per rad of {v.axis} error)",
+                 f"Exact factorization C(s) = {form} with Ka = {cas.Ka:.9g} 1/s,",
+                 f"  Kp = {cas.Kp:.9g}, Ki = {cas.Ki:.9g}, Kd = {cas.Kd:.9g} (N m per rad/s, per rad, per rad/s^2)",
+                 f"Normalization: full-scale rate-controller output = {v.torque_full_scale_nm:.6g} N m "
+                 f"({v.frame} frame, arm {v.arm_length_m:g} m, max thrust {v.max_thrust_n:.6g} N per motor,",
+                 "  thrust linear in the motor command; the mixer's largest pitch/roll command drives one side",
+                 "  to +T_max/2 and the other to -T_max/2 about hover). Gains below are torque gains / full scale.",
+                 "Continuous gains in the stack's units: the firmware discretizes P, I and D itself.",
+                 f"D-term filter {fd_hz:.6g} Hz from the realization roll-off at {design.realization.wf_rad_s:g} rad/s.",
+                 f"Loop rate assumed {fs_hz:g} Hz. The prefilter F(s) = {design.prefilter} is not a parameter of",
+                 "  this stack: apply it to the attitude setpoint (it is in the C header and the export YAML).",
+                 f"Firmware-equivalent check of this cascade: {'PASS' if rep.passed else 'FAIL'}."]
+        if t == "ardupilot":
+            notes.insert(7, "AC_PID: D acts on the rate error, so the feedback loop equals the factorized design;"
+                            " FLTT filters the rate target (set to the D filter frequency).")
+            files[f"{name}.param"] = ardupilot_param_text(problem.name, params, notes)
+        else:
+            notes.insert(7, "mc_rate_control: D acts on the measured rate (angular acceleration), hence the"
+                            " factorization above, which equals the design's feedback loop exactly."
+                            f" D filter: IMU_DGYRO_CUTOFF = {fd_hz:.6g} Hz is assumed (not written).")
+            files[f"{name}.params"] = px4_params_text(problem.name, params, notes)
+
+    data = {
+        "qft_export": 1,
+        "provenance": {"toolkit": f"qft {__version__}",
+                       "spec": os.path.basename(problem.source) if problem.source else None,
+                       "spec_sha256": problem.sha256,
+                       "date_utc": export_date()},
+        "signals": {"controller_input": f"{v.axis if v else 'attitude'} error e = F(r) - y, rad",
+                    "controller_output": "torque command, N m",
+                    "sign_convention": "negative feedback: u = C e, e = F r - y; positive u raises y",
+                    "prefilter": "F acts on the reference r only"},
+        "sample_rate_hz": float(fs_hz), "method": method, "prewarp_rad_s": prewarp_rad_s,
+        "continuous": {"controller": str(design.controller),
+                       "prefilter": None if design.prefilter is None else str(design.prefilter),
+                       "realization": None if design.realization is None else design.realization.to_dict(),
+                       "realized_controller": str(realized)},
+        "discrete": {"controller": dc.to_dict(), "prefilter": None if df is None else df.to_dict()},
+        "verification": {"frequency_response": ver, "checks": checks,
+                         "firmware": {t: {"check": f["check"], "parameters": f["parameters"]} for t, f in fw.items()},
+                         "regressions": failures},
+        "limits": {"torque_max_nm": torque_limit,
+                   "note": "full-scale torque of the vehicle block" if torque_limit else "no vehicle block"},
+    }
+    if "yaml" in targets:
+        import json
+
+        import yaml
+
+        files[f"{name}.qftexport.yaml"] = yaml.safe_dump(data, sort_keys=False, width=100)
+        files[f"{name}.qftexport.json"] = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    if "c" in targets:
+        from scipy.signal import sosfilt
+
+        rng = np.random.default_rng(20161)
+        x = np.round(rng.uniform(-0.1, 0.1, 240), 6)
+        files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dc, df, torque_limit, x, sosfilt(dc.sos, x),
+                                          None if df is None else sosfilt(df.sos, x))
+    passed = not any(failures.values())
+    if not passed:
+        lines.append("export FAILS: " + "; ".join(f"{k}: {', '.join(v)}" for k, v in failures.items() if v)
+                     + " (the continuous design met these)")
+    return ExportResult(files, data, passed, tuple(lines), loops, reports)

@@ -1,0 +1,281 @@
+"""Typed, frozen results of the checker.
+
+The objects here are the model; :meth:`Report.to_dict` renders the documented
+JSON (the same field names as version 0.1, plus ``report_version``).  Nothing
+in this module computes a verdict: :mod:`qft.check` does, and builds these.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+__all__ = ["REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin", "WorstPoint", "Spread",
+           "SpecResult", "DesignFrequencyRow", "DenseGrid", "Report", "json_clean"]
+
+#: Version of the JSON rendering; 2 added ``report_version`` itself and the
+#: loop ``kind`` (fields of version 1 are unchanged).
+REPORT_VERSION = 2
+
+
+def json_clean(x: Any) -> Any:
+    """``x`` with non-finite floats as None (JSON has no inf/NaN), tuples as lists."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_clean(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [json_clean(v) for v in x]
+    return x
+
+
+@dataclass(frozen=True)
+class UnstablePlant:
+    """One plant whose closed loop is not stable."""
+
+    parameters: dict
+    max_pole_real: float
+    max_pole_abs: float | None = None   # sampled-data loops: largest |z|
+
+    def to_dict(self) -> dict:
+        d: dict = {"parameters": dict(self.parameters), "max_pole_real": self.max_pole_real}
+        if self.max_pole_abs is not None:
+            d["max_pole_abs"] = self.max_pole_abs
+        return d
+
+
+@dataclass(frozen=True)
+class Stability:
+    """Closed-loop stability of every plant of the set."""
+
+    passed: bool
+    nominal_stable: bool
+    unstable_plants: tuple[UnstablePlant, ...]
+    n_plants: int
+    max_pole_real: float
+    method: str
+    max_pole_abs: float | None = None
+
+    def to_dict(self) -> dict:
+        d: dict = {"passed": self.passed, "nominal_stable": self.nominal_stable,
+                   "unstable_plants": [u.to_dict() for u in self.unstable_plants], "n_plants": self.n_plants,
+                   "max_pole_real": self.max_pole_real, "method": self.method}
+        if self.max_pole_abs is not None:
+            d["max_pole_abs"] = self.max_pole_abs
+        return d
+
+
+@dataclass(frozen=True)
+class FrequencyMargin:
+    """One spec at one design frequency: margin of ``|L0|`` to the nearest forbidden edge."""
+
+    omega: float
+    applies: bool
+    margin_db: float | None     # None: the spec does not apply here; inf: nothing forbidden
+    passed: bool
+
+    def to_dict(self) -> dict:
+        return {"omega": self.omega, "applies": self.applies, "margin_db": self.margin_db, "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class WorstPoint:
+    """The dense-grid worst case of one spec over every plant."""
+
+    value: float
+    limit: float
+    margin_db: float
+    omega: float
+    parameters: dict
+    kind: str
+
+    def to_dict(self) -> dict:
+        return {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
+                "parameters": dict(self.parameters), "kind": self.kind}
+
+
+@dataclass(frozen=True)
+class Spread:
+    """Tracking: ``max|T| / min|T|`` against ``|TU| / |TL|`` on the dense grid."""
+
+    value: float
+    limit: float
+    margin_db: float
+    omega: float
+    passed: bool
+
+    def to_dict(self) -> dict:
+        return {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
+                "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class SpecResult:
+    """Everything the checker found for one spec."""
+
+    type: str
+    label: str
+    design_frequencies: tuple[FrequencyMargin, ...]
+    bounds_passed: bool
+    worst: WorstPoint
+    dense_passed: bool
+    spread: Spread | None = None
+    prefilter_used: bool | None = None
+
+    @property
+    def passed(self) -> bool:
+        return self.bounds_passed and self.dense_passed
+
+    @property
+    def smallest_design_margin_db(self) -> float | None:
+        vals = [r.margin_db for r in self.design_frequencies if r.margin_db is not None]
+        return min(vals) if vals else None
+
+    def to_dict(self) -> dict:
+        d: dict = {"type": self.type, "label": self.label,
+                   "design_frequencies": [r.to_dict() for r in self.design_frequencies],
+                   "bounds_passed": self.bounds_passed}
+        if self.spread is not None:
+            d["spread"] = self.spread.to_dict()
+            d["prefilter_used"] = self.prefilter_used
+        d.update({"worst": self.worst.to_dict(), "dense_passed": self.dense_passed, "passed": self.passed})
+        return d
+
+
+@dataclass(frozen=True)
+class DesignFrequencyRow:
+    """The nominal loop at one design frequency against every spec together."""
+
+    omega: float
+    mag_db: float
+    phase_deg: float
+    margin_db: float
+    passed: bool
+
+    def to_dict(self) -> dict:
+        return {"omega": self.omega, "mag_db": self.mag_db, "phase_deg": self.phase_deg,
+                "margin_db": self.margin_db, "passed": self.passed}
+
+
+@dataclass(frozen=True)
+class DenseGrid:
+    """The dense grid the closed loops were evaluated on."""
+
+    points: int
+    omega_min: float
+    omega_max: float
+    refined: str = "3 rounds around the 8 highest peaks"
+    tracking_span: str = "tracking is checked over the span of its design frequencies"
+
+    def to_dict(self) -> dict:
+        return {"points": self.points, "omega_min": self.omega_min, "omega_max": self.omega_max,
+                "refined": self.refined, "tracking_span": self.tracking_span}
+
+
+def _fmt(m: float | None) -> str:
+    return "none" if m is None or m == math.inf else f"{m:+.2f}"
+
+
+@dataclass(frozen=True)
+class Report:
+    """The checker's verdict on one loop; :meth:`to_dict` gives the JSON report."""
+
+    passed: bool
+    specs: tuple[SpecResult, ...]
+    stability: Stability
+    design_frequencies: tuple[DesignFrequencyRow, ...]
+    dense: DenseGrid
+    controller: str
+    prefilter: str | None
+    loop_kind: str = "continuous"
+    warnings: tuple[str, ...] = field(default_factory=tuple)
+    hf_gain: float | None = None
+    relative_degree: int | None = None
+
+    def spec(self, label: str) -> SpecResult:
+        """The result of the spec labelled ``label`` (``tracking``, ``stability#2`` ...)."""
+        for s in self.specs:
+            if s.label == label:
+                return s
+        raise KeyError(label)
+
+    @property
+    def smallest_design_margin_db(self) -> float:
+        vals = [d.margin_db for d in self.design_frequencies]
+        return min(vals) if vals else math.inf
+
+    def to_dict(self) -> dict:
+        return json_clean({
+            "report_version": REPORT_VERSION,
+            "passed": self.passed,
+            "loop": {"kind": self.loop_kind},
+            "controller": {"expression": self.controller, "hf_gain": self.hf_gain,
+                           "hf_gain_db": None if not self.hf_gain else 20 * math.log10(abs(self.hf_gain)),
+                           "relative_degree": self.relative_degree},
+            "prefilter": None if self.prefilter is None else {"expression": self.prefilter},
+            "specs": [s.to_dict() for s in self.specs],
+            "stability": self.stability.to_dict(),
+            "design_frequencies": [d.to_dict() for d in self.design_frequencies],
+            "dense_grid": self.dense.to_dict(),
+            "warnings": list(self.warnings),
+        })
+
+    def to_text(self) -> str:
+        out = [f"controller: {self.controller}"]
+        if self.hf_gain is not None:
+            out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
+                       f" ({20 * math.log10(abs(self.hf_gain)):.2f} dB), relative degree {self.relative_degree}")
+        if self.prefilter:
+            out.append(f"prefilter:  {self.prefilter}")
+        out.append("")
+        out.append("1. nominal loop at the design frequencies (margin to the nearest forbidden edge, dB)")
+        head = "   omega rad/s  |L0| dB  phase deg  " + "  ".join(f"{s.label:>18}" for s in self.specs)
+        out.append(head + "   all")
+        for k, row in enumerate(self.design_frequencies):
+            cells = []
+            for s in self.specs:
+                r = s.design_frequencies[k]
+                cells.append(f"{'-':>18}" if r.margin_db is None and not r.applies else f"{_fmt(r.margin_db):>18}")
+            out.append(f"   {row.omega:>11g}  {row.mag_db:>7.2f}  {row.phase_deg:>9.2f}  "
+                       + "  ".join(cells) + f"   {_fmt(row.margin_db)} {'ok' if row.passed else 'FAIL'}")
+        out.append("")
+        d = self.dense
+        out.append(f"2. every plant on a dense grid ({d.points} points, {d.omega_min:g} to "
+                   f"{d.omega_max:g} rad/s, refined at peaks)")
+        for s in self.specs:
+            w = s.worst
+            where = ", ".join(f"{k}={v:.6g}" for k, v in w.parameters.items())
+            out.append(f"   {s.label:<20} {'ok  ' if s.dense_passed else 'FAIL'} worst {w.value:.4g}"
+                       f" vs limit {w.limit:.4g} (margin {w.margin_db:+.2f} dB) at omega="
+                       f"{w.omega:.4g} rad/s [{where}] ({w.kind})")
+            if s.spread is not None and s.prefilter_used:
+                out.append(f"   {'':<20}      spread max|T|/min|T| margin {s.spread.margin_db:+.2f} dB at "
+                           f"omega={s.spread.omega:.4g} rad/s")
+        out.append("")
+        st = self.stability
+        out.append(f"3. closed-loop stability of all {st.n_plants} plants: "
+                   + ("ok" if st.passed else f"FAIL ({len(st.unstable_plants)} unstable)")
+                   + f"; nominal {'stable' if st.nominal_stable else 'UNSTABLE'}; "
+                   f"largest pole real part {st.max_pole_real:.4g} ({st.method})")
+        for u in st.unstable_plants[:10]:
+            out.append(f"   unstable: {u.parameters} max Re(pole) = {u.max_pole_real:.4g}")
+        for w in self.warnings:
+            out.append(f"warning: {w}")
+        out.append("")
+        out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
+        return "\n".join(out)
+
+    def failures(self) -> list[str]:
+        """One line per failed item (empty when the design passes)."""
+        fails = []
+        for s in self.specs:
+            bad = [d for d in s.design_frequencies if d.applies and not d.passed]
+            if bad:
+                at = ", ".join(f"{d.omega:g}" for d in bad)
+                fails.append(f"{s.label} bounds at omega = {at}")
+            if not s.dense_passed:
+                fails.append(f"{s.label} dense grid by {-s.worst.margin_db:.2f} dB at {s.worst.omega:.4g} rad/s")
+        if not self.stability.passed:
+            fails.append(f"{len(self.stability.unstable_plants)} unstable plants")
+        return fails
