@@ -16,7 +16,7 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 import qft  # noqa: E402
 from qft.export import run_export  # noqa: E402
-from qft.flight import fly, load_flight_spec  # noqa: E402
+from qft.flight import RK4_STEP_S, fly, load_flight_spec  # noqa: E402
 
 
 def main():
@@ -28,7 +28,7 @@ def main():
     hist, _ = fly(flight, "square", export)
     wall = time.perf_counter() - t
     n = hist["x"].shape[0]
-    steps = duration / 5e-4
+    steps = duration / RK4_STEP_S
     one = copy.deepcopy(flight)
     one["family"] = {"inertia_points": 1, "km_points": 1, "spread": 0.0}
     t = time.perf_counter()

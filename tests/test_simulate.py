@@ -13,8 +13,11 @@ import qft
 from qft.check import time_validation
 from qft.export import run_export
 from qft.flight import fly, load_flight_spec
-from qft.fuzzy import RULES, FuzzyPD, memberships
-from qft.simulate import SOSBank, derivatives, error_average_deviation, family, mse, pendulum_torque, rotation
+from qft.flight.controllers import SOSBank
+from qft.flight.fuzzy import RULES, FuzzyPD, memberships
+from qft.flight.metrics import error_average_deviation, mse
+from qft.flight.model import derivatives, family, rotation
+from qft.flight.scenarios import pendulum_torque
 from qft_cli.main import cli
 
 from conftest import SPECS
@@ -174,7 +177,8 @@ def test_cli_design_time(tmp_path):
 
 
 def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
-    from qft.simulate import derivatives, family as fam, wind_force
+    from qft.flight.model import derivatives, family as fam
+    from qft.flight.scenarios import wind_force
 
     f = wind_force((1.0, 0.0, 0.0), (0.0, 2.0, 0.0), gust_start_s=1.0, gust_duration_s=2.0)
     np.testing.assert_allclose(f(0.0, 2)[0], [1, 0, 0])

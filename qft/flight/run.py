@@ -1,0 +1,363 @@
+"""Fly a flight spec: the closed-loop time loop, :func:`fly` (one configuration), and
+:func:`run_simulation` (what ``qft simulate`` computes) with :func:`render_simulation` (its figures).
+
+Loop timing: the plant is integrated by fixed-step RK4 at :data:`RK4_STEP_S`;
+the attitude loop runs at :data:`ATTITUDE_RATE_HZ` (the rate the design is
+exported at), the position loop at :data:`POSITION_RATE_HZ`; yaw is held by a PD loop.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import SpecError
+from .controllers import ardupilot_gains, cascade_attitude, cascade_position, fuzzy_position, qft_attitude
+from .fuzzy import FuzzyPD
+from .metrics import scenario_metrics, step_envelope, step_verdict
+from .model import G, as_vehicle, family, rk4
+from .scenarios import SCENARIOS, scenario_from_spec
+from .spec import load_flight_spec
+
+__all__ = ["fly", "run_scenario", "run_simulation", "render_simulation", "SimulationResult", "RK4_STEP_S",
+           "ATTITUDE_RATE_HZ", "POSITION_RATE_HZ", "ATTITUDE_CHOICES", "POSITION_CHOICES", "SQUARE_RUNS"]
+
+#: RK4 step (s).  The thesis's 1 ms step cannot hold a 400 Hz loop (2.5 ms is not a multiple of
+#: 1 ms); sampling alternately 2 and 3 ms apart distorts the high-gain controller (0.22 of a step
+#: response, measured).  0.5 ms divides 2.5 ms and 10 ms, and the simulation then matches the
+#: discrete linear loop of python-control within 0.0015.
+RK4_STEP_S = 5e-4
+#: Attitude loop rate (Hz): the exported filters' sample rate (ArduCopter's fast loop, thesis 5.1).
+ATTITUDE_RATE_HZ = 400.0
+#: Position loop rate (Hz): the thesis's outer loop, a quarter of the attitude rate.
+POSITION_RATE_HZ = 100.0
+#: History sample period (s): 100 samples per second is finer than any figure or metric needs.
+RECORD_PERIOD_S = 0.01
+#: Yaw PD (rad/s^2 per rad and per rad/s, times Izz): holds yaw at 0, it is not under study.
+YAW_KP, YAW_KD = 25.0, 10.0
+#: Progress is reported every this many RK4 steps (1 s of flight).
+_PROGRESS_EVERY = 2000
+
+ATTITUDE_CHOICES = ("qft", "ardupilot")
+POSITION_CHOICES = ("fuzzy", "ardupilot")
+#: The square scenario flies these (attitude, position) configurations, the first one reported.
+SQUARE_RUNS = (("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot"))
+
+_HISTORY_KEYS = ("t", "x", "y", "z", "xd", "yd", "zd", "roll", "pitch", "yaw", "roll_d", "pitch_d",
+                 "U1", "U2", "U3", "U4")
+
+
+def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, scenario: Mapping,
+                 progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+    """Fly ``scenario`` for every case at once.
+
+    Parameters
+    ----------
+    name : str
+        Scenario name (for the record).
+    vehicle : Vehicle6DOF
+        The family's per-case arrays.
+    att_step : callable
+        Attitude step (see :mod:`qft.flight.controllers`), called at :data:`ATTITUDE_RATE_HZ`.
+    pos_ctrl : callable
+        Position controller, called at :data:`POSITION_RATE_HZ`.
+    scenario : mapping
+        From :mod:`qft.flight.scenarios` (``dt_s`` overrides :data:`RK4_STEP_S`).
+    progress : callable, optional
+        Called with the fraction done, in [0, 1].
+
+    Returns
+    -------
+    dict of ndarray
+        Histories ``(n_cases, n_samples)`` every :data:`RECORD_PERIOD_S`: time (s), position and set point
+        (m), Euler angles and their set points (rad), U1 (N), U2..U4 (N m).
+    """
+    v = vehicle
+    n = v.n
+    dt = scenario.get("dt_s", RK4_STEP_S)
+    # each loop runs at the first plant step at or after each of its ticks (exact when the
+    # step divides the loop period, as the default does)
+    pos_every = int(round(1 / (POSITION_RATE_HZ * dt)))
+    last_tick = -1
+    Minv = np.linalg.inv(v.mixer())
+    x = np.zeros((n, 16))
+    x[:, 2] = scenario.get("altitude_m", 5.0)
+    x[:, 12:16] = np.sqrt(v.m * G / (4 * v.kT))[:, None]
+    steps = int(round(scenario["duration_s"] / dt))
+    rec_every = int(round(RECORD_PERIOD_S / dt))
+    hist = {k: [] for k in _HISTORY_KEYS}
+    roll_d = np.zeros(n)
+    pitch_d = np.zeros(n)
+    U = np.zeros((n, 4))
+    U[:, 0] = v.m * G
+    target = scenario["target"]
+    disturbance = scenario.get("disturbance", lambda t, n: np.zeros((n, 3)))
+    wind = scenario.get("wind")
+    ref = target(0.0, x)
+    for k in range(steps):
+        t = k * dt
+        if k % pos_every == 0:
+            ref = target(t, x)
+            if ref["mode"] == "position":
+                roll_d, pitch_d, U1 = pos_ctrl(x, ref)
+            else:
+                roll_d, pitch_d = ref["roll_ref"], ref["pitch_ref"]
+                U1 = pos_ctrl(x, ref, altitude_only=True)[2]
+            U[:, 0] = U1
+        tick = int(math.floor(t * ATTITUDE_RATE_HZ + 1e-9))
+        if tick > last_tick:
+            last_tick = tick
+            u2, u3 = att_step(roll_d, pitch_d, x[:, 6], x[:, 7], x[:, 9], x[:, 10])
+            U[:, 1], U[:, 2] = u2, u3
+            U[:, 3] = v.I[:, 2] * (YAW_KP * (0.0 - x[:, 8]) - YAW_KD * x[:, 11])
+            om_d = np.sqrt(np.clip(np.einsum("nij,nj->ni", Minv, U), 0.0, v.omega_max ** 2))
+        x = rk4(v, x, dt, om_d, disturbance(t, n), None if wind is None else wind(t, n))
+        if k % rec_every == 0:
+            vals = (np.full(n, t), x[:, 0], x[:, 1], x[:, 2], ref["xd"], ref["yd"], ref["zd"], x[:, 6], x[:, 7],
+                    x[:, 8], roll_d, pitch_d, U[:, 0], U[:, 1], U[:, 2], U[:, 3])
+            for key, val in zip(_HISTORY_KEYS, vals):
+                hist[key].append(np.broadcast_to(np.asarray(val, dtype=float), (n,)).copy())
+        if progress and k % _PROGRESS_EVERY == 0:
+            progress(k / steps)
+    if progress:
+        progress(1.0)
+    return {k: np.stack(vv, axis=1) for k, vv in hist.items()}
+
+
+def _fuzzy(d, out_key):
+    return FuzzyPD(float(d["error_step_m"]), float(d["rate_step_m_s"]), float(d[out_key]))
+
+
+def _controllers(flight, n, export_data, attitude, position):
+    v = as_vehicle(flight["vehicle"])
+    baseline = flight.get("baseline") or {}
+    if attitude == "qft":
+        att = qft_attitude(export_data, n)
+    else:
+        if "attitude" not in baseline:
+            raise SpecError("baseline.attitude: missing (the ardupilot attitude controller needs its gains)")
+        att = cascade_attitude(ardupilot_gains(v, baseline["attitude"]), 1 / ATTITUDE_RATE_HZ, n)
+    f = flight["fuzzy"]
+    if position == "fuzzy":
+        pos = fuzzy_position(_fuzzy(f["x"], "output_step_deg"), _fuzzy(f["y"], "output_step_deg"),
+                             _fuzzy(f["z"], "output_step_n"), v.mass_kg)
+    else:
+        pos = cascade_position(v.mass_kg, **baseline.get("position", {}))
+    return att, pos
+
+
+def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "qft", position: str = "fuzzy",
+        progress: Callable[[float], None] | None = None) -> tuple[dict[str, np.ndarray], dict]:
+    """Run ``scenario`` for the whole family with one controller configuration.
+
+    Parameters
+    ----------
+    flight : mapping
+        From :func:`~qft.flight.spec.load_flight_spec` (blocks may be changed, e.g. ``family``).
+    scenario : str
+        One of :data:`~qft.flight.scenarios.SCENARIOS`.
+    export_data : mapping
+        The design's export data (discrete SOS at :data:`ATTITUDE_RATE_HZ`).
+    attitude : str
+        ``'qft'`` (exported filters) or ``'ardupilot'`` (cascade with ArduCopter's default gains).
+    position : str
+        ``'fuzzy'`` (section 4.2) or ``'ardupilot'`` (position/velocity P cascade).
+    progress : callable, optional
+        Called with the fraction done, in [0, 1].
+
+    Returns
+    -------
+    dict of ndarray
+        Time histories (see :func:`run_scenario`).
+    dict
+        Metrics (see :func:`~qft.flight.metrics.scenario_metrics`).
+    """
+    if scenario not in SCENARIOS:
+        raise SpecError(f"--scenario: expected one of {', '.join(SCENARIOS)}, got {scenario!r}")
+    if attitude not in ATTITUDE_CHOICES:
+        raise SpecError(f"--attitude: expected one of {', '.join(ATTITUDE_CHOICES)}, got {attitude!r}")
+    if position not in POSITION_CHOICES:
+        raise SpecError(f"--position: expected one of {', '.join(POSITION_CHOICES)}, got {position!r}")
+    fam = flight.get("family", {})
+    veh, cases = family(flight["vehicle"], fam.get("inertia_points", 6), fam.get("km_points", 6),
+                        fam.get("spread", 0.25))
+    scenarios = flight["scenarios"]
+    amplitudes = None
+    if scenario == "step":
+        # every amplitude for every case, flown at once: amplitude major, case minor
+        amps = scenarios.get("step", {}).get("amplitudes_deg", [5, 15, 25])
+        veh = veh.repeat(len(amps))
+        cases = [dict(c, amplitude_deg=a) for a in amps for c in cases]
+        amplitudes = np.radians(np.repeat(amps, len(cases) // len(amps)))
+    sc = scenario_from_spec(scenario, scenarios, amplitudes)
+    att, pos = _controllers(flight, veh.n, export_data, attitude, position)
+    hist = run_scenario(scenario, veh, att, pos, sc, progress)
+    return hist, scenario_metrics(scenario, hist, cases, sc)
+
+
+# ---------------------------------------------------------------- qft simulate
+
+@dataclass(frozen=True)
+class SimulationResult:
+    """What ``qft simulate`` reports and writes.
+
+    Attributes
+    ----------
+    scenario : str
+        The scenario flown.
+    passed : bool or None
+        The step scenario's verdict (every normalized response inside the TL/TU envelope); ``None`` for
+        the other scenarios, which have no verdict.
+    lines : tuple of str
+        Text to print.
+    metrics : dict
+        The content of ``metrics.json``.
+    tables : dict
+        ``file name -> (header, rows)`` for CSV files (``metrics.csv``, ``comparison.csv``).
+    texts : dict
+        ``file name -> text`` (``comparison.md``).
+    histories : dict
+        ``(attitude, position) -> histories`` of every configuration flown, the reported one first.
+    envelope : StepEnvelope or None
+        The step scenario's responses and envelope (for its figure).
+    """
+
+    scenario: str
+    passed: bool | None
+    lines: tuple[str, ...]
+    metrics: dict
+    tables: dict = field(default_factory=dict)
+    texts: dict = field(default_factory=dict)
+    histories: dict = field(default_factory=dict)
+    envelope: tuple | None = None
+
+    @property
+    def history(self) -> dict[str, np.ndarray]:
+        """Histories of the reported configuration."""
+        return next(iter(self.histories.values()))
+
+
+def _exported_filters(design_path, rate_hz: float, method: str):
+    """The design spec and its export data (discrete controller and prefilter SOS at ``rate_hz`` Hz).
+
+    The one place that knows the export API.
+    """
+    from ..export import run_export
+    from ..spec import load_spec
+
+    design = load_spec(design_path)
+    return design, run_export(design, rate_hz, method, targets=("yaml",), points=400).data
+
+
+def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", position: str = "fuzzy",
+                   progress: Callable[[float], None] | None = None) -> SimulationResult:
+    """Everything ``qft simulate`` computes: load, export, fly, measure, judge (no files, no figures).
+
+    The square scenario flies :data:`SQUARE_RUNS` (``attitude`` and ``position`` are then not used) and
+    compares them; the others fly ``(attitude, position)``.
+
+    Parameters
+    ----------
+    flight_spec_path : str or path-like
+        The flight spec.
+    scenario : str
+        ``'step'``, ``'disturbance'`` or ``'square'``.
+    attitude, position : str
+        Controllers (see :func:`fly`).
+    progress : callable, optional
+        Called with the fraction of all flights done, in [0, 1].
+
+    Returns
+    -------
+    SimulationResult
+
+    Example
+    -------
+    >>> r = run_simulation("specs/quadrotor.yaml", "disturbance")    # doctest: +SKIP
+    >>> r.passed is None, r.lines[0]                                  # doctest: +SKIP
+    (True, 'disturbance: 36 cases, attitude qft, position fuzzy')
+    """
+    if scenario not in SCENARIOS:
+        raise SpecError(f"--scenario: expected one of {', '.join(SCENARIOS)}, got {scenario!r}")
+    flight = load_flight_spec(flight_spec_path)
+    exp = flight.get("export", {})
+    design, export_data = _exported_filters(flight["_design_path"], exp.get("rate_hz", 400.0),
+                                            exp.get("method", "tustin"))
+    runs = list(SQUARE_RUNS) if scenario == "square" else [(attitude, position)]
+    results = {}
+    for i, (a, p) in enumerate(runs):
+        def part(frac, i=i):
+            if progress:
+                progress((i + frac) / len(runs))
+        results[(a, p)] = fly(flight, scenario, export_data, a, p, part)
+    hist, metrics = results[runs[0]]
+    lines = [f"{scenario}: {hist['x'].shape[0]} cases, attitude {runs[0][0]}, position {runs[0][1]}"]
+    passed, envelope, tables, texts = None, None, {}, {}
+    if scenario == "step":
+        envelope = step_envelope(metrics, design)
+        metrics = step_verdict(envelope.excursion)
+        sm = metrics["summary"]
+        passed = sm["passed"]
+        lines.append(f"worst excursion outside the TL/TU step envelope: {envelope.excursion.max():.4g} (of the step); "
+                     f"{sm['cases_outside']} of {envelope.excursion.size} responses outside -> "
+                     f"{'PASS' if passed else 'FAIL'}")
+    elif scenario == "disturbance":
+        sm = metrics["summary"]
+        lines.append(f"peak pitch deviation {sm['peak_deg_max']:.3g} deg; time to attenuate (worst case) "
+                     f"{sm['attenuation_s_max']:.3f} s ({sm['attenuation_definition']})")
+    else:
+        header = ("controller", "axis", "MSE (mean over cases)", "MSE (worst case)", "error average deviation")
+        rows = tuple((f"{a} attitude + {p} position", axis, r["mse_mean"], r["mse_max"], r["avg_dev_mean"])
+                     for (a, p), (_, m) in results.items() for axis, r in m["summary"].items())
+        tables["comparison.csv"] = (header, rows)
+        md = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+        md += [f"| {r[0]} | {r[1]} | {r[2]:.4g} | {r[3]:.4g} | {r[4]:.4g} |" for r in rows]
+        texts["comparison.md"] = "\n".join(md) + "\n"
+        lines += [" ".join(f"{c}" for c in r[:2]) + f": MSE {r[2]:.4g}, avg dev {r[4]:.4g}" for r in rows]
+    if metrics.get("cases"):
+        keys = sorted({k for c in metrics["cases"] for k in c})
+        tables["metrics.csv"] = (tuple(keys), tuple(tuple(c.get(k, "") for k in keys) for c in metrics["cases"]))
+    return SimulationResult(scenario, passed, tuple(lines), metrics, tables, texts,
+                            {run: results[run][0] for run in runs}, envelope)
+
+
+def render_simulation(result: SimulationResult) -> dict:
+    """The figures ``qft simulate`` writes, as ``file name -> matplotlib Figure`` (matplotlib imported here).
+
+    Parameters
+    ----------
+    result : SimulationResult
+        From :func:`run_simulation`.
+
+    Returns
+    -------
+    dict
+        ``step_envelope.png`` (step), ``disturbance_pitch.png`` (disturbance), or ``trajectory_xy.png``,
+        ``attitude.png`` and ``controls.png`` (square).
+    """
+    from ..plotting import plot_all_cases, plot_step_envelope, plot_time_series, plot_trajectories
+
+    deg = 57.29577951308232       # 180/pi, as the figures have always been scaled
+    hist = result.history
+    if result.scenario == "step":
+        e = result.envelope
+        ax = plot_step_envelope(e.t_s, e.responses, e.lower, e.upper,
+                                title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
+        return {"step_envelope.png": ax.figure}
+    if result.scenario == "disturbance":
+        ax = plot_all_cases(hist, "pitch", title="pitch under the 100 g pendulum disturbance", scale=deg,
+                            ylabel="pitch (deg)")
+        return {"disturbance_pitch.png": ax.figure}
+    mid = hist["x"].shape[0] // 2
+    return {
+        "trajectory_xy.png": plot_trajectories(hist, title="square trajectory at 5 m, QFT-fuzzy").figure,
+        "attitude.png": plot_time_series(hist, [("roll_d", "roll desired"), ("roll", "roll"),
+                                                ("pitch_d", "pitch desired"), ("pitch", "pitch")],
+                                         scale=deg, ylabel="deg", title="attitude tracking (nominal-like case)",
+                                         case=mid).figure,
+        "controls.png": plot_time_series(hist, [("U1", "U1 (N)"), ("U2", "U2 (N m)"), ("U3", "U3 (N m)"),
+                                                ("U4", "U4 (N m)")], title="control signals", case=mid).figure,
+    }
