@@ -112,7 +112,19 @@ points_option = click.option("--points", type=click.IntRange(min=10, max=MAX_POI
                              show_default=True, help="Dense-grid points of the closed-loop check (before refinement).")
 
 
-@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+class _Group(click.Group):
+    """The command group: every error a command raises becomes its exit code (also under CliRunner)."""
+
+    def invoke(self, ctx):
+        try:
+            return super().invoke(ctx)
+        except (SystemExit, click.exceptions.Exit):
+            raise
+        except BaseException as exc:   # noqa: BLE001 - mapped to 2 (input), 3 (bug) or 130
+            sys.exit(_exit_code(exc))
+
+
+@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(package_name="qft-toolkit", prog_name="qft")
 @click.option("--debug", is_flag=True, help="Show the traceback of an internal error (also QFT_DEBUG=1).")
 def cli(debug):
@@ -407,10 +419,33 @@ def simulate(spec, scenario, out, attitude, position):
     sys.exit(EXIT_FAIL if result.passed is False else EXIT_PASS)
 
 
+def _exit_code(exc: BaseException) -> int:
+    """Print what ``exc`` means for the user and return the exit code it maps to."""
+    from qft.errors import QFTError
+
+    if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
+        click.echo("interrupted", err=True)
+        return EXIT_SIGINT
+    if isinstance(exc, click.exceptions.ClickException):
+        exc.show()
+        return EXIT_BAD_INPUT
+    if isinstance(exc, QFTError):
+        _echo_problems(exc)
+        return EXIT_BAD_INPUT
+    if isinstance(exc, RecursionError):
+        click.echo("error: the input is nested too deeply", err=True)
+        return EXIT_BAD_INPUT
+    if _debug():
+        traceback.print_exception(type(exc), exc, exc.__traceback__)
+    from qft._version import __version__
+
+    click.echo(f"internal error ({type(exc).__name__}): this is a bug in qft {__version__}; please report it "
+               "with the command and spec file (run with --debug or QFT_DEBUG=1 for the traceback)", err=True)
+    return EXIT_INTERNAL
+
+
 def run(argv=None) -> int:
     """Run the CLI and return its exit code (never raises, never prints a traceback unless asked)."""
-    from qft.errors import QFTError  # noqa: F401  (import errors of qft itself are internal errors)
-
     try:
         from qft.outdir import install_signal_handlers
 
@@ -420,31 +455,10 @@ def run(argv=None) -> int:
     except SystemExit as exc:
         code = exc.code
         return code if isinstance(code, int) else (EXIT_PASS if code is None else EXIT_FAIL)
-    except click.exceptions.Abort:
-        click.echo("interrupted", err=True)
-        return EXIT_SIGINT
-    except KeyboardInterrupt:
-        click.echo("interrupted", err=True)
-        return EXIT_SIGINT
-    except click.exceptions.ClickException as exc:
-        exc.show()
-        return EXIT_BAD_INPUT
     except click.exceptions.Exit as exc:
         return exc.exit_code
-    except QFTError as exc:
-        _echo_problems(exc)
-        return EXIT_BAD_INPUT
-    except RecursionError:
-        click.echo("error: the input is nested too deeply", err=True)
-        return EXIT_BAD_INPUT
-    except Exception as exc:   # noqa: BLE001 - the one place every unexpected error is turned into exit 3
-        if _debug():
-            traceback.print_exc()
-        from qft._version import __version__
-
-        click.echo(f"internal error ({type(exc).__name__}): this is a bug in qft {__version__}; please report it "
-                   "with the command and spec file (run with --debug or QFT_DEBUG=1 for the traceback)", err=True)
-        return EXIT_INTERNAL
+    except BaseException as exc:   # noqa: BLE001 - the one place every error becomes an exit code
+        return _exit_code(exc)
 
 
 def main():

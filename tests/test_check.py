@@ -8,7 +8,7 @@ import pytest
 
 import qft
 from qft.check import check_design
-from qft.spec import override, parse_spec
+from qft.spec import parse
 
 from conftest import SPECS
 
@@ -24,11 +24,11 @@ def spec_dict(expression, params, freqs, specs, controller, prefilter=None):
 def test_design_frequency_margin_sign_matches_direct_evaluation():
     # eq. 20 on the pitch problem: at each design frequency the margin is
     # negative exactly where some plant's |L/(1+L)| exceeds W there
-    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
-    r = check_design(p, points=200)
-    stab = next(s for s in r.specs if s["type"] == "stability")
+    p, design = qft.load(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, design, points=200).to_dict()
+    stab = next(s for s in r["specs"] if s["type"] == "stability")
     P = p.plant.freqresp(p.frequencies)
-    C = p.controller.freqresp(p.frequencies)
+    C = design.controller.freqresp(p.frequencies)
     T = np.abs(C * P / (1 + C * P)).max(axis=0)
     for row, t in zip(stab["design_frequencies"], T):
         assert row["passed"] == (t <= 1.2), (row, t)
@@ -36,9 +36,9 @@ def test_design_frequency_margin_sign_matches_direct_evaluation():
 
 
 def test_dense_grid_worst_matches_python_control():
-    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
-    r = check_design(p, points=1000)
-    stab = next(s for s in r.specs if s["type"] == "stability")
+    p, design = qft.load(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, design, points=1000)
+    stab = r.spec("stability").to_dict()
     C = control.tf([0.052, 1.3, 5.2, 2.6], [1, 0])
     w = np.geomspace(1, 100, 200001)
     worst = 0.0
@@ -53,9 +53,9 @@ def test_violation_between_design_frequencies_is_caught():
     # a resonant plant whose peak lies between the design frequencies 0.1 and 10
     d = spec_dict("k/(s^2 + 0.2*s + 1)", {"k": {"nominal": 1, "range": [1, 1.2], "points": 2}},
                   [0.1, 10], [{"type": "stability", "weight": 1.5}], "0.5")
-    r = check_design(parse_spec(d))
-    assert all(x["passed"] for x in r.design_frequencies)       # fine at 0.1 and 10
-    worst = r.specs[0]["worst"]
+    r = check_design(*parse(d))
+    assert all(x.passed for x in r.design_frequencies)       # fine at 0.1 and 10
+    worst = r.specs[0].worst.to_dict()
     assert not r.passed and worst["margin_db"] < 0
     assert 0.5 < worst["omega"] < 2.0
     # independent: |L/(1 + L)| on a fine grid
@@ -69,28 +69,28 @@ def test_stability_of_every_plant_against_python_control():
     # a gain that destabilizes the high-gain plants but not the nominal
     d = spec_dict("k/(s*(s + 1)*(s + 2))", {"k": {"nominal": 1, "range": [1, 8], "points": 8}},
                   [1], [{"type": "stability", "weight": 10}], "0.75")
-    p = parse_spec(d)
-    r = check_design(p)
-    unstable = sorted(u["parameters"]["k"] for u in r.stability["unstable_plants"])
+    p, design = parse(d)
+    r = check_design(p, design)
+    unstable = sorted(u.parameters["k"] for u in r.stability.unstable_plants)
     want = sorted(k for (k,) in p.plant.values
                   if np.any(control.feedback(0.75 * control.tf([k], [1, 3, 2, 0]), 1).poles().real >= 0))
     assert unstable == want and unstable == [8.0]    # 0.75 k < 6 is the Routh limit
-    assert r.stability["nominal_stable"] and not r.stability["passed"] and not r.passed
+    assert r.stability.nominal_stable and not r.stability.passed and not r.passed
 
 
 @pytest.mark.parametrize("gain,stable", [(2.0, True), (2.4, False)])
 def test_delay_plant_stability_hand_case(gain, stable):
     # K e^{-s}/(s + 1): critical gain sqrt(1 + w^2) = 2.262 at w + atan(w) = pi
     d = spec_dict("exp(-s)/(s + 1)", {}, [1], [{"type": "stability", "weight": 100}], str(gain))
-    r = check_design(parse_spec(d))
-    assert r.stability["passed"] is stable
-    assert "Pade" in r.stability["method"]
+    r = check_design(*parse(d))
+    assert r.stability.passed is stable
+    assert "Pade" in r.stability.method
 
 
 def test_tracking_envelope_and_prefilter_dc_warning():
-    p = qft.load_spec(os.path.join(SPECS, "pitch.yaml"))
-    r = check_design(p, points=200)
-    tr = next(s for s in r.specs if s["type"] == "tracking")
+    p, design = qft.load(os.path.join(SPECS, "pitch.yaml"))
+    r = check_design(p, design, points=200)
+    tr = r.spec("tracking").to_dict()
     assert not tr["passed"] and tr["worst"]["margin_db"] < -30      # eq. 21 has F(0) = 75
     assert any("DC gain is 75" in w for w in r.warnings)
     # independent: |F T| / |TU| for every plant at the reported omega
@@ -105,9 +105,8 @@ def test_tracking_envelope_and_prefilter_dc_warning():
 
 
 def test_handshaped_pitch_design_passes_and_report_fields():
-    p = qft.load_spec(os.path.join(SPECS, "pitch_handshaped.yaml"))
-    d = check_design(p).to_dict()
-    assert d["passed"] is True
+    d = check_design(*qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))).to_dict()
+    assert d["passed"] is True and d["report_version"] == 2
     assert {"passed", "specs", "stability", "design_frequencies"} <= set(d)
     for s in d["specs"]:
         assert {"type", "passed", "worst", "design_frequencies"} <= set(s)
@@ -118,7 +117,23 @@ def test_handshaped_pitch_design_passes_and_report_fields():
 
 
 def test_override_controller():
-    p = qft.load_spec(os.path.join(SPECS, "pitch_handshaped.yaml"))
-    q = override(p, controller="0.5")
-    r = check_design(q, points=100)
-    assert not r.passed and not r.stability["passed"]    # P with a double integrator and a gain
+    p, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    r = check_design(p, design.with_filters(controller="0.5"), points=100)
+    assert not r.passed and not r.stability.passed    # P with a double integrator and a gain
+
+
+def test_chart_draws_the_checked_realized_loop():
+    # the Nichols chart's loop is the loop the checker judges: the realized controller
+    from qft.plotting import plot_nichols
+
+    p, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    b = qft.compute_bounds(p, phase_step_deg=5.0)
+    ax = plot_nichols(p, b, design)
+    line = next(ln for ln in ax.get_lines() if str(ln.get_label()).startswith("nominal loop"))
+    w = np.geomspace(p.frequencies.min() / 10, p.frequencies.max() * 10, 2000)
+    w = np.union1d(w, p.frequencies)
+    j = np.searchsorted(w, 200.0)
+    want = 20 * np.log10(abs(design.realized_controller.freqresp(w[j]) * p.plant.freqresp(w[j])[0, 0]))
+    ideal = 20 * np.log10(abs(design.controller.freqresp(w[j]) * p.plant.freqresp(w[j])[0, 0]))
+    assert line.get_ydata()[j] == pytest.approx(want, abs=1e-9)
+    assert abs(want - ideal) > 1.0        # the roll-off matters here: drawing the ideal loop would be wrong

@@ -14,8 +14,8 @@ from scipy.signal import sosfilt, tf2sos
 
 import qft
 from qft.check import check_design
-from qft.export import Discrete, ExportError, _sos, discretize, firmware_controller, pidd2_cascade, \
-    sampled_controller
+from qft.export import CascadeLoop, Discrete, ExportError, SampledDataLoop, discretize, pidd2_cascade
+from qft.export.discretize import _sos
 from qft.expr import Expression
 from qft_cli.main import cli
 
@@ -73,20 +73,20 @@ def test_pidd2_factorizations_reproduce_the_controller():
 
 
 def test_firmware_cascade_equals_design_at_low_frequency():
-    p = qft.load_spec(GATE)
+    p, design = qft.load(GATE)
     w = np.array([0.1, 1.0, 3.0])
-    want = p.controller.freqresp(w)
+    want = design.controller.freqresp(w)
     for stack, d_on in (("ardupilot", "error"), ("px4", "measurement")):
-        cas = pidd2_cascade(p.controller, d_on)[0]
-        fw = firmware_controller(cas, stack, 1 / 4000, p.vehicle.torque_full_scale_nm, 500.0,
-                                 target_filter_hz=500.0 if stack == "ardupilot" else None)
-        np.testing.assert_allclose(fw.freqresp(w), want, rtol=2e-2)
+        cas = pidd2_cascade(design.controller, d_on)[0]
+        fw = CascadeLoop(cas, stack, 1 / 4000, p.vehicle.torque_full_scale_nm, 500.0,
+                         target_filter_hz=500.0 if stack == "ardupilot" else None)
+        np.testing.assert_allclose(fw.controller_response(w), want, rtol=2e-2)
 
 
 def test_sampled_loop_fails_at_a_low_rate():
-    p = qft.load_spec(GATE)
-    d = discretize(p.realized_controller, 40.0, "tustin")
-    r = check_design(p, points=300, controller=sampled_controller(d))
+    p, design = qft.load(GATE)
+    d = discretize(design.realized_controller, 40.0, "tustin")
+    r = check_design(p, SampledDataLoop(d, None), points=300)
     assert not r.passed
 
 
@@ -137,8 +137,8 @@ def test_param_file_formats(tmp_path):
         assert len(cols) == 5 and cols[:2] == ["1", "1"] and cols[4] == "9"
     vals = {l.split("\t")[2]: float(l.split("\t")[3]) for l in px}
     # normalized torque gains: design gains / full-scale torque
-    p = qft.load_spec(GATE)
-    cas = pidd2_cascade(p.controller, "measurement")[0]
+    p, design = qft.load(GATE)
+    cas = pidd2_cascade(design.controller, "measurement")[0]
     assert vals["MC_PITCHRATE_P"] == pytest.approx(cas.Kp / p.vehicle.torque_full_scale_nm, rel=1e-8)
     assert vals["MC_PITCH_P"] == pytest.approx(cas.Ka, rel=1e-8)
 
@@ -149,16 +149,16 @@ def test_export_round_trip(tmp_path):
     dt = 1 / data["sample_rate_hz"]
     c = data["discrete"]["controller"]
     reloaded = Discrete(np.array(c["num_z"]), np.array(c["den_z"]), np.array(c["sos"]), dt)
-    p = qft.load_spec(GATE)
-    fresh = discretize(p.realized_controller, data["sample_rate_hz"], data["method"])
+    p, design = qft.load(GATE)
+    fresh = discretize(design.realized_controller, data["sample_rate_hz"], data["method"])
     w = np.geomspace(0.01, 1000, 200)
     np.testing.assert_allclose(reloaded.freqresp(w), fresh.freqresp(w), rtol=1e-12)
     np.testing.assert_allclose(reloaded.sos_freqresp(w), fresh.freqresp(w), rtol=1e-9)
     # and python-control's own discrete system agrees
-    sysd = control.sample_system(control.tf(*(lambda r: (r.num, r.den))(p.realized_controller.rational())),
+    sysd = control.sample_system(control.tf(*(lambda r: (r.num, r.den))(design.realized_controller.rational())),
                                  dt, "tustin")
     np.testing.assert_allclose(reloaded.freqresp(w), sysd(np.exp(1j * w * dt)), rtol=1e-9)
-    assert check_design(p, points=300, controller=sampled_controller(reloaded)).passed
+    assert check_design(p, SampledDataLoop(reloaded, None), points=300).passed
 
 
 @pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")

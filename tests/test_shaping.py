@@ -1,6 +1,5 @@
 """Automatic loop shaping and prefilter synthesis."""
 
-import dataclasses
 import json
 import os
 
@@ -12,11 +11,12 @@ from click.testing import CliRunner
 import qft
 from qft.bounds import forbidden_at_own_phase, forbidden_intervals
 from qft.check import check_design, high_frequency_gain
+from qft.loop import ContinuousLoop
 from qft.controller import parse_elements
 from qft.expr import Expression
 from qft.shaping import ShapingError, _Problem, _fewest_forbidding, admissible_gains, design_controller, \
     synthesize_prefilter
-from qft.spec import _Collector, parse_spec
+from qft.spec import _Collector, parse
 from qft_cli.main import cli
 
 from conftest import SPECS
@@ -51,7 +51,7 @@ def test_element_errors_name_the_key():
 
 def test_free_structure_needs_auto(tmp_path):
     res = CliRunner().invoke(cli, ["check", SEARCH])
-    assert res.exit_code == 2 and "no controller" in res.output
+    assert res.exit_code == 2 and "free parameters" in res.output and "--auto" in res.output
     res = CliRunner().invoke(cli, ["design", SEARCH, "--out", str(tmp_path / "o")])
     assert res.exit_code == 2 and "--auto" in res.output
 
@@ -71,11 +71,11 @@ def test_own_phase_bounds_equal_single_phase_bounds():
 
 def test_admissible_gains_against_a_gain_scan():
     # oracle: scan the gain k of k * shape and evaluate every spec directly at every enforced frequency
-    p = qft.load_spec(SEARCH)
-    pre = _Problem(p, dense=False)
-    shape = p.controller_structure.expression((0.5, 3.0, 12.0), 1.0)
+    p, design = qft.load(SEARCH)
+    pre = _Problem(p, dense=False, realization=design.realization)
+    shape = design.controller_structure.expression((0.5, 3.0, 12.0), 1.0)
     pieces = admissible_gains(p, shape, 0.0, _pre=pre)
-    realized = p.realization.apply(shape)
+    realized = design.realization.apply(shape)
     ks = np.geomspace(1e-3, 1e3, 4001)
     ok = np.ones(ks.size, dtype=bool)
     for spec, omega, P, W, _ in pre.groups:
@@ -98,13 +98,13 @@ def test_fewest_forbidding():
 
 
 def test_prefilter_lp_fits_the_corridor():
-    p = qft.load_spec(AUTO)
-    F, t = synthesize_prefilter(p, p.realized_controller, 2, 3)
+    p, design = qft.load(AUTO)
+    F, t = synthesize_prefilter(p, design.realized_controller, 2, 3)
     assert abs(complex(F.freqresp(0.0)) - 1) < 1e-12 and t > 0
     r = F.rational()
     assert np.all(np.roots(r.den).real < 0) and np.all(np.roots(r.num).real < 0)   # stable, minimum phase
-    rep = check_design(dataclasses.replace(p, prefilter=F))
-    assert next(s for s in rep.specs if s["type"] == "tracking")["passed"]
+    rep = check_design(p, ContinuousLoop(design.realized_controller, F))
+    assert rep.spec("tracking").passed
 
 
 def test_prefilter_refuses_when_the_spread_exceeds_the_corridor():
@@ -116,9 +116,9 @@ def test_prefilter_refuses_when_the_spread_exceeds_the_corridor():
 
 def test_design_controller_small_budget_is_verified():
     # a short search on the pitch problem still returns a design that the checker passes
-    p = qft.load_spec(SEARCH)
-    d = design_controller(p, time_budget_s=4.0, seed=2, maxiter=8)
-    assert d.report.stability["passed"]
+    p, design = qft.load(SEARCH)
+    d = design_controller(p, design, time_budget_s=4.0, seed=2, maxiter=8)
+    assert d.report.stability.passed
     hf, rd = high_frequency_gain(d.realized)
     assert hf == pytest.approx(d.hf_gain) and rd == 0
     for z in d.free_values:
@@ -131,7 +131,7 @@ def test_infeasible_structure_says_so():
     spec["controller"] = [{"gain": "auto"}, {"real_pole": {"free": [0.1, 10]}}]   # no phase lead: unstabilizable
     spec.pop("prefilter")
     with pytest.raises(ShapingError, match="no controller of this structure"):
-        design_controller(parse_spec(spec), time_budget_s=3.0, maxiter=5)
+        design_controller(*parse(spec), time_budget_s=3.0, maxiter=5)
 
 
 def test_cli_auto_design(tmp_path):
@@ -140,7 +140,7 @@ def test_cli_auto_design(tmp_path):
                                    "--out", str(out)])
     assert res.exit_code == 0, res.output
     assert "realized high-frequency gain" in res.output
-    designed = parse_spec(yaml.safe_load((out / "design.yaml").read_text()))
+    _, designed = parse(yaml.safe_load((out / "design.yaml").read_text()))
     assert designed.controller is not None and designed.prefilter is not None
     summary = json.loads((out / "summary.json").read_text())
     assert summary["check"]["passed"] and summary["auto"]["hf_gain"] > 0

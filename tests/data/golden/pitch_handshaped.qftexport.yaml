@@ -1,6 +1,6 @@
 qft_export: 1
 provenance:
-  toolkit: qft 0.1.0
+  toolkit: qft 0.2.0
   spec: pitch_handshaped.yaml
   spec_sha256: 762bfec995ddcd7a9cc2d48b1cb47b82299bc6fbb366b20d48c486adb1554b25
   date_utc: '2025-12-12T00:00:00Z'
