@@ -24,8 +24,9 @@ import numpy as np
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 sys.path.insert(0, os.path.join(ROOT, "tests"))
 
-import qft  # noqa: E402
 from oracle import brute_force_intervals  # noqa: E402
+
+import qft  # noqa: E402
 
 TARGET_BOUNDS_S = 0.020
 TARGET_HELP_S = 0.3

@@ -29,7 +29,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import readonly
-
 from .errors import SpecError
 from .spectypes import SPEC_TABLE, TRACKING
 from .templates import compute_templates
@@ -65,7 +64,7 @@ def hull_vertices(points):
         return (xs[a] - xs[o]) * (ys[b] - ys[o]) - (ys[a] - ys[o]) * (xs[b] - xs[o])
 
     def chain(seq):
-        out = []
+        out: list[int] = []
         for idx in seq:
             while len(out) >= 2 and cross(out[-2], out[-1], idx) <= 0:
                 out.pop()
@@ -415,9 +414,8 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
         parts.append((len(labels) - 1, seg // m, seg % m, lo, hi))
     # parts come sorted by label, then (frequency, phase), then lo
     label = np.concatenate([np.full(p[1].size, p[0]) for p in parts]) if parts else np.zeros(0, int)
-    w_idx, ph_idx, lo, hi = ([np.concatenate([p[k] for p in parts]) if parts else np.zeros(0)]
+    w_idx, ph_idx, lo, hi = (np.concatenate([p[k] for p in parts]) if parts else np.zeros(0)
                              for k in (1, 2, 3, 4))
-    w_idx, ph_idx, lo, hi = w_idx[0], ph_idx[0], lo[0], hi[0]
     with np.errstate(divide="ignore"):
         lo_db, hi_db = 20.0 * np.log10(lo), 20.0 * np.log10(hi)
     return Bounds(readonly(tpl.omega), readonly(phase_deg), labels, readonly(label.astype(int)),

@@ -18,9 +18,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import forbidden_intervals, union
-from .loop import ContinuousLoop, Design, Loop, continuous_stability, high_frequency_gain
-from .report import (DenseGrid, DesignFrequencyRow, FrequencyMargin, Report, SpecResult, Spread, Stability,
-                     WorstPoint, json_clean)
+from .loop import Design, Loop, continuous_stability, high_frequency_gain
+from .report import (
+    DenseGrid,
+    DesignFrequencyRow,
+    FrequencyMargin,
+    Report,
+    SpecResult,
+    Spread,
+    Stability,
+    WorstPoint,
+    json_clean,
+)
 from .spectypes import SPEC_TABLE, TRACKING
 
 __all__ = ["Report", "check_design", "check_problem", "closed_loop_values", "dense_grid", "stability",
@@ -313,4 +322,5 @@ def check_problem(problem, design: Design, points: int = 1000,
     if not design.has_rolloff:
         return report, None
     ideal = check_design(problem, design.ideal_loop(), points, decades)
+    assert design.realization is not None          # has_rolloff
     return report, rolloff_cost(ideal, report, design.realization.to_dict())

@@ -72,7 +72,7 @@ def plot_bounds(bounds, label="all", ax=None, ylim=None, omega_indices=None):
         y0, y1 = np.clip(lo, lo_clip, hi_clip), np.clip(hi, lo_clip, hi_clip)
         x0, x1 = np.maximum(ph - step / 2, -360), np.minimum(ph + step / 2, 0)
         rects = np.stack([np.c_[x0, y0], np.c_[x1, y0], np.c_[x1, y1], np.c_[x0, y1]], axis=1)
-        ax.add_collection(PolyCollection(rects, facecolors=[c], edgecolors="none", alpha=0.08))
+        ax.add_collection(PolyCollection(list(rects), facecolors=[c], edgecolors="none", alpha=0.08))
         for edge in (lo, hi):
             ok = np.isfinite(edge)
             ax.plot(ph[ok], edge[ok], ".", ms=1.6, color=c)

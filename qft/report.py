@@ -260,8 +260,8 @@ class Report:
                    f"largest pole real part {st.max_pole_real:.4g} ({st.method})")
         for u in st.unstable_plants[:10]:
             out.append(f"   unstable: {u.parameters} max Re(pole) = {u.max_pole_real:.4g}")
-        for w in self.warnings:
-            out.append(f"warning: {w}")
+        for text in self.warnings:
+            out.append(f"warning: {text}")
         out.append("")
         out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
         return "\n".join(out)

@@ -23,13 +23,14 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from .bounds import _merge, forbidden_at_own_phase, hull_vertices
 from .check import check_design, dense_grid
-from .loop import ContinuousLoop, Design, PADE_ORDER, high_frequency_gain
 from .errors import QFTError
+from .loop import PADE_ORDER, ContinuousLoop, Design, high_frequency_gain
 
 __all__ = ["ShapingError", "ControllerDesign", "design_controller", "design_prefilter", "admissible_gains"]
 
@@ -174,7 +175,7 @@ def _fewest_forbidding(lo, hi):
 class ControllerDesign:
     """An automatically designed controller, verified by the full checker."""
 
-    structure: object
+    structure: Any
     free_values: tuple
     gain: float
     expression: object            # ideal controller
@@ -239,7 +240,7 @@ def design_controller(problem, design: Design, structure=None, time_budget_s=30.
                    spec_margin_db=spec_margin_db, realization=design.realization)
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
-    cache = {}
+    cache: dict[tuple, float] = {}
 
     lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
 
@@ -256,7 +257,7 @@ def design_controller(problem, design: Design, structure=None, time_budget_s=30.
             return cache[key]
         count[0] += 1
         shape = shape_of(x)
-        cov = []
+        cov: list[float] = []
         k = _solve_gain(pre, problem, shape, margin_db, coverage=cov)
         if k is None:
             val = 1e3 + (cov[0] if cov else 0.0)

@@ -103,7 +103,7 @@ def time_validation(problem, design: Design, duration_s: float | None = None, po
         ds.append(control.step_response(control.feedback(P, C), t).outputs)
     Y = np.array(ys)
     exc = np.maximum(Y - up, lo - Y)
-    i, j = np.unravel_index(np.argmax(exc), exc.shape)
+    i, j = (int(x) for x in np.unravel_index(np.argmax(exc), exc.shape))
     worst = float(exc[i, j])
     D = np.array(ds)
     return TimeValidation(bool(worst <= ENVELOPE_TOL), worst, float(t[j]), problem.plant.parameters_of(int(i)),

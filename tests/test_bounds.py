@@ -6,14 +6,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from oracle import brute_force_intervals, violation
 
 from qft.bounds import compute_bounds, forbidden_intervals, hull_vertices, phase_grid
 from qft.expr import Expression
 from qft.plant import Parameter, Plant
 from qft.spec import parse_spec
 from qft.templates import compute_templates
-
-from oracle import brute_force_intervals, violation
 
 PLANTS = {
     "pitch": ("1/(Iyy*s^2*(km*s + 1))",

@@ -5,12 +5,11 @@ import os
 import control
 import numpy as np
 import pytest
+from conftest import SPECS
 
 import qft
 from qft.check import check_design
 from qft.spec import parse
-
-from conftest import SPECS
 
 
 def spec_dict(expression, params, freqs, specs, controller, prefilter=None):

@@ -10,11 +10,10 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import SPECS, write_spec
 
 from qft.io import BOUNDS_HEADER, read_bounds_csv
 from qft_cli.main import cli
-
-from conftest import SPECS, write_spec
 
 PITCH = os.path.join(SPECS, "pitch.yaml")
 GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
@@ -119,7 +118,8 @@ def test_design_command(tmp_path):
 ])
 def test_bad_spec_exit_2_names_key_no_output(tmp_path, mutate, key):
     path = write_spec(tmp_path, mutate)
-    for args in (["design", path, "--out", tmp_path / "out"], ["check", path], ["bounds", path, "--out", tmp_path / "out"]):
+    out = tmp_path / "out"
+    for args in (["design", path, "--out", out], ["check", path], ["bounds", path, "--out", out]):
         res = CliRunner().invoke(cli, [str(a) for a in args])
         assert res.exit_code == 2, res.output
         assert key in res.output and "Traceback" not in res.output
@@ -151,6 +151,7 @@ def test_console_script_runs_and_help_is_light():
 
 def test_readme_spec_example_is_valid():
     from conftest import ROOT
+
     from qft.spec import parse_spec
 
     with open(os.path.join(ROOT, "README.md"), encoding="utf-8") as fh:

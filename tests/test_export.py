@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import ROOT, SPECS, write_spec
 from scipy.signal import sosfilt, tf2sos
 
 import qft
@@ -18,8 +19,6 @@ from qft.export import CascadeLoop, Discrete, ExportError, SampledDataLoop, disc
 from qft.export.discretize import _sos
 from qft.expr import Expression
 from qft_cli.main import cli
-
-from conftest import ROOT, SPECS, write_spec
 
 GATE = os.path.join(SPECS, "pitch_handshaped.yaml")
 GOLDEN = os.path.join(ROOT, "tests", "data", "golden")

@@ -4,13 +4,13 @@ import os
 
 import nbformat
 import pytest
-from nbclient import NotebookClient
-
 from conftest import ROOT
+from nbclient import NotebookClient
 
 NOTEBOOKS = os.path.join(ROOT, "notebooks")
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", sorted(n for n in os.listdir(NOTEBOOKS) if n.endswith(".ipynb")))
 def test_notebook_executes(name):
     nb = nbformat.read(os.path.join(NOTEBOOKS, name), as_version=4)

@@ -7,20 +7,25 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import SPECS
+from oracle import violation
 
 import qft
 from qft.bounds import forbidden_at_own_phase, forbidden_intervals
 from qft.check import check_design, high_frequency_gain
-from qft.loop import ContinuousLoop
 from qft.controller import parse_elements
 from qft.expr import Expression
-from qft.shaping import ShapingError, _Problem, _fewest_forbidding, admissible_gains, design_controller, \
-    synthesize_prefilter
+from qft.loop import ContinuousLoop
+from qft.shaping import (
+    ShapingError,
+    _fewest_forbidding,
+    _Problem,
+    admissible_gains,
+    design_controller,
+    synthesize_prefilter,
+)
 from qft.spec import _Collector, parse
 from qft_cli.main import cli
-
-from conftest import SPECS
-from oracle import violation
 
 SEARCH = os.path.join(SPECS, "pitch_search.yaml")
 AUTO = os.path.join(SPECS, "pitch_auto.yaml")
@@ -114,6 +119,7 @@ def test_prefilter_refuses_when_the_spread_exceeds_the_corridor():
         synthesize_prefilter(p, weak, 2, 3)
 
 
+@pytest.mark.slow
 def test_design_controller_small_budget_is_verified():
     # a short search on the pitch problem still returns a design that the checker passes
     p, design = qft.load(SEARCH)
@@ -134,6 +140,7 @@ def test_infeasible_structure_says_so():
         design_controller(*parse(spec), time_budget_s=3.0, maxiter=5)
 
 
+@pytest.mark.slow
 def test_cli_auto_design(tmp_path):
     out = tmp_path / "auto"
     res = CliRunner().invoke(cli, ["design", SEARCH, "--auto", "--seed", "1", "--time-budget", "30",

@@ -101,9 +101,8 @@ def discretize(expr, fs_hz, method="tustin", prewarp_rad_s=None):
     num, den = np.asarray(sysd.num[0][0], float), np.asarray(sysd.den[0][0], float)
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den))):
         raise ExportError(f"python-control's {method} discretization of {expr} is not finite; use tustin or zoh")
-    d = Discrete(num / den[0], den / den[0], None, dt)
-    sos = _sos(d.num, d.den)
-    d = Discrete(d.num, d.den, sos, dt)
+    num, den = num / den[0], den / den[0]
+    d = Discrete(num, den, _sos(num, den), dt)
     w = np.geomspace(1e-2, 0.95 * math.pi / dt, 400)
     if method == "tustin":
         # exact reference: Tustin maps z = e^{j w T} to s = j (2/T) tan(w T/2), or with a prewarp

@@ -10,7 +10,7 @@ import numpy as np
 
 from ..check import check_design
 from ..errors import ExportError
-from ..loop import Design
+from ..loop import Design, Loop
 from ..report import Report, json_clean
 from .discretize import METHODS, discretize, verification
 from .loops import CascadeLoop, SampledDataLoop
@@ -103,7 +103,8 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
     tick("check sampled-data")
     sampled_loop = SampledDataLoop(dc, df)
     disc = check_design(problem, sampled_loop, points)
-    loops, reports = {"sampled_data": sampled_loop}, {"continuous": cont, "sampled_data": disc}
+    loops: dict[str, Loop] = {"sampled_data": sampled_loop}
+    reports = {"continuous": cont, "sampled_data": disc}
     checks = {"continuous": summarize(cont), "sampled_data": summarize(disc)}
     failures = {"sampled_data": regressions(cont, disc)}
     lines = [f"continuous (realized) design: {'PASS' if cont.passed else 'FAIL'}",
@@ -121,6 +122,7 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
     torque_limit = v.torque_full_scale_nm if v is not None else None
     files = {}
     fw = {}
+    wf_rad_s = design.realization.wf_rad_s if design.realization is not None else math.nan
     for t, (cas, params, fd_hz) in stack.items():
         tick(f"check {t}")
         ctrl = CascadeLoop(cas, t, 1.0 / fs_hz, v.torque_full_scale_nm, fd_hz,
@@ -140,7 +142,7 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
                  "  thrust linear in the motor command; the mixer's largest pitch/roll command drives one side",
                  "  to +T_max/2 and the other to -T_max/2 about hover). Gains below are torque gains / full scale.",
                  "Continuous gains in the stack's units: the firmware discretizes P, I and D itself.",
-                 f"D-term filter {fd_hz:.6g} Hz from the realization roll-off at {design.realization.wf_rad_s:g} rad/s.",
+                 f"D-term filter {fd_hz:.6g} Hz from the realization roll-off at {wf_rad_s:g} rad/s.",
                  f"Loop rate assumed {fs_hz:g} Hz. The prefilter F(s) = {design.prefilter} is not a parameter of",
                  "  this stack: apply it to the attitude setpoint (it is in the C header and the export YAML).",
                  f"Firmware-equivalent check of this cascade: {'PASS' if rep.passed else 'FAIL'}."]
