@@ -10,6 +10,7 @@ The data flows one way: spec text -> validated :class:`Problem` and
 >>> report = qft.check_design(problem, design)                 # doctest: +SKIP
 """
 
+from ._version import __version__
 from .bounds import Bounds, compute_bounds
 from .check import check_design
 from .errors import ExportError, ExpressionError, QFTError, SpecError
@@ -18,8 +19,6 @@ from .loop import ContinuousLoop, Design, Loop
 from .report import Report
 from .spec import Problem, Spec, implied_margins, load, load_spec, parse, parse_spec
 from .templates import TemplateSet, compute_templates
-
-from ._version import __version__
 
 __all__ = ["Bounds", "compute_bounds", "Report", "check_design", "ExportError", "ExpressionError", "QFTError",
            "SpecError", "Expression", "ContinuousLoop", "Design", "Loop", "Problem", "Spec", "implied_margins",

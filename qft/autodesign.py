@@ -8,8 +8,8 @@ writes nothing.  The CLI prints and writes what it returns.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
-from typing import Callable
 
 import yaml
 

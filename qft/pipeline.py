@@ -8,8 +8,8 @@ same loop the checker judged.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from .bounds import Bounds, compute_bounds
 from .check import RolloffCost, check_problem

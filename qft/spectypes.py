@@ -9,8 +9,8 @@ handled by the bound engine itself (``W = |TU| / |TL|``).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 
