@@ -27,40 +27,39 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
 import qft  # noqa: E402
 from qft.shaping import design_controller  # noqa: E402
-from qft.spec import parse_spec  # noqa: E402
+from qft.spec import parse  # noqa: E402
 
 EQ20_K2 = 0.052
 
 
 def tracking_spread(report):
-    tr = next(s for s in report.specs if s["type"] == "tracking")
-    return tr["spread"]
+    return report.spec("tracking").spread
 
 
-def run(label, problem, **kw):
+def run(label, loaded, **kw):
     t = time.perf_counter()
-    d = design_controller(problem, **kw)
+    d = design_controller(*loaded, **kw)
     elapsed = time.perf_counter() - t
-    st = next(s for s in d.report.specs if s["type"] == "stability")
+    st = d.report.spec("stability")
     sp = tracking_spread(d.report)
     print(f"{label}: K_hf = {d.hf_gain:.6g} in {elapsed:.1f} s ({d.evaluations} shapes, mode {d.mode}, "
           f"margin {d.margin_db:g} dB)")
     print(f"    C(s) = {d.expression}")
-    print(f"    dense stability margin {st['worst']['margin_db']:+.3f} dB at {st['worst']['omega']:.4g} rad/s; "
-          f"dense tracking spread margin {sp['margin_db']:+.3f} dB at {sp['omega']:.4g} rad/s "
-          f"({'passes' if sp['passed'] else 'FAILS'})")
+    print(f"    dense stability margin {st.worst.margin_db:+.3f} dB at {st.worst.omega:.4g} rad/s; "
+          f"dense tracking spread margin {sp.margin_db:+.3f} dB at {sp.omega:.4g} rad/s "
+          f"({'passes' if sp.passed else 'FAILS'})")
     return d, elapsed
 
 
 def main():
-    pitch = qft.load_spec(os.path.join(ROOT, "specs", "pitch_search.yaml"))
+    pitch = qft.load(os.path.join(ROOT, "specs", "pitch_search.yaml"))
     d, el = run("pitch, PIDD^2 + roll-off at 300 rad/s", pitch, time_budget_s=30.0, seed=1)
-    wf = pitch.realization.wf_rad_s
+    wf = pitch[1].realization.wf_rad_s
     eq20 = EQ20_K2 * wf ** 2
     print(f"    eq. 20 with the same roll-off: K_hf = {eq20:.6g}; automatic / eq. 20 = {d.hf_gain / eq20:.3f} "
           f"({100 * (1 - d.hf_gain / eq20):.1f} % lower; target >= 40 %); time {el:.1f} s (target <= 30 s)")
 
-    ex2 = qft.load_spec(os.path.join(ROOT, "specs", "toolbox_ex2.yaml"))
+    ex2 = qft.load(os.path.join(ROOT, "specs", "toolbox_ex2.yaml"))
     a, el_a = run("toolbox ex. 2, design frequencies only", ex2, time_budget_s=60.0, seed=1, dense=False,
                   margin_db=0.0, spec_margin_db=0.0, tracking_share=1.0)
     print(f"    certified 568.4: ratio {a.hf_gain / 568.4:.4f}")
@@ -75,7 +74,7 @@ def main():
         data = yaml.safe_load(fh)
     data["controller"] = [{"gain": "auto"}, {"complex_zero": {"wn": {"free": [0.1, 100]}, "zeta": {"free": [0.2, 3]}}},
                           {"real_pole": {"free": [0.1, 10000]}}, {"real_pole": {"free": [0.1, 10000]}}]
-    cz = parse_spec(data)
+    cz = parse(data)
     e, el_e = run("toolbox ex. 2, complex zero pair / two real poles, stability dense", cz, time_budget_s=60.0, seed=1,
                   dense=True, dense_tracking=False, margin_db=0.02, spec_margin_db=0.0, tracking_share=1.0)
     print(f"    vs lead-lag {b.hf_gain:.6g}: ratio {e.hf_gain / b.hf_gain:.4f}")
