@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from conftest import SPECS
 
 import qft
 from qft.errors import SpecError
@@ -16,8 +17,6 @@ from qft.flight.model import family
 from qft.flight.run import _exported_filters
 from qft.flight.spec import MAX_SPEC_BYTES
 from qft.vehicle import Vehicle
-
-from conftest import SPECS
 
 FLIGHT = os.path.join(SPECS, "quadrotor.yaml")
 
@@ -323,7 +322,7 @@ def test_run_simulation_step_matches_fly_and_step_envelope(tmp_path):
     assert header == ("case", "inside", "worst_excursion") and len(rows) == 4
     assert fractions[-1] == 1.0 and fractions == sorted(fractions)
     figs = __import__("qft.flight", fromlist=["render_simulation"]).render_simulation(result)
-    assert list(figs) == ["step_envelope.png"]
+    assert list(figs) == ["step_envelope"]
 
 
 @pytest.mark.slow

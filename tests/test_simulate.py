@@ -8,9 +8,8 @@ import control
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from conftest import SPECS
 
-import qft
-from qft.check import time_validation
 from qft.export import run_export
 from qft.flight import fly, load_flight_spec
 from qft.flight.controllers import SOSBank
@@ -18,9 +17,9 @@ from qft.flight.fuzzy import RULES, FuzzyPD, memberships
 from qft.flight.metrics import error_average_deviation, mse
 from qft.flight.model import derivatives, family, rotation
 from qft.flight.scenarios import pendulum_torque
+from qft.spec import load
+from qft.timedomain import time_validation
 from qft_cli.main import cli
-
-from conftest import SPECS
 
 FLIGHT = os.path.join(SPECS, "quadrotor.yaml")
 
@@ -97,8 +96,8 @@ def small_flight():
     fl = load_flight_spec(FLIGHT)
     fl = copy.deepcopy(fl)
     fl["family"] = {"inertia_points": 2, "km_points": 2, "spread": 0.25}
-    design = qft.load_spec(fl["_design_path"])
-    export = run_export(design, 400.0, targets=("yaml",), points=200).data
+    problem, design = load(fl["_design_path"])
+    export = run_export(problem, design, 400.0, targets=("yaml",), points=200).data
     return fl, design, export
 
 
@@ -149,16 +148,16 @@ def test_flight_spec_errors_name_the_key(tmp_path):
 
 
 def test_time_validation_against_python_control():
-    p = qft.load_spec(os.path.join(SPECS, "pitch_handshaped.yaml"))
-    r = time_validation(p, duration_s=3.0, points=600)
+    p, d = load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    r = time_validation(p, d, duration_s=3.0, points=600)
     # independent: the nominal plant's response by python-control, and the envelope
-    C, F = p.realized_controller.rational(), p.prefilter.rational()
+    C, F = d.realized_controller.rational(), d.prefilter.rational()
     P = control.tf([1.0], [12.3e-3 * 0.1, 12.3e-3, 0, 0])
     y = control.step_response(control.tf(F.num, F.den) * control.feedback(control.tf(C.num, C.den) * P, 1),
-                              r["t"]).outputs
-    np.testing.assert_allclose(r["responses"][0], y, atol=1e-9)
-    exc = np.maximum(r["responses"] - r["upper"], r["lower"] - r["responses"]).max()
-    assert r["worst_excursion"] == pytest.approx(exc) and r["passed"] == (exc <= 1e-9)
+                              r.t).outputs
+    np.testing.assert_allclose(r.responses[0], y, atol=1e-9)
+    exc = np.maximum(r.responses - r.upper, r.lower - r.responses).max()
+    assert r.worst_excursion == pytest.approx(exc) and r.passed == (exc <= 1e-9)
 
 
 def test_cli_check_time(tmp_path):
@@ -177,7 +176,8 @@ def test_cli_design_time(tmp_path):
 
 
 def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
-    from qft.flight.model import derivatives, family as fam
+    from qft.flight.model import derivatives
+    from qft.flight.model import family as fam
     from qft.flight.scenarios import wind_force
 
     f = wind_force((1.0, 0.0, 0.0), (0.0, 2.0, 0.0), gust_start_s=1.0, gust_duration_s=2.0)

@@ -241,15 +241,15 @@ class SimulationResult:
 
 
 def _exported_filters(design_path, rate_hz: float, method: str):
-    """The design spec and its export data (discrete controller and prefilter SOS at ``rate_hz`` Hz).
+    """The design spec's problem and its export data (discrete controller and prefilter SOS at ``rate_hz`` Hz).
 
     The one place that knows the export API.
     """
     from ..export import run_export
-    from ..spec import load_spec
+    from ..spec import load
 
-    design = load_spec(design_path)
-    return design, run_export(design, rate_hz, method, targets=("yaml",), points=400).data
+    problem, design = load(design_path)
+    return problem, run_export(problem, design, rate_hz, method, targets=("yaml",), points=400).data
 
 
 def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", position: str = "fuzzy",
@@ -325,7 +325,9 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
 
 
 def render_simulation(result: SimulationResult) -> dict:
-    """The figures ``qft simulate`` writes, as ``file name -> matplotlib Figure`` (matplotlib imported here).
+    """The figures ``qft simulate`` writes, as ``file stem -> matplotlib Figure`` (matplotlib imported here).
+
+    The stems take the format's suffix when saved (``step_envelope`` -> ``step_envelope.png``).
 
     Parameters
     ----------
@@ -335,8 +337,8 @@ def render_simulation(result: SimulationResult) -> dict:
     Returns
     -------
     dict
-        ``step_envelope.png`` (step), ``disturbance_pitch.png`` (disturbance), or ``trajectory_xy.png``,
-        ``attitude.png`` and ``controls.png`` (square).
+        ``step_envelope`` (step), ``disturbance_pitch`` (disturbance), or ``trajectory_xy``, ``attitude``
+        and ``controls`` (square).
     """
     from ..plotting import plot_all_cases, plot_step_envelope, plot_time_series, plot_trajectories
 
@@ -346,18 +348,18 @@ def render_simulation(result: SimulationResult) -> dict:
         e = result.envelope
         ax = plot_step_envelope(e.t_s, e.responses, e.lower, e.upper,
                                 title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
-        return {"step_envelope.png": ax.figure}
+        return {"step_envelope": ax.figure}
     if result.scenario == "disturbance":
         ax = plot_all_cases(hist, "pitch", title="pitch under the 100 g pendulum disturbance", scale=deg,
                             ylabel="pitch (deg)")
-        return {"disturbance_pitch.png": ax.figure}
+        return {"disturbance_pitch": ax.figure}
     mid = hist["x"].shape[0] // 2
     return {
-        "trajectory_xy.png": plot_trajectories(hist, title="square trajectory at 5 m, QFT-fuzzy").figure,
-        "attitude.png": plot_time_series(hist, [("roll_d", "roll desired"), ("roll", "roll"),
+        "trajectory_xy": plot_trajectories(hist, title="square trajectory at 5 m, QFT-fuzzy").figure,
+        "attitude": plot_time_series(hist, [("roll_d", "roll desired"), ("roll", "roll"),
                                                 ("pitch_d", "pitch desired"), ("pitch", "pitch")],
                                          scale=deg, ylabel="deg", title="attitude tracking (nominal-like case)",
                                          case=mid).figure,
-        "controls.png": plot_time_series(hist, [("U1", "U1 (N)"), ("U2", "U2 (N m)"), ("U3", "U3 (N m)"),
+        "controls": plot_time_series(hist, [("U1", "U1 (N)"), ("U2", "U2 (N m)"), ("U3", "U3 (N m)"),
                                                 ("U4", "U4 (N m)")], title="control signals", case=mid).figure,
     }
