@@ -14,15 +14,15 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
-import qft  # noqa: E402
 from qft.export import run_export  # noqa: E402
 from qft.flight import RK4_STEP_S, fly, load_flight_spec  # noqa: E402
+from qft.spec import load  # noqa: E402
 
 
 def main():
     flight = load_flight_spec(os.path.join(ROOT, "specs", "quadrotor.yaml"))
-    design = qft.load_spec(flight["_design_path"])
-    export = run_export(design, 400.0, targets=("yaml",), points=300).data
+    problem, design = load(flight["_design_path"])
+    export = run_export(problem, design, 400.0, targets=("yaml",), points=300).data
     duration = flight["scenarios"]["square"]["duration_s"]
     t = time.perf_counter()
     hist, _ = fly(flight, "square", export)
