@@ -27,10 +27,17 @@ from .controllers import Cascade, SOSBank, cascade_position, fuzzy_position
 from .fuzzy import RULES, FuzzyPD, memberships
 from .metrics import STEP_TOLERANCE, StepEnvelope, error_average_deviation, mse, step_envelope
 from .model import Vehicle6DOF, derivatives, family, rotation
-from .run import (ATTITUDE_RATE_HZ, POSITION_RATE_HZ, RK4_STEP_S, SimulationResult, fly, render_simulation,
-                  run_scenario, run_simulation)
-from .scenarios import (SCENARIOS, disturbance_scenario, pendulum_torque, square_scenario, step_scenario,
-                        wind_force)
+from .run import (
+           ATTITUDE_RATE_HZ,
+           POSITION_RATE_HZ,
+           RK4_STEP_S,
+           SimulationResult,
+           fly,
+           render_simulation,
+           run_scenario,
+           run_simulation,
+)
+from .scenarios import SCENARIOS, disturbance_scenario, pendulum_torque, square_scenario, step_scenario, wind_force
 from .spec import load_flight_spec, parse_flight_spec
 
 __all__ = ["fly", "load_flight_spec", "parse_flight_spec", "step_envelope", "StepEnvelope", "SCENARIOS",

@@ -81,9 +81,9 @@ class Cascade:
     d_filter_hz: float
     dt: float
     n: int
-    integ: np.ndarray = field(default=None)
-    d_state: np.ndarray = field(default=None)
-    last: np.ndarray = field(default=None)
+    integ: np.ndarray = field(init=False, repr=False)
+    d_state: np.ndarray = field(init=False, repr=False)
+    last: np.ndarray = field(init=False, repr=False)
 
     def __post_init__(self):
         self.integ = np.zeros(self.n)

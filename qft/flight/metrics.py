@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -65,7 +65,7 @@ def scenario_metrics(scenario: str, h: Mapping, cases: Sequence[dict], sc: Mappi
         step ``_t`` (s) for :func:`step_envelope`; for ``disturbance`` per-case ``peak_deg`` and
         ``attenuation_s`` and a summary; for ``square`` MSE and average deviation per axis (m^2, deg^2).
     """
-    out = {"scenario": scenario, "cases": []}
+    out: dict[str, Any] = {"scenario": scenario, "cases": []}
     if scenario == "step":
         t = h["t"][0]
         amp = np.array([c["amplitude_deg"] for c in cases])
@@ -90,13 +90,13 @@ def scenario_metrics(scenario: str, h: Mapping, cases: Sequence[dict], sc: Mappi
                           "attenuation_definition": "time after release until |pitch| stays below 10 % of its "
                                                     "peak while the mass hangs"}
         return out
-    rows = {}
-    per_case = [{} for _ in cases]
-    for axis, d, a, scale in (("x_m", "xd", "x", 1.0), ("y_m", "yd", "y", 1.0), ("z_m", "zd", "z", 1.0),
+    rows: dict[str, dict] = {}
+    per_case: list[dict] = [{} for _ in cases]
+    for axis, d, act, scale in (("x_m", "xd", "x", 1.0), ("y_m", "yd", "y", 1.0), ("z_m", "zd", "z", 1.0),
                               ("roll_deg", "roll_d", "roll", 180 / math.pi),
                               ("pitch_deg", "pitch_d", "pitch", 180 / math.pi)):
-        m = mse(h[d] * scale, h[a] * scale)
-        e = error_average_deviation(h[d] * scale, h[a] * scale)
+        m = mse(h[d] * scale, h[act] * scale)
+        e = error_average_deviation(h[d] * scale, h[act] * scale)
         rows[axis] = {"mse_mean": float(m.mean()), "mse_max": float(m.max()), "avg_dev_mean": float(e.mean())}
         for vals, mm, ee in zip(per_case, m, e):
             vals[axis] = (float(mm), float(ee))

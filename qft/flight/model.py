@@ -18,7 +18,8 @@ angles roll, pitch, yaw (rad), body rates p, q, r (rad/s), rotor speeds (rad/s).
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 
@@ -76,8 +77,9 @@ class Vehicle6DOF:
 
     def repeat(self, times: int) -> Vehicle6DOF:
         """The family ``times`` over, one block after the other (case ``k`` of block ``j`` is row ``j n + k``)."""
-        return replace(self, **{k: np.tile(getattr(self, k), (times,) + (1,) * (getattr(self, k).ndim - 1))
-                                for k in ("m", "l", "kT", "kQ", "I", "km")})
+        arrays = (self.m, self.l, self.kT, self.kQ, self.I, self.km)
+        tiled: list[Any] = [np.tile(a, (times,) + (1,) * (a.ndim - 1)) for a in arrays]
+        return Vehicle6DOF(tiled[0], tiled[1], tiled[2], tiled[3], tiled[4], tiled[5], self.omega_max)
 
     def mixer(self) -> np.ndarray:
         """``(n, 4, 4)``: ``[U1, U2, U3, U4] = M @ Omega^2`` (eq. 9, yaw row as eq. 2b).
@@ -124,15 +126,19 @@ def family(vehicle: Vehicle | Mapping, inertia_points: int = 6, km_points: int =
         One ``{"inertia_scale", "km"}`` per case (km in s).
     """
     v = as_vehicle(vehicle)
+    # the flight fields are given (as_vehicle checked them); Any: the values are used as written
+    Ixx, Iyy, Izz, km, mass, w_max = (getattr(v, k) for k in ("Ixx", "Iyy", "Izz", "km", "mass_kg",
+                                                               "max_motor_speed_rad_s"))
+    km_: Any = km
     si = np.linspace(1 - spread, 1 + spread, inertia_points)
     sk = np.linspace(1 - spread, 1 + spread, km_points)
-    S, K = np.meshgrid(si, sk, indexing="ij")
-    S, K = S.ravel(), K.ravel()
+    S2, K2 = np.meshgrid(si, sk, indexing="ij")
+    S, K = S2.ravel(), K2.ravel()
     n = S.size
-    I = np.stack([v.Ixx * S, v.Iyy * S, v.Izz * S], -1)
-    arrays = Vehicle6DOF(np.full(n, v.mass_kg), np.full(n, v.arm_length_m), np.full(n, v.kT), np.full(n, v.kQ), I,
-                         v.km * K, float(v.max_motor_speed_rad_s))
-    return arrays, [{"inertia_scale": float(a), "km": float(v.km * b)} for a, b in zip(S, K)]
+    I = np.stack([Ixx * S, Iyy * S, Izz * S], -1)
+    arrays = Vehicle6DOF(np.full(n, mass), np.full(n, v.arm_length_m), np.full(n, v.kT), np.full(n, v.kQ), I,
+                         km_ * K, float(w_max))
+    return arrays, [{"inertia_scale": float(a), "km": float(km_ * b)} for a, b in zip(S, K)]
 
 
 def rotation(phi: np.ndarray, theta: np.ndarray, psi: np.ndarray) -> np.ndarray:

@@ -11,13 +11,14 @@ from __future__ import annotations
 import math
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
 from ..errors import SpecError
 from .controllers import ardupilot_gains, cascade_attitude, cascade_position, fuzzy_position, qft_attitude
 from .fuzzy import FuzzyPD
-from .metrics import scenario_metrics, step_envelope, step_verdict
+from .metrics import StepEnvelope, scenario_metrics, step_envelope, step_verdict
 from .model import G, as_vehicle, family, rk4
 from .scenarios import SCENARIOS, scenario_from_spec
 from .spec import load_flight_spec
@@ -88,7 +89,7 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
     x[:, 12:16] = np.sqrt(v.m * G / (4 * v.kT))[:, None]
     steps = int(round(scenario["duration_s"] / dt))
     rec_every = int(round(RECORD_PERIOD_S / dt))
-    hist = {k: [] for k in _HISTORY_KEYS}
+    hist: dict[str, list] = {k: [] for k in _HISTORY_KEYS}
     roll_d = np.zeros(n)
     pitch_d = np.zeros(n)
     U = np.zeros((n, 4))
@@ -133,6 +134,7 @@ def _fuzzy(d, out_key):
 
 def _controllers(flight, n, export_data, attitude, position):
     v = as_vehicle(flight["vehicle"])
+    mass: Any = v.mass_kg          # given: as_vehicle checked the flight fields
     baseline = flight.get("baseline") or {}
     if attitude == "qft":
         att = qft_attitude(export_data, n)
@@ -143,9 +145,9 @@ def _controllers(flight, n, export_data, attitude, position):
     f = flight["fuzzy"]
     if position == "fuzzy":
         pos = fuzzy_position(_fuzzy(f["x"], "output_step_deg"), _fuzzy(f["y"], "output_step_deg"),
-                             _fuzzy(f["z"], "output_step_n"), v.mass_kg)
+                             _fuzzy(f["z"], "output_step_n"), mass)
     else:
-        pos = cascade_position(v.mass_kg, **baseline.get("position", {}))
+        pos = cascade_position(mass, **baseline.get("position", {}))
     return att, pos
 
 
@@ -232,7 +234,7 @@ class SimulationResult:
     tables: dict = field(default_factory=dict)
     texts: dict = field(default_factory=dict)
     histories: dict = field(default_factory=dict)
-    envelope: tuple | None = None
+    envelope: StepEnvelope | None = None
 
     @property
     def history(self) -> dict[str, np.ndarray]:
@@ -346,6 +348,7 @@ def render_simulation(result: SimulationResult) -> dict:
     hist = result.history
     if result.scenario == "step":
         e = result.envelope
+        assert e is not None, "a step result carries its envelope"
         ax = plot_step_envelope(e.t_s, e.responses, e.lower, e.upper,
                                 title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
         return {"step_envelope": ax.figure}

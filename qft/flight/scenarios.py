@@ -11,6 +11,7 @@ from __future__ import annotations
 import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
+from typing import Any
 
 import numpy as np
 
@@ -135,7 +136,7 @@ def square_scenario(waypoints: Sequence, speed: float = 2.5, reach_m: float = 0.
     state: build a new scenario for each flight.
     """
     pts = [(0.0, 0.0, True)] + [(float(a), float(b), bool(c)) for a, b, c in waypoints]
-    state = {"seg": 0, "s": 0.0, "t": 0.0, "done": False}
+    state: dict[str, Any] = {"seg": 0, "s": 0.0, "t": 0.0, "done": False}
 
     def target(t, x):
         n = x.shape[0]
