@@ -20,7 +20,7 @@ from .errors import SpecError
 
 __all__ = [
     "MAX_SPEC_BYTES", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_NAME_LENGTH",
-    "MAX_POINTS_PER_PARAMETER", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S", "MAX_OMEGA_RAD_S",
+    "MAX_POINTS_PER_PARAMETER", "MAX_PARAMETERS", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S", "MAX_OMEGA_RAD_S",
     "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH",
     "MAX_EXPONENT", "MAX_DEGREE", "MAX_WORK_BYTES", "MAX_WORK_VALUES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
     "estimate_work", "check_work", "check_problem_work",
@@ -61,6 +61,9 @@ MIN_OMEGA_RAD_S = 1e-6
 MAX_OMEGA_RAD_S = 1e9
 #: Specs in one file (each is one pass of the bound engine).
 MAX_SPECS = 50
+#: Parameters of the plant: numpy broadcasts at most 64 arrays at once, and a
+#: physical model has a handful.
+MAX_PARAMETERS = 32
 #: Elements in one controller or prefilter list.
 MAX_ELEMENTS = 100
 #: Range of a ``{free: [lo, hi]}`` search interval: the search works on a log
@@ -96,8 +99,10 @@ MAX_WORK_BYTES = 2.0e9
 #: phases: 48.2 for the stability spec (several float64 temporaries of the
 #: quadratic's coefficients, discriminant and roots live at once; other weight
 #: specs measured 18.7).  Tracking works on plant pairs (every plant against
-#: every hull vertex of the template): 18.2 measured on 901 plants.
-BYTES_PER_VALUE = {"bounds": 48.0, "tracking": 20.0, "check": 40.0}
+#: every hull vertex of the template): 18.2 measured on 901 plants.  The
+#: checker (plants x dense grid points, refinement included): 36 measured on
+#: 10^4 plants x 1000 points (785 MB), 58 on 2501 plants x 5000 points.
+BYTES_PER_VALUE = {"bounds": 48.0, "tracking": 20.0, "check": 60.0}
 #: The same limit as a count of values for the costliest kind (weight-spec bounds).
 MAX_WORK_VALUES = int(MAX_WORK_BYTES / BYTES_PER_VALUE["bounds"])
 #: Points the checker's refinement adds to its dense grid (3 rounds x 8 peaks x 48 points).
