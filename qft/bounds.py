@@ -30,6 +30,7 @@ import numpy as np
 
 from ._arrays import readonly
 from .errors import SpecError
+from .limits import check_bounds_work
 from .spectypes import SPEC_TABLE, TRACKING
 from .templates import compute_templates
 
@@ -390,6 +391,7 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
     >>> b = compute_bounds(load_spec("specs/pitch.yaml"))   # doctest: +SKIP
     >>> b.select("all", omega_index=0)                      # doctest: +SKIP
     """
+    check_bounds_work(problem, phase_step_deg, templates)     # refuse a problem too big for memory
     phase_deg = phase_grid(phase_step_deg)
     psi = np.radians(phase_deg)
     m = psi.size

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import forbidden_intervals, union
+from .limits import check_check_work
 from .loop import Design, Loop, continuous_stability, high_frequency_gain
 from .report import (
     DenseGrid,
@@ -176,6 +177,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
     >>> check_design(problem, design).passed                 # doctest: +SKIP
     False
     """
+    check_check_work(problem, points)     # refuse a problem too big for memory
     loop = as_loop(design)
     omega = problem.frequencies
     P = problem.plant.freqresp(omega)

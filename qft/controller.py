@@ -27,6 +27,8 @@ import math
 from dataclasses import dataclass
 
 from .expr import Expression
+from .limits import MAX_ELEMENT_VALUE, MAX_EXPONENT, MAX_FREE, MIN_ELEMENT_VALUE, MIN_FREE
+from .yamlsafe import short
 
 __all__ = ["Free", "Element", "Structure", "ELEMENTS", "parse_elements"]
 
@@ -125,14 +127,14 @@ def parse_elements(items, path, col):
                            f"{', '.join(ELEMENTS)}")
             continue
         kind, body = next(iter(item.items()))
-        if kind not in ELEMENTS:
-            col.add(where, f"unknown element {kind!r}; valid elements: {', '.join(ELEMENTS)}")
+        if not isinstance(kind, str) or kind not in ELEMENTS:
+            col.add(where, f"unknown element {short(kind, 40)}; valid elements: {', '.join(ELEMENTS)}")
             continue
         fields = ELEMENTS[kind]
         if len(fields) == 1 and not (isinstance(body, dict) and "free" not in body and set(body) <= set(fields)):
             body = {fields[0]: body}
         if not isinstance(body, dict):
-            col.add(f"{where}.{kind}", f"expected a mapping with {', '.join(fields)}, got {body!r}")
+            col.add(f"{where}.{kind}", f"expected a mapping with {', '.join(fields)}, got {short(body)}")
             continue
         col.unknown(f"{where}.{kind}", body, set(fields))
         values, ok = [], True
@@ -150,31 +152,52 @@ def parse_elements(items, path, col):
     return Structure(tuple(elements))
 
 
+def _real(x):
+    """``float(x)`` for a finite real number (not a bool), else None; never raises."""
+    if isinstance(x, bool) or not isinstance(x, (int, float)):
+        return None
+    try:
+        v = float(x)
+    except OverflowError:
+        return None
+    return v if math.isfinite(v) else None
+
+
 def _value(raw, field, kind, key, col):
-    if raw == AUTO:
+    if isinstance(raw, str) and raw == AUTO:
         if kind != "gain":
             col.add(key, "'auto' is for the gain element only")
             return None
         return AUTO
     if isinstance(raw, dict):
         if set(raw) != {"free"} or not isinstance(raw["free"], list) or len(raw["free"]) != 2:
-            col.add(key, f"expected a number or {{free: [lo, hi]}}, got {raw!r}")
+            col.add(key, f"expected a number or {{free: [lo, hi]}}, got {short(raw)}")
             return None
-        lo, hi = raw["free"]
-        if not all(isinstance(x, (int, float)) and not isinstance(x, bool) and x > 0 for x in (lo, hi)) or lo >= hi:
-            col.add(key, f"free range must be [lo, hi] with 0 < lo < hi, got {raw['free']!r}")
+        lo, hi = (_real(x) for x in raw["free"])
+        if lo is None or hi is None or not 0 < lo < hi:
+            col.add(key, f"free range must be [lo, hi] of finite numbers with 0 < lo < hi, got {short(raw['free'])}")
+            return None
+        if lo < MIN_FREE or hi > MAX_FREE:
+            col.add(key, f"free range must lie within [{MIN_FREE:g}, {MAX_FREE:g}] (the search is on a log scale; "
+                         f"24 decades is already wider than any controller parameter), got {short(raw['free'])}")
             return None
         if field in _INTEGER:
             col.add(key, "an integer order cannot be free")
             return None
-        return Free(float(lo), float(hi))
-    if isinstance(raw, bool) or not isinstance(raw, (int, float)) or not math.isfinite(raw):
-        col.add(key, f"expected a number, 'auto' or {{free: [lo, hi]}}, got {raw!r}")
+        return Free(lo, hi)
+    value = _real(raw)
+    if value is None:
+        col.add(key, f"expected a finite number, 'auto' or {{free: [lo, hi]}}, got {short(raw)}")
         return None
-    if field in _INTEGER and (raw != int(raw) or raw < 1):
-        col.add(key, f"expected a whole number >= 1, got {raw!r}")
+    if field in _INTEGER:
+        if value != int(value) or not 1 <= value <= MAX_EXPONENT:
+            col.add(key, f"expected a whole number from 1 to {MAX_EXPONENT}, got {short(raw)}")
+            return None
+        return int(value)
+    if field in _POSITIVE and value <= 0:
+        col.add(key, f"must be > 0 rad/s, got {short(raw)}")
         return None
-    if field in _POSITIVE and raw <= 0:
-        col.add(key, f"must be > 0 rad/s, got {raw!r}")
+    if abs(value) > MAX_ELEMENT_VALUE or (field in _POSITIVE and value < MIN_ELEMENT_VALUE):
+        col.add(key, f"must lie within [{MIN_ELEMENT_VALUE:g}, {MAX_ELEMENT_VALUE:g}] in magnitude, got {short(raw)}")
         return None
-    return int(raw) if field in _INTEGER else float(raw)
+    return value

@@ -21,9 +21,9 @@ from .errors import SpecError
 __all__ = [
     "MAX_SPEC_BYTES", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_NAME_LENGTH",
     "MAX_POINTS_PER_PARAMETER", "MAX_PARAMETERS", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S", "MAX_OMEGA_RAD_S",
-    "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH",
+    "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MIN_ELEMENT_VALUE", "MAX_ELEMENT_VALUE", "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH",
     "MAX_EXPONENT", "MAX_DEGREE", "MAX_WORK_BYTES", "MAX_WORK_VALUES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
-    "estimate_work", "check_work", "check_problem_work",
+    "estimate_work", "check_work", "check_problem_work", "check_bounds_work", "check_check_work",
 ]
 
 # --- the spec file --------------------------------------------------------
@@ -71,6 +71,11 @@ MAX_ELEMENTS = 100
 #: controller parameter; the ends keep ``lo^2``, ``hi^2`` finite and normal.
 MIN_FREE = 1e-12
 MAX_FREE = 1e12
+#: Magnitude range of a controller element's number (a corner frequency in
+#: rad/s, a gain, a damping ratio, a PID gain): the same 24 decades, so
+#: ``(s/w)^2`` and ``1/w^2`` stay finite and normal in double precision.
+MIN_ELEMENT_VALUE = 1e-12
+MAX_ELEMENT_VALUE = 1e12
 
 # --- expressions ----------------------------------------------------------
 #: Characters of one expression (the longest shipped one has ~60).
@@ -250,3 +255,30 @@ def _hull_sizes(problem, spec, omega, templates):
     with np.errstate(all="ignore"):
         q = P[0][None, :] / P
     return [len(hull_vertices(q[:, j])) for j in range(at.size)]
+
+
+def check_bounds_work(problem, phase_step_deg=1.0, templates=None):
+    """Refuse (:class:`SpecError`) a bound computation whose peak memory would exceed :data:`MAX_WORK_BYTES`.
+
+    Called first in :func:`qft.bounds.compute_bounds`.  An invalid phase
+    step is left for :func:`qft.bounds.phase_grid` to report.
+    """
+    try:
+        step = float(phase_step_deg)
+    except (TypeError, ValueError):
+        return None
+    if not step > 0 or step != step or step == float("inf"):
+        return None
+    return check_problem_work(problem, n_phases=int(round(360.0 / max(step, 1e-9))) + 1, templates=templates)
+
+
+def check_check_work(problem, points=1000):
+    """Refuse (:class:`SpecError`) a check whose dense-grid arrays would exceed :data:`MAX_WORK_BYTES`.
+
+    Called first in :func:`qft.check.check_design`.
+    """
+    try:
+        n = int(points)
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return check_problem_work(problem, dense_points=max(n, 1))

@@ -13,10 +13,11 @@ import re
 from dataclasses import dataclass, field
 
 import numpy as np
-import yaml
 
+from . import limits
 from .errors import ExpressionError, SpecError
 from .expr import Expression
+from .yamlsafe import load_yaml, read_text_capped, short
 from .controller import parse_elements
 from .loop import Design
 from .plant import Parameter, Plant
@@ -33,7 +34,8 @@ _VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_r
 _PLANT_KEYS = {"expression", "parameters"}
 _PARAM_KEYS = {"nominal", "range", "points", "spacing"}
 _RESERVED = {"s", "exp"}
-_PERCENT = re.compile(r"^\s*([+-]?\d+(?:\.\d*)?|[+-]?\.\d+)\s*%\s*$")
+_PERCENT = re.compile(r"^[ \t]*([+-]?[0-9]+(?:\.[0-9]*)?|[+-]?\.[0-9]+)[ \t]*%[ \t]*$", re.ASCII)
+_NUMERIC_TEXT = re.compile(r"^[ \t]*[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?[ \t]*$", re.ASCII)
 
 
 @dataclass(frozen=True)
@@ -56,7 +58,8 @@ class Spec:
         """``|W(j omega)|`` (for tracking, ``|TU| / |TL|``), a plain ratio."""
         omega = np.asarray(omega, dtype=float)
         if self.type == "tracking":
-            return np.abs(self.upper.freqresp(omega)) / np.abs(self.lower.freqresp(omega))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                return np.abs(self.upper.freqresp(omega)) / np.abs(self.lower.freqresp(omega))
         return np.abs(self.weight.freqresp(omega))
 
     def applies(self, omega):
@@ -116,19 +119,44 @@ class _Collector:
 
     def unknown(self, path, mapping, allowed):
         for key in mapping:
-            if key not in allowed:
-                where = f"{path}.{key}" if path else str(key)
+            if not isinstance(key, str) or key not in allowed:
+                where = f"{path}.{_key(key)}" if path else _key(key)
                 self.add(where, f"unknown key; valid keys: {', '.join(sorted(allowed))}")
 
 
-def _number(value, path, col, positive=False):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        col.add(path, f"expected a finite number, got {value!r}")
+def _key(key):
+    """A mapping key as it appears in a key path (cut when long, quoted when not a plain name)."""
+    if isinstance(key, str) and len(key) <= 60 and re.fullmatch(r"[A-Za-z_][A-Za-z_0-9-]*", key, re.ASCII):
+        return key
+    return short(key, 40)
+
+
+def _as_float(value):
+    """``float(value)`` for a real number of the YAML data, or None (bool, text, huge int, inf, nan)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
         return None
-    if positive and value <= 0:
-        col.add(path, f"must be > 0, got {value!r}")
+    try:
+        out = float(value)
+    except OverflowError:
         return None
-    return float(value)
+    return out if math.isfinite(out) else None
+
+
+def _number(value, path, col, positive=False, lo=None, hi=None, unit=""):
+    out = _as_float(value)
+    if out is None:
+        hint = ""
+        if isinstance(value, str) and _NUMERIC_TEXT.match(value):
+            hint = " (text: YAML 1.1 reads an exponent without a decimal point, e.g. 1e3, as text; write 1.0e3)"
+        col.add(path, f"expected a finite number, got {short(value)}{hint}")
+        return None
+    if positive and out <= 0:
+        col.add(path, f"must be > 0, got {short(value)}")
+        return None
+    if (lo is not None and out < lo) or (hi is not None and out > hi):
+        col.add(path, f"must be within [{lo:g}, {hi:g}]{unit}, got {short(value)}")
+        return None
+    return out
 
 
 def _expression(value, path, col, allowed=()):
@@ -143,21 +171,31 @@ def _expression(value, path, col, allowed=()):
     except ExpressionError as exc:
         col.add(path, str(exc))
         return None
+    except RecursionError:      # pragma: no cover - the parser's depth limit prevents it
+        col.add(path, "nested too deeply")
+        return None
 
 
 def _range_end(value, nominal, path, col):
     if isinstance(value, str):
         m = _PERCENT.match(value)
         if not m:
-            col.add(path, f"expected a number or a percentage such as '-25%', got {value!r}")
+            col.add(path, f"expected a number or a percentage such as '-25%', got {short(value)}")
             return None
-        return nominal * (1.0 + float(m.group(1)) / 100.0) if nominal is not None else None
+        if nominal is None:
+            return None
+        with np.errstate(over="ignore"):
+            end = float(np.float64(nominal) * (1.0 + float(m.group(1)) / 100.0))
+        if not math.isfinite(end):
+            col.add(path, f"{short(value)} of the nominal {nominal:g} overflows to infinity")
+            return None
+        return end
     return _number(value, path, col)
 
 
 def _parameter(name, body, path, col):
     if not isinstance(body, dict):
-        col.add(path, f"expected a mapping with nominal, range, points; got {body!r}")
+        col.add(path, f"expected a mapping with nominal, range, points; got {short(body)}")
         return None
     col.unknown(path, body, _PARAM_KEYS)
     if "nominal" not in body:
@@ -169,22 +207,30 @@ def _parameter(name, body, path, col):
     lo = hi = nominal
     if rng is not None:
         if not isinstance(rng, list) or len(rng) != 2:
-            col.add(f"{path}.range", f"expected [lo, hi], got {rng!r}")
+            col.add(f"{path}.range", f"expected [lo, hi], got {short(rng)}")
         else:
             lo = _range_end(rng[0], nominal, f"{path}.range[0]", col)
             hi = _range_end(rng[1], nominal, f"{path}.range[1]", col)
             if lo is not None and hi is not None and lo > hi:
                 col.add(f"{path}.range", f"lower end {lo:g} exceeds upper end {hi:g}")
+            elif lo is not None and hi is not None and not math.isfinite(hi - lo):
+                col.add(f"{path}.range", f"the width of [{lo:g}, {hi:g}] overflows to infinity")
+                lo = None
             if (lo is not None and hi is not None and nominal is not None
                     and not (lo <= nominal <= hi)):
                 col.add(f"{path}.nominal", f"{nominal:g} lies outside range [{lo:g}, {hi:g}]")
     points = body.get("points", 1 if rng is None else 2)
-    if isinstance(points, bool) or not isinstance(points, int) or points < 1:
-        col.add(f"{path}.points", f"expected a whole number >= 1, got {points!r}")
+    cap = limits.MAX_POINTS_PER_PARAMETER
+    if isinstance(points, bool) or not isinstance(points, int) or not 1 <= points <= cap:
+        hint = ""
+        if isinstance(points, str) and _NUMERIC_TEXT.match(points):
+            hint = " (text: YAML 1.1 reads 1e9 as text)"
+        col.add(f"{path}.points", f"expected a whole number from 1 to {cap} (sample points of one parameter), "
+                                  f"got {short(points)}{hint}")
         points = None
     spacing = body.get("spacing", "linear")
     if spacing not in ("linear", "log"):
-        col.add(f"{path}.spacing", f"expected 'linear' or 'log', got {spacing!r}")
+        col.add(f"{path}.spacing", f"expected 'linear' or 'log', got {short(spacing)}")
     elif spacing == "log" and lo is not None and lo <= 0:
         col.add(f"{path}.spacing", "log spacing needs a range above 0")
     if None in (nominal, lo, hi, points):
@@ -194,9 +240,14 @@ def _parameter(name, body, path, col):
 
 def _frequency_list(value, path, col):
     if not isinstance(value, list) or not value:
-        col.add(path, f"expected a non-empty list of frequencies in rad/s, got {value!r}")
+        col.add(path, f"expected a non-empty list of frequencies in rad/s, got {short(value)}")
         return None
-    out = [_number(v, f"{path}[{i}]", col, positive=True) for i, v in enumerate(value)]
+    if len(value) > limits.MAX_FREQUENCIES:
+        col.add(path, f"{len(value)} frequencies; the limit is {limits.MAX_FREQUENCIES} (QFT designs use 5 to 20, "
+                      "and every one multiplies the work of the bounds)")
+        return None
+    out = [_number(v, f"{path}[{i}]", col, positive=True, lo=limits.MIN_OMEGA_RAD_S, hi=limits.MAX_OMEGA_RAD_S,
+                   unit=" rad/s") for i, v in enumerate(value)]
     if None in out:
         return None
     if len(set(out)) != len(out):
@@ -208,11 +259,11 @@ def _frequency_list(value, path, col):
 def _spec_item(item, index, counts, freqs, col):
     path = f"specs[{index}]"
     if not isinstance(item, dict):
-        col.add(path, f"expected a mapping with a type, got {item!r}")
+        col.add(path, f"expected a mapping with a type, got {short(item)}")
         return None
     kind = item.get("type")
     if kind not in SPEC_TYPES:
-        col.add(f"{path}.type", f"expected one of {', '.join(SPEC_TYPES)}; got {kind!r}")
+        col.add(f"{path}.type", f"expected one of {', '.join(SPEC_TYPES)}; got {short(kind)}")
         return None
     allowed = {"type", "frequencies", "lower", "upper"} if kind == "tracking" else {"type", "frequencies", "weight"}
     col.unknown(path, item, allowed)
@@ -224,7 +275,7 @@ def _spec_item(item, index, counts, freqs, col):
         if sub is not None and freqs is not None:
             extra = sorted(set(sub) - set(freqs))
             if extra:
-                col.add(f"{path}.frequencies", f"{extra} are not design frequencies {list(freqs)}")
+                col.add(f"{path}.frequencies", f"{short(extra)} are not design frequencies {short(list(freqs))}")
     if kind == "tracking":
         lower = _expression(item.get("lower"), f"{path}.lower", col)
         upper = _expression(item.get("upper"), f"{path}.upper", col)
@@ -234,11 +285,11 @@ def _spec_item(item, index, counts, freqs, col):
             check_at = np.asarray(sub or freqs)
             spec = Spec(kind, label, lower=lower, upper=upper, frequencies=sub)
             ratio = spec.limit(check_at)
-            if not np.all(np.isfinite(ratio)):
+            if not np.all(np.isfinite(ratio) & (ratio > 0)):
                 col.add(path, "lower or upper is infinite or zero at a design frequency")
             elif np.any(ratio < 1.0):
                 bad = check_at[ratio < 1.0]
-                col.add(path, f"upper lies below lower at omega = {[float(w) for w in bad]} rad/s")
+                col.add(path, f"upper lies below lower at omega = {short([float(w) for w in bad])} rad/s")
             return spec
         return Spec(kind, label, lower=lower, upper=upper, frequencies=sub)
     if "weight" not in item:
@@ -260,6 +311,9 @@ def _filter(value, key, col):
     if value is None:
         return None, None
     if isinstance(value, list):
+        if len(value) > limits.MAX_ELEMENTS:
+            col.add(key, f"{len(value)} elements; the limit is {limits.MAX_ELEMENTS}")
+            return None, None
         n = len(col.problems)
         structure = parse_elements(value, key, col)
         if len(col.problems) > n:
@@ -286,7 +340,7 @@ def _synthesis(body, col):
     for key, default in (("numerator_degree", 2), ("denominator_degree", 3)):
         v = inner.get(key, default)
         if isinstance(v, bool) or not isinstance(v, int) or not 0 <= v <= 8:
-            col.add(f"prefilter.synthesize.{key}", f"expected a whole number from 0 to 8, got {v!r}")
+            col.add(f"prefilter.synthesize.{key}", f"expected a whole number from 0 to 8, got {short(v)}")
             return None
         out.append(v)
     if out[0] > out[1]:
@@ -297,19 +351,20 @@ def _synthesis(body, col):
 
 def _realization(body, col):
     if not isinstance(body, dict):
-        col.add("realization", f"expected a mapping with rolloff and wf_rad_s, got {body!r}")
+        col.add("realization", f"expected a mapping with rolloff and wf_rad_s, got {short(body)}")
         return None
     col.unknown("realization", body, _REALIZATION_KEYS)
     rolloff = body.get("rolloff", "double_pole")
     if rolloff not in ROLLOFFS:
-        col.add("realization.rolloff", f"expected one of {', '.join(ROLLOFFS)}; got {rolloff!r}")
+        col.add("realization.rolloff", f"expected one of {', '.join(ROLLOFFS)}; got {short(rolloff)}")
         return None
     wf = None
     if rolloff != "none":
         if "wf_rad_s" not in body:
             col.add("realization.wf_rad_s", "missing")
             return None
-        wf = _number(body["wf_rad_s"], "realization.wf_rad_s", col, positive=True)
+        wf = _number(body["wf_rad_s"], "realization.wf_rad_s", col, positive=True, hi=limits.MAX_OMEGA_RAD_S,
+                     lo=limits.MIN_OMEGA_RAD_S, unit=" rad/s")
         if wf is None:
             return None
     return Realization(rolloff, wf)
@@ -317,17 +372,17 @@ def _realization(body, col):
 
 def _vehicle(body, col):
     if not isinstance(body, dict):
-        col.add("vehicle", f"expected a mapping, got {body!r}")
+        col.add("vehicle", f"expected a mapping, got {short(body)}")
         return None
     col.unknown("vehicle", body, _VEHICLE_KEYS)
     ok = True
     axis = body.get("axis", "pitch")
     if axis not in ("pitch", "roll"):
-        col.add("vehicle.axis", f"expected 'pitch' or 'roll', got {axis!r}")
+        col.add("vehicle.axis", f"expected 'pitch' or 'roll', got {short(axis)}")
         ok = False
     frame = body.get("frame", "x")
     if frame not in FRAMES:
-        col.add("vehicle.frame", f"expected one of {', '.join(FRAMES)}; got {frame!r}")
+        col.add("vehicle.frame", f"expected one of {', '.join(FRAMES)}; got {short(frame)}")
         ok = False
     vals = {}
     for key in ("arm_length_m", "kT"):
@@ -340,7 +395,7 @@ def _vehicle(body, col):
     kq = _number(body.get("kQ", 0.0), "vehicle.kQ", col) if "kQ" in body else 0.0
     imax = _number(body.get("imax", 0.5), "vehicle.imax", col, positive=True)
     if imax is not None and imax > 1:
-        col.add("vehicle.imax", f"must be in (0, 1] (a fraction of full-scale output), got {imax!r}")
+        col.add("vehicle.imax", f"must be in (0, 1] (a fraction of full-scale output), got {short(imax)}")
         ok = False
     has_speed, has_thrust = "max_motor_speed_rad_s" in body, "max_thrust_n" in body
     if has_speed == has_thrust:
@@ -349,6 +404,9 @@ def _vehicle(body, col):
     if has_speed:
         w = _number(body["max_motor_speed_rad_s"], "vehicle.max_motor_speed_rad_s", col, positive=True)
         thrust = None if w is None or vals.get("kT") is None else vals["kT"] * w * w
+        if thrust is not None and not math.isfinite(thrust):
+            col.add("vehicle.max_motor_speed_rad_s", f"kT * speed^2 overflows to infinity (speed {w:g} rad/s)")
+            thrust = None
     else:
         thrust = _number(body["max_thrust_n"], "vehicle.max_thrust_n", col, positive=True)
     if not ok or thrust is None or kq is None or imax is None:
@@ -363,11 +421,17 @@ def parse(data, source=None, text=None):
         raise SpecError(f"the spec must be a mapping of keys, got {type(data).__name__}")
     col.unknown("", data, _TOP_KEYS)
     version = data.get("qft")
-    if version != SPEC_VERSION:
-        col.add("qft", f"expected spec format version {SPEC_VERSION}, got {version!r}")
+    # only the integer 1: `qft: true` (a bool, which Python counts as 1) and `qft: 1.0` are refused,
+    # so that a later version 1.1 can never be mistaken for this one
+    if type(version) is not int or version != SPEC_VERSION:
+        col.add("qft", f"expected spec format version {SPEC_VERSION} (the integer), got {short(version)}"
+                + (" (a boolean)" if isinstance(version, bool) else ""))
     name = data.get("name", "unnamed")
     if not isinstance(name, str):
-        col.add("name", f"expected a string, got {name!r}")
+        col.add("name", f"expected a string, got {short(name)}")
+    elif len(name) > limits.MAX_NAME_LENGTH:
+        col.add("name", f"{len(name)} characters; the limit is {limits.MAX_NAME_LENGTH} (use description: "
+                        "for longer text)")
 
     plant = None
     body = data.get("plant")
@@ -380,23 +444,33 @@ def parse(data, source=None, text=None):
         if not isinstance(params_body, dict):
             col.add("plant.parameters", "expected a mapping of parameter names")
             params_body = {}
+        if len(params_body) > limits.MAX_PARAMETERS:
+            col.add("plant.parameters", f"{len(params_body)} parameters; the limit is {limits.MAX_PARAMETERS}")
+            params_body = {}
         for pname, pbody in params_body.items():
-            ppath = f"plant.parameters.{pname}"
-            if not isinstance(pname, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", pname):
+            ppath = f"plant.parameters.{_key(pname)}"
+            if not isinstance(pname, str) or not re.fullmatch(r"[A-Za-z_][A-Za-z_0-9]*", pname, re.ASCII):
                 col.add(ppath, "a parameter name must be an identifier")
                 continue
             if pname in _RESERVED:
-                col.add(ppath, f"{pname!r} is reserved")
+                col.add(ppath, f"{short(pname)} is reserved")
                 continue
             p = _parameter(pname, pbody, ppath, col)
             if p is not None:
                 params.append(p)
-        expr = _expression(body.get("expression"), "plant.expression", col, allowed=list(params_body))
+        names = [n for n in params_body if isinstance(n, str)]
+        expr = _expression(body.get("expression"), "plant.expression", col, allowed=names)
         if expr is not None and len(params) == len(params_body):
             unused = sorted(set(params_body) - set(expr.names))
             if unused:
                 col.add("plant.parameters", f"{', '.join(unused)} not used in plant.expression")
-            plant = Plant.from_parameters(expr, params)
+            n_plants = _plant_count(params)
+            if n_plants > limits.MAX_PLANTS:
+                grid = " x ".join(f"{p.name} {_distinct(p)}" for p in params)
+                col.add("plant.parameters", f"the plant set would have {n_plants:.4g} plants ({grid} + the "
+                                            f"nominal); the limit is {limits.MAX_PLANTS}: reduce points")
+            else:
+                plant = Plant.from_parameters(expr, params)
 
     freqs = None
     if "frequencies" not in data:
@@ -408,6 +482,8 @@ def parse(data, source=None, text=None):
     items = data.get("specs")
     if not isinstance(items, list) or not items:
         col.add("specs", "expected a non-empty list of specs")
+    elif len(items) > limits.MAX_SPECS:
+        col.add("specs", f"{len(items)} specs; the limit is {limits.MAX_SPECS}")
     else:
         counts = {}
         for i, item in enumerate(items):
@@ -425,21 +501,47 @@ def parse(data, source=None, text=None):
     vehicle = _vehicle(data["vehicle"], col) if "vehicle" in data else None
 
     if plant is not None:
-        try:
-            for i in range(plant.n_plants):
-                plant.rational(i)
-        except ExpressionError as exc:
-            col.add("plant.expression", f"{exc} (at {plant.parameters_of(i)})")
-    if plant is not None and freqs is not None and not col.problems:
-        p = plant.freqresp(np.asarray(freqs))
-        if not np.all(np.isfinite(p)) or np.any(p == 0):
-            col.add("plant.expression", "the plant is zero or infinite at a design frequency")
+        _check_plant(plant, freqs, col)
 
     if col.problems:
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
     return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth)
+
+
+def _distinct(p):
+    return 1 if p.points == 1 or p.lo == p.hi else p.points
+
+
+def _plant_count(params):
+    """Plants of the grid plus the nominal (an upper bound: the nominal may be a grid point)."""
+    return math.prod(_distinct(p) for p in params) + 1
+
+
+def _params_text(plant, row):
+    return ", ".join(f"{k} = {v:.6g}" for k, v in plant.parameters_of(row).items()) or "no parameters"
+
+
+def _check_plant(plant, freqs, col):
+    """Every plant is a rational function (with at most a dead time) and finite, non-zero at the design frequencies."""
+    try:
+        for i in range(plant.n_plants):
+            plant.rational(i)
+    except ExpressionError as exc:
+        col.add("plant.expression", f"{exc} (at {_params_text(plant, i)})")
+        return
+    if freqs is None:
+        return
+    omega = np.asarray(freqs, dtype=float)
+    p = plant.freqresp(omega)
+    bad = ~np.isfinite(p) | (p == 0)
+    if bad.any():
+        i, j = np.argwhere(bad)[0]
+        what = "zero" if p[i, j] == 0 else "infinite or undefined"
+        col.add("plant.expression", f"the plant is {what} at the design frequency omega = {omega[j]:g} rad/s "
+                                    f"for {_params_text(plant, i)} ({int(bad.any(axis=1).sum())} of "
+                                    f"{plant.n_plants} plants fail)")
 
 
 def parse_spec(data, source=None, text=None):
@@ -456,15 +558,8 @@ def load(path):
     >>> problem.plant.n_plants                       # doctest: +SKIP
     37
     """
-    try:
-        with open(path, encoding="utf-8") as fh:
-            text = fh.read()
-    except OSError as exc:
-        raise SpecError(f"{path}: cannot read spec file: {exc.strerror}") from None
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{path}: not valid YAML: {exc}") from None
+    text = read_text_capped(path, "spec file")
+    data = load_yaml(text, str(path))
     return parse(data, source=str(path), text=text)
 
 
