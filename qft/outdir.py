@@ -242,7 +242,7 @@ def _check_file_target(path: str, option: str) -> None:
         raise OutputError(f"{shown}: refusing to write under {root}; give a path to a regular file")
     try:
         st = os.lstat(path)
-    except FileNotFoundError:
+    except (FileNotFoundError, NotADirectoryError):
         st = None
     except OSError as exc:
         raise OutputError(f"{shown}: cannot inspect the path: {exc.strerror}") from exc
@@ -258,7 +258,7 @@ def _check_file_target(path: str, option: str) -> None:
         elif not stat.S_ISREG(st.st_mode):
             raise OutputError(f"{shown}: is {_kind(st.st_mode)}; give a path to a regular file")
     parent = os.path.dirname(os.path.abspath(path))
-    with contextlib.suppress(FileNotFoundError):
+    with contextlib.suppress(FileNotFoundError, NotADirectoryError):
         pst = os.stat(parent)
         if not stat.S_ISDIR(pst.st_mode):
             raise OutputError(f"{shown}: the parent {_show(parent)} is {_kind(pst.st_mode)}, not a directory")
@@ -665,7 +665,7 @@ class OutputDir(_Tree):
             raise self._error(f"refusing to write under {root}; give a directory for the outputs")
         try:
             st = os.lstat(p)
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):
             st = None
         except OSError as exc:
             raise self._error(f"cannot inspect the path: {exc.strerror}") from exc
