@@ -539,7 +539,10 @@ class _Tree:
         """
         parts = self._prefix() + _split_name(name, top=not self._prefix())
         sub = OutputSubdir(self._root(), parts)
-        os.makedirs(os.fspath(sub), exist_ok=True)
+        try:
+            os.makedirs(os.fspath(sub), exist_ok=True)
+        except OSError as exc:
+            raise self._root()._error(f"cannot stage {'/'.join(parts)}/: {exc.strerror or exc}") from exc
         return sub
 
     def __fspath__(self) -> str:

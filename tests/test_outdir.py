@@ -160,6 +160,17 @@ def test_conflict_with_user_directory_changes_nothing(tmp_path):
     assert snapshot(d) == before
 
 
+def test_file_and_folder_of_the_same_name_is_an_output_error(tmp_path):
+    with OutputDir(tmp_path / "run") as out:
+        out.write_text("time", "a file")
+        with pytest.raises(OutputError, match="cannot stage time/"):
+            out.subdir("time")
+        with pytest.raises(OutputError, match="cannot stage time/x.json"):
+            out.write_text("time/x.json", "x")
+        out.abort()
+    assert not (tmp_path / "run" / "time").exists()
+
+
 def test_writing_after_the_block_is_an_error(tmp_path):
     with OutputDir(tmp_path / "run") as out:
         pass
