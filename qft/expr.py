@@ -290,7 +290,7 @@ def _fold(node, text):
                 op, _, v = folded[i]
                 if op == "/" and v == 0:
                     raise ExpressionError(f"division by zero{where}")
-                acc = {"+": acc + v, "-": acc - v, "*": acc * v, "/": acc / v}[op]
+                acc = acc + v if op == "+" else acc - v if op == "-" else acc * v if op == "*" else acc / v
                 if not math.isfinite(acc):
                     raise ExpressionError(f"a constant overflows (above 1.8e308){where}")
                 i += 1

@@ -219,9 +219,16 @@ def load_yaml(text: str, source: str = "<spec>"):
 
     The message names ``source`` and the line and column of the problem.
     """
-    loader = SafeSpecLoader(text)
+    loader = None
     try:
+        loader = SafeSpecLoader(text)
         return loader.get_single_data()
+    except yaml.reader.ReaderError as exc:
+        pos = exc.position
+        line = text.count("\n", 0, pos) + 1
+        col = pos - (text.rfind("\n", 0, pos) + 1) + 1
+        raise SpecError(f"{source}:{line}:{col}: not valid YAML: the character U+{exc.character:04X} is not "
+                        "allowed (control characters other than tab and newline)") from None
     except _Refused as exc:
         raise SpecError(f"{_where(source, exc.mark)}: {exc.message}") from None
     except yaml.MarkedYAMLError as exc:
@@ -234,10 +241,11 @@ def load_yaml(text: str, source: str = "<spec>"):
         raise SpecError(f"{source}: not valid YAML: nested too deeply") from None
     except (ValueError, OverflowError, TypeError) as exc:
         # e.g. an integer of more than 4300 digits, a malformed timestamp or !!binary
-        mark = loader.last_mark
+        mark = loader.last_mark if loader is not None else None
         raise SpecError(f"{_where(source, mark)}: not a valid value: {_clip(str(exc))}") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def _clip(text, limit=200):
