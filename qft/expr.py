@@ -25,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ExpressionError
-from .limits import MAX_DEGREE, MAX_EXPONENT, MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_LENGTH
+from .limits import MAX_COEFFICIENT, MAX_DEGREE, MAX_EXPONENT, MAX_EXPRESSION_DEPTH, MAX_EXPRESSION_LENGTH
 
 __all__ = ["Expression", "Rational"]
 
@@ -566,11 +566,17 @@ class Expression:
 
         Raises :class:`ExpressionError` when it is not a rational function
         (with at most a dead time), overflows, or exceeds
-        :data:`~qft.limits.MAX_DEGREE`; the coefficients are always finite.
+        :data:`~qft.limits.MAX_DEGREE` or :data:`~qft.limits.MAX_COEFFICIENT`;
+        the coefficients are always finite.
         """
         with np.errstate(all="ignore"):
-            out = _rational(self.tree, dict(env or {}), self.text)
-            return _finite_rational(out, "the expression", self.text)
+            out = _finite_rational(_rational(self.tree, dict(env or {}), self.text), "the expression", self.text)
+        big = max(float(np.abs(out.num).max()), float(np.abs(out.den).max()))
+        if big > MAX_COEFFICIENT:
+            raise ExpressionError(f"a coefficient of the rational form is {big:.3g}, above {MAX_COEFFICIENT:g} "
+                                  f"(products with it would overflow in the closed-loop pole test); rescale "
+                                  f"the expression in {_quote(self.text)}")
+        return out
 
     def __str__(self):
         return self.text

@@ -22,7 +22,7 @@ __all__ = [
     "MAX_SPEC_BYTES", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_NAME_LENGTH",
     "MAX_POINTS_PER_PARAMETER", "MAX_PARAMETERS", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S", "MAX_OMEGA_RAD_S",
     "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MIN_ELEMENT_VALUE", "MAX_ELEMENT_VALUE", "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH",
-    "MAX_EXPONENT", "MAX_DEGREE", "MAX_WORK_BYTES", "MAX_WORK_VALUES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
+    "MAX_EXPONENT", "MAX_DEGREE", "MAX_COEFFICIENT", "MAX_WORK_BYTES", "MAX_WORK_VALUES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
     "estimate_work", "check_work", "check_problem_work", "check_bounds_work", "check_check_work",
 ]
 
@@ -93,6 +93,12 @@ MAX_EXPONENT = 64
 #: roots of a polynomial in double precision are meaningless, and the matrix
 #: is O(n^2) memory and O(n^3) time.
 MAX_DEGREE = 200
+#: Largest coefficient magnitude of a rational form's numerator or denominator.
+#: The closed-loop pole test multiplies the controller's and each plant's
+#: polynomials and adds them (``num(C P) + den(C P)``); with both under 1e100
+#: the result (up to 200 terms of 1e200) stays finite, so ``np.roots`` never
+#: sees an infinite coefficient.
+MAX_COEFFICIENT = 1e100
 
 # --- work of the bound engine and the checker -----------------------------
 #: Peak memory allowed for the bound engine or the checker (bytes).  Any

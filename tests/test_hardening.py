@@ -199,10 +199,12 @@ VALUE_CASES = [
     ("nominal_overflow", lambda d: at(d, ("plant", "parameters", "Iyy"),
                                       {"nominal": 1.5e308, "range": ["-25%", "+25%"], "points": 2}),
      "plant.parameters.Iyy.range\\[1\\]: '\\+25%' of the nominal 1.5e\\+308 overflows"),
-    # 1.25e308 is still finite: the plant itself then underflows to zero, named with the parameter values
+    # 1.25e308 is still finite: the plant's coefficients are then too large, named with the parameter values
     ("nominal_huge", lambda d: at(d, ("plant", "parameters", "Iyy"),
                                   {"nominal": 1e308, "range": ["-25%", "+25%"], "points": 2}),
-     "plant.expression: the plant is .* at the design frequency omega = .* rad/s for Iyy = 1e\\+308"),
+     "plant.expression: a coefficient of the rational form is 1.*\\(at Iyy = 1e\\+308, km = 0.1\\)"),
+    ("plant_underflows", with_(("plant", "expression"), "1e-300/(Iyy*s^2*(km*s + 1))*1e-300"),
+     "plant.expression: the plant is zero at the design frequency omega = 0.1 rad/s for Iyy = 0.0123"),
     ("range_width_overflow", lambda d: at(d, ("plant", "parameters", "Iyy"),
                                           {"nominal": 0.0, "range": [-1.7e308, 1.7e308], "points": 3}),
      "plant.parameters.Iyy.range: the width"),
@@ -325,6 +327,7 @@ EXPR_CASES = [
     ("*".join(["s"] * 250), "degree 201"),
     ("s^0.5", "constant integer exponent"),
     ("x*s", "unknown name"),
+    ("1e200*(1 + 1/s)", "a coefficient of the rational form is 1e\\+200, above 1e\\+100"),
 ]
 
 
@@ -406,6 +409,9 @@ CLI_CASES = [
     ("free_range", GOOD_TEXT.replace("real_zero: 1.0", "real_zero: {free: [1.0e-300, 1.0e+300]}").encode(),
      "controller\\[1\\].real_zero: free range must lie within"),
     ("weight", GOOD_TEXT.replace("weight: 1.2", "weight: s^1000000", 1).encode(), "specs\\[0\\].weight"),
+    ("huge_coefficients", GOOD_TEXT.replace("expression: 1/(Iyy*s^2*(km*s + 1))",
+                                            "expression: 1.0e+200/(Iyy*s^2*(km*s + 1))").encode(),
+     "plant.expression: a coefficient of the rational form"),
     ("too_big", b"#" * (2 << 20), "the limit is 1 MiB"),
 ]
 
