@@ -105,7 +105,7 @@ def _tokenize(text):
         if not m or m.end() == pos:
             bad = text[pos:].lstrip()[:1]
             raise ExpressionError(f"unexpected character {_char(bad)} at position {pos + 1} in {_quote(text)}")
-        kind = m.lastgroup
+        kind = m.lastgroup or "op"
         tokens.append((kind, m.group(kind), m.start(kind)))
         pos = m.end()
     return tokens

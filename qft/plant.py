@@ -12,7 +12,6 @@ from dataclasses import dataclass
 import numpy as np
 
 from ._arrays import readonly
-
 from .expr import Expression
 
 __all__ = ["Parameter", "Plant"]

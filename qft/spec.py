@@ -15,14 +15,14 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from . import limits
+from .controller import parse_elements
 from .errors import ExpressionError, SpecError
 from .expr import Expression
-from .yamlsafe import load_yaml, read_text_capped, short
-from .controller import parse_elements
 from .loop import Design
 from .plant import Parameter, Plant
-from .spectypes import SPEC_TYPES
 from .realize import FRAMES, ROLLOFFS, Realization, Vehicle
+from .spectypes import SPEC_TYPES
+from .yamlsafe import load_yaml, read_text_capped, short
 
 __all__ = ["Spec", "Problem", "load", "load_spec", "parse", "parse_spec", "SPEC_TYPES", "implied_margins"]
 
@@ -58,8 +58,10 @@ class Spec:
         """``|W(j omega)|`` (for tracking, ``|TU| / |TL|``), a plain ratio."""
         omega = np.asarray(omega, dtype=float)
         if self.type == "tracking":
+            assert self.upper is not None and self.lower is not None
             with np.errstate(divide="ignore", invalid="ignore"):
                 return np.abs(self.upper.freqresp(omega)) / np.abs(self.lower.freqresp(omega))
+        assert self.weight is not None
         return np.abs(self.weight.freqresp(omega))
 
     def applies(self, omega):
@@ -85,7 +87,7 @@ class Problem:
     specs: tuple
     source: str | None = None
     sha256: str | None = None
-    raw: dict = field(default=None, repr=False, compare=False)
+    raw: dict | None = field(default=None, repr=False, compare=False)
     vehicle: Vehicle | None = None
 
     def spec(self, label):
@@ -233,7 +235,7 @@ def _parameter(name, body, path, col):
         col.add(f"{path}.spacing", f"expected 'linear' or 'log', got {short(spacing)}")
     elif spacing == "log" and lo is not None and lo <= 0:
         col.add(f"{path}.spacing", "log spacing needs a range above 0")
-    if None in (nominal, lo, hi, points):
+    if nominal is None or lo is None or hi is None or points is None:
         return None
     return Parameter(name, nominal, lo, hi, points, spacing)
 
@@ -485,7 +487,7 @@ def parse(data, source=None, text=None):
     elif len(items) > limits.MAX_SPECS:
         col.add("specs", f"{len(items)} specs; the limit is {limits.MAX_SPECS}")
     else:
-        counts = {}
+        counts: dict[str, int] = {}
         for i, item in enumerate(items):
             s = _spec_item(item, i, counts, freqs, col)
             if s is not None:
@@ -506,6 +508,7 @@ def parse(data, source=None, text=None):
     if col.problems:
         raise SpecError(col.problems)
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
+    assert plant is not None          # every way to lose it added a problem
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
     return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth)
 

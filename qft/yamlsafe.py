@@ -182,7 +182,7 @@ class SafeSpecLoader(yaml.SafeLoader):
             size = 1 + sum(self._size.get(id(k), 1) + self._size.get(id(v), 1) for k, v in node.value)
         else:
             size = 1
-            self._count(1, node.start_mark)
+            self._count(1, getattr(node, "start_mark", None))
         self._size[id(node)] = size
         return node
 
@@ -198,7 +198,7 @@ class SafeSpecLoader(yaml.SafeLoader):
 
     def construct_mapping(self, node, deep=False):
         if isinstance(node, yaml.MappingNode):
-            seen = {}
+            seen: dict = {}
             for key_node, _ in node.value:
                 if not isinstance(key_node, yaml.ScalarNode) or key_node.tag == "tag:yaml.org,2002:merge":
                     continue
