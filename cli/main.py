@@ -49,8 +49,8 @@ def _echo_problems(exc) -> None:
         click.echo(f"error: {problems[0]}", err=True)
 
 
-def _debug() -> bool:
-    return os.environ.get("QFT_DEBUG", "") not in ("", "0") or "--debug" in sys.argv[1:]
+def _debug(flag: bool = False) -> bool:
+    return flag or os.environ.get("QFT_DEBUG", "") not in ("", "0")
 
 
 def _finite(name, lo=None, hi=None, lo_open=False):
@@ -121,7 +121,7 @@ class _Group(click.Group):
         except (SystemExit, click.exceptions.Exit):
             raise
         except BaseException as exc:   # noqa: BLE001 - mapped to 2 (input), 3 (bug) or 130
-            sys.exit(_exit_code(exc))
+            sys.exit(_exit_code(exc, bool(ctx.params.get("debug"))))
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
@@ -307,25 +307,27 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     from qft.plotting import nichols_figures, plot_templates, time_figures
 
     problem, des = _load(spec, controller, prefilter)
-    auto_result = None
-    if auto:
-        from qft.autodesign import auto_design
+    if not auto:
+        des.require_controller()
+    with OutputDir(out, command="design") as od:      # the lock is held for the whole run
+        auto_result = None
+        if auto:
+            from qft.autodesign import auto_design
 
-        with _progress_bar(1000, "qft design --auto") as bar:
-            auto_result = auto_design(problem, des, time_budget or 30.0, seed, not df_only, points,
-                                      tracking_share, progress=_fraction_callback(bar))
-        des = auto_result.design
-        click.echo("\n".join(auto_result.lines))
-        time_budget = None
-    des.require_controller()
-    steps = ["templates", "bounds", "check"] + (["time"] if time_check else [])
-    with _progress_bar(len(steps), "qft design") as bar:
-        run = run_design(problem, des, phase_step, points, time_budget, time_check,
-                         progress=lambda name: bar.update(1))
-    with OutputDir(out, command="design") as od:
+            with _progress_bar(1000, "qft design --auto") as bar:
+                auto_result = auto_design(problem, des, time_budget or 30.0, seed, not df_only, points,
+                                          tracking_share, progress=_fraction_callback(bar))
+            des = auto_result.design
+            click.echo("\n".join(auto_result.lines))
+            time_budget = None
+        steps = ["templates", "bounds", "check"] + (["time"] if time_check else [])
+        with _progress_bar(len(steps), "qft design") as bar:
+            run = run_design(problem, des, phase_step, points, time_budget, time_check,
+                             progress=lambda name: bar.update(1))
+        written = []
         if auto_result is not None:
             od.write_text("design.yaml", auto_result.yaml_text)
-        written = ["design.yaml"] if auto_result is not None else []
+            written.append("design.yaml")
         if run.templates is not None:
             od.write_text("templates.csv", templates_csv_text(run.templates))
             written += ["templates.csv"] + _save_figures(od, {"templates": plot_templates(run.templates).figure}, svg)
@@ -333,10 +335,10 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             od.write_text("bounds.csv", bounds_csv_text(run.bounds))
             written += ["bounds.csv"] + _save_figures(od, nichols_figures(problem, run.bounds, des.loop()), svg)
         if not run.verified:
-            od.write_text("summary.txt", f"time budget of {time_budget:g} s used up after "
-                                         f"{', '.join(run.steps_done) or 'nothing'}: the design is NOT verified\n")
-            click.echo(f"time budget of {time_budget:g} s used up after {', '.join(run.steps_done) or 'nothing'} "
-                       f"({run.elapsed_s:.1f} s): the design is NOT verified", err=True)
+            message = (f"time budget of {time_budget:g} s used up after {', '.join(run.steps_done) or 'nothing'} "
+                       f"({run.elapsed_s:.1f} s): the design is NOT verified")
+            od.write_text("summary.txt", message + "\n")
+            click.echo(message, err=True)
             written.append("summary.txt")
         else:
             data, text = summary(problem, run, None if auto_result is None else auto_result.info)
@@ -377,6 +379,7 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     problem, des = _load(spec)
     names = tuple(t.strip() for t in targets.split(",") if t.strip())
     stem = os.path.splitext(os.path.basename(spec))[0]
+    # every target is checked before anything is computed at length: a refusal writes nothing
     with _progress_bar(4 + len(names), "qft export") as bar:
         result = run_export(problem, des, rate_hz, method, prewarp_rad_s, names, points, spec_name=stem,
                             progress=lambda label: bar.update(1))
@@ -419,7 +422,7 @@ def simulate(spec, scenario, out, attitude, position):
     sys.exit(EXIT_FAIL if result.passed is False else EXIT_PASS)
 
 
-def _exit_code(exc: BaseException) -> int:
+def _exit_code(exc: BaseException, debug: bool = False) -> int:
     """Print what ``exc`` means for the user and return the exit code it maps to."""
     from qft.errors import QFTError
 
@@ -435,7 +438,7 @@ def _exit_code(exc: BaseException) -> int:
     if isinstance(exc, RecursionError):
         click.echo("error: the input is nested too deeply", err=True)
         return EXIT_BAD_INPUT
-    if _debug():
+    if _debug(debug):
         traceback.print_exception(type(exc), exc, exc.__traceback__)
     from qft._version import __version__
 
