@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
+from ..cascade import Cascade
 from ..errors import ExportError
 
 __all__ = ["Cascade", "pidd2_cascade", "stack_parameters", "ARDUPILOT_RANGES", "PX4_RANGES"]
@@ -19,20 +19,6 @@ ARDUPILOT_RANGES = {"ANG_P": (3.0, 12.0), "RAT_P": (0.01, 0.5), "RAT_I": (0.01, 
 PX4_RANGES = {"ANG_P": (0.0, 12.0), "RATE_P_PITCH": (0.01, 0.6), "RATE_P_ROLL": (0.01, 0.5),
               "RATE_I": (0.0, math.inf), "RATE_D": (0.0, math.inf), "RATE_K": (0.01, 5.0),
               "RATE_FF": (0.0, math.inf)}
-
-
-@dataclass(frozen=True)
-class Cascade:
-    """Angle P ``Ka`` and rate PID gains ``Kp, Ki, Kd`` in torque units (N m per rad/s ...)."""
-
-    Ka: float
-    Kp: float
-    Ki: float
-    Kd: float
-
-    def normalized(self, torque_full_scale_nm):
-        t = torque_full_scale_nm
-        return {"Ka": self.Ka, "Kp": self.Kp / t, "Ki": self.Ki / t, "Kd": self.Kd / t}
 
 
 def _pidd2_coefficients(expr):

@@ -15,15 +15,15 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from ..cascade import Cascade
 from ..vehicle import Vehicle
 from .fuzzy import FuzzyPD
 from .model import G
 
-__all__ = ["SOSBank", "Cascade", "qft_attitude", "cascade_attitude", "ardupilot_gains", "fuzzy_position",
+__all__ = ["SOSBank", "CascadeController", "qft_attitude", "cascade_attitude", "ardupilot_gains", "fuzzy_position",
            "cascade_position"]
 
 AttitudeStep = Callable[..., list]
@@ -56,16 +56,16 @@ class SOSBank:
         return x
 
 
-@dataclass
-class Cascade:
-    """ArduCopter-style attitude cascade of one axis: angle P, rate PID with filtered D (torque units).
+class CascadeController:
+    """ArduCopter-style attitude cascade of one axis, stepped at the loop rate for ``n`` cases at once.
+
+    Angle P, rate PID with a first-order low-pass on the D term (D on the rate error), as
+    ``AC_PID`` runs it; the gains are one :class:`qft.cascade.Cascade` (torque units).
 
     Parameters
     ----------
-    Ka : float
-        Angle P (1/s: rate target per rad of angle error).
-    Kp, Ki, Kd : float
-        Rate PID gains (N m per rad/s, per rad, per rad/s^2).
+    gains : qft.cascade.Cascade
+        ``Ka`` (1/s), ``Kp, Ki, Kd`` (N m per rad/s, per rad, per rad/s^2).
     d_filter_hz : float
         First-order low-pass on the D term (Hz).
     dt : float
@@ -74,30 +74,21 @@ class Cascade:
         Number of cases.
     """
 
-    Ka: float
-    Kp: float
-    Ki: float
-    Kd: float
-    d_filter_hz: float
-    dt: float
-    n: int
-    integ: np.ndarray = field(init=False, repr=False)
-    d_state: np.ndarray = field(init=False, repr=False)
-    last: np.ndarray = field(init=False, repr=False)
-
-    def __post_init__(self):
+    def __init__(self, gains: Cascade, d_filter_hz: float, dt: float, n: int):
+        self.gains, self.d_filter_hz, self.dt, self.n = gains, float(d_filter_hz), float(dt), int(n)
         self.integ = np.zeros(self.n)
         self.d_state = np.zeros(self.n)
         self.last = np.zeros(self.n)
 
     def step(self, angle_error: np.ndarray, rate: np.ndarray) -> np.ndarray:
         """Torque (N m) for an angle error (rad) and a body rate (rad/s), one per case."""
-        err = self.Ka * angle_error - rate
-        self.integ += self.Ki * err * self.dt
+        g = self.gains
+        err = g.Ka * angle_error - rate
+        self.integ += g.Ki * err * self.dt
         alpha = self.dt / (self.dt + 1.0 / (2 * math.pi * self.d_filter_hz))
         self.d_state += alpha * ((err - self.last) / self.dt - self.d_state)
         self.last = err
-        return self.Kp * err + self.integ + self.Kd * self.d_state
+        return g.Kp * err + self.integ + g.Kd * self.d_state
 
 
 def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
@@ -131,7 +122,7 @@ def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
     return step
 
 
-def ardupilot_gains(vehicle: Vehicle, baseline: Mapping) -> dict:
+def ardupilot_gains(vehicle: Vehicle, baseline: Mapping) -> tuple[Cascade, float]:
     """ArduCopter's normalized attitude gains in torque units (times the full-scale torque).
 
     Parameters
@@ -143,18 +134,17 @@ def ardupilot_gains(vehicle: Vehicle, baseline: Mapping) -> dict:
 
     Returns
     -------
-    dict
-        Keyword arguments ``Ka, Kp, Ki, Kd, d_filter_hz`` of :class:`Cascade`.
+    (Cascade, float)
+        The gains in torque units and the D-filter frequency (Hz).
     """
-    tau = vehicle.torque_full_scale_nm
     b = baseline
-    return {"Ka": b["ATC_ANG_PIT_P"], "Kp": b["ATC_RAT_PIT_P"] * tau, "Ki": b["ATC_RAT_PIT_I"] * tau,
-            "Kd": b["ATC_RAT_PIT_D"] * tau, "d_filter_hz": b["ATC_RAT_PIT_FLTD"]}
+    return (Cascade.from_normalized(b["ATC_ANG_PIT_P"], b["ATC_RAT_PIT_P"], b["ATC_RAT_PIT_I"], b["ATC_RAT_PIT_D"],
+                                    vehicle.torque_full_scale_nm), float(b["ATC_RAT_PIT_FLTD"]))
 
 
-def cascade_attitude(gains: Mapping, dt: float, n: int) -> AttitudeStep:
-    """Roll and pitch by one :class:`Cascade` each (``gains`` from :func:`ardupilot_gains`, ``dt`` in s)."""
-    banks = {ax: Cascade(dt=dt, n=n, **gains) for ax in ("roll", "pitch")}
+def cascade_attitude(gains: tuple[Cascade, float], dt: float, n: int) -> AttitudeStep:
+    """Roll and pitch by one :class:`CascadeController` each (``gains`` from :func:`ardupilot_gains`, ``dt`` in s)."""
+    banks = {ax: CascadeController(gains[0], gains[1], dt, n) for ax in ("roll", "pitch")}
 
     def step(ref_roll, ref_pitch, roll, pitch, p, q):
         return [banks["roll"].step(ref_roll - roll, p), banks["pitch"].step(ref_pitch - pitch, q)]
