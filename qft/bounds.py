@@ -267,6 +267,19 @@ def union(*flat):
     return _merge(*(np.concatenate(x) for x in zip(*flat)))
 
 
+#: Rows x phases of one block of the bound engine.  Bounds are computed block
+#: by block (a block's ``(0, low)``, ``(high, inf)`` and holes combine exactly
+#: with the others': max, min and union), so peak memory stays near
+#: ``BLOCK_VALUES`` x ~50 bytes (~100 MB) whatever the number of plants.
+BLOCK_VALUES = 2_000_000
+
+
+def _row_blocks(n_rows, n_phases):
+    """Contiguous row ranges of at most :data:`BLOCK_VALUES` rows x phases each."""
+    step = max(1, BLOCK_VALUES // max(n_phases, 1))
+    return [(i, min(i + step, n_rows)) for i in range(0, n_rows, step)]
+
+
 def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
@@ -275,33 +288,77 @@ def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
     with ``own_phase``, ``psi`` is one phase per frequency and segments are the
     frequency indices.  ``hulls`` may hold each frequency's hull vertices of
     ``P0/P`` (tracking), when the caller has them already.
+
+    The rows (plants, or plant pairs for tracking) are processed in blocks of
+    at most :data:`BLOCK_VALUES` rows x phases.  Exact: the lower ends of the
+    forbidden ``(0, x)`` pieces combine by ``max``, the upper ``(y, inf)`` by
+    ``min`` and the holes by union, all associative, so the blocking changes
+    no endpoint (a test compares blocked and unblocked results).
     """
     psi = np.atleast_1d(np.asarray(psi, dtype=float))
     P = np.asarray(P, dtype=complex)
     P = P[:, None] if P.ndim == 1 else P
+    n_groups = P.shape[1]
     P0 = np.broadcast_to(np.asarray(P0, dtype=complex), P.shape[1:])
     W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
-    cols, masks = [], []
-    for g in range(P.shape[1]):
-        if spec_type == "tracking":
+    m = 1 if own_phase else psi.size
+    low, high = np.zeros(n_groups * m), np.full(n_groups * m, np.inf)
+    holes: list = []
+    pending: list = []                        # row batches not yet evaluated: (A, B, C, D, g, mask)
+    state = {"pending_values": 0, "held": 0}
+
+    def flush():
+        nonlocal low, high
+        if not pending:
+            return
+        A, B, C, D = (np.concatenate([b[k] for b in pending]) for k in range(4))
+        group = np.concatenate([np.full(b[0].size, b[4]) for b in pending])
+        masks = [b[5] for b in pending]
+        mask = None if masks[0] is None else np.concatenate(masks)
+        pending.clear()
+        state["pending_values"] = 0
+        lo_, hi_, h = _pieces(A, B, C, D, W[group], psi, group, n_groups, mask, row_phase=own_phase)
+        np.maximum(low, lo_, out=low)
+        np.minimum(high, hi_, out=high)
+        holes.append(h)
+        state["held"] += h[0].size
+        if state["held"] > BLOCK_VALUES:        # keep the holes merged (a union), so memory stays bounded
+            merged = _merge(*(np.concatenate(x) for x in zip(*holes)))
+            holes[:] = [merged]
+            state["held"] = merged[0].size
+
+    def add(A, B, C, D, g, mask=None):
+        # rows of one frequency; batches of several frequencies are evaluated together (group ascending)
+        if state["pending_values"] + A.size * m > BLOCK_VALUES:
+            flush()
+        pending.append((A, B, C, D, g, mask))
+        state["pending_values"] += A.size * m
+
+    for g in range(n_groups):
+        if spec_type == TRACKING:
             r = P[:, g] / P0[g]
             q = 1.0 / r
             k = hull_vertices(q) if hulls is None else hulls[g]
             if own_phase:
                 # one phase: keep only the k on the upper envelope there (no mask needed)
                 k = k[_upper_envelope_mask(q[k], psi[g:g + 1])[:, 0]]
-            ri, rk = _tracking_pairs(r, k)
-            cols.append((ri, ri * rk, rk, ri * rk, np.full(ri.size, W[g])))
-            if not own_phase:
-                # rows: i major, k minor
-                masks.append(np.tile(_upper_envelope_mask(q[k], psi), (r.size, 1)))
+                env = None
+            else:
+                env = _upper_envelope_mask(q[k], psi)            # (len(k), m)
+            # rows: i major, k minor, blocked over i
+            for i0, i1 in _row_blocks(r.size, max(k.size, 1) * m):
+                ri, rk = np.repeat(r[i0:i1], k.size), np.tile(r[k], i1 - i0)
+                add(ri, ri * rk, rk, ri * rk, g, None if env is None else np.tile(env, (i1 - i0, 1)))
         else:
-            A, B, C, D, w = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
-            cols.append((A, B, C, D, np.full(A.size, w)))
-    A, B, C, D, Wr = (np.concatenate(x) for x in zip(*cols))
-    group = np.repeat(np.arange(len(cols)), [c[0].size for c in cols])
-    mask = np.concatenate(masks) if masks else None
-    return _pieces(A, B, C, D, Wr, psi, group, len(cols), mask, row_phase=own_phase)
+            A, B, C, D, _ = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
+            for i0, i1 in _row_blocks(A.size, m):
+                add(A[i0:i1], B[i0:i1], C[i0:i1], D[i0:i1], g)
+    flush()
+    if holes:
+        holes_out = tuple(np.concatenate(x) for x in zip(*holes))
+    else:
+        holes_out = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
+    return low, high, holes_out
 
 
 def forbidden_at_own_phase(spec_type, P, P0, W, psi, hulls=None):

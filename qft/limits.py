@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 from .errors import SpecError
 
-__all__ = [
+__all__ = ["MAX_BOUND_VALUES", "BLOCK_BYTES_PER_VALUE", 
     "MAX_SPEC_BYTES", "MAX_YAML_ALIASES", "MAX_YAML_NODES", "MAX_YAML_DEPTH", "MAX_NAME_LENGTH",
     "MAX_POINTS_PER_PARAMETER", "MAX_PARAMETERS", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S",
     "MAX_OMEGA_RAD_S", "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MIN_ELEMENT_VALUE",
@@ -117,6 +117,16 @@ MAX_WORK_BYTES = 2.0e9
 BYTES_PER_VALUE = {"bounds": 48.0, "tracking": 20.0, "check": 60.0}
 #: The same limit as a count of values for the costliest kind (weight-spec bounds).
 MAX_WORK_VALUES = int(MAX_WORK_BYTES / BYTES_PER_VALUE["bounds"])
+#: The bound engine evaluates its rows (plants, or plant pairs for tracking)
+#: in blocks of ``qft.bounds.BLOCK_VALUES`` rows x phases, so its memory no
+#: longer grows with the plant count: ~50 bytes per value of one block, plus
+#: the template.  Measured: 10^4 plants x 10 frequencies x 361 phases, every
+#: pitch spec including tracking, 321 MB peak RSS (12.8 s).  What grows is the
+#: time: rows x phases in all.  This machine does ~5e7 values per second, so
+#: MAX_BOUND_VALUES (~3 minutes of bound computation) caps the work.
+MAX_BOUND_VALUES = 1.0e10
+#: Bytes per value of one block of the bound engine (measured 48.2, rounded up).
+BLOCK_BYTES_PER_VALUE = 50.0
 #: Points the checker's refinement adds to its dense grid (3 rounds x 8 peaks x 48 points).
 REFINE_POINTS = 3 * 8 * 48
 
@@ -168,9 +178,13 @@ def estimate_work(n_plants, n_freqs, n_phases=None, dense_points=None, hull_vert
     >>> estimate_work(10001, 10, 361).peak_bytes < MAX_WORK_BYTES
     True
     """
+    from .bounds import BLOCK_VALUES
+
     n_plants, n_freqs = max(int(n_plants), 1), max(int(n_freqs), 1)
     best = Work(0.0, 0.0, "bounds")
     if n_phases is not None:
+        # blocked engine: one block of rows x phases at a time, plus the template and the merged holes
+        fixed = 64.0 * n_plants * n_freqs + 300.0 * n_freqs * int(n_phases)
         if tracking:
             if hull_vertices_estimate is None:
                 h = min(n_plants, int(4 * n_plants ** 0.25) + 4) * n_freqs
@@ -179,10 +193,12 @@ def estimate_work(n_plants, n_freqs, n_phases=None, dense_points=None, hull_vert
             else:
                 h = float(sum(hull_vertices_estimate))
             values = float(n_plants) * h * int(n_phases)
-            best = Work(values, values * BYTES_PER_VALUE["tracking"], "tracking")
+            block = min(values, BLOCK_VALUES)
+            best = Work(values, block * BLOCK_BYTES_PER_VALUE + fixed, "tracking")
         else:
             values = float(n_plants) * n_freqs * int(n_phases)
-            best = Work(values, values * BYTES_PER_VALUE["bounds"], "bounds")
+            block = min(values, BLOCK_VALUES)
+            best = Work(values, block * BLOCK_BYTES_PER_VALUE + fixed, "bounds")
     if dense_points is not None:
         values = float(n_plants) * (int(dense_points) + n_freqs + REFINE_POINTS)
         check = Work(values, values * BYTES_PER_VALUE["check"], "check")
@@ -200,9 +216,15 @@ def check_work(n_plants, n_freqs, n_phases=None, dense_points=None, hull_vertice
     >>> check_work(10**5, 200, 3601)                  # doctest: +ELLIPSIS
     Traceback (most recent call last):
     ...
-    qft.errors.SpecError: the bounds would need ~7.2e+10 values (3457.0 GB); the limit is ...
+    qft.errors.SpecError: the bounds would take ~7.2e+10 evaluations ...
     """
     work = estimate_work(n_plants, n_freqs, n_phases, dense_points, hull_vertices_estimate, tracking)
+    if work.what != "check" and work.values > MAX_BOUND_VALUES:
+        kind = "tracking bounds (plant pairs)" if work.what == "tracking" else "bounds"
+        raise SpecError(f"the {kind} would take ~{work.values:.2g} evaluations ({n_plants} plants x {n_freqs} "
+                        f"frequencies x {n_phases} phases{' x hull vertices' if work.what == 'tracking' else ''}), "
+                        f"about {work.values / 5e7 / 60:.0f} min here; the limit is {MAX_BOUND_VALUES:.2g} "
+                        "(about 3 min): reduce plant points, frequencies or use a coarser --phase-step")
     if work.peak_bytes > limit_bytes:
         limit_values = limit_bytes / BYTES_PER_VALUE[work.what]
         if work.what == "check":

@@ -227,3 +227,17 @@ def test_reordering_plants_leaves_bounds_unchanged(perm):
     rest = vals[1:][np.array(perm)[: vals.shape[0] - 1]]
     shuffled = dataclasses.replace(base, plant=dataclasses.replace(base.plant, values=np.vstack([vals[:1], rest])))
     assert_same_bounds(compute_bounds(base, 5.0), compute_bounds(shuffled, 5.0))
+
+
+@pytest.mark.parametrize("block", [1, 7, 361, 5000])
+def test_blocked_bounds_equal_unblocked(monkeypatch, block):
+    # the bound engine evaluates rows in blocks; max / min / union make it exact: same intervals, bit for bit
+    import qft.bounds as qb
+
+    problem = parse_spec(PITCH)
+    want = qb.compute_bounds(problem, phase_step_deg=5.0)
+    monkeypatch.setattr(qb, "BLOCK_VALUES", block)
+    got = qb.compute_bounds(problem, phase_step_deg=5.0)
+    for name in ("label_index", "omega_index", "phase_index", "lo_db", "hi_db"):
+        np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
+    assert want.lo_db.size > 100

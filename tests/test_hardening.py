@@ -374,13 +374,18 @@ def test_work_estimate_accepts_ten_thousand_plants():
 
 
 def test_work_estimate_refuses_with_the_numbers():
-    with pytest.raises(SpecError, match=r"the bounds would need ~1\.4e\+09 values \(69\.3 GB\); the limit is "
-                                         r"4\.2e\+07 \(about 2\.0 GB\): reduce plant points"):
-        limits.check_work(100001, 40, 361)
+    # the blocked bound engine's memory does not grow with the plants; its time does
+    with pytest.raises(SpecError, match=r"the bounds would take ~7\.2e\+10 evaluations \(100001 plants x 200 "
+                                         r"frequencies x 3601 phases\), about 24 min here; the limit is 1e\+10"):
+        limits.check_work(100001, 200, 3601)
     with pytest.raises(SpecError, match="the check would need"):
         limits.check_work(10001, 10, None, 10 ** 6)
-    with pytest.raises(SpecError, match="tracking bounds work on plant pairs"):
-        limits.check_work(10001, 10, 361, hull_vertices_estimate=20, tracking=True)
+    with pytest.raises(SpecError, match=r"tracking bounds \(plant pairs\) would take"):
+        limits.check_work(10001, 10, 36001, hull_vertices_estimate=20, tracking=True)
+    # the 10^4-plant problems of the speed-at-scale work are accepted, within 2 GB
+    for tracking in (False, True):
+        work = limits.check_work(10001, 10, 361, hull_vertices_estimate=25, tracking=tracking)
+        assert work.peak_bytes < limits.MAX_WORK_BYTES / 4
 
 
 def test_compute_bounds_and_check_design_refuse_big_work():
@@ -391,8 +396,8 @@ def test_compute_bounds_and_check_design_refuse_big_work():
     data["plant"]["parameters"]["Iyy"]["points"] = 100
     data["plant"]["parameters"]["km"]["points"] = 100
     problem, design = parse(data)
-    with pytest.raises(SpecError, match="tracking bounds would need"):
-        fast(lambda: compute_bounds(problem, 1.0))
+    with pytest.raises(SpecError, match=r"tracking bounds \(plant pairs\) would take"):
+        fast(lambda: compute_bounds(problem, 0.01))
     with pytest.raises(SpecError, match="the check would need"):
         fast(lambda: check_design(problem, Design(controller=Expression.parse("1 + 1/s")), points=10 ** 6))
 
@@ -455,3 +460,23 @@ def test_cli_directory_and_fifo(tmp_path, capsys):
         os.mkfifo(fifo)
         assert fast(lambda: run(["check", str(fifo)])) == 2
         assert "FIFO" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_ten_thousand_plants_bounds_stay_under_the_memory_limit():
+    # 10^4 plants, every spec type of GOOD including tracking, 1 deg: accepted, and the blocked
+    # engine's traced peak stays far below the 2 GB limit (measured ~0.3 GB RSS for the pitch spec)
+    import tracemalloc
+
+    from qft.bounds import compute_bounds
+
+    data = copy.deepcopy(GOOD)
+    data["plant"]["parameters"]["Iyy"]["points"] = 100
+    data["plant"]["parameters"]["km"]["points"] = 100
+    problem, _ = parse(data)
+    assert problem.plant.n_plants == 10001
+    tracemalloc.start()
+    b = compute_bounds(problem, 1.0)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert b.lo_db.size > 0 and peak < 1.0e9
