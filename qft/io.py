@@ -26,8 +26,8 @@ import numpy as np
 
 from qft.outdir import OutputError, _check_file_target, _show, create_temp_file
 
-__all__ = ["csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text", "write_csv", "write_json", "save_figure",
-           "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
+__all__ = ["csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text", "write_csv",
+           "write_json", "save_figure", "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
 
 BOUNDS_HEADER = ("spec", "omega", "phase_deg", "forbidden_lo_db", "forbidden_hi_db")
 

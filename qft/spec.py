@@ -20,8 +20,9 @@ from .errors import ExpressionError, SpecError
 from .expr import Expression
 from .loop import Design
 from .plant import Parameter, Plant
-from .realize import FRAMES, ROLLOFFS, Realization, Vehicle
+from .realize import ROLLOFFS, Realization
 from .spectypes import SPEC_TYPES
+from .vehicle import FRAMES, Vehicle
 from .yamlsafe import load_yaml, read_text_capped, short
 
 __all__ = ["Spec", "Problem", "load", "load_spec", "parse", "parse_spec", "SPEC_TYPES", "implied_margins"]
