@@ -291,6 +291,7 @@ def test_good_spec_passes():
     assert design.controller is not None
 
 
+@pytest.mark.slow
 def test_ten_thousand_plants_pass_parse():
     data = copy.deepcopy(GOOD)
     data["plant"]["parameters"]["Iyy"]["points"] = 100
@@ -388,6 +389,7 @@ def test_work_estimate_refuses_with_the_numbers():
         assert work.peak_bytes < limits.MAX_WORK_BYTES / 4
 
 
+@pytest.mark.slow
 def test_compute_bounds_and_check_design_refuse_big_work():
     from qft.bounds import compute_bounds
     from qft.check import check_design

@@ -119,6 +119,7 @@ def test_step_scenario_follows_the_commanded_angle(small_flight):
     assert np.max(np.abs(y - lin)) < 0.05
 
 
+@pytest.mark.slow
 def test_disturbance_and_square_scenarios_run(small_flight):
     fl, _, export = small_flight
     fl = copy.deepcopy(fl)
@@ -175,6 +176,7 @@ def test_cli_design_time(tmp_path):
     assert res.exit_code == (0 if summary["check"]["passed"] and summary["time"]["passed"] else 1)
 
 
+@pytest.mark.slow
 def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
     from qft.flight.model import derivatives
     from qft.flight.model import family as fam
@@ -199,6 +201,7 @@ def test_wind_force_moves_a_vehicle_without_position_hold(small_flight):
     assert np.abs(hist["y"][:, -1]).max() < 1.0
 
 
+@pytest.mark.slow
 def test_cli_simulate_writes_metrics_and_figures(tmp_path):
     import json
 
