@@ -44,9 +44,16 @@ def _echo_problems(exc) -> None:
     if len(problems) > 1:
         click.echo(f"error: {len(problems)} problem(s) in the input:", err=True)
         for p in problems:
-            click.echo(f"  - {p}", err=True)
+            _say(f"  - {p}", err=True)
     else:
-        click.echo(f"error: {problems[0]}", err=True)
+        _say(f"error: {problems[0]}", err=True)
+
+
+def _say(text: str, err: bool = False) -> None:
+    """Print ``text`` with control characters (other than newline and tab) escaped: names come from users."""
+    from qft.outdir import escape_control
+
+    click.echo(escape_control(str(text)), err=err)
 
 
 def _debug(flag: bool = False) -> bool:
@@ -156,7 +163,7 @@ def templates(spec, out, svg):
     with OutputDir(out, command="templates") as od:
         od.write_text("templates.csv", templates_csv_text(tpl))
         names = _save_figures(od, {"templates": plot_templates(tpl).figure}, svg)
-    click.echo(f"{tpl.values.shape[0]} plants x {tpl.omega.size} frequencies -> "
+    _say(f"{tpl.values.shape[0]} plants x {tpl.omega.size} frequencies -> "
                f"{os.path.join(out, 'templates.csv')}, {', '.join(names)}")
 
 
@@ -180,8 +187,8 @@ def bounds(spec, out, phase_step, svg):
         od.write_text("bounds.csv", bounds_csv_text(b))
         names = _save_figures(od, nichols_figures(problem, b, loop), svg)
     for line in bounds_notes(problem, b):
-        click.echo(line)
-    click.echo(f"{len(b.lo_db)} forbidden intervals -> {os.path.join(out, 'bounds.csv')}, {', '.join(names)}")
+        _say(line)
+    _say(f"{len(b.lo_db)} forbidden intervals -> {os.path.join(out, 'bounds.csv')}, {', '.join(names)}")
 
 
 def _write_json_option(path, data):
@@ -243,7 +250,7 @@ def check(spec, controller, prefilter, json_path, points, time_dir):
             od.write_text("time.json", _json_text(tv.to_dict()))
     if json_path:
         _write_json_option(json_path, data)
-    click.echo("\n".join(lines), err=json_path == "-")
+    _say("\n".join(lines), err=json_path == "-")
     sys.exit(EXIT_PASS if passed else EXIT_FAIL)
 
 
@@ -318,7 +325,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
                 auto_result = auto_design(problem, des, time_budget or 30.0, seed, not df_only, points,
                                           tracking_share, progress=_fraction_callback(bar))
             des = auto_result.design
-            click.echo("\n".join(auto_result.lines))
+            _say("\n".join(auto_result.lines))
             time_budget = None
         steps = ["templates", "bounds", "check"] + (["time"] if time_check else [])
         with _progress_bar(len(steps), "qft design") as bar:
@@ -338,7 +345,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             message = (f"time budget of {time_budget:g} s used up after {', '.join(run.steps_done) or 'nothing'} "
                        f"({run.elapsed_s:.1f} s): the design is NOT verified")
             od.write_text("summary.txt", message + "\n")
-            click.echo(message, err=True)
+            _say(message, err=True)
             written.append("summary.txt")
         else:
             data, text = summary(problem, run, None if auto_result is None else auto_result.info)
@@ -350,8 +357,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             od.write_text("summary.txt", text)
             od.write_text("summary.json", _json_text(data))
             written += ["summary.txt", "summary.json"]
-            click.echo(text)
-    click.echo(f"wrote {', '.join(written)} to {out}")
+            _say(text)
+    _say(f"wrote {', '.join(written)} to {out}")
     sys.exit(EXIT_PASS if run.passed else EXIT_FAIL)
 
 
@@ -386,8 +393,8 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     with OutputDir(out, command="export") as od:
         for fname, text in result.files.items():
             od.write_text(fname, text)
-    click.echo("\n".join(result.lines))
-    click.echo(f"wrote {', '.join(result.files)} to {out}")
+    _say("\n".join(result.lines))
+    _say(f"wrote {', '.join(result.files)} to {out}")
     sys.exit(EXIT_PASS if result.passed else EXIT_FAIL)
 
 
@@ -418,7 +425,7 @@ def simulate(spec, scenario, out, attitude, position):
             od.write_text(name, csv_text(header, rows))
         for name, text in result.texts.items():
             od.write_text(name, text)
-    click.echo("\n".join(result.lines))
+    _say("\n".join(result.lines))
     sys.exit(EXIT_FAIL if result.passed is False else EXIT_PASS)
 
 

@@ -144,3 +144,12 @@ def test_concurrent_run_refused_and_sigterm_leaves_nothing(tmp_path):
     assert slow.returncode == 143
     assert _names(out) == []                                        # nothing written
     assert not [p for p in os.listdir(out) if p.startswith(".qft-staging")]
+
+
+def test_control_characters_in_names_are_escaped(tmp_path, capsys):
+    path = write_spec(tmp_path, lambda d: d.update(name="pitch \x1b[2J\x1b[31mred\u202e"))
+    out = tmp_path / "o\x1bdir"
+    assert cli_main.run(["design", path, "--out", str(out), "--points", "200", "--phase-step", "5"]) == 0
+    printed = capsys.readouterr().out
+    assert "\x1b" not in printed and "\u202e" not in printed
+    assert "\\x1b[2J" in printed and "\\u202e" in printed
