@@ -23,6 +23,7 @@ from .loop import Design, Loop, continuous_stability, high_frequency_gain
 from .report import (
     DenseGrid,
     DesignFrequencyRow,
+    Evidence,
     FrequencyMargin,
     Report,
     SpecResult,
@@ -249,8 +250,16 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
     dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
     passed = all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
     hf, rd = loop.hf_gain()
+    evidence = Evidence(f"dense log grid of {dense.points} points refined at the peaks; tracking on its band",
+                        dense.omega_min, dense.omega_max, False, None, st.method, _grid_text(problem), False)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
-                  loop.kind, tuple(warnings), hf, rd)
+                  loop.kind, tuple(warnings), hf, rd, evidence)
+
+
+def _grid_text(problem) -> str:
+    """The plant set covered, e.g. ``the grid of 37 plants (Iyy: 6 x km: 6 points + nominal)``."""
+    parts = " x ".join(f"{p.name}: {p.points}" for p in problem.plant.parameters)
+    return f"the grid of {problem.plant.n_plants} plants" + (f" ({parts} points + nominal)" if parts else "")
 
 
 @dataclass(frozen=True)

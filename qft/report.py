@@ -11,11 +11,11 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin", "WorstPoint", "Spread",
+__all__ = ["Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin", "WorstPoint", "Spread",
            "SpecResult", "DesignFrequencyRow", "DenseGrid", "Report", "json_clean"]
 
-#: Version of the JSON rendering; 2 added ``report_version`` itself and the
-#: loop ``kind`` (fields of version 1 are unchanged).
+#: Version of the JSON rendering; 2 added ``report_version`` itself, the loop
+#: ``kind`` and ``evidence`` (fields of version 1 are unchanged).
 REPORT_VERSION = 2
 
 
@@ -173,6 +173,31 @@ class DenseGrid:
                 "refined": self.refined, "tracking_span": self.tracking_span}
 
 
+@dataclass(frozen=True)
+class Evidence:
+    """What a verdict rests on: the frequency span, tail argument, stability method, parameter coverage."""
+
+    frequency: str            # how the frequency axis was covered
+    omega_min: float          # rad/s; 0 for the whole axis
+    omega_max: float          # rad/s; inf for the whole axis
+    whole_axis: bool          # every spec decided on (0, inf) (tracking: on its band), not on a grid
+    tail: str | None          # the argument that closes the span at its ends, if any
+    stability: str            # how closed-loop stability was established
+    parameters: str           # the plant set covered: the grid, or the continuous box
+    box_certified: bool       # proved for every plant of the continuous parameter box
+
+    def to_dict(self) -> dict:
+        return {"frequency": self.frequency, "omega_min": self.omega_min, "omega_max": self.omega_max,
+                "whole_axis": self.whole_axis, "tail": self.tail, "stability": self.stability,
+                "parameters": self.parameters, "box_certified": self.box_certified}
+
+    def line(self) -> str:
+        where = "the whole frequency axis" if self.whole_axis else \
+            f"the frequency span {self.omega_min:g} to {self.omega_max:g} rad/s"
+        who = "every plant of the parameter box" if self.box_certified else self.parameters
+        return f"evidence: holds on {where} ({self.frequency}) for {who}; stability: {self.stability}"
+
+
 def _fmt(m: float | None) -> str:
     return "none" if m is None or m == math.inf else f"{m:+.2f}"
 
@@ -192,6 +217,7 @@ class Report:
     warnings: tuple[str, ...] = field(default_factory=tuple)
     hf_gain: float | None = None
     relative_degree: int | None = None
+    evidence: Evidence | None = None
 
     def spec(self, label: str) -> SpecResult:
         """The result of the spec labelled ``label`` (``tracking``, ``stability#2`` ...)."""
@@ -219,6 +245,7 @@ class Report:
             "design_frequencies": [d.to_dict() for d in self.design_frequencies],
             "dense_grid": self.dense.to_dict(),
             "warnings": list(self.warnings),
+            "evidence": None if self.evidence is None else self.evidence.to_dict(),
         })
 
     def to_text(self) -> str:
@@ -262,6 +289,8 @@ class Report:
             out.append(f"   unstable: {u.parameters} max Re(pole) = {u.max_pole_real:.4g}")
         for text in self.warnings:
             out.append(f"warning: {text}")
+        if self.evidence is not None:
+            out.append(self.evidence.line())
         out.append("")
         out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
         return "\n".join(out)
