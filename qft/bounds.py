@@ -25,6 +25,7 @@ pruning is exact.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -34,12 +35,44 @@ from .limits import check_bounds_work
 from .spectypes import SPEC_TABLE, TRACKING
 from .templates import compute_templates
 
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from numpy.typing import ArrayLike
+
+    from .spec import Problem
+    from .templates import TemplateSet
+
+    #: ``(segment_index, lo, hi)``: disjoint open intervals ``lo < |L0| < hi`` (ratios) per segment.
+    Intervals = tuple[np.ndarray, np.ndarray, np.ndarray]
+
 __all__ = ["Bounds", "compute_bounds", "forbidden_intervals", "phase_grid", "spec_coefficients",
            "hull_vertices"]
 
 
-def phase_grid(phase_step_deg=1.0):
-    """Phases of L0 in degrees on [-360, 0], both ends included."""
+def phase_grid(phase_step_deg: float = 1.0) -> np.ndarray:
+    """Phases of L0 in degrees on [-360, 0], both ends included.
+
+    Parameters
+    ----------
+    phase_step_deg : float
+        Grid spacing in degrees, in (0, 90], dividing 360.
+
+    Returns
+    -------
+    np.ndarray
+        Float array of ``360 / phase_step_deg + 1`` phases in degrees.
+
+    Raises
+    ------
+    qft.errors.SpecError
+        When the step is not finite, outside (0, 90] or does not divide 360.
+
+    Example
+    -------
+    >>> phase_grid(90).tolist()
+    [-360.0, -270.0, -180.0, -90.0, 0.0]
+    """
     step = float(phase_step_deg)
     if not np.isfinite(step) or step <= 0 or step > 90:
         raise SpecError(f"phase step must be in (0, 90] degrees, got {phase_step_deg!r}")
@@ -49,11 +82,28 @@ def phase_grid(phase_step_deg=1.0):
     return np.linspace(-360.0, 0.0, int(round(n)) + 1)
 
 
-def hull_vertices(points):
+def hull_vertices(points: ArrayLike) -> np.ndarray:
     """Indices of the vertices of the convex hull of complex ``points``.
 
     Andrew's monotone chain; collinear and repeated points are dropped, a
     degenerate hull (a point or a segment) returns its one or two extremes.
+
+    Parameters
+    ----------
+    points : array_like of complex, shape (n,)
+        Points of the complex plane (no unit: the bound engine passes ``P0/P``).
+
+    Returns
+    -------
+    np.ndarray
+        Integer indices into ``points`` of the hull's vertices, ascending.
+
+    Example
+    -------
+    The corners of the unit square, an inner point and an edge midpoint:
+
+    >>> hull_vertices([0, 1, 1 + 1j, 1j, 0.5 + 0.5j, 0.5]).tolist()
+    [0, 1, 2, 3]
     """
     pts = np.asarray(points, dtype=complex)
     order = np.lexsort((pts.imag, pts.real))
@@ -77,12 +127,44 @@ def hull_vertices(points):
     return np.unique(order[np.array(lower[:-1] + upper[:-1] or [0])])
 
 
-def spec_coefficients(spec_type, P, P0, W):
+def spec_coefficients(spec_type: str, P: ArrayLike, P0: complex, W: Any) -> tuple[Any, ...]:
     """``(A, B, C, D, W)`` rows of one spec at one frequency.
 
     ``P`` holds the plants at this frequency (complex, ``(n_plants,)``),
     ``P0`` the nominal.  For tracking, ``W`` is ``|TU|/|TL|`` and the rows are
     ordered plant pairs.
+
+    Parameters
+    ----------
+    spec_type : str
+        A spec type of :data:`qft.spectypes.SPEC_TABLE` (``stability``,
+        ``tracking`` ...).
+    P : array_like of complex, shape (n_plants,)
+        Plant responses at this frequency.
+    P0 : complex
+        The nominal plant's response at this frequency.
+    W : float or np.ndarray
+        The bound as a magnitude ratio (not dB); returned unchanged.
+
+    Returns
+    -------
+    tuple
+        ``(A, B, C, D, W)``: complex coefficient arrays, one row per plant
+        (tracking: per ordered pair ``(i, k)``, ``k`` over the hull vertices
+        of ``P0/P``), and ``W``.
+
+    Raises
+    ------
+    ValueError
+        For an unknown spec type.
+
+    Example
+    -------
+    Stability ``|L/(1+L)|``: ``A = 0``, ``B = r``, ``C = 1``, ``D = r``:
+
+    >>> A, B, C, D, W = spec_coefficients("stability", [2.0], 1.0, 1.2)
+    >>> [complex(x[0]) for x in (A, B, C, D)], W
+    ([0j, (2+0j), (1+0j), (2+0j)], 1.2)
     """
     P = np.asarray(P, dtype=complex)
     r = P / P0
@@ -262,8 +344,28 @@ def _assemble(low, high, holes):
     return _merge(out_ph, out_lo, out_hi, presorted=True)
 
 
-def union(*flat):
-    """Exact union of several ``(phase_index, lo, hi)`` interval lists."""
+def union(*flat: Intervals) -> Intervals:
+    """Exact union of several ``(phase_index, lo, hi)`` interval lists.
+
+    Parameters
+    ----------
+    *flat : (np.ndarray, np.ndarray, np.ndarray)
+        Interval lists ``(segment_index, lo, hi)``; ``lo``, ``hi`` as
+        magnitude ratios of ``|L0|`` (``0``/``inf`` for open ends).
+
+    Returns
+    -------
+    segment_index, lo, hi : np.ndarray
+        Disjoint intervals sorted by segment, then ``lo``; touching or
+        overlapping intervals are merged, empty ones dropped.
+
+    Example
+    -------
+    >>> seg, lo, hi = union((np.array([0]), np.array([1.0]), np.array([3.0])),
+    ...                     (np.array([0, 1]), np.array([2.0, 5.0]), np.array([4.0, 6.0])))
+    >>> seg.tolist(), lo.tolist(), hi.tolist()
+    ([0, 1], [1.0, 5.0], [4.0, 6.0])
+    """
     return _merge(*(np.concatenate(x) for x in zip(*flat)))
 
 
@@ -280,7 +382,8 @@ def _row_blocks(n_rows, n_phases):
     return [(i, min(i + step, n_rows)) for i in range(0, n_rows, step)]
 
 
-def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
+def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: ArrayLike, own_phase: bool = False,
+                hulls: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
     ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
@@ -294,6 +397,47 @@ def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
     forbidden ``(0, x)`` pieces combine by ``max``, the upper ``(y, inf)`` by
     ``min`` and the holes by union, all associative, so the blocking changes
     no endpoint (a test compares blocked and unblocked results).
+
+    Parameters
+    ----------
+    spec_type : str
+        A spec type of :data:`qft.spectypes.SPEC_TABLE`.
+    P : array_like of complex, shape (n_plants, n_freqs) or (n_plants,)
+        Plant responses; row 0 need not be the nominal (``P0`` is given).
+    P0 : array_like of complex, shape (n_freqs,)
+        The nominal plant's response at each frequency.
+    W : array_like of float, shape (n_freqs,)
+        The bound at each frequency, a magnitude ratio (tracking:
+        ``|TU|/|TL|``).
+    psi : array_like of float
+        Phases of L0 in radians: the grid ``(n_phases,)``, or with
+        ``own_phase`` one phase per frequency ``(n_freqs,)``.
+    own_phase : bool
+        Whether ``psi`` holds one phase per frequency.
+    hulls : sequence of np.ndarray, optional
+        Per frequency, integer indices of the hull vertices of ``P0/P``
+        (tracking only; computed when not given).
+
+    Returns
+    -------
+    low : np.ndarray
+        Per segment, every forbidden ``(0, x)`` merged into ``(0, low)``
+        (ratio; 0 when none).
+    high : np.ndarray
+        Per segment, every forbidden ``(y, inf)`` merged into
+        ``(high, inf)`` (ratio; inf when none).
+    holes : (np.ndarray, np.ndarray, np.ndarray)
+        ``(segment_index, lo, hi)``, forbidden ``lo < |L0| < hi`` with
+        ``0 < lo < hi < inf``, not merged.
+
+    Example
+    -------
+    One plant, stability with W = 1.2, at -180 deg: ``|l/(1 - l)| <= 1.2``
+    forbids ``6/11 < l < 6``:
+
+    >>> low, high, (seg, lo, hi) = spec_pieces("stability", [1.0], [1.0], [1.2], [np.pi])
+    >>> low.tolist(), high.tolist(), [round(float(x), 6) for x in (lo[0], hi[0])]
+    ([0.0], [inf], [0.545455, 6.0])
     """
     psi = np.atleast_1d(np.asarray(psi, dtype=float))
     P = np.asarray(P, dtype=complex)
@@ -361,21 +505,53 @@ def spec_pieces(spec_type, P, P0, W, psi, own_phase=False, hulls=None):
     return low, high, holes_out
 
 
-def forbidden_at_own_phase(spec_type, P, P0, W, psi, hulls=None):
-    """Forbidden ``|L0|`` intervals at one phase per frequency: ``(freq_index, lo, hi)``."""
+def forbidden_at_own_phase(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: ArrayLike,
+                           hulls: Sequence[np.ndarray] | None = None) -> Intervals:
+    """Forbidden ``|L0|`` intervals at one phase per frequency: ``(freq_index, lo, hi)``.
+
+    Parameters
+    ----------
+    spec_type : str
+        A spec type of :data:`qft.spectypes.SPEC_TABLE`.
+    P : array_like of complex, shape (n_plants, n_freqs)
+        Plant responses.
+    P0 : array_like of complex, shape (n_freqs,)
+        The nominal plant's response at each frequency.
+    W : array_like of float, shape (n_freqs,)
+        The bound at each frequency, a magnitude ratio.
+    psi : array_like of float, shape (n_freqs,)
+        The loop's own phase at each frequency, in radians.
+    hulls : sequence of np.ndarray, optional
+        Hull vertices of ``P0/P`` per frequency (tracking), as in :func:`spec_pieces`.
+
+    Returns
+    -------
+    freq_index, lo, hi : np.ndarray
+        Disjoint open intervals ``lo < |L0| < hi`` (ratios, ``0``/``inf``
+        for open ends), sorted by frequency then ``lo``.
+
+    Example
+    -------
+    >>> seg, lo, hi = forbidden_at_own_phase("stability", [[1.0, 1.0]], [1.0, 1.0], [1.2, 1.2], [np.pi, 0.0])
+    >>> seg.tolist(), [round(float(x), 6) for x in (lo[0], hi[0])]
+    ([0], [0.545455, 6.0])
+    """
     return _assemble(*spec_pieces(spec_type, P, P0, W, np.asarray(psi, dtype=float), own_phase=True, hulls=hulls))
 
 
-def forbidden_intervals(spec_type, P, P0, W, psi):
+def forbidden_intervals(spec_type: str, P: ArrayLike, P0: complex, W: float, psi: ArrayLike) -> Intervals:
     """Exact forbidden ``|L0|`` intervals (ratios) for one spec at one frequency.
 
     Parameters
     ----------
     spec_type : str
+        A spec type of :data:`qft.spectypes.SPEC_TABLE`.
     P : complex array (n_plants,)
         Template at this frequency; ``P0`` the nominal plant (complex).
+    P0 : complex
+        The nominal plant's response at this frequency.
     W : float
-        The bound (``|TU|/|TL|`` for tracking).
+        The bound, a magnitude ratio (``|TU|/|TL|`` for tracking).
     psi : array (n_phases,)
         Phases of L0 in radians.
 
@@ -384,6 +560,16 @@ def forbidden_intervals(spec_type, P, P0, W, psi):
     phase_index, lo, hi : arrays
         Disjoint open intervals ``lo < |L0| < hi`` (``0``/``inf`` for open ends),
         sorted by phase then ``lo``.
+
+    Example
+    -------
+    Robust stability ``|L/(1+L)| <= 1.2`` of one plant: at -180 deg,
+    ``l/|1 - l| <= 1.2`` forbids ``6/11 < l < 6`` (-5.26 dB to 15.56 dB);
+    at 0 deg ``l/(1 + l) < 1`` always holds:
+
+    >>> ph, lo, hi = forbidden_intervals("stability", [1.0], 1.0, 1.2, np.radians([-180.0, 0.0]))
+    >>> ph.tolist(), [round(float(20 * np.log10(x)), 2) for x in (lo[0], hi[0])]
+    ([0], [-5.26, 15.56])
     """
     return _assemble(*spec_pieces(spec_type, np.asarray(P)[:, None], [P0], [W], psi))
 
@@ -396,44 +582,104 @@ class Bounds:
     ``labels``, ``omega_index``, ``phase_index``, and the interval's ends in
     dB (``-inf``/``inf`` for open ends).  ``labels`` ends with ``"all"``, the
     intersection of every spec.
+
+    Parameters
+    ----------
+    omega : np.ndarray
+        Design frequencies in rad/s, ``(n_freqs,)``.
+    phase_deg : np.ndarray
+        The phase grid of L0 in degrees on [-360, 0], ``(n_phases,)``.
+    labels : tuple of str
+        Spec labels, then ``"all"``.
+    label_index, omega_index, phase_index : np.ndarray
+        Integer row indices into ``labels``, ``omega`` and ``phase_deg``.
+    lo_db, hi_db : np.ndarray
+        Ends of each forbidden interval ``lo_db < 20 log10 |L0| < hi_db``
+        in dB.
+
+    Example
+    -------
+    >>> from qft.spec import load_spec
+    >>> b = compute_bounds(load_spec("specs/pitch.yaml"), phase_step_deg=5.0)
+    >>> b.labels[-1], b.omega.size, b.phase_deg.size
+    ('all', 10, 73)
     """
 
     omega: np.ndarray
     phase_deg: np.ndarray
-    labels: tuple
+    labels: tuple[str, ...]
     label_index: np.ndarray
     omega_index: np.ndarray
     phase_index: np.ndarray
     lo_db: np.ndarray
     hi_db: np.ndarray
 
-    def select(self, label="all", omega_index=None):
-        """``(phase_deg, lo_db, hi_db)`` arrays of one label (and frequency)."""
+    def select(self, label: str = "all", omega_index: int | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(phase_deg, lo_db, hi_db)`` arrays of one label (and frequency).
+
+        Parameters
+        ----------
+        label : str
+            A spec label or ``"all"`` (the intersection).
+        omega_index : int, optional
+            Index of one design frequency; default every frequency.
+
+        Returns
+        -------
+        phase_deg, lo_db, hi_db : np.ndarray
+            One entry per forbidden interval: its phase in degrees and its
+            ends in dB (``-inf``/``inf`` for open ends).
+
+        Raises
+        ------
+        ValueError
+            For a label not in :attr:`labels`.
+        """
         m = self.label_index == self.labels.index(label)
         if omega_index is not None:
             m &= self.omega_index == omega_index
         return self.phase_deg[self.phase_index[m]], self.lo_db[m], self.hi_db[m]
 
-    def infeasible(self, label="all"):
-        """``(omega, phase_deg)`` pairs where no magnitude of L0 is allowed."""
+    def infeasible(self, label: str = "all") -> list[tuple[float, float]]:
+        """``(omega, phase_deg)`` pairs where no magnitude of L0 is allowed.
+
+        Parameters
+        ----------
+        label : str
+            A spec label or ``"all"``.
+
+        Returns
+        -------
+        list of (float, float)
+            ``(omega in rad/s, phase in degrees)`` of every grid point whose
+            forbidden interval is all of ``(-inf, inf)`` dB.
+        """
         m = ((self.label_index == self.labels.index(label))
              & np.isneginf(self.lo_db) & np.isposinf(self.hi_db))
         return [(float(self.omega[w]), float(self.phase_deg[p]))
                 for w, p in zip(self.omega_index[m], self.phase_index[m])]
 
-    def rows(self):
-        """CSV rows ``spec, omega, phase_deg, forbidden_lo_db, forbidden_hi_db``."""
+    def rows(self) -> list[tuple[str, float, float, float, float]]:
+        """CSV rows ``spec, omega, phase_deg, forbidden_lo_db, forbidden_hi_db``.
+
+        Returns
+        -------
+        list of tuple
+            ``(label, omega in rad/s, phase in degrees, lo in dB, hi in dB)``
+            per forbidden interval, in table order.
+        """
         return [(self.labels[s], float(self.omega[w]), float(self.phase_deg[p]), float(lo), float(hi))
                 for s, w, p, lo, hi in zip(self.label_index, self.omega_index, self.phase_index,
                                            self.lo_db, self.hi_db)]
 
 
-def compute_bounds(problem, phase_step_deg=1.0, templates=None):
+def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: TemplateSet | None = None) -> Bounds:
     """Exact bounds of every spec of ``problem`` and their intersection ``"all"``.
 
     Parameters
     ----------
     problem : qft.spec.Problem
+        The plant set, design frequencies (rad/s) and specs.
     phase_step_deg : float
         Phase grid spacing in degrees on [-360, 0]; must divide 360.
     templates : qft.templates.TemplateSet, optional
@@ -442,11 +688,23 @@ def compute_bounds(problem, phase_step_deg=1.0, templates=None):
     Returns
     -------
     Bounds
+        Forbidden ``|L0|`` intervals in dB per spec, design frequency and
+        phase, then the intersection ``"all"``.
+
+    Raises
+    ------
+    qft.errors.SpecError
+        For an invalid phase step, or a problem above the work limit.
 
     Example
     -------
-    >>> b = compute_bounds(load_spec("specs/pitch.yaml"))   # doctest: +SKIP
-    >>> b.select("all", omega_index=0)                      # doctest: +SKIP
+    >>> from qft.spec import load_spec
+    >>> b = compute_bounds(load_spec("specs/pitch.yaml"))
+    >>> b.labels
+    ('stability', 'tracking', 'input_disturbance', 'all')
+    >>> phase_deg, lo_db, hi_db = b.select("all", omega_index=0)
+    >>> b.infeasible()
+    []
     """
     check_bounds_work(problem, phase_step_deg, templates)     # refuse a problem too big for memory
     phase_deg = phase_grid(phase_step_deg)

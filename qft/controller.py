@@ -25,10 +25,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 from .expr import Expression
 from .limits import MAX_ELEMENT_VALUE, MAX_EXPONENT, MAX_FREE, MIN_ELEMENT_VALUE, MIN_FREE
 from .yamlsafe import short
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    from .spec import _Collector
 
 __all__ = ["Free", "Element", "Structure", "ELEMENTS", "parse_elements"]
 
@@ -53,7 +59,20 @@ _INTEGER = {"n"}
 
 @dataclass(frozen=True)
 class Free:
-    """A free parameter searched on a log scale in ``[lo, hi]``."""
+    """A free parameter searched on a log scale in ``[lo, hi]``.
+
+    Parameters
+    ----------
+    lo, hi : float
+        Ends of the search range, ``0 < lo < hi``, in the unit of the field
+        it stands for (rad/s for ``w``, ``wn``, ``zero``, ``pole``; a ratio
+        for ``zeta``; controller units for gains).
+
+    Example
+    -------
+    >>> Free(1.0, 100.0)
+    Free(lo=1.0, hi=100.0)
+    """
 
     lo: float
     hi: float
@@ -64,14 +83,77 @@ AUTO = "auto"
 
 @dataclass(frozen=True)
 class Element:
+    """One controller element: its kind and its field values.
+
+    Parameters
+    ----------
+    kind : str
+        A key of :data:`ELEMENTS` (``gain``, ``real_zero``, ``lead_lag`` ...).
+    values : tuple
+        The field values in ``ELEMENTS[kind]`` order: numbers (frequencies
+        ``w``, ``wn``, ``zero``, ``pole`` in rad/s, dampings ``zeta`` as
+        ratios, integer orders ``n``), :class:`Free` or ``"auto"``.
+
+    Example
+    -------
+    A real pole at 2 rad/s is -3.01 dB / -45 deg at omega = 2 rad/s:
+
+    >>> e = Element("real_pole", (2.0,))
+    >>> e.text()
+    '1/(s/2.0 + 1)'
+    >>> h = complex(Expression.parse(e.text()).freqresp(2.0))
+    >>> round(20 * math.log10(abs(h)), 2), round(math.degrees(math.atan2(h.imag, h.real)), 2)
+    (-3.01, -45.0)
+    """
+
     kind: str
     values: tuple        # numbers, Free or AUTO, in ELEMENTS[kind] order
 
-    def text(self, values=None):
+    def text(self, values: Sequence[Any] | None = None) -> str:
+        """The element as expression text in ``s``.
+
+        Parameters
+        ----------
+        values : sequence of numbers, optional
+            Field values to write instead of :attr:`values` (same order and
+            units); an empty or absent sequence uses :attr:`values`.
+
+        Returns
+        -------
+        str
+            Expression text; floats written with :func:`repr`, integers as is.
+
+        Example
+        -------
+        >>> Element("lead_lag", (1.0, 10.0)).text()
+        '(s/1.0 + 1)/(s/10.0 + 1)'
+        >>> Element("integrator", (2,)).text()
+        's^-2'
+        """
         v = [repr(float(x)) if not isinstance(x, int) else str(x) for x in (values or self.values)]
         return _TEXT[self.kind].format(*v)
 
-    def to_yaml(self, values=None):
+    def to_yaml(self, values: Sequence[Any] | None = None) -> dict:
+        """The element as its spec mapping (the inverse of :func:`parse_elements` for one item).
+
+        Parameters
+        ----------
+        values : sequence of numbers, optional
+            Field values to write instead of :attr:`values`.
+
+        Returns
+        -------
+        dict
+            ``{kind: value}`` for a one-field element, else ``{kind: {field:
+            value}}``; integer fields as ``int``, the others as ``float``.
+
+        Example
+        -------
+        >>> Element("real_zero", (4.25,)).to_yaml()
+        {'real_zero': 4.25}
+        >>> Element("complex_pole", (10, 0.5)).to_yaml()
+        {'complex_pole': {'wn': 10.0, 'zeta': 0.5}}
+        """
         vals = values or self.values
         fields = ELEMENTS[self.kind]
         plain = [int(x) if f in _INTEGER else float(x) for f, x in zip(fields, vals)]
@@ -80,26 +162,79 @@ class Element:
 
 @dataclass(frozen=True)
 class Structure:
-    """A product of elements, possibly with free parameters and an ``auto`` gain."""
+    """A product of elements, possibly with free parameters and an ``auto`` gain.
+
+    Parameters
+    ----------
+    elements : tuple of Element
+        The factors, multiplied in order.
+
+    Example
+    -------
+    >>> st = Structure((Element("gain", ("auto",)), Element("real_zero", (Free(1.0, 10.0),))))
+    >>> st.auto_gain, st.is_fixed, len(st.free)
+    (True, False, 1)
+    >>> str(st.expression((2.0,), 3.0))
+    '3.0*(s/2.0 + 1)'
+    """
 
     elements: tuple
 
     @property
-    def free(self):
-        """``[(element index, field index, Free)]`` in order."""
+    def free(self) -> list[tuple[int, int, Free]]:
+        """``[(element index, field index, Free)]`` in order.
+
+        Returns
+        -------
+        list of (int, int, Free)
+            Every free parameter, in element then field order (the order of
+            ``free_values`` in :meth:`instantiate`).
+        """
         return [(i, j, v) for i, e in enumerate(self.elements) for j, v in enumerate(e.values)
                 if isinstance(v, Free)]
 
     @property
-    def auto_gain(self):
+    def auto_gain(self) -> bool:
+        """Whether some ``gain`` element is ``auto`` (solved by automatic design).
+
+        Returns
+        -------
+        bool
+        """
         return any(e.kind == "gain" and e.values[0] == AUTO for e in self.elements)
 
     @property
-    def is_fixed(self):
+    def is_fixed(self) -> bool:
+        """Whether every value is a number (no :class:`Free` parameter, no ``auto`` gain).
+
+        Returns
+        -------
+        bool
+        """
         return not self.free and not self.auto_gain
 
-    def instantiate(self, free_values=(), gain=1.0):
-        """Elements with numbers: ``free_values`` in :attr:`free` order, ``gain`` for an auto gain."""
+    def instantiate(self, free_values: Sequence[float] = (), gain: float = 1.0) -> Structure:
+        """Elements with numbers: ``free_values`` in :attr:`free` order, ``gain`` for an auto gain.
+
+        Parameters
+        ----------
+        free_values : sequence of float
+            One value per :class:`Free` parameter, in :attr:`free` order (in
+            that field's unit: rad/s for frequencies, ratios for dampings).
+        gain : float
+            The value of every ``auto`` gain (controller units).
+
+        Returns
+        -------
+        Structure
+            A structure with numbers only.
+
+        Example
+        -------
+        >>> st = Structure((Element("gain", ("auto",)), Element("real_pole", (Free(1.0, 100.0),))))
+        >>> st.instantiate((20.0,), 0.5).to_yaml()
+        [{'gain': 0.5}, {'real_pole': 20.0}]
+        """
         it = iter(free_values)
         out = []
         for e in self.elements:
@@ -109,16 +244,72 @@ class Structure:
             out.append(Element(e.kind, tuple(vals)))
         return Structure(tuple(out))
 
-    def expression(self, free_values=(), gain=1.0):
+    def expression(self, free_values: Sequence[float] = (), gain: float = 1.0) -> Expression:
+        """The product of the elements as an :class:`qft.expr.Expression` in ``s``.
+
+        Parameters
+        ----------
+        free_values : sequence of float
+            Values of the :class:`Free` parameters, as in :meth:`instantiate`
+            (ignored for a fixed structure).
+        gain : float
+            The value of an ``auto`` gain (ignored for a fixed structure).
+
+        Returns
+        -------
+        qft.expr.Expression
+            The elements' texts joined by ``*`` (``1`` for no element).
+
+        Example
+        -------
+        >>> str(Structure((Element("gain", (2.0,)), Element("integrator", (1,)))).expression())
+        '2.0*s^-1'
+        >>> str(Structure(()).expression())
+        '1'
+        """
         s = self.instantiate(free_values, gain) if not self.is_fixed else self
         return Expression.parse("*".join(e.text() for e in s.elements) or "1")
 
-    def to_yaml(self):
+    def to_yaml(self) -> list[dict]:
+        """The structure as its spec list of one-key mappings (see :meth:`Element.to_yaml`).
+
+        Returns
+        -------
+        list of dict
+            One mapping per element, in order.
+        """
         return [e.to_yaml() for e in self.elements]
 
 
-def parse_elements(items, path, col):
-    """A list of element mappings -> :class:`Structure` (problems reported to ``col``)."""
+def parse_elements(items: Sequence[Any], path: str, col: _Collector) -> Structure:
+    """A list of element mappings -> :class:`Structure` (problems reported to ``col``).
+
+    Parameters
+    ----------
+    items : sequence
+        The spec's list, each item a one-key mapping such as
+        ``{real_zero: 4.25}`` (frequencies in rad/s).
+    path : str
+        Key path of the list in the spec (``controller``), used in messages
+        as ``controller[2].real_zero``.
+    col : qft.spec._Collector
+        Collects every problem found (nothing is raised here).
+
+    Returns
+    -------
+    Structure
+        The elements that parsed without a problem.
+
+    Example
+    -------
+    >>> from qft.spec import _Collector
+    >>> col = _Collector()
+    >>> st = parse_elements([{"gain": "auto"}, {"lead_lag": {"zero": 1, "pole": 10}}, {"magic": 1}], "controller", col)
+    >>> [e.kind for e in st.elements]
+    ['gain', 'lead_lag']
+    >>> col.problems[0].split(";")[0]
+    "controller[2]: unknown element 'magic'"
+    """
     elements = []
     for i, item in enumerate(items):
         where = f"{path}[{i}]"

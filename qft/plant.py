@@ -8,18 +8,43 @@ it already).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ._arrays import readonly
 from .expr import Expression
 
+if TYPE_CHECKING:
+    from collections.abc import Iterable
+
+    from .expr import Rational
+
 __all__ = ["Parameter", "Plant"]
 
 
 @dataclass(frozen=True)
 class Parameter:
-    """One uncertain parameter: its nominal value and sample points."""
+    """One uncertain parameter: its nominal value and sample points.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name in the plant expression.
+    nominal : float
+        Nominal value (in the parameter's own unit, as the expression uses it).
+    lo, hi : float
+        Ends of the sampled range (same unit as ``nominal``).
+    points : int
+        Number of sample points, both ends included (default 1).
+    spacing : str
+        ``"linear"`` (default) or ``"log"`` (geometric spacing).
+
+    Example
+    -------
+    >>> Parameter("k", 2.0, 1.0, 4.0, points=3, spacing="log").samples().tolist()
+    [1.0, 2.0, 4.0]
+    """
 
     name: str
     nominal: float
@@ -28,8 +53,21 @@ class Parameter:
     points: int = 1
     spacing: str = "linear"
 
-    def samples(self):
-        """The sample points, both ends included (``points`` of them)."""
+    def samples(self) -> np.ndarray:
+        """The sample points, both ends included (``points`` of them).
+
+        Returns
+        -------
+        np.ndarray
+            Float array ``(points,)`` from ``lo`` to ``hi``, linearly or
+            geometrically spaced; ``[nominal]`` when ``lo == hi``, ``[lo]``
+            when ``points == 1``.
+
+        Example
+        -------
+        >>> Parameter("k", 1.0, 0.5, 1.5, points=3).samples().tolist()
+        [0.5, 1.0, 1.5]
+        """
         if self.points == 1 or self.lo == self.hi:
             return np.array([self.nominal]) if self.lo == self.hi else np.array([self.lo])
         if self.spacing == "log":
@@ -42,15 +80,57 @@ class Plant:
     """An uncertain plant ``expression`` over the parameter grid ``values``.
 
     ``values`` has shape ``(n_plants, n_parameters)``; row 0 is the nominal.
+
+    Parameters
+    ----------
+    expression : qft.expr.Expression
+        The plant as an expression in ``s`` and the parameter names.
+    parameters : tuple of Parameter
+        The uncertain parameters, in column order of ``values``.
+    values : np.ndarray
+        Float array ``(n_plants, n_parameters)`` of parameter values; row 0
+        is the nominal plant.
+
+    Example
+    -------
+    A first-order lag ``1/(tau s + 1)`` with ``tau`` = 1 or 2 s:
+
+    >>> p = Plant.from_parameters(Expression.parse("1/(tau*s + 1)"), [Parameter("tau", 1.0, 1.0, 2.0, points=2)])
+    >>> p.n_plants
+    2
+    >>> h = p.freqresp(1.0)[0, 0]        # nominal at omega = 1/tau
+    >>> round(float(20 * np.log10(abs(h))), 2), round(float(np.degrees(np.angle(h))), 2)
+    (-3.01, -45.0)
     """
 
     expression: Expression
-    parameters: tuple
+    parameters: tuple[Parameter, ...]
     values: np.ndarray
 
     @classmethod
-    def from_parameters(cls, expression, parameters):
-        """Build the plant set from an expression and :class:`Parameter` list."""
+    def from_parameters(cls, expression: Expression, parameters: Iterable[Parameter]) -> Plant:
+        """Build the plant set from an expression and :class:`Parameter` list.
+
+        Parameters
+        ----------
+        expression : qft.expr.Expression
+            The plant in ``s`` and the parameter names.
+        parameters : iterable of Parameter
+            The uncertain parameters.
+
+        Returns
+        -------
+        Plant
+            Values on the Cartesian grid of every parameter's samples, the
+            nominal first (not repeated when the grid holds it); one row of
+            zero columns without parameters.
+
+        Example
+        -------
+        >>> p = Plant.from_parameters(Expression.parse("k/s"), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> p.values[:, 0].tolist()
+        [2.0, 1.0, 3.0]
+        """
         parameters = tuple(parameters)
         nominal = np.array([p.nominal for p in parameters], dtype=float)
         if parameters:
@@ -63,27 +143,112 @@ class Plant:
         return cls(expression, parameters, readonly(values))
 
     @property
-    def names(self):
+    def names(self) -> tuple[str, ...]:
+        """Parameter names, in column order of :attr:`values`.
+
+        Returns
+        -------
+        tuple of str
+        """
         return tuple(p.name for p in self.parameters)
 
     @property
-    def n_plants(self):
+    def n_plants(self) -> int:
+        """Number of plants in the set (rows of :attr:`values`, the nominal included).
+
+        Returns
+        -------
+        int
+        """
         return self.values.shape[0]
 
-    def env(self, rows=slice(None)):
-        """Parameter arrays shaped ``(n, 1)`` for broadcasting against frequencies."""
+    def env(self, rows: slice | np.ndarray | int = slice(None)) -> dict[str, np.ndarray]:
+        """Parameter arrays shaped ``(n, 1)`` for broadcasting against frequencies.
+
+        Parameters
+        ----------
+        rows : slice, int array or int
+            The plants (rows of :attr:`values`) to take; default all.
+
+        Returns
+        -------
+        dict of str to np.ndarray
+            Parameter name -> float array ``(n, 1)`` (``n`` selected plants).
+
+        Example
+        -------
+        >>> p = Plant.from_parameters(Expression.parse("k/s"), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> p.env()["k"].shape
+        (3, 1)
+        """
         return {p.name: self.values[rows, i][:, None] for i, p in enumerate(self.parameters)}
 
-    def freqresp(self, omega):
-        """All plants at ``omega`` (rad/s): complex array ``(n_plants, n_freqs)``."""
+    def freqresp(self, omega: float | np.ndarray) -> np.ndarray:
+        """All plants at ``omega`` (rad/s): complex array ``(n_plants, n_freqs)``.
+
+        Parameters
+        ----------
+        omega : float or np.ndarray
+            Frequencies in rad/s (a scalar counts as one frequency).
+
+        Returns
+        -------
+        np.ndarray
+            Complex responses ``P(j omega)``, shape ``(n_plants, n_freqs)``,
+            a writable copy; row 0 is the nominal.
+
+        Example
+        -------
+        >>> p = Plant.from_parameters(Expression.parse("k/s"), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> p.freqresp([1.0, 2.0]).shape
+        (3, 2)
+        >>> complex(p.freqresp(2.0)[0, 0])     # 2/(2j)
+        -1j
+        """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
         out = self.expression.freqresp(omega[None, :], self.env())
         return np.broadcast_to(out, (self.n_plants, omega.size)).copy()
 
-    def parameters_of(self, index):
-        """Parameter values of plant ``index`` as a dict."""
+    def parameters_of(self, index: int) -> dict[str, float]:
+        """Parameter values of plant ``index`` as a dict.
+
+        Parameters
+        ----------
+        index : int
+            Plant (row) index; 0 is the nominal.
+
+        Returns
+        -------
+        dict of str to float
+            Parameter name -> value (in the parameter's own unit).
+
+        Example
+        -------
+        >>> p = Plant.from_parameters(Expression.parse("k/s"), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> p.parameters_of(2)
+        {'k': 3.0}
+        """
         return {n: float(v) for n, v in zip(self.names, self.values[index])}
 
-    def rational(self, index):
-        """Plant ``index`` as a :class:`qft.expr.Rational`."""
+    def rational(self, index: int) -> Rational:
+        """Plant ``index`` as a :class:`qft.expr.Rational`.
+
+        Parameters
+        ----------
+        index : int
+            Plant (row) index; 0 is the nominal.
+
+        Returns
+        -------
+        qft.expr.Rational
+            Numerator and denominator coefficients in ``s`` (highest power
+            first) and the dead time in s.
+
+        Example
+        -------
+        >>> p = Plant.from_parameters(Expression.parse("k/s"), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> r = p.rational(0)
+        >>> r.num.tolist(), r.den.tolist()
+        ([2.0], [1.0, 0.0])
+        """
         return self.expression.rational(self.parameters_of(index))
