@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -32,11 +32,27 @@ from .check import check_design, dense_grid
 from .errors import QFTError
 from .loop import PADE_ORDER, ContinuousLoop, Design, high_frequency_gain
 
+if TYPE_CHECKING:
+    from collections.abc import Callable
+
+    from .controller import Structure
+    from .expr import Expression
+    from .realize import Realization
+    from .report import Report
+    from .spec import Problem
+
 __all__ = ["ShapingError", "ControllerDesign", "design_controller", "design_prefilter", "admissible_gains"]
 
 
 class ShapingError(QFTError):
-    """No design was found, or the structure cannot be searched."""
+    """No design was found, or the structure cannot be searched.
+
+    Parameters
+    ----------
+    message : str
+        What was searched and why it failed (the spec key, e.g. ``controller:``
+        or ``prefilter:``, and the blocking specs and frequencies in rad/s).
+    """
 
 
 def _realize(realization, expr):
@@ -118,13 +134,59 @@ class _Problem:
         return bool(np.all(ev.real < -1e-9 * np.maximum(1.0, np.abs(ev))))
 
 
-def admissible_gains(problem, shape_expr, margin_db=0.0, dense=True, realization=None, _pre=None, coverage=None):
+def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float = 0.0, dense: bool = True,
+                     realization: Realization | None = None, _pre: _Problem | None = None,
+                     coverage: list[float] | None = None) -> list[tuple[float, float]]:
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
     enforced frequency, divided by ``|shape(j w) P0(j w)|``; the complement of
     their union in ``(0, inf)``, each piece shrunk by ``margin_db`` at both
     ends (pieces narrower than that are dropped).
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Plant set, design frequencies (rad/s) and specs.
+    shape_expr : qft.expr.Expression
+        The loop shape ``shape(s)`` (the controller at unit gain).
+    margin_db : float
+        Shrink of each admissible piece at both ends, in dB of the gain.
+    dense : bool
+        Also enforce every spec but tracking on a grid a decade beyond the
+        design frequencies (and tracking over the design band); else at
+        the design frequencies only.
+    realization : qft.realize.Realization, optional
+        Roll-off applied to the shape before evaluation.
+    _pre : optional
+        Precomputed problem data (internal; overrides ``dense`` and
+        ``realization``).
+    coverage : list of float, optional
+        When given, the fewest forbidding intervals at any gain (a graded
+        infeasibility) is appended to it.
+
+    Returns
+    -------
+    list of (float, float)
+        Admissible open intervals ``(lo, hi)`` of the gain ``k`` (a plain
+        factor; ``hi`` may be ``inf``), ascending.  Stability is not
+        tested here.
+
+    Example
+    -------
+    A static plant ``P = 1`` and ``|1/(1 + L)| <= 0.5`` at 1 rad/s:
+    ``|1 + k| >= 2`` admits ``k >= 1``; a 6.02 dB margin doubles the edge:
+
+    >>> import numpy as np
+    >>> from qft.expr import Expression
+    >>> from qft.plant import Plant
+    >>> from qft.spec import Problem, Spec
+    >>> p = Problem("static", Plant.from_parameters(Expression.parse("1"), []), np.array([1.0]),
+    ...             (Spec("output_disturbance", "od", weight=Expression.parse("0.5")),))
+    >>> admissible_gains(p, Expression.parse("1"), dense=False)
+    [(1.0, inf)]
+    >>> admissible_gains(p, Expression.parse("1"), margin_db=20 * np.log10(2), dense=False)
+    [(2.0, inf)]
     """
     pre = _pre or _Problem(problem, dense, realization=realization)
     shape = _realize(pre.realization, shape_expr)
@@ -173,22 +235,58 @@ def _fewest_forbidding(lo, hi):
 
 @dataclass(frozen=True)
 class ControllerDesign:
-    """An automatically designed controller, verified by the full checker."""
+    """An automatically designed controller, verified by the full checker.
 
-    structure: Any
+    Parameters
+    ----------
+    structure : qft.controller.Structure
+        The searched element structure.
+    free_values : tuple of float
+        Values of its free parameters, in ``structure.free`` order (rad/s
+        for frequencies, ratios for dampings).
+    gain : float
+        The solved ``auto`` gain (controller units).
+    expression : qft.expr.Expression
+        The ideal controller.
+    realized : qft.expr.Expression
+        The controller with the realization roll-off.
+    hf_gain : float
+        ``lim s^r C(s)`` of the realized controller, ``s -> inf``.
+    relative_degree : int
+        ``r``, the realized controller's relative degree.
+    report : qft.report.Report
+        The full check of the realized controller.
+    evaluations : int
+        Shapes evaluated by the search.
+    elapsed_s : float
+        Search time in s.
+    mode : str
+        ``"dense"`` or ``"design frequencies only"``.
+    margin_db : float
+        The gain margin in dB kept inside the admissible piece.
+    """
+
+    structure: Structure
     free_values: tuple
     gain: float
-    expression: object            # ideal controller
-    realized: object
+    expression: Expression            # ideal controller
+    realized: Expression
     hf_gain: float
     relative_degree: int
-    report: object
+    report: Report
     evaluations: int
     elapsed_s: float
     mode: str
     margin_db: float
 
-    def to_yaml(self):
+    def to_yaml(self) -> list[dict]:
+        """The designed controller as a spec element list (the ``controller`` key).
+
+        Returns
+        -------
+        list of dict
+            The structure with its free values and gain filled in.
+        """
         return self.structure.instantiate(self.free_values, self.gain).to_yaml()
 
 
@@ -209,9 +307,11 @@ def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     return None
 
 
-def design_controller(problem, design: Design, structure=None, time_budget_s=30.0, seed=0, margin_db=0.05, dense=True,
-                      dense_tracking=True, spec_margin_db=0.2,
-                      maxiter=60, popsize=12, progress=None, points=1000, tracking_share=None):
+def design_controller(problem: Problem, design: Design, structure: Structure | None = None, time_budget_s: float = 30.0,
+                      seed: int = 0, margin_db: float = 0.05, dense: bool = True,
+                      dense_tracking: bool = True, spec_margin_db: float = 0.2,
+                      maxiter: int = 60, popsize: int = 12, progress: Callable[[float], Any] | None = None,
+                      points: int = 1000, tracking_share: float | None = None) -> ControllerDesign:
     """Search the structure's free parameters for the least high-frequency gain.
 
     ``margin_db`` keeps the gain that far (dB of |L0|) inside its admissible
@@ -223,6 +323,66 @@ def design_controller(problem, design: Design, structure=None, time_budget_s=30.
     :func:`qft.check.check_design`, or raises :class:`ShapingError` saying
     why none was found.  Deterministic for a given ``seed`` unless the time
     budget cuts the search short.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Plant set, design frequencies (rad/s) and specs.
+    design : qft.loop.Design
+        Supplies the realization and, by default, the structure (and tells
+        whether a prefilter will be designed).
+    structure : qft.controller.Structure, optional
+        Elements with an ``auto`` gain and free parameters; default
+        ``design.controller_structure``.
+    time_budget_s : float
+        Search time budget in s.
+    seed : int
+        Seed of the differential evolution.
+    margin_db : float
+        Gain margin in dB kept inside the admissible piece (raised by up to
+        0.4 dB when the full check fails).
+    dense : bool
+        Enforce the bounds on a dense grid as well as at the design frequencies.
+    dense_tracking : bool
+        In dense mode, enforce tracking over the design band as well.
+    spec_margin_db : float
+        dB by which every weight but tracking is lowered.
+    maxiter, popsize : int
+        Differential-evolution iterations and population size factor.
+    progress : callable, optional
+        Called with the fraction done, in [0, 1].
+    points : int
+        Dense-grid points of the verifying check.
+    tracking_share : float, optional
+        Exponent applied to the tracking ratio ``|TU|/|TL|`` (its share in
+        dB the loop's spread may use); default 0.8 when a prefilter will be
+        designed, else 1.
+
+    Returns
+    -------
+    ControllerDesign
+        The cheapest verified design found.
+
+    Raises
+    ------
+    ShapingError
+        When the structure has no ``auto`` gain or no design passes.
+
+    Example
+    -------
+    A static plant ``P = 1`` with ``|1/(1 + L)| <= 0.5`` needs ``k >= 1``:
+
+    >>> import numpy as np
+    >>> from qft.controller import Element, Structure
+    >>> from qft.expr import Expression
+    >>> from qft.plant import Plant
+    >>> from qft.spec import Problem, Spec
+    >>> p = Problem("static", Plant.from_parameters(Expression.parse("1"), []), np.array([1.0]),
+    ...             (Spec("output_disturbance", "od", weight=Expression.parse("0.5")),))
+    >>> st = Structure((Element("gain", ("auto",)),))
+    >>> d = design_controller(p, Design(controller_structure=st), margin_db=0.0, spec_margin_db=0.0)
+    >>> d.gain, d.to_yaml(), d.report.passed
+    (1.0, [{'gain': 1.0}], True)
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -354,11 +514,60 @@ def _corridor(problem, controller_expr, points):
             np.log(np.abs(spec.upper.freqresp(w))))
 
 
-def design_prefilter(problem, controller_expr, structure, time_budget_s=10.0, seed=0, points=600,
-                     maxiter=80, popsize=15):
+def design_prefilter(problem: Problem, controller_expr: Expression, structure: Structure, time_budget_s: float = 10.0,
+                     seed: int = 0, points: int = 600, maxiter: int = 80,
+                     popsize: int = 15) -> tuple[Expression, tuple[float, ...], float, float]:
     """Prefilter elements (unit DC gain) centring ``|F T|`` in the tracking corridor.
 
     Returns ``(expression, free_values, worst_normalized, worst_margin_db)``.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Must hold a tracking spec (the first one is used).
+    controller_expr : qft.expr.Expression
+        The (realized) controller; ``T = C P / (1 + C P)``.
+    structure : qft.controller.Structure
+        Unit-DC-gain elements, possibly with free parameters (no ``auto`` gain).
+    time_budget_s : float
+        Search time budget in s (differential evolution stops after it).
+    seed : int
+        Seed of the differential evolution.
+    points : int
+        Grid points over the tracking band.
+    maxiter, popsize : int
+        Differential-evolution iterations and population size factor.
+
+    Returns
+    -------
+    expression : qft.expr.Expression
+        The prefilter ``F``.
+    free_values : tuple of float
+        Values of the free parameters, in ``structure.free`` order.
+    worst_normalized : float
+        Worst ``min(p, 1 - p)``, ``p = log(|F T| / TL) / log(TU / TL)``,
+        over plants and frequencies where the corridor is open (0.5 =
+        centred, negative = outside).
+    worst_margin_db : float
+        Smallest distance in dB of any ``|F T|`` inside the corridor
+        (negative: outside).
+
+    Raises
+    ------
+    ShapingError
+        Without a tracking spec, or for a structure with an ``auto`` gain.
+
+    Example
+    -------
+    A lone real pole at 20 rad/s does not fit the pitch corridor:
+
+    >>> import qft
+    >>> from qft.controller import Element, Structure
+    >>> p, d = qft.load("specs/pitch_auto.yaml")
+    >>> pole = Structure((Element("real_pole", (20.0,)),))
+    >>> F, vals, pos, margin_db = design_prefilter(p, d.realized_controller, pole)
+    >>> str(F), vals, margin_db < 0
+    ('1/(s/20.0 + 1)', (), True)
     """
     from scipy.optimize import differential_evolution, minimize
 
@@ -441,8 +650,9 @@ def _spectral_factor(coeffs_u, w_ref):
     return q / q[-1]
 
 
-def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, points=800, w_ref=None,
-                         extra_degrees=0):
+def synthesize_prefilter(problem: Problem, controller_expr: Expression, num_degree: int = 2, den_degree: int = 3,
+                         points: int = 800, w_ref: float | None = None,
+                         extra_degrees: int = 0) -> tuple[Expression, float]:
     """A prefilter ``F`` (``F(0) = 1``, stable, minimum phase) centring ``|F T|`` in the corridor.
 
     ``|F(j w)|^2 = N(w^2)/D(w^2)`` is linear in the coefficients of ``N`` and
@@ -455,6 +665,44 @@ def synthesize_prefilter(problem, controller_expr, num_degree=2, den_degree=3, p
     the asked ones admit no fit.  Returns ``(expression, t)``: ``t`` in
     (0, 1] is how much of the free window is kept on each side (0 = touching
     an edge).
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Must hold a tracking spec (the first one is used).
+    controller_expr : qft.expr.Expression
+        The (realized) controller; ``T = C P / (1 + C P)``.
+    num_degree, den_degree : int
+        Degrees of ``N`` and ``D`` in ``w^2`` (so of ``F``'s numerator and
+        denominator in ``s``).
+    points : int
+        Grid points over the tracking band.
+    w_ref : float, optional
+        Frequency scaling of the polynomials in rad/s; default the geometric
+        mean of the band's ends.
+    extra_degrees : int
+        How far both degrees may be raised when the asked ones admit no fit.
+
+    Returns
+    -------
+    expression : qft.expr.Expression
+        ``F`` as a ratio of polynomials in ``s``, ``F(0) = 1``.
+    t : float
+        The kept share of the free window on each side.
+
+    Raises
+    ------
+    ShapingError
+        When the loop's spread exceeds the corridor, or no ``|F|^2`` of
+        the tried degrees fits.
+
+    Example
+    -------
+    >>> import qft
+    >>> p, d = qft.load("specs/pitch_auto.yaml")
+    >>> F, t = synthesize_prefilter(p, d.realized_controller, 2, 3)
+    >>> round(abs(complex(F.freqresp(0.0))), 12), 0 < t <= 1
+    (1.0, True)
     """
     w, f, tmin, tmax, ltl, ltu = _corridor(problem, controller_expr, points)
     lo, hi = ltl - tmin, ltu - tmax
