@@ -1,0 +1,901 @@
+"""Exact whole-axis verdicts for rational (delay-free) loops.
+
+The dense checker (:func:`qft.check.check_design`) samples a decade beyond the
+design frequencies; a lightly damped closed-loop pair above that span passes
+unseen.  This module decides each weight spec on the *whole* axis instead.
+
+For a real polynomial ``p``, ``|p(j w)|^2 = E(x)^2 + x O(x)^2`` with
+``x = w^2`` (``E``, ``O`` the even and odd parts), a real polynomial in ``x``.
+With ``L = N / D`` (controller and plant multiplied out) every weight spec is
+``|A / B| <= |Wn / Wd|`` (``A/B`` the closed-loop quantity of
+:mod:`qft.spectypes`: ``N/(D+N)``, ``D/(D+N)``, ``Np Dc/(D+N)``,
+``Nc Dp/(D+N)``), so it holds for every ``w > 0`` iff
+
+    q(x) = |Wn|^2 |B|^2 - |Wd|^2 |A|^2 >= 0   for every x > 0.
+
+The sign of ``q`` is decided exactly:
+
+1. ``w`` is scaled by ``w0``, the power of two nearest the geometric mean of
+   the design frequencies (a power of two, so the scaling is exact in binary);
+2. every float coefficient is converted *exactly* to an integer (floats are
+   binary rationals; a transfer function's numerator and denominator share one
+   power of two, so every ratio is unchanged);
+3. roots of ``q`` at the span's ends (``x = 0``: DC; a band's edges) are
+   divided out exactly; the remaining real roots on the span are counted and
+   isolated by a Sturm sequence (integer, sign-preserving pseudo-remainders)
+   and bisection at dyadic points;
+4. the sign of ``q`` is evaluated exactly (integer arithmetic) at every
+   isolating endpoint, at both span ends and, for ``x -> inf``, beyond
+   Cauchy's root bound (the leading coefficient's sign).  ``q >= 0`` on the
+   span iff every one of those signs is positive; a root whose isolating
+   interval has the same sign at both ends is a touching (even-multiplicity)
+   root: equality.
+
+Only the *reported* worst point (margin, frequency, plant) uses floats: a
+search of the margin seeded at a log grid, at the moduli and imaginary parts of
+every pole and zero involved and at the isolated roots of ``q``, refined by
+bounded Brent steps.  The pass/fail decision never uses it.
+
+Tracking with a prefilter is the two tests ``|F T| <= |TU|`` and
+``|F T| >= |TL|`` on the spec's band (the checker's convention), without a
+prefilter the spread ``|T_i| / |T_k| <= |TU| / |TL|`` for every ordered pair
+of plants on the band.
+
+Discrete loops (:func:`certify_discrete`): for ``z = e^{j w T}``,
+``|p(z)|^2 = r_0 + 2 sum_k r_k T_k(c)`` (``r_k`` the autocorrelation of the
+coefficients, ``T_k`` Chebyshev polynomials, ``c = cos(w T)``), a polynomial
+in ``c`` on ``[-1, 1]``; the same exact test applies.
+
+Not certified here: loops with a dead time (``exp(-tau s)`` is not rational:
+:class:`ValueError`), closed-loop pole stability (a separate question, see
+:meth:`qft.loop.Loop.stability`), and parameters between the grid's plants.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+from fractions import Fraction
+
+import numpy as np
+
+from ..check import EQUALITY_TOL_DB
+
+__all__ = ["AxisVerdict", "certify_whole_axis", "certify_discrete", "MAX_SPREAD_PAIRS",
+           "sign_on_interval", "SignResult"]
+
+#: Tracking without a prefilter is certified pairwise (n (n - 1) ordered plant
+#: pairs); above this many pairs the test is skipped and the verdict says
+#: ``certified=False`` (and ``passed=False``: never a PASS that was not proven).
+MAX_SPREAD_PAIRS = 5000
+
+_LOG10_2 = math.log10(2.0)
+_TRACKING = "tracking"
+_WEIGHT_TYPES = ("stability", "output_disturbance", "input_disturbance", "control_effort")
+
+
+# --------------------------------------------------------------------------
+# the verdict
+@dataclass(frozen=True)
+class AxisVerdict:
+    """One spec over every plant of the grid, decided on a whole span.
+
+    Attributes
+    ----------
+    label, type : str
+        The spec's label and type.
+    passed : bool
+        The spec holds on the whole span for every plant (exact sign test).
+        Always False when ``certified`` is False.
+    equality : bool
+        Passed, and met with equality somewhere on the closed span (a touching,
+        even-multiplicity root of the test polynomial, or a root at an end:
+        e.g. a tracking corridor that closes at DC).
+    worst_value, worst_limit : float
+        The closed-loop quantity and its limit at the worst point (plain ratios).
+    worst_margin_db : float
+        ``20 log10(limit / value)`` (for a lower limit ``value / limit``) at the
+        worst point, dB; negative where the spec fails.  A float estimate; its
+        sign agrees with ``passed`` (clamped at 0 where rounding disagrees).
+    worst_omega : float
+        Frequency of the worst point, rad/s (0 for DC, ``inf`` for the limit
+        ``w -> inf``).
+    worst_plant : int
+        Index of the worst plant (for a spread: the plant in the numerator).
+    span : tuple of float
+        The frequency span checked, rad/s: ``(0, inf)`` for the whole axis, a
+        tracking spec's band ``[min, max]`` of its design frequencies.
+    method : str
+        How the verdict was obtained (or why it was not certified).
+    certified : bool
+        Whether the verdict is an exact certificate.
+    violations : tuple of (float, float)
+        Frequency intervals (rad/s, float approximations of the exact root
+        brackets) where the worst plant violates the spec.
+    """
+
+    label: str
+    type: str
+    passed: bool
+    equality: bool
+    worst_value: float
+    worst_limit: float
+    worst_margin_db: float
+    worst_omega: float
+    worst_plant: int
+    span: tuple[float, float]
+    method: str
+    certified: bool = True
+    violations: tuple[tuple[float, float], ...] = ()
+
+    def to_dict(self) -> dict:
+        d = asdict(self)
+        d["span"] = list(self.span)
+        d["violations"] = [list(v) for v in self.violations]
+        return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in d.items()}
+
+
+# --------------------------------------------------------------------------
+# exact integer polynomials, lowest power first
+def _trim(p: list[int]) -> list[int]:
+    p = list(p)
+    while len(p) > 1 and p[-1] == 0:
+        p.pop()
+    return p or [0]
+
+
+def _is_zero(p: list[int]) -> bool:
+    return len(p) == 1 and p[0] == 0
+
+
+def _add(a: list[int], b: list[int]) -> list[int]:
+    n = max(len(a), len(b))
+    return _trim([(a[i] if i < len(a) else 0) + (b[i] if i < len(b) else 0) for i in range(n)])
+
+
+def _sub(a: list[int], b: list[int]) -> list[int]:
+    return _add(a, [-c for c in b])
+
+
+def _mul(a: list[int], b: list[int]) -> list[int]:
+    if _is_zero(a) or _is_zero(b):
+        return [0]
+    out = [0] * (len(a) + len(b) - 1)
+    for i, ai in enumerate(a):
+        if ai:
+            for j, bj in enumerate(b):
+                out[i + j] += ai * bj
+    return _trim(out)
+
+
+def _prod(ps) -> list[int]:
+    out = [1]
+    for p in ps:
+        out = _mul(out, p)
+    return out
+
+
+def _abs2_jw(p: list[int]) -> list[int]:
+    """``|p(j w)|^2`` as a polynomial in ``x = w^2`` (integer coefficients, lowest first)."""
+    even = [(-1) ** (k // 2) * p[k] for k in range(0, len(p), 2)]
+    odd = [(-1) ** (k // 2) * p[k] for k in range(1, len(p), 2)]
+    return _add(_mul(even, even), [0] + _mul(odd, odd) if odd else [0])
+
+
+_CHEB: list[list[int]] = [[1], [0, 1]]
+
+
+def _chebyshev(k: int) -> list[int]:
+    while len(_CHEB) <= k:
+        _CHEB.append(_sub([0] + [2 * c for c in _CHEB[-1]], _CHEB[-2]))
+    return _CHEB[k]
+
+
+def _abs2_unit_circle(p: list[int]) -> list[int]:
+    """``|p(e^{j theta})|^2`` as a polynomial in ``c = cos(theta)`` (integer coefficients, lowest first)."""
+    n = len(p)
+    out = [sum(c * c for c in p)]
+    for k in range(1, n):
+        r = sum(p[i] * p[i + k] for i in range(n - k))
+        if r:
+            out = _add(out, [2 * r * c for c in _chebyshev(k)])
+    return _trim(out)
+
+
+def _sign_at(p: list[int], t: Fraction) -> int:
+    """Exact sign of ``p(t)`` for a rational ``t``."""
+    num, den = t.numerator, t.denominator          # den > 0: the sign of sum p_i num^i den^(d-i)
+    d = len(p) - 1
+    acc, rp = p[d], 1
+    for i in range(d - 1, -1, -1):
+        rp *= den
+        acc = acc * num + p[i] * rp
+    return (acc > 0) - (acc < 0)
+
+
+def _content(p: list[int]) -> int:
+    g = 0
+    for c in p:
+        g = math.gcd(g, c)
+    return g or 1
+
+
+def _primitive(p: list[int]) -> list[int]:
+    g = _content(p)
+    return [c // g for c in p] if g > 1 else p
+
+
+def _signed_prem(a: list[int], b: list[int]) -> list[int]:
+    """Remainder of ``|lc(b)|^delta a`` by ``b`` (a positive multiple of the true remainder)."""
+    r = list(a)
+    lb = b[-1]
+    db = len(b) - 1
+    delta = len(a) - len(b) + 1
+    scale = abs(lb)
+    sgn = 1 if lb > 0 else -1
+    # classical pseudo-division by lc(b) (sign-tracked): each step multiplies r by |lb| and
+    # subtracts sgn * r_lead * x^k b, so that the leading term cancels exactly
+    steps = 0
+    while len(r) - 1 >= db and not _is_zero(r):
+        k = len(r) - 1 - db
+        lead = r[-1]
+        r = [c * scale for c in r]
+        for i, bc in enumerate(b):
+            r[i + k] -= sgn * lead * bc
+        r = _trim(r[:-1]) if len(r) > 1 else [0]
+        steps += 1
+    # steps <= delta; bring every remainder to the same positive multiple |lb|^delta
+    if steps < delta:
+        r = [c * scale ** (delta - steps) for c in r]
+    return _trim(r)
+
+
+def _derivative(p: list[int]) -> list[int]:
+    return _trim([i * p[i] for i in range(1, len(p))]) if len(p) > 1 else [0]
+
+
+def _sturm(p: list[int]) -> list[list[int]]:
+    seq = [_primitive(p), _primitive(_derivative(p))]
+    while not _is_zero(seq[-1]) and len(seq[-1]) > 1:
+        r = _signed_prem(seq[-2], seq[-1])
+        if _is_zero(r):
+            break
+        seq.append(_primitive([-c for c in r]))
+    return [s for s in seq if not _is_zero(s)]
+
+
+def _variations(seq: list[list[int]], t: Fraction) -> int:
+    v, last = 0, 0
+    for s in seq:
+        sg = _sign_at(s, t)
+        if sg:
+            if last and sg != last:
+                v += 1
+            last = sg
+    return v
+
+
+def _divide_root(p: list[int], t: Fraction) -> list[int]:
+    """``p / (den x - num)`` for a rational root ``t = num/den`` of ``p`` (exact, integer)."""
+    num, den = t.numerator, t.denominator
+    n = len(p) - 1
+    s = [0] * n
+    s[n - 1], rem = divmod(p[n], den)
+    assert rem == 0
+    for i in range(n - 1, 0, -1):
+        s[i - 1], rem = divmod(p[i] + num * s[i], den)
+        assert rem == 0
+    assert p[0] + num * s[0] == 0
+    return _trim(s)
+
+
+def _root_bound(p: list[int]) -> Fraction:
+    """A power of two above every real root's modulus (Cauchy's bound)."""
+    lead = abs(p[-1])
+    m = max((abs(c) for c in p[:-1]), default=0)
+    bound = 1 + -(-m // lead)
+    return Fraction(1 << int(bound).bit_length())
+
+
+@dataclass(frozen=True)
+class SignResult:
+    """The exact sign test of a polynomial on an interval (see :func:`sign_on_interval`).
+
+    ``nonnegative``: ``p >= 0`` on the whole interval.  ``zero``: ``p`` is
+    identically zero.  ``touching``: approximate locations of roots where
+    ``p`` does not change sign (and roots at the ends).  ``negative``:
+    approximate sub-intervals where ``p < 0``.  ``brackets``: approximate
+    isolating intervals of every root (for seeding the float search).
+    """
+
+    nonnegative: bool
+    zero: bool
+    touching: tuple[float, ...]
+    negative: tuple[tuple[float, float], ...]
+    brackets: tuple[tuple[float, float], ...]
+    n_roots: int
+
+
+def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth: int = 4000,
+                     rel_width: Fraction = Fraction(1, 1 << 44)) -> SignResult:
+    """Decide exactly whether the integer polynomial ``p`` (lowest power first) is ``>= 0`` on ``[lo, hi]``.
+
+    ``hi=None`` means ``[lo, inf)``.  Roots at ``lo`` and ``hi`` are divided out
+    (and reported as touching: the interval's ends belong to it); the other
+    real roots are isolated with a Sturm sequence and bisection; the sign is
+    evaluated exactly between them.
+
+    Example
+    -------
+    >>> r = sign_on_interval([1, -2, 1], Fraction(0), None)     # (x - 1)^2
+    >>> r.nonnegative, r.touching
+    (True, (1.0,))
+    """
+    p = _trim(p)
+    if _is_zero(p):
+        return SignResult(True, True, (), (), (), 0)
+    touching: list[float] = []
+    edge_lo = 0
+    while len(p) > 1 and _sign_at(p, lo) == 0:
+        p = _divide_root(p, lo)
+        edge_lo += 1
+    if edge_lo:
+        touching.append(float(lo))
+    if hi is not None:
+        edge_hi = 0
+        while len(p) > 1 and _sign_at(p, hi) == 0:
+            p = [-c for c in _divide_root(p, hi)]        # divide by (hi - x) > 0 inside
+            edge_hi += 1
+        if edge_hi:
+            touching.append(float(hi))
+        top = hi
+    else:
+        top = max(_root_bound(p), lo + 1)
+    if len(p) == 1:
+        ok = p[0] > 0
+        neg = () if ok else ((float(lo), float(top) if hi is not None else math.inf),)
+        return SignResult(ok, False, tuple(touching), neg, (), 0)
+    seq = _sturm(p)
+    stack = [(lo, top, _variations(seq, lo), _variations(seq, top), 0)]
+    isolated: list[tuple[Fraction, Fraction]] = []
+    while stack:
+        a, b, va, vb, depth = stack.pop()
+        count = va - vb
+        if count <= 0:
+            continue
+        if count == 1 or depth >= max_depth:
+            isolated.append((a, b))
+            continue
+        mid = (a + b) / 2
+        k = 0
+        while _sign_at(p, mid) == 0:                   # an exact rational root: split beside it
+            k += 1
+            mid = a + (b - a) * Fraction(2 * k + 1, 4 * k + 4)
+        vm = _variations(seq, mid)
+        stack.append((a, mid, va, vm, depth + 1))
+        stack.append((mid, b, vm, vb, depth + 1))
+    isolated = [_refine(p, seq, a, b, rel_width) for a, b in sorted(isolated)]
+    points = sorted({lo, top, *[a for a, _ in isolated], *[b for _, b in isolated]})
+    signs = {t: _sign_at(p, t) for t in points}
+    inside = {a: b for a, b in isolated}
+    negative: list[tuple[float, float]] = []
+    for t0, t1 in zip(points[:-1], points[1:]):
+        s0, s1 = signs[t0], signs[t1]
+        if t0 in inside and inside[t0] == t1:
+            if s0 == s1 > 0:
+                touching.append(float((t0 + t1) / 2))
+        if s0 < 0 or s1 < 0:
+            negative.append((float(t0), float(t1)))
+    if hi is None and signs[top] < 0:
+        negative.append((float(top), math.inf))
+    ok = all(s > 0 for s in signs.values())
+    brackets = tuple((float(a), float(b)) for a, b in isolated)
+    return SignResult(ok, False, tuple(touching), tuple(_merge(negative)), brackets, len(isolated))
+
+
+def _refine(p, seq, a, b, rel_width):
+    """Shrink the isolating interval ``(a, b]`` of one root to a relative width ``rel_width``.
+
+    A sign change is followed by the sign of ``p`` alone; a touching root by Sturm counts.
+    """
+    sa, sb = _sign_at(p, a), _sign_at(p, b)
+    va = _variations(seq, a) if sa == sb else 0
+    for _ in range(200):
+        if b - a <= rel_width * max(abs(a), abs(b)):
+            break
+        mid = (a + b) / 2
+        sm = _sign_at(p, mid)
+        if sm == 0:                                    # the root itself, exactly: a tiny bracket around it
+            h = min(rel_width * max(abs(mid), Fraction(1)), (mid - a) / 2, (b - mid) / 2)
+            return mid - h, mid + h
+        if sa != sb:
+            a, b = (mid, b) if sm == sa else (a, mid)
+        else:
+            vm = _variations(seq, mid)
+            a, b = (a, mid) if va - vm == 1 else (mid, b)
+            if a == mid:
+                va = vm
+    return a, b
+
+
+def _merge(iv):
+    out: list[list[float]] = []
+    for a, b in sorted(iv):
+        if out and a <= out[-1][1]:
+            out[-1][1] = max(out[-1][1], b)
+        else:
+            out.append([a, b])
+    return [tuple(x) for x in out]
+
+
+# --------------------------------------------------------------------------
+# transfer functions as exact integer polynomials (and float twins)
+def _exact_pair(num, den, m: int, variable: str) -> tuple[list[int], list[int]]:
+    """Numerator and denominator (highest power first, floats) as integer polynomials, lowest first.
+
+    Both are multiplied by one power of two (the ratio is unchanged).  For
+    ``variable == 's'`` the variable is scaled, ``s = 2^m sigma``, exactly.
+    """
+    ratios = [[c.as_integer_ratio() for c in np.asarray(p, dtype=float)[::-1]] for p in (num, den)]
+    shift = max(int(d).bit_length() - 1 for r in ratios for _, d in r)
+    polys = [[n << (shift - (int(d).bit_length() - 1)) for n, d in r] for r in ratios]
+    if variable == "s" and m:
+        deg = max(len(p) for p in polys) - 1
+        polys = [[c << (m * k if m > 0 else -m * (deg - k)) for k, c in enumerate(p)] for p in polys]
+    return _trim(polys[0]), _trim(polys[1])
+
+
+class _Float:
+    """A float twin of an integer polynomial: ``p_int = coeffs * 2^exp2`` (coeffs highest first)."""
+
+    __slots__ = ("coeffs", "exp2", "roots")
+
+    def __init__(self, p: list[int]):
+        bits = max(abs(c).bit_length() for c in p)
+        e = max(bits - 60, 0)
+        self.exp2 = e
+        self.coeffs = np.array([c / (1 << e) for c in reversed(p)], dtype=float)
+        c = np.trim_zeros(self.coeffs, "f")
+        self.roots = np.roots(c) if c.size > 1 and np.all(np.isfinite(c)) else np.zeros(0)
+
+    def log2_abs(self, z: np.ndarray) -> np.ndarray:
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            return np.log2(np.abs(np.polyval(self.coeffs, z))) + self.exp2
+
+
+@dataclass
+class _Test:
+    """One exact test ``|vn/vd| <= |ln/ld|`` (``upper``) or ``>=`` (lower) on a span, with float twins."""
+
+    vn: list
+    vd: list
+    ln: list
+    ld: list
+    upper: bool
+    plant: int
+
+
+def _q(t: _Test, abs2) -> list[int]:
+    a = _mul(abs2(_prod(t.ln)), abs2(_prod(t.vd)))
+    b = _mul(abs2(_prod(t.ld)), abs2(_prod(t.vn)))
+    return _sub(a, b) if t.upper else _sub(b, a)
+
+
+class _Evaluator:
+    """Float margins (dB) of one test at frequencies ``omega`` (rad/s)."""
+
+    def __init__(self, t: _Test, point, frequency_of):
+        self.t = t
+        self.point = point
+        self.frequency_of = frequency_of
+        self.f = {k: [_Float(p) for p in getattr(t, k)] for k in ("vn", "vd", "ln", "ld")}
+
+    def _log2(self, key, z):
+        out = np.zeros(z.shape)
+        for f in self.f[key]:
+            out = out + f.log2_abs(z)
+        return out
+
+    def values(self, omega):
+        z = self.point(np.asarray(omega, dtype=float))
+        v = self._log2("vn", z) - self._log2("vd", z)
+        lim = self._log2("ln", z) - self._log2("ld", z)
+        with np.errstate(invalid="ignore"):
+            margin = 20.0 * _LOG10_2 * ((lim - v) if self.t.upper else (v - lim))
+        return np.nan_to_num(margin, nan=-np.inf, posinf=np.inf, neginf=-np.inf), v, lim
+
+    def margin(self, omega):
+        return self.values(omega)[0]
+
+    def seeds(self):
+        """Frequencies (rad/s) near which the margin may have an extremum: pole and zero moduli, imaginary parts."""
+        out = []
+        for fs in self.f.values():
+            for f in fs:
+                out.append(self.frequency_of(f.roots))
+        return np.concatenate(out) if out else np.zeros(0)
+
+
+def _coarse(ev: _Evaluator, lo: float, hi: float, extra, per_decade: int = 20, linear: int = 0):
+    """Margins (dB) on a candidate grid of ``[lo, hi]`` rad/s (``lo`` may be 0, ``hi`` inf).
+
+    The grid: ``per_decade`` log points per decade (over 18 decades around the
+    seeds for an unbounded span), ``linear`` uniform points, and ``extra`` seeds
+    (pole and zero moduli, root brackets).  Returns ``(omega, margin)`` sorted,
+    and the limits of the margin at an unbounded end ``[(omega_end, margin)]``.
+    """
+    seeds = np.asarray(extra, dtype=float)
+    seeds = seeds[np.isfinite(seeds) & (seeds > 0)]
+    ga = lo if lo > 0 else (min(seeds.min(), 1.0) * 1e-6 if seeds.size else 1e-9)
+    gb = hi if math.isfinite(hi) else (max(seeds.max(), 1.0) * 1e6 if seeds.size else 1e9)
+    if lo == 0 and math.isfinite(hi):
+        ga = min(ga, hi * 1e-9)
+    n = int(per_decade * max(math.log10(gb / ga), 0.0)) + 2 if gb > ga else 1
+    parts = [np.geomspace(ga, gb, n), seeds, [ga, gb]]
+    if linear:
+        parts.append(np.linspace(ga, gb, linear))
+    cand = np.concatenate([np.asarray(p, dtype=float) for p in parts])
+    cand = np.unique(cand[(cand >= ga) & (cand <= gb)])
+    ends = [(w, _end_margin(ev, w)) for w, open_end in ((0.0, lo == 0), (math.inf, not math.isfinite(hi)))
+            if open_end]
+    return cand, ev.margin(cand), ends
+
+
+def _zoom(ev: _Evaluator, cand: np.ndarray, m: np.ndarray, peaks: int = 6, rounds: int = 14,
+          points: int = 17) -> tuple[float, float]:
+    """Float minimum of the margin: the lowest local minima of ``m`` zoomed in (vectorized), ``(margin, omega)``."""
+    j = int(np.argmin(m))
+    best = (float(m[j]), float(cand[j]))
+    if cand.size < 3:
+        return best
+    interior = np.flatnonzero((m[1:-1] <= m[:-2]) & (m[1:-1] <= m[2:])) + 1
+    idx = np.r_[interior, 0, cand.size - 1]
+    idx = np.unique(idx[np.argsort(m[idx], kind="stable")][:peaks])
+    left = np.log(cand[np.maximum(idx - 1, 0)])
+    right = np.log(cand[np.minimum(idx + 1, cand.size - 1)])
+    t = np.linspace(0.0, 1.0, points)
+    for _ in range(rounds):
+        u = left[:, None] + (right - left)[:, None] * t[None, :]
+        mm = ev.margin(np.exp(u).ravel()).reshape(u.shape)
+        k = np.argmin(mm, axis=1)
+        r = np.arange(u.shape[0])
+        i_best = int(np.argmin(mm[r, k]))
+        if mm[i_best, k[i_best]] < best[0]:
+            best = (float(mm[i_best, k[i_best]]), float(math.exp(u[i_best, k[i_best]])))
+        left = u[r, np.maximum(k - 1, 0)]
+        right = u[r, np.minimum(k + 1, points - 1)]
+    return best
+
+
+def _end_margin(ev: _Evaluator, w_end: float) -> float:
+    """The margin's limit for ``w -> 0`` or ``w -> inf`` from the extreme coefficients (dB)."""
+    expo, logc = 0, 0.0
+    for key, sg in (("vn", 1), ("vd", -1), ("ln", -1), ("ld", 1)):
+        for f in ev.f[key]:
+            c = np.trim_zeros(f.coeffs, "f" if w_end else "b")
+            if c.size == 0:
+                return -math.inf if sg < 0 else math.inf
+            k = (c.size - 1) if w_end else (f.coeffs.size - 1 - np.flatnonzero(f.coeffs)[-1])
+            lead = c[0] if w_end else c[-1]
+            expo += sg * k
+            logc += sg * (math.log2(abs(lead)) + f.exp2)
+    if not ev.t.upper:
+        expo, logc = -expo, -logc
+    if expo:
+        sign = expo if w_end else -expo
+        return -math.inf if sign > 0 else math.inf
+    return 20.0 * _LOG10_2 * -logc
+
+
+def _decide(t: _Test, ev: _Evaluator, abs2, lo_x: Fraction, hi_x: Fraction | None, to_omega, span,
+            linear: int = 0):
+    """Exact sign test of one test, plus its coarse float margins (refined later if near the worst)."""
+    sr = sign_on_interval(_q(t, abs2), lo_x, hi_x)
+    extra = [to_omega(x) for br in sr.brackets for x in br if math.isfinite(x)]
+    extra += [to_omega(x) for x in sr.touching]
+    cand, m, ends = _coarse(ev, span[0], span[1], np.r_[extra, ev.seeds()], linear=linear)
+    viol = tuple(sorted(tuple(sorted((to_omega(a), to_omega(b)))) for a, b in sr.negative))
+    touching = [to_omega(x) for x in sr.touching]
+    return dict(passed=sr.nonnegative, touching=touching, zero=sr.zero, cand=cand, m=m, ends=ends,
+                coarse=min([float(m.min())] + [e[1] for e in ends]), plant=t.plant, ev=ev, violations=viol,
+                n_roots=sr.n_roots, span=span)
+
+
+def _finish(r: dict) -> tuple[float, float]:
+    """The refined float worst ``(margin_db, omega)`` of one decided test, consistent with its exact sign."""
+    margin, omega = _zoom(r["ev"], r["cand"], r["m"])
+    for w_end, m_end in r["ends"]:
+        if m_end < margin - 1e-9:
+            margin, omega = m_end, w_end
+    if r["passed"]:
+        margin = max(margin, 0.0)
+        if r["touching"] or r["zero"]:
+            margin, omega = 0.0, (r["touching"][0] if r["touching"] else r["span"][0])
+    else:
+        margin = min(margin, 0.0)
+    return margin, omega
+
+
+def _value_limit(ev: _Evaluator, omega: float) -> tuple[float, float]:
+    if not math.isfinite(omega) or omega == 0.0:
+        w = np.array([1e-12 if omega == 0.0 else 1e12])
+        w = w * (1.0 if omega == 0.0 else 1.0)
+    else:
+        w = np.array([omega])
+    _, v, lim = ev.values(w)
+    return float(2.0 ** v[0]), float(2.0 ** lim[0])
+
+
+# --------------------------------------------------------------------------
+# the loop's tests per spec
+def _rational(expr, what):
+    r = expr.rational()
+    if r.delay:
+        raise ValueError(f"{what} has a dead time (exp(-{r.delay:g} s)): the whole-axis certificate "
+                         f"covers rational (delay-free) loops only")
+    return r
+
+
+def _resolve_specs(problem, specs):
+    if specs is None:
+        return tuple(problem.specs)
+    out = []
+    for s in specs:
+        out.append(problem.spec(s) if isinstance(s, str) else s)
+    return tuple(out)
+
+
+def _band(problem, spec):
+    f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies, dtype=float)
+    return float(f.min()), float(f.max())
+
+
+def _w0_exponent(problem) -> int:
+    w = np.asarray(problem.frequencies, dtype=float)
+    return int(round(float(np.mean(np.log2(w)))))
+
+
+def _tests_for(spec, loopparts, fparts, tlparts, tuparts, pair_plants):
+    """The exact tests of one spec for one plant (or one pair)."""
+    Nc, Dc, Np, Dp, i = loopparts
+    N, D = _mul(Nc, Np), _mul(Dc, Dp)
+    B = _add(D, N)
+    if spec.type in _WEIGHT_TYPES:
+        A = {"stability": [N], "output_disturbance": [D], "input_disturbance": [Np, Dc],
+             "control_effort": [Nc, Dp]}[spec.type]
+        Wn, Wd = fparts
+        return [_Test(A, [B], [Wn], [Wd], True, i)]
+    TLn, TLd = tlparts
+    TUn, TUd = tuparts
+    if fparts is not None:
+        Fn, Fd = fparts
+        return [_Test([Fn, N], [Fd, B], [TUn], [TUd], True, i),
+                _Test([Fn, N], [Fd, B], [TLn], [TLd], False, i)]
+    raise AssertionError
+
+
+def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
+                       max_spread_pairs: int = MAX_SPREAD_PAIRS) -> tuple[AxisVerdict, ...]:
+    """Certify every spec of ``problem`` on the whole frequency axis, exactly.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Plant set (rational, delay-free plants), design frequencies, specs.
+    loop : qft.loop.ContinuousLoop
+        The loop to certify (``controller`` and optional ``prefilter`` expressions).
+    specs : iterable of qft.spec.Spec or str, optional
+        The specs (or their labels) to certify; default all.
+    tracking_band : bool
+        Tracking is checked on its band ``[min, max]`` of the spec's design
+        frequencies (the checker's convention, default), else on ``(0, inf)``.
+        A weight spec restricted to some design frequencies uses that band.
+    max_spread_pairs : int
+        Tracking without a prefilter is certified on every ordered plant pair
+        when there are at most this many pairs; otherwise its verdict is not
+        certified (``certified=False``, ``passed=False``).
+
+    Returns
+    -------
+    tuple of AxisVerdict
+        One verdict per spec, in order.
+
+    Raises
+    ------
+    ValueError
+        A plant, the controller, the prefilter or a weight has a dead time
+        (not a rational function: use the Nyquist-based test for delays).
+
+    Example
+    -------
+    >>> problem, design = qft.load("specs/pitch.yaml")          # doctest: +SKIP
+    >>> [v.passed for v in certify_whole_axis(problem, design.loop())]   # doctest: +SKIP
+    [False, True, True]
+    """
+    m = _w0_exponent(problem)
+    scale = 2.0 ** m                                  # omega = scale * nu, x = nu^2
+
+    def point(omega):
+        return 1j * omega / scale
+
+    def to_omega(x):
+        return scale * math.sqrt(x) if math.isfinite(x) else math.inf
+
+    def freq_of(roots):
+        return scale * np.r_[np.abs(roots), np.abs(roots.imag)]
+
+    C = _rational(loop.controller, "the controller")
+    Nc, Dc = _exact_pair(C.num, C.den, m, "s")
+    plants = []
+    for i in range(problem.plant.n_plants):
+        P = _rational_plant(problem.plant.rational(i), i)
+        plants.append(_exact_pair(P.num, P.den, m, "s"))
+    F = None
+    if getattr(loop, "prefilter", None) is not None:
+        Fr = _rational(loop.prefilter, "the prefilter")
+        F = _exact_pair(Fr.num, Fr.den, m, "s")
+
+    def x_of(omega):
+        return (Fraction(omega) / Fraction(2) ** m) ** 2
+
+    verdicts = []
+    for spec in _resolve_specs(problem, specs):
+        if spec.type == _TRACKING:
+            span = _band(problem, spec) if tracking_band else (0.0, math.inf)
+        elif spec.frequencies is not None:
+            span = _band(problem, spec)
+        else:
+            span = (0.0, math.inf)
+        lo_x = x_of(span[0])
+        hi_x = None if not math.isfinite(span[1]) else x_of(span[1])
+        results = []
+        if spec.type in _WEIGHT_TYPES:
+            W = _rational(spec.weight, f"the weight of {spec.label}")
+            Wp = _exact_pair(W.num, W.den, m, "s")
+            for i, (Np, Dp) in enumerate(plants):
+                for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), Wp, None, None, None):
+                    results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span))
+            method = (f"Sturm sequence of |Wn|^2|B|^2 - |Wd|^2|A|^2 in x = (w/w0)^2, w0 = 2^{m} rad/s, "
+                      f"exact integer arithmetic, {len(plants)} plants")
+        elif spec.type == _TRACKING:
+            TL = _rational(spec.lower, f"{spec.label}.lower")
+            TU = _rational(spec.upper, f"{spec.label}.upper")
+            TLp, TUp = _exact_pair(TL.num, TL.den, m, "s"), _exact_pair(TU.num, TU.den, m, "s")
+            band_txt = "on the band [min, max] of its design frequencies" if tracking_band else "on (0, inf)"
+            if F is not None:
+                for i, (Np, Dp) in enumerate(plants):
+                    for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), F, TLp, TUp, None):
+                        results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span))
+                method = (f"TL <= |F T| <= TU {band_txt}: Sturm sequences of two polynomials in "
+                          f"x = (w/w0)^2, w0 = 2^{m} rad/s, exact integer arithmetic, {len(plants)} plants")
+            else:
+                n_pairs = len(plants) * (len(plants) - 1)
+                if n_pairs > max_spread_pairs:
+                    verdicts.append(AxisVerdict(spec.label, spec.type, False, False, math.nan, math.nan,
+                                                math.nan, math.nan, -1, span,
+                                                f"spread not certified (pairwise test skipped: {n_pairs} pairs "
+                                                f"> {max_spread_pairs})", certified=False))
+                    continue
+                TLn, TLd = TLp
+                TUn, TUd = TUp
+                NB = [(_mul(Nc, Np), _add(_mul(Dc, Dp), _mul(Nc, Np))) for Np, Dp in plants]
+                for i, (Ni, Bi) in enumerate(NB):
+                    for k, (Nk, Bk) in enumerate(NB):
+                        if i == k:
+                            continue
+                        t = _Test([Ni, Bk], [Bi, Nk], [TUn, TLd], [TUd, TLn], True, i)
+                        results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span))
+                method = (f"spread |T_i|/|T_k| <= |TU|/|TL| {band_txt} for all {n_pairs} ordered plant pairs "
+                          f"(no prefilter): Sturm sequences in x = (w/w0)^2, exact integer arithmetic")
+        else:
+            raise ValueError(f"{spec.label}: unknown spec type {spec.type!r}; valid: "
+                             f"{', '.join(_WEIGHT_TYPES + (_TRACKING,))}")
+        verdicts.append(_verdict(spec, results, span, method))
+    return tuple(verdicts)
+
+
+def _rational_plant(P, i):
+    if P.delay:
+        raise ValueError(f"plant {i} has a dead time (exp(-{P.delay:g} s)): the whole-axis certificate "
+                         f"covers rational (delay-free) loops only")
+    return P
+
+
+def _verdict(spec, results, span, method, near_db: float = 1.0) -> AxisVerdict:
+    """Aggregate the tests of one spec: exact verdict, refined worst point over the tests near the worst."""
+    passed = all(r["passed"] for r in results)
+    pool = [r for r in results if r["passed"] == passed]
+    floor = min(r["coarse"] for r in pool)
+    best = None
+    for r in pool:
+        if r["coarse"] <= floor + near_db:
+            margin, omega = _finish(r)
+            if best is None or margin < best[0]:
+                best = (margin, omega, r)
+    assert best is not None
+    margin, omega, worst = best
+    equality = passed and margin <= EQUALITY_TOL_DB and any(r["touching"] or r["zero"] for r in results)
+    value, limit = _value_limit(worst["ev"], omega)
+    return AxisVerdict(spec.label, spec.type, passed, equality, value, limit, float(margin), float(omega),
+                       int(worst["plant"]), (float(span[0]), float(span[1])), method, True, worst["violations"])
+
+
+# --------------------------------------------------------------------------
+# discrete loops
+def certify_discrete(problem, Cd_num, Cd_den, dt: float, specs=None) -> tuple[AxisVerdict, ...]:
+    """Certify a discrete controller ``Cd(z)`` with the ZOH-discretized plants, on ``0 <= w <= pi/dt``.
+
+    ``L(z) = Cd(z) Pd(z)``, ``Pd`` the zero-order-hold equivalent of each plant
+    (python-control ``sample_system(P, dt, 'zoh')``).  With ``c = cos(w dt)``,
+    ``|p(e^{j w dt})|^2`` is a polynomial in ``c``; the sign test runs on
+    ``c in [-1, 1]`` exactly (for the float coefficients the discretization
+    returns).  This certifies the loop *at the sample instants* (the discrete
+    equivalent), not the intersample response of the hybrid loop.
+
+    A spec whose weight depends on frequency compares ``|W(j w)|`` (not a
+    polynomial in ``cos(w dt)``) and tracking (``TL``, ``TU`` in ``s``) are not
+    certified here: their verdicts say ``certified=False`` (``passed=False``).
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+    Cd_num, Cd_den : array_like
+        The controller's coefficients in ``z``, highest power first.
+    dt : float
+        Sample time, s.
+    specs : iterable of Spec or str, optional
+
+    Returns
+    -------
+    tuple of AxisVerdict
+    """
+    import control
+
+    dt = float(dt)
+    if not dt > 0:
+        raise ValueError(f"dt must be positive, got {dt!r}")
+    w_nyq = math.pi / dt
+    span = (0.0, w_nyq)
+
+    def point(omega):
+        return np.exp(1j * np.asarray(omega) * dt)
+
+    def to_omega(c):
+        return math.acos(min(1.0, max(-1.0, c))) / dt
+
+    def freq_of(roots):
+        return np.abs(np.angle(roots)) / dt
+
+    Nc, Dc = _exact_pair(np.atleast_1d(Cd_num), np.atleast_1d(Cd_den), 0, "z")
+    plants = []
+    for i in range(problem.plant.n_plants):
+        P = _rational_plant(problem.plant.rational(i), i)
+        Pd = control.sample_system(control.tf(P.num, P.den), dt, "zoh")
+        num, den = np.asarray(Pd.num[0][0], dtype=float), np.asarray(Pd.den[0][0], dtype=float)
+        plants.append(_exact_pair(num, den, 0, "z"))
+    verdicts = []
+    for spec in _resolve_specs(problem, specs):
+        W = spec.weight.rational() if spec.weight is not None else None
+        if spec.type not in _WEIGHT_TYPES or W is None or not W.is_constant:
+            why = "tracking (TL, TU are s-domain)" if spec.type == _TRACKING else \
+                "a frequency-dependent weight |W(jw)| is not a polynomial in cos(w dt)"
+            verdicts.append(AxisVerdict(spec.label, spec.type, False, False, math.nan, math.nan, math.nan,
+                                        math.nan, -1, span, f"not certified: {why}", certified=False))
+            continue
+        Wp = _exact_pair(W.num, W.den, 0, "z")
+        results = []
+        for i, (Np, Dp) in enumerate(plants):
+            for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), Wp, None, None, None):
+                results.append(_decide_discrete(t, _Evaluator(t, point, freq_of), to_omega, span))
+        method = (f"Sturm sequence of |W|^2|B|^2 - |A|^2 in c = cos(w dt) on [-1, 1] (Chebyshev form), "
+                  f"ZOH plants at dt = {dt:g} s, exact integer arithmetic; sample instants only, "
+                  f"not the intersample response")
+        verdicts.append(_verdict(spec, results, span, method))
+    return tuple(verdicts)
+
+
+def _decide_discrete(t, ev, to_omega, span):
+    r = _decide(t, ev, _abs2_unit_circle, Fraction(-1), Fraction(1), to_omega, span, linear=2001)
+    r["ends"] = []                                    # the span [0, pi/dt] is closed: no limits
+    r["violations"] = tuple(sorted(tuple(sorted(v)) for v in r["violations"]))
+    return r
