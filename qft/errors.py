@@ -26,5 +26,14 @@ class ExpressionError(SpecError):
     """An expression could not be parsed or evaluated."""
 
 
+class DesignNotFound(QFTError):
+    """An automatic search ended without a design: not bad input (the CLI exits 1, not 2).
+
+    The message says how long the search ran and what the best shape misses;
+    it never claims that the structure is infeasible (only a certified search
+    could prove that).
+    """
+
+
 class ExportError(QFTError):
     """The design cannot be exported as asked (the message says why)."""

@@ -29,7 +29,7 @@ import numpy as np
 
 from .bounds import _merge, forbidden_at_own_phase, hull_vertices
 from .check import check_design, dense_grid
-from .errors import QFTError
+from .errors import DesignNotFound, QFTError
 from .loop import PADE_ORDER, ContinuousLoop, Design, high_frequency_gain
 
 if TYPE_CHECKING:
@@ -479,14 +479,24 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 return ControllerDesign(structure, tuple(10 ** np.asarray(x)), k, expr, realized, hf, rd, report,
                                         count[0], time.perf_counter() - t0, "dense" if dense else
                                         "design frequencies only", m)
-    raise ShapingError(_why(pre, candidates[0] if candidates else None, shape_of))
+    x_best = candidates[0] if candidates else None
+    raise DesignNotFound(_why(pre, problem, design, x_best, shape_of, points, count[0],
+                              time.perf_counter() - t0))
 
 
-def _why(pre, x, shape_of):
-    """Which specs block the best shape: the frequencies where no gain is admissible."""
+def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s):
+    """What the search found: how long it ran, and what the best shape misses (never "infeasible").
+
+    For the best shape: the specs and frequencies where no gain is admissible,
+    and the check of that shape at one representative gain (the start of its
+    lowest admissible gain piece, else the gain putting ``|L0| = 1`` at the
+    middle design frequency): the spec it misses most, by how many dB, where.
+    """
+    head = f"the search found no design in {elapsed_s:.1f} s ({evaluations} shapes)"
     if x is None:
-        return "no shape was evaluated"
-    shape = _realize(pre.realization, shape_of(x))
+        return head + "; no shape was evaluated"
+    ideal = shape_of(x)
+    shape = _realize(pre.realization, ideal)
     blocked = []
     for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]
@@ -494,9 +504,34 @@ def _why(pre, x, shape_of):
         full = seg[(lo == 0) & np.isinf(hi)]
         if full.size:
             blocked.append(f"{spec.label} at omega = {', '.join(f'{w:g}' for w in omega[np.unique(full)][:6])} rad/s")
-    msg = "no controller of this structure meets every bound and stabilizes every plant"
-    return msg + (": nothing is admissible for " + "; ".join(blocked) if blocked else
-                  " (the admissible gains do not stabilize the plant set, or the dense check fails)")
+    pieces = admissible_gains(problem, ideal, 0.0, _pre=pre)
+    if pieces and pieces[0][0] > 0:
+        k, how = pieces[0][0] * 10 ** (0.05 / 20), "at the lowest admissible gain"
+    else:
+        w_mid = float(np.sqrt(problem.frequencies.min() * problem.frequencies.max()))
+        k = 1.0 / float(abs(shape.freqresp(w_mid) * problem.plant.freqresp(w_mid)[0, 0]))
+        how = f"at the gain putting |L0| = 1 at {w_mid:.3g} rad/s"
+    report = check_design(problem, ContinuousLoop(_realize(pre.realization, _scaled(ideal, k))), points)
+    misses = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in report.specs if not s.passed)
+    parts, issues = [head], []
+    if misses:
+        m, label, w = misses[0]
+        issues.append(f"misses {label} by {-m:.2f} dB at {w:.4g} rad/s")
+    if not report.stability.passed:
+        issues.append(f"leaves {len(report.stability.unstable_plants)} of {report.stability.n_plants} plants unstable")
+    if issues:
+        parts.append(f"the best shape {how} " + " and ".join(issues))
+    if blocked:
+        parts.append("no gain is admissible for " + "; ".join(blocked))
+    parts.append("(this does not prove the structure infeasible: try a longer --time-budget, another --seed "
+                 "or wider free ranges)")
+    return "; ".join(parts)
+
+
+def _scaled(expr, k):
+    from .expr import Expression
+
+    return Expression.parse(f"{k!r}*({expr.text})")
 
 
 def _corridor(problem, controller_expr, points):
