@@ -605,7 +605,7 @@ def _finish(r: dict) -> tuple[float, float]:
     """The refined float worst ``(margin_db, omega)`` of one decided test, consistent with its exact sign."""
     margin, omega = _zoom(r["ev"], r["cand"], r["m"])
     for w_end, m_end in r["ends"]:
-        if m_end < margin - 1e-9:
+        if m_end <= margin + 1e-9:
             margin, omega = m_end, w_end
     if r["passed"]:
         margin = max(margin, 0.0)
