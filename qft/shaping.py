@@ -320,8 +320,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     hold and delay, and between grid points).
 
     Returns a :class:`ControllerDesign` whose controller passes
-    :func:`qft.check.check_design`, or raises :class:`ShapingError` saying
-    why none was found.  Deterministic for a given ``seed`` unless the time
+    :func:`qft.check.check_design`, or raises :class:`qft.errors.DesignNotFound`
+    saying how long the search ran and what the best shape misses.  Deterministic for a given ``seed`` unless the time
     budget cuts the search short.
 
     Parameters
@@ -366,7 +366,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     Raises
     ------
     ShapingError
-        When the structure has no ``auto`` gain or no design passes.
+        When the structure has no ``auto`` gain.
+    qft.errors.DesignNotFound
+        When the search ends without a design that passes the check.
 
     Example
     -------

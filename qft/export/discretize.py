@@ -4,10 +4,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ExportError
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..expr import Expression
 
 __all__ = ["METHODS", "Discrete", "discretize", "verification"]
 
@@ -24,24 +30,89 @@ def _tf(rational):
 
 @dataclass(frozen=True)
 class Discrete:
-    """A discrete filter: transfer function in z (descending powers) and SOS."""
+    """A discrete filter: transfer function in z (descending powers) and SOS.
+
+    Parameters
+    ----------
+    num, den : np.ndarray
+        Coefficients of ``num(z) / den(z)``, highest power first
+        (:func:`discretize` normalizes ``den[0]`` to 1).
+    sos : np.ndarray
+        Second-order sections ``(n_sections, 6)``, rows ``b0 b1 b2 a0 a1 a2``
+        (scipy layout).
+    dt : float
+        Sample period in s (``1 / fs_hz``).
+
+    Example
+    -------
+    A one-sample delay ``z^-1`` at 100 Hz is -90 deg at a quarter of the
+    sample rate (omega = 50 pi rad/s):
+
+    >>> d = Discrete(np.array([1.0]), np.array([1.0, 0.0]), np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]]), 0.01)
+    >>> round(float(np.degrees(np.angle(d.freqresp(50 * np.pi)))), 6)
+    -90.0
+    """
 
     num: np.ndarray
     den: np.ndarray
     sos: np.ndarray
     dt: float
 
-    def freqresp(self, omega):
-        """Response at ``exp(j omega dt)``."""
+    def freqresp(self, omega: ArrayLike) -> np.ndarray:
+        """Response at ``exp(j omega dt)``.
+
+        Parameters
+        ----------
+        omega : array_like of float
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray
+            Complex ``num(z) / den(z)`` at ``z = exp(j omega dt)``, the shape
+            of ``omega``.
+
+        Example
+        -------
+        >>> d = Discrete(np.array([0.5]), np.array([1.0, -0.5]), np.zeros((1, 6)), 1.0)
+        >>> complex(d.freqresp(0.0))          # DC gain 0.5 / (1 - 0.5)
+        (1+0j)
+        """
         z = np.exp(1j * np.asarray(omega, dtype=float) * self.dt)
         return np.polyval(self.num, z) / np.polyval(self.den, z)
 
-    def sos_freqresp(self, omega):
+    def sos_freqresp(self, omega: ArrayLike) -> np.ndarray:
+        """Response of the second-order sections at ``exp(j omega dt)`` (scipy ``sosfreqz``).
+
+        Parameters
+        ----------
+        omega : array_like of float
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray
+            Complex response of the cascade :attr:`sos`, one value per frequency.
+
+        Example
+        -------
+        >>> d = Discrete(np.array([1.0]), np.array([1.0, 0.0]), np.array([[0.0, 1.0, 0.0, 1.0, 0.0, 0.0]]), 0.01)
+        >>> bool(np.allclose(d.sos_freqresp([1.0, 50 * np.pi]), d.freqresp([1.0, 50 * np.pi])))
+        True
+        """
         from scipy.signal import sosfreqz
 
         return sosfreqz(self.sos, worN=np.asarray(omega, dtype=float) * self.dt)[1]
 
-    def to_dict(self):
+    def to_dict(self) -> dict:
+        """The filter as plain lists (for the export YAML/JSON).
+
+        Returns
+        -------
+        dict
+            ``num_z``, ``den_z`` (descending powers of z), ``sos`` (rows
+            ``b0 b1 b2 a0 a1 a2``) and ``sos_layout`` (a description).
+        """
         return {"num_z": [float(x) for x in self.num], "den_z": [float(x) for x in self.den],
                 "sos": [[float(x) for x in row] for row in self.sos],
                 "sos_layout": "b0 b1 b2 a0 a1 a2 per section (scipy; y = b.x - a1 y1 - a2 y2)"}
@@ -73,12 +144,52 @@ def _sos(num, den):
     return sos
 
 
-def discretize(expr, fs_hz, method="tustin", prewarp_rad_s=None):
+def discretize(expr: Expression, fs_hz: float, method: str = "tustin", prewarp_rad_s: float | None = None) -> Discrete:
     """The continuous controller ``expr`` at ``fs_hz`` as a :class:`Discrete`.
 
     ``method``: ``tustin`` (with optional ``prewarp_rad_s``), ``zoh`` or
     ``matched`` (python-control ``sample_system``).  The controller must be
     proper: add a ``realization`` roll-off to an improper PIDD^2.
+
+    Parameters
+    ----------
+    expr : qft.expr.Expression
+        A proper rational controller or prefilter in ``s`` (no dead time).
+    fs_hz : float
+        Sample rate in Hz.
+    method : str
+        One of :data:`METHODS`.
+    prewarp_rad_s : float, optional
+        Tustin prewarp frequency in rad/s, between 0 and the Nyquist
+        frequency ``pi fs_hz``.
+
+    Returns
+    -------
+    Discrete
+        Normalized (``den[0] = 1``) transfer function in z and its SOS, whose
+        response is checked against the transfer function (tustin: against
+        the exact frequency warping) to 1e-6 on 400 points up to 0.95 Nyquist.
+
+    Raises
+    ------
+    qft.errors.ExportError
+        For an unknown method, an improper controller, a dead time, a
+        prewarp out of range or with another method, or a failed
+        discretization.
+
+    Example
+    -------
+    Tustin at 2 Hz (T = 0.5 s) maps ``1/(s + 1)`` to ``0.2 (z + 1)/(z - 0.6)``;
+    a zero-order hold at ``T = ln 2`` s to ``0.5/(z - 0.5)``, whose SOS
+    keeps the one-sample delay as a ``z^-1`` section:
+
+    >>> from qft.expr import Expression
+    >>> d = discretize(Expression.parse("1/(s + 1)"), 2.0)
+    >>> np.round(d.num, 12).tolist(), d.den.tolist(), d.dt
+    ([0.2, 0.2], [1.0, -0.6], 0.5)
+    >>> d = discretize(Expression.parse("1/(s + 1)"), 1 / math.log(2), "zoh")
+    >>> d.num.tolist(), d.den.tolist(), d.sos.tolist()
+    ([0.5], [1.0, -0.5], [[0.5, 0.0, 0.0, 1.0, -0.5, 0.0], [0.0, 1.0, 0.0, 1.0, 0.0, 0.0]])
     """
     import control
 
@@ -117,8 +228,34 @@ def discretize(expr, fs_hz, method="tustin", prewarp_rad_s=None):
     return d
 
 
-def verification(d, expr, up_to_rad_s):
-    """Largest gain (%) and phase (deg) error of ``d`` against ``expr`` up to ``up_to_rad_s``."""
+def verification(d: Discrete, expr: Expression, up_to_rad_s: float) -> dict:
+    """Largest gain (%) and phase (deg) error of ``d`` against ``expr`` up to ``up_to_rad_s``.
+
+    Parameters
+    ----------
+    d : Discrete
+        The discrete filter.
+    expr : qft.expr.Expression
+        The continuous filter it implements.
+    up_to_rad_s : float
+        Highest frequency compared, in rad/s (2000 log-spaced points from
+        ``min(0.01, up_to_rad_s / 100)`` rad/s).
+
+    Returns
+    -------
+    dict
+        ``up_to_rad_s`` (rad/s), ``max_gain_error_pct`` (``| |d|/|expr| - 1 |``
+        in %), ``max_phase_error_deg`` (deg) and ``at_rad_s``: the
+        frequencies (rad/s) of both maxima.
+
+    Example
+    -------
+    >>> from qft.expr import Expression
+    >>> e = Expression.parse("1/(s + 1)")
+    >>> v = verification(discretize(e, 100.0), e, 10.0)
+    >>> round(v["max_gain_error_pct"], 3), round(v["max_phase_error_deg"], 4), v["at_rad_s"]
+    (0.083, 0.0047, {'gain': 10.0, 'phase': 10.0})
+    """
     w = np.geomspace(min(1e-2, up_to_rad_s / 100), up_to_rad_s, 2000)
     hc, hd = expr.freqresp(w), d.freqresp(w)
     gain = np.abs(np.abs(hd) / np.abs(hc) - 1.0) * 100

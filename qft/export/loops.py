@@ -3,12 +3,21 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import ExportError
 from ..loop import PADE_ORDER, Loop
 from ..report import Stability, UnstablePlant
+
+if TYPE_CHECKING:
+    from numpy.typing import ArrayLike
+
+    from ..cascade import Cascade
+    from ..expr import Expression
+    from ..plant import Plant
+    from .discretize import Discrete
 
 __all__ = ["SampledDataLoop", "CascadeLoop", "zoh", "SAMPLED_STABILITY_TOL"]
 
@@ -17,8 +26,30 @@ __all__ = ["SampledDataLoop", "CascadeLoop", "zoh", "SAMPLED_STABILITY_TOL"]
 SAMPLED_STABILITY_TOL = 1e-9
 
 
-def zoh(omega, dt):
-    """Zero-order hold response (1 - e^{-j w T})/(j w T): sinc magnitude, half-sample delay."""
+def zoh(omega: ArrayLike, dt: float) -> np.ndarray:
+    """Zero-order hold response (1 - e^{-j w T})/(j w T): sinc magnitude, half-sample delay.
+
+    Parameters
+    ----------
+    omega : array_like of float
+        Frequencies in rad/s.
+    dt : float
+        Sample period ``T`` in s.
+
+    Returns
+    -------
+    np.ndarray
+        Complex response (unit DC gain), the shape of ``omega``.
+
+    Example
+    -------
+    At the Nyquist frequency ``pi / T`` the hold is ``2/pi`` (-3.92 dB) and
+    -90 deg (half a sample):
+
+    >>> h = complex(zoh(np.pi / 0.01, 0.01))
+    >>> round(20 * math.log10(abs(h)), 2), round(math.degrees(math.atan2(h.imag, h.real)), 6)
+    (-3.92, -90.0)
+    """
     x = np.asarray(omega, dtype=float) * dt
     return np.exp(-0.5j * x) * np.sinc(x / (2 * math.pi))
 
@@ -83,23 +114,89 @@ class SampledDataLoop(Loop):
 
     Frequency response ``C(e^{j w T}) H_zoh(j w)``; stability from the poles
     of the discrete loop with the zero-order-hold plant.
+
+    Parameters
+    ----------
+    controller : qft.export.discretize.Discrete
+        The discrete controller; its ``dt`` (s) is the loop's sample period.
+    prefilter : qft.export.discretize.Discrete, optional
+        The discrete prefilter (on the reference, no hold in its response).
+    label : str
+        Name of the controller in :attr:`description`.
+
+    Example
+    -------
+    A unit discrete gain at 10 Hz: the loop's controller response is the
+    hold alone, and ``1/(s + 1)`` under it is stable (closed-loop pole
+    ``z = 2 e^{-0.1} - 1``):
+
+    >>> from qft.expr import Expression
+    >>> from qft.export.discretize import Discrete
+    >>> from qft.plant import Plant
+    >>> loop = SampledDataLoop(Discrete(np.array([1.0]), np.array([1.0]), np.array([[1.0, 0, 0, 1, 0, 0]]), 0.1))
+    >>> loop.description
+    'discrete controller at 10 Hz (with zero-order hold)'
+    >>> bool(np.allclose(loop.controller_response([1.0]), zoh([1.0], 0.1)))
+    True
+    >>> st = loop.stability(Plant.from_parameters(Expression.parse("1/(s + 1)"), []))
+    >>> st.passed, round(st.max_pole_abs, 6), round(2 * math.exp(-0.1) - 1, 6)
+    (True, 0.809675, 0.809675)
     """
 
     kind = "sampled-data"
 
-    def __init__(self, controller, prefilter=None, label="discrete controller"):
+    def __init__(self, controller: Discrete, prefilter: Discrete | None = None,
+                 label: str = "discrete controller") -> None:
         self.controller, self.prefilter, self.dt = controller, prefilter, controller.dt
         self.description = f"{label} at {1 / controller.dt:g} Hz (with zero-order hold)"
         self.prefilter_text = None if prefilter is None else f"discrete prefilter at {1 / prefilter.dt:g} Hz"
 
-    def controller_response(self, omega):
+    def controller_response(self, omega: np.ndarray) -> np.ndarray:
+        """``C(e^{j omega T}) H_zoh(j omega)``: the controller as the plant sees it.
+
+        Parameters
+        ----------
+        omega : np.ndarray
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray
+            Complex response, the shape of ``omega``.
+        """
         omega = np.asarray(omega, dtype=float)
         return self.controller.freqresp(omega) * zoh(omega, self.dt)
 
-    def prefilter_response(self, omega):
+    def prefilter_response(self, omega: np.ndarray) -> np.ndarray | None:
+        """``F(e^{j omega T})`` of the discrete prefilter, or None without one.
+
+        Parameters
+        ----------
+        omega : np.ndarray
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray or None
+            Complex response, the shape of ``omega``.
+        """
         return None if self.prefilter is None else self.prefilter.freqresp(omega)
 
-    def stability(self, plant):
+    def stability(self, plant: Plant) -> Stability:
+        """Closed-loop poles of the sampled-data loop of every plant (``|z| < 1 - 1e-9``).
+
+        Parameters
+        ----------
+        plant : qft.plant.Plant
+            The plant set; each plant is discretized with a zero-order hold
+            (a dead time by a Pade approximant).
+
+        Returns
+        -------
+        qft.report.Stability
+            The verdict; ``max_pole_abs`` the largest ``|z|``, ``max_pole_real``
+            its equivalent ``ln|z| / T`` in 1/s.
+        """
         import control
 
         d = self.controller
@@ -119,11 +216,40 @@ class CascadeLoop(Loop):
     the cascade with the prefilter in front), as the factorization assumes;
     ``prefilter`` is the continuous prefilter expression (the stacks have no
     prefilter parameter: it is applied to the setpoint as exported).
+
+    Parameters
+    ----------
+    cascade : qft.cascade.Cascade
+        Angle gain ``Ka`` (1/s) and rate PID gains in torque units.
+    stack : str
+        ``"ardupilot"`` or ``"px4"`` (anything else raises ValueError).
+    dt : float
+        Loop period in s (``1 / fs_hz``).
+    torque_full_scale_nm : float
+        Torque in N m of a full-scale normalized command.
+    d_filter_hz : float
+        Cutoff in Hz of the D-term low-pass.
+    target_filter_hz : float, optional
+        ArduPilot only: cutoff in Hz of the rate-target low-pass (FLTT);
+        None or 0 for no filter.
+    prefilter : qft.expr.Expression, optional
+        The continuous prefilter.
+
+    Example
+    -------
+    >>> import qft
+    >>> from qft.export.stacks import stack_parameters
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
+    >>> cas, params, fd_hz = stack_parameters(problem, design, "px4", 400.0)
+    >>> loop = CascadeLoop(cas, "px4", 1 / 400, problem.vehicle.torque_full_scale_nm, fd_hz)
+    >>> loop.kind, loop.stability(problem.plant).passed
+    ('px4 cascade', True)
     """
 
     kind = "firmware cascade"
 
-    def __init__(self, cascade, stack, dt, torque_full_scale_nm, d_filter_hz, target_filter_hz=None, prefilter=None):
+    def __init__(self, cascade: Cascade, stack: str, dt: float, torque_full_scale_nm: float, d_filter_hz: float,
+                 target_filter_hz: float | None = None, prefilter: Expression | None = None) -> None:
         import control
 
         n = cascade.normalized(torque_full_scale_nm)
@@ -158,13 +284,53 @@ class CascadeLoop(Loop):
         self.description = (f"{stack} cascade at {1 / dt:g} Hz (Ka={n['Ka']:.6g}, Kp={n['Kp']:.6g}, "
                             f"Ki={n['Ki']:.6g}, Kd={n['Kd']:.6g}, D filter {d_filter_hz:g} Hz)")
 
-    def controller_response(self, omega):
+    def controller_response(self, omega: np.ndarray) -> np.ndarray:
+        """The cascade's effective feedback controller on the angle, with the hold.
+
+        ``(theta_part(z) + rate_part(z) j omega) H_zoh(j omega)``, ``z = e^{j omega T}``:
+        the gyro rate is ``j omega`` times the angle.
+
+        Parameters
+        ----------
+        omega : np.ndarray
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray
+            Complex response in N m per rad, the shape of ``omega``.
+        """
         omega = np.asarray(omega, dtype=float)
         z = np.exp(1j * omega * self.dt)
         return (_eval(self.theta_part, z) + _eval(self.rate_part, z) * 1j * omega) * zoh(omega, self.dt)
 
-    def prefilter_response(self, omega):
+    def prefilter_response(self, omega: np.ndarray) -> np.ndarray | None:
+        """``F(j omega)`` of the continuous prefilter, or None without one.
+
+        Parameters
+        ----------
+        omega : np.ndarray
+            Frequencies in rad/s.
+
+        Returns
+        -------
+        np.ndarray or None
+            Complex response.
+        """
         return None if self.prefilter is None else self.prefilter.freqresp(omega)
 
-    def stability(self, plant):
+    def stability(self, plant: Plant) -> Stability:
+        """Closed-loop poles of the firmware loop (angle and rate inputs) of every plant.
+
+        Parameters
+        ----------
+        plant : qft.plant.Plant
+            The plant set; each plant's outputs are the angle and its rate
+            (a plant with direct feedthrough raises ExportError).
+
+        Returns
+        -------
+        qft.report.Stability
+            The verdict; ``max_pole_abs`` the largest ``|z|``.
+        """
         return _sampled_stability(plant, self.dt, self.K, with_rate=True, label=f"with the {self.stack} cascade ")

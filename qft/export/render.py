@@ -5,11 +5,39 @@ from __future__ import annotations
 import datetime as _dt
 import os
 import re
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from collections.abc import Sequence
+
+    import numpy as np
+
+    from .discretize import Discrete
 
 __all__ = ["c_header", "ardupilot_param_text", "px4_params_text", "export_date", "slug"]
 
 
-def slug(text):
+def slug(text: str) -> str:
+    """``text`` as a lower-case identifier: runs of other characters become ``_``.
+
+    Parameters
+    ----------
+    text : str
+        Any name (a spec name).
+
+    Returns
+    -------
+    str
+        Letters, digits and ``_`` only, no leading or trailing ``_``;
+        ``"qft"`` when nothing is left.
+
+    Example
+    -------
+    >>> slug("Quadrotor pitch (eq. 20)")
+    'quadrotor_pitch_eq_20'
+    >>> slug("***")
+    'qft'
+    """
     return re.sub(r"[^A-Za-z0-9]+", "_", text).strip("_").lower() or "qft"
 
 
@@ -25,16 +53,73 @@ def _cf(x):
     return t + "f"
 
 
-def export_date():
-    """UTC date of the export; ``SOURCE_DATE_EPOCH`` makes it reproducible."""
+def export_date() -> str:
+    """UTC date of the export; ``SOURCE_DATE_EPOCH`` makes it reproducible.
+
+    Returns
+    -------
+    str
+        ISO 8601 UTC time ``YYYY-MM-DDTHH:MM:SSZ``: of ``SOURCE_DATE_EPOCH``
+        (seconds since 1970, when set to digits), else now.
+
+    Example
+    -------
+    >>> import os
+    >>> saved = os.environ.get("SOURCE_DATE_EPOCH")
+    >>> os.environ["SOURCE_DATE_EPOCH"] = "86400"
+    >>> export_date()
+    '1970-01-02T00:00:00Z'
+    >>> if saved is None:
+    ...     del os.environ["SOURCE_DATE_EPOCH"]
+    ... else:
+    ...     os.environ["SOURCE_DATE_EPOCH"] = saved
+    """
     epoch = os.environ.get("SOURCE_DATE_EPOCH")
     when = (_dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc) if epoch and epoch.isdigit()
             else _dt.datetime.now(_dt.timezone.utc))
     return when.strftime("%Y-%m-%dT%H:%M:%SZ")
 
 
-def c_header(name, title, fs_hz, controller, prefilter, torque_limit_nm, test_in, test_out, test_pf_out=None):
-    """Text of a C header with the SOS of the controller (and prefilter) and a test vector."""
+def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilter: Discrete | None,
+             torque_limit_nm: float | None, test_in: Sequence[float] | np.ndarray,
+             test_out: Sequence[float] | np.ndarray, test_pf_out: Sequence[float] | np.ndarray | None = None) -> str:
+    """Text of a C header with the SOS of the controller (and prefilter) and a test vector.
+
+    Parameters
+    ----------
+    name : str
+        Base of the macro and array names (through :func:`slug`).
+    title : str
+        The design's name, in the header comment.
+    fs_hz : float
+        Loop rate in Hz (``QFT_<NAME>_RATE_HZ``).
+    controller : qft.export.discretize.Discrete
+        The discrete controller: input angle error in rad, output torque in N m.
+    prefilter : qft.export.discretize.Discrete or None
+        The discrete prefilter, on the reference.
+    torque_limit_nm : float or None
+        Full-scale torque in N m (``U_MAX``/``U_MIN`` macros), None for none.
+    test_in, test_out : sequence of float
+        Test input (rad) and the expected controller output (N m).
+    test_pf_out : sequence of float, optional
+        The expected prefilter output for ``test_in``.
+
+    Returns
+    -------
+    str
+        The header: SOS arrays (DF2T rows ``b0 b1 b2 a1 a2`` and CMSIS-DSP
+        rows ``b0 b1 b2 -a1 -a2``), the test vectors as ``float`` literals
+        and an inline step function.
+
+    Example
+    -------
+    >>> import numpy as np
+    >>> from qft.export.discretize import Discrete
+    >>> gain = Discrete(np.array([2.0]), np.array([1.0]), np.array([[2.0, 0, 0, 1, 0, 0]]), 0.0025)
+    >>> text = c_header("pitch", "pitch", 400.0, gain, None, None, [0.1], [0.2])
+    >>> "#define QFT_PITCH_RATE_HZ 400.0f" in text, "{2.0f, 0.0f, 0.0f, 0.0f, 0.0f}," in text
+    (True, True)
+    """
     up = slug(name).upper()
     low = slug(name)
     lines = [f"/* {title}: discrete QFT controller exported by qft. Generated file: do not edit. */",
@@ -90,13 +175,60 @@ def c_header(name, title, fs_hz, controller, prefilter, torque_limit_nm, test_in
     return "\n".join(lines)
 
 
-def ardupilot_param_text(name, params, notes):
+def ardupilot_param_text(name: str, params: Sequence[tuple[str, float]], notes: Sequence[str]) -> str:
+    """Text of an ArduPilot ``.param`` file: comment lines, then ``NAME,value``.
+
+    Parameters
+    ----------
+    name : str
+        The design's name, in the first comment.
+    params : sequence of (str, float)
+        Parameter names and values (the stack's units), written with 9
+        significant digits.
+    notes : sequence of str
+        Comment lines.
+
+    Returns
+    -------
+    str
+        The file text, ending with a newline.
+
+    Example
+    -------
+    >>> print(ardupilot_param_text("pitch", [("ATC_ANG_PIT_P", 6.0)], ["a note"]), end="")
+    # pitch: ArduPilot parameters exported by qft
+    # a note
+    ATC_ANG_PIT_P,6
+    """
     lines = [f"# {name}: ArduPilot parameters exported by qft", *[f"# {n}" for n in notes]]
     lines += [f"{k},{_fmt(v)}" for k, v in params]
     return "\n".join(lines) + "\n"
 
 
-def px4_params_text(name, params, notes):
+def px4_params_text(name: str, params: Sequence[tuple[str, float]], notes: Sequence[str]) -> str:
+    """Text of a PX4 QGroundControl ``.params`` file (vehicle 1, component 1, type 9 = float).
+
+    Parameters
+    ----------
+    name : str
+        The design's name, in the first comment.
+    params : sequence of (str, float)
+        Parameter names and values (the stack's units), written with 9
+        significant digits.
+    notes : sequence of str
+        Comment lines.
+
+    Returns
+    -------
+    str
+        The file text: tab-separated ``1 1 NAME value 9`` rows, ending
+        with a newline.
+
+    Example
+    -------
+    >>> px4_params_text("pitch", [("MC_PITCH_P", 2.5)], []).splitlines()[-1].split()
+    ['1', '1', 'MC_PITCH_P', '2.5', '9']
+    """
     lines = [f"# Onboard parameters for Vehicle 1 ({name}, exported by qft)", *[f"# {n}" for n in notes],
              "#", "# Vehicle-Id Component-Id Name Value Type"]
     lines += [f"1\t1\t{k}\t{v:.9g}\t9" for k, v in params]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -17,6 +18,11 @@ from .loops import CascadeLoop, SampledDataLoop
 from .render import ardupilot_param_text, c_header, export_date, px4_params_text, slug
 from .stacks import stack_parameters
 
+if TYPE_CHECKING:
+    from collections.abc import Callable, Sequence
+
+    from ..spec import Problem
+
 __all__ = ["ExportResult", "run_export", "summarize", "regressions", "TARGETS", "MAX_RATE_HZ"]
 
 TARGETS = ("yaml", "c", "ardupilot", "px4")
@@ -26,7 +32,31 @@ MAX_RATE_HZ = 100_000.0
 
 
 def summarize(report: Report) -> dict:
-    """The compact check summary the export YAML records for each loop form."""
+    """The compact check summary the export YAML records for each loop form.
+
+    Parameters
+    ----------
+    report : qft.report.Report
+        A check report of one loop form.
+
+    Returns
+    -------
+    dict
+        ``passed``, ``controller`` (its description), ``specs`` (per label:
+        ``passed``, ``margin_db`` the worst margin and ``design_margin_db``
+        the smallest design-frequency margin, in dB), ``stability``
+        (``passed``, number of ``unstable`` plants) and
+        ``design_frequencies_passed``; JSON-clean values.
+
+    Example
+    -------
+    >>> import qft
+    >>> from qft.check import check_design
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
+    >>> s = summarize(check_design(problem, design.loop(), 200))
+    >>> s["passed"], sorted(s["specs"]), s["stability"]
+    (True, ['input_disturbance', 'stability', 'tracking'], {'passed': True, 'unstable': 0})
+    """
     return json_clean({"passed": report.passed, "controller": report.controller,
                        "specs": {s.label: {"passed": s.passed, "margin_db": s.worst.margin_db,
                                            "design_margin_db": s.smallest_design_margin_db}
@@ -36,8 +66,33 @@ def summarize(report: Report) -> dict:
                        "design_frequencies_passed": all(d.passed for d in report.design_frequencies)})
 
 
-def regressions(reference, other):
-    """What ``other`` fails that ``reference`` met (list of strings)."""
+def regressions(reference: Report, other: Report) -> list[str]:
+    """What ``other`` fails that ``reference`` met (list of strings).
+
+    Parameters
+    ----------
+    reference : qft.report.Report
+        The report of the continuous (realized) loop.
+    other : qft.report.Report
+        The report of a sampled-data or firmware loop of the same problem
+        (specs in the same order).
+
+    Returns
+    -------
+    list of str
+        One entry per spec passed by ``reference`` and failed by ``other``
+        (label and worst margins in dB), and ``"closed-loop stability"``
+        when only ``reference`` is stable; empty when nothing regressed.
+
+    Example
+    -------
+    >>> import qft
+    >>> from qft.check import check_design
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
+    >>> rep = check_design(problem, design.loop(), 200)
+    >>> regressions(rep, rep)
+    []
+    """
     out = []
     for a, b in zip(reference.specs, other.specs):
         if a.passed and not b.passed:
@@ -53,6 +108,23 @@ class ExportResult:
 
     ``loops`` holds the loop forms that were checked (``sampled_data`` and one
     per flight stack), ``reports`` their check reports (and ``continuous``).
+
+    Parameters
+    ----------
+    files : dict of str to str
+        File name -> text (export YAML and JSON, C header, ``.param``, ``.params``).
+    data : dict
+        The export record (the YAML/JSON content): provenance, signals,
+        sample rate in Hz, continuous and discrete filters, verification.
+    passed : bool
+        False when a sampled-data or firmware loop fails a spec (or
+        stability) that the continuous design met.
+    lines : tuple of str
+        What ``qft export`` prints (margins in dB, errors in % and deg).
+    loops : dict of str to qft.loop.Loop
+        The checked loop forms.
+    reports : dict of str to qft.report.Report
+        Their reports, and ``continuous``.
     """
 
     files: dict
@@ -63,13 +135,56 @@ class ExportResult:
     reports: dict
 
 
-def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_rad_s=None, targets=("yaml", "c"),
-               points=1000, spec_name=None, progress=None):
+def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: str = "tustin",
+               prewarp_rad_s: float | None = None, targets: Sequence[str] = ("yaml", "c"), points: int = 1000,
+               spec_name: str | None = None, progress: Callable[[str], Any] | None = None) -> ExportResult:
     """Discretize, verify and render every requested target (nothing is written here).
 
     Raises :class:`ExportError` before anything is rendered when a target
     cannot be produced.  ``passed`` is False when a sampled-data or firmware
     loop fails a spec that the continuous (realized) design met.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Plant set, design frequencies (rad/s), specs and (for the flight
+        stacks) the vehicle block.
+    design : qft.loop.Design
+        Controller, prefilter and realization roll-off.
+    fs_hz : float
+        Loop rate in Hz, in (0, :data:`MAX_RATE_HZ`].
+    method : str
+        Discretization method (:data:`qft.export.discretize.METHODS`).
+    prewarp_rad_s : float, optional
+        Tustin prewarp frequency in rad/s.
+    targets : sequence of str
+        Any of :data:`TARGETS`.
+    points : int
+        Dense-grid points of every check.
+    spec_name : str, optional
+        Base of the file names; default the slug of ``problem.name``.
+    progress : callable, optional
+        Called with the name of each step as it starts.
+
+    Returns
+    -------
+    ExportResult
+        Rendered files, export record, verdict, printed lines, loops and
+        reports.
+
+    Raises
+    ------
+    qft.errors.ExportError
+        For an unknown target or method, a rate out of range, no controller,
+        or a target that cannot be produced.
+
+    Example
+    -------
+    >>> import qft
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
+    >>> r = run_export(problem, design, 400.0, targets=("c",), points=200)
+    >>> r.passed, sorted(r.reports), r.lines[1]
+    (True, ['continuous', 'sampled_data'], 'sampled-data loop at 400 Hz (tustin): PASS')
     """
     from .. import __version__
 
@@ -90,13 +205,14 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
     # refuse early: every target must be producible before anything is computed at length
     stack = {t: stack_parameters(problem, design, t, fs_hz) for t in ("ardupilot", "px4") if t in targets}
     tick("discretize")
-    dc = discretize(realized, fs_hz, method, prewarp_rad_s)
+    # the type checker cannot see it: design.controller is not None (checked above), so neither is realized
+    dc = discretize(realized, fs_hz, method, prewarp_rad_s)  # type: ignore[arg-type]
     df = discretize(design.prefilter, fs_hz, method, prewarp_rad_s) if design.prefilter is not None else None
     below = problem.frequencies[problem.frequencies < nyquist]
     up_to = float(below.max()) if below.size else 0.5 * nyquist
-    ver = {"controller": verification(dc, realized, up_to)}
+    ver = {"controller": verification(dc, realized, up_to)}  # type: ignore[arg-type]
     if df is not None:
-        ver["prefilter"] = verification(df, design.prefilter, up_to)
+        ver["prefilter"] = verification(df, design.prefilter, up_to)  # type: ignore[arg-type]
 
     tick("check continuous")
     cont = check_design(problem, design.loop(), points)
@@ -123,9 +239,10 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
     files = {}
     fw = {}
     wf_rad_s = design.realization.wf_rad_s if design.realization is not None else math.nan
+    # a stack target exists only when stack_parameters found the vehicle block: v is not None in this loop
     for t, (cas, params, fd_hz) in stack.items():
         tick(f"check {t}")
-        ctrl = CascadeLoop(cas, t, 1.0 / fs_hz, v.torque_full_scale_nm, fd_hz,
+        ctrl = CascadeLoop(cas, t, 1.0 / fs_hz, v.torque_full_scale_nm, fd_hz,  # type: ignore[union-attr]
                            target_filter_hz=fd_hz if t == "ardupilot" else None, prefilter=design.prefilter)
         rep = check_design(problem, ctrl, points)
         loops[t], reports[t] = ctrl, rep
@@ -134,11 +251,11 @@ def run_export(problem, design: Design, fs_hz=400.0, method="tustin", prewarp_ra
         lines.append(f"{t} cascade (firmware-equivalent, {fs_hz:g} Hz): {'PASS' if rep.passed else 'FAIL'}"
                      + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB" for s in rep.specs))
         form = ("(s + Ka)(Kd s^2 + Kp s + Ki)/s" if t == "ardupilot" else "(s + Ka)(Kp + Ki/s) + Kd s^2")
-        notes = [f"Design: C(s) = {design.controller}  (torque N m per rad of {v.axis} error)",
+        notes = [f"Design: C(s) = {design.controller}  (torque N m per rad of {v.axis} error)",  # type: ignore[union-attr]
                  f"Exact factorization C(s) = {form} with Ka = {cas.Ka:.9g} 1/s,",
                  f"  Kp = {cas.Kp:.9g}, Ki = {cas.Ki:.9g}, Kd = {cas.Kd:.9g} (N m per rad/s, per rad, per rad/s^2)",
-                 f"Normalization: full-scale rate-controller output = {v.torque_full_scale_nm:.6g} N m "
-                 f"({v.frame} frame, arm {v.arm_length_m:g} m, max thrust {v.max_thrust_n:.6g} N per motor,",
+                 f"Normalization: full-scale rate-controller output = {v.torque_full_scale_nm:.6g} N m "  # type: ignore[union-attr]
+                 f"({v.frame} frame, arm {v.arm_length_m:g} m, max thrust {v.max_thrust_n:.6g} N per motor,",  # type: ignore[union-attr]
                  "  thrust linear in the motor command; the mixer's largest pitch/roll command drives one side",
                  "  to +T_max/2 and the other to -T_max/2 about hover). Gains below are torque gains / full scale.",
                  "Continuous gains in the stack's units: the firmware discretizes P, I and D itself.",

@@ -3,11 +3,17 @@
 from __future__ import annotations
 
 import math
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..cascade import Cascade
 from ..errors import ExportError
+
+if TYPE_CHECKING:
+    from ..expr import Expression
+    from ..loop import Design
+    from ..spec import Problem
 
 __all__ = ["Cascade", "pidd2_cascade", "stack_parameters", "ARDUPILOT_RANGES", "PX4_RANGES"]
 
@@ -31,7 +37,7 @@ def _pidd2_coefficients(expr):
     return np.r_[np.zeros(4 - num.size), num]          # k2, k1, k0, ki
 
 
-def pidd2_cascade(expr, d_on="error"):
+def pidd2_cascade(expr: Expression, d_on: str = "error") -> list[Cascade]:
     """All exact factorizations of a PIDD^2 ``k2 s^2 + k1 s + k0 + ki/s`` into angle P x rate PID.
 
     ``d_on="error"`` (ArduPilot: D on the rate error): the feedback controller
@@ -41,6 +47,39 @@ def pidd2_cascade(expr, d_on="error"):
     ``Ki = ki/Ka`` and ``k1 Ka^2 - k0 Ka + ki = 0``.
     Returns the :class:`Cascade` list, largest ``Ka`` first; raises
     :class:`ExportError` when there is none.
+
+    Parameters
+    ----------
+    expr : qft.expr.Expression
+        The feedback controller, torque (N m) per rad of angle error: a
+        PIDD^2 or PID (``k2`` may be 0), no dead time.
+    d_on : str
+        ``"error"`` (ArduPilot) or ``"measurement"`` (PX4); any other value
+        is taken as ``"measurement"``.
+
+    Returns
+    -------
+    list of qft.cascade.Cascade
+        Every exact factorization with a real ``Ka > 0`` (1/s), largest
+        ``Ka`` first; rate gains in torque units (N m per rad/s, per rad,
+        per rad/s^2).
+
+    Raises
+    ------
+    qft.errors.ExportError
+        When ``expr`` is not a PIDD^2 or PID, or does not factor.
+
+    Example
+    -------
+    ``s + 3 + 2/s = (s + Ka)(Kp s + Ki)/s`` with ``Ka = 2, Kp = 1, Ki = 1`` or
+    ``Ka = 1, Kp = 1, Ki = 2`` (both roots of ``s^2 + 3 s + 2``); with D on
+    the measurement, ``Ka^2 - 3 Ka + 2 = 0`` gives the same pairs:
+
+    >>> from qft.expr import Expression
+    >>> pidd2_cascade(Expression.parse("s + 3 + 2/s"))
+    [Cascade(Ka=2.0, Kp=1.0, Ki=1.0, Kd=0.0), Cascade(Ka=1.0, Kp=1.0, Ki=2.0, Kd=0.0)]
+    >>> pidd2_cascade(Expression.parse("s + 3 + 2/s"), "measurement")
+    [Cascade(Ka=2.0, Kp=1.0, Ki=1.0, Kd=0.0), Cascade(Ka=1.0, Kp=1.0, Ki=2.0, Kd=0.0)]
     """
     k2, k1, k0, ki = _pidd2_coefficients(expr)
     out = []
@@ -74,11 +113,48 @@ def _in_range(name, value, lo, hi):
     return None
 
 
-def stack_parameters(problem, design, stack, fs_hz):
+def stack_parameters(problem: Problem, design: Design, stack: str,
+                     fs_hz: float) -> tuple[Cascade, list[tuple[str, float]], float]:
     """Parameter values for ``stack`` (``ardupilot`` or ``px4``) or :class:`ExportError`.
 
     Tries every exact factorization and keeps the first whose values all lie
     in the documented ranges.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+        Must have a vehicle block (its full-scale torque normalizes the gains).
+    design : qft.loop.Design
+        Its controller (a PIDD^2) and realization roll-off (whose frequency
+        sets the D-term filter).
+    stack : str
+        ``"ardupilot"`` (D on the error) or ``"px4"`` (D on the measurement).
+    fs_hz : float
+        Loop rate in Hz (not used by the mapping itself).
+
+    Returns
+    -------
+    cascade : qft.cascade.Cascade
+        The chosen factorization, gains in torque units.
+    params : list of (str, float)
+        Parameter names and values as the stack stores them (gains divided
+        by the full-scale torque; filter frequencies in Hz).
+    fd_hz : float
+        D-term filter cutoff in Hz: ``wf_rad_s / (2 pi)`` of the roll-off.
+
+    Raises
+    ------
+    qft.errors.ExportError
+        Without a vehicle block or a roll-off, or when no factorization fits
+        the documented ranges.
+
+    Example
+    -------
+    >>> import qft
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
+    >>> cas, params, fd_hz = stack_parameters(problem, design, "ardupilot", 400.0)
+    >>> params[0][0], round(params[0][1], 6), round(fd_hz, 3)      # 300 rad/s roll-off
+    ('ATC_ANG_PIT_P', 6.0, 47.746)
     """
     if problem.vehicle is None:
         raise ExportError(f"target {stack}: the spec has no vehicle block (frame, arm_length_m, kT, "
@@ -87,11 +163,13 @@ def stack_parameters(problem, design, stack, fs_hz):
     if design.realization is None or design.realization.rolloff == "none":
         raise ExportError(f"target {stack}: the spec has no realization roll-off; its frequency sets the "
                           "firmware's D-term filter")
-    fd_hz = design.realization.wf_rad_s / (2 * math.pi)
+    # a roll-off other than "none" always has its frequency (the spec parser requires wf_rad_s)
+    fd_hz = design.realization.wf_rad_s / (2 * math.pi)  # type: ignore[operator]
     ax = "PIT" if v.axis == "pitch" else "RLL"
     px = "PITCH" if v.axis == "pitch" else "ROLL"
     reasons = []
-    for cas in pidd2_cascade(design.controller, "error" if stack == "ardupilot" else "measurement"):
+    # run_export has refused a design without a controller before calling this
+    for cas in pidd2_cascade(design.controller, "error" if stack == "ardupilot" else "measurement"):  # type: ignore[arg-type]
         n = cas.normalized(v.torque_full_scale_nm)
         if stack == "ardupilot":
             params = [(f"ATC_ANG_{ax}_P", n["Ka"], ARDUPILOT_RANGES["ANG_P"]),
