@@ -265,17 +265,16 @@ def certify_delay_spec(plant_rational, controller_rational, spec_type: str, weig
         return DelaySpecVerdict(status, spec_type, quantity, float(omega), value, limit, float(bound), span,
                                 float(w_tail), float(eps_used), int(intervals), time.perf_counter() - t0, method)
 
+    fN, fD, fX = ([float(c) for c in poly] for poly in (N, D, X))
+    fWn, fWd = [float(c) for c in Wn], [float(c) for c in Wd]
+
     def _point(omega):
+        # the polynomial form |X| / |D + N e^{-j w tau}|: finite at an integrator's w = 0
         s = 1j * omega
-        L = np.polyval(plant_rational.num, s) * np.polyval(controller_rational.num, s) / (
-            np.polyval(plant_rational.den, s) * np.polyval(controller_rational.den, s)) * np.exp(-s * tau)
-        Pm = abs(np.polyval(plant_rational.num, s) / np.polyval(plant_rational.den, s))
-        Cm = abs(np.polyval(controller_rational.num, s) / np.polyval(controller_rational.den, s))
-        num = {"stability": abs(L), "output_disturbance": 1.0, "input_disturbance": Pm,
-               "control_effort": Cm}[spec_type]
-        with np.errstate(divide="ignore", invalid="ignore"):
-            value = float(num / abs(1 + L))
-            limit = float(abs(np.polyval(weight_rational.num, s) / np.polyval(weight_rational.den, s)))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            q = np.polyval(fD, s) + np.polyval(fN, s) * np.exp(-s * tau)
+            value = float(abs(np.polyval(fX, s)) / abs(q))
+            limit = float(abs(np.polyval(fWn, s)) / abs(np.polyval(fWd, s)))
         return value, limit
 
     # ---- the tail: |R| <= eps beyond Omega, then a polynomial inequality per spec
