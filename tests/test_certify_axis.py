@@ -56,24 +56,21 @@ def dense_worst(problem, loop, spec, span=None, points=20000, extra=()):
     lo, hi = span if span is not None else (1e-6 * w.min(), 1e6 * w.max())
     grid = np.union1d(np.geomspace(lo, hi, points), np.asarray(extra, dtype=float))
     grid = grid[(grid >= lo) & (grid <= hi)]
+    coarse = np.nan_to_num(np.concatenate([_margins(problem, loop, spec, g)
+                                           for g in np.array_split(grid, max(1, grid.size // 2000))], axis=1),
+                           nan=-np.inf)
+    floor = coarse.min()
     best = (math.inf, None, None)
-    n = problem.plant.n_plants
-    for start in range(0, n, 64):
-        rows = slice(start, min(start + 64, n))
-        m = _margins(problem, loop, spec, grid)[rows]
-        m = np.nan_to_num(m, nan=-np.inf)
-        for r in range(m.shape[0]):
-            j = int(np.argmin(m[r]))
-            cand = [j] + list(np.argsort(m[r])[:3])
-            for j in cand:
-                a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
-                for _ in range(3):
-                    fine = np.geomspace(a, b, 401)
-                    mm = _margins(problem, loop, spec, fine)[start + r]
-                    k = int(np.argmin(mm))
-                    a, b = fine[max(k - 1, 0)], fine[min(k + 1, fine.size - 1)]
-                if mm[k] < best[0]:
-                    best = (float(mm[k]), float(fine[k]), start + r)
+    for r in np.flatnonzero(coarse.min(axis=1) <= floor + 0.1):   # the plants near the worst
+        for j in {int(np.argmin(coarse[r])), *np.argsort(coarse[r])[:3].tolist()}:
+            a, b = grid[max(j - 1, 0)], grid[min(j + 1, grid.size - 1)]
+            for _ in range(3):
+                fine = np.geomspace(a, b, 401)
+                mm = _margins(problem, loop, spec, fine)[r]
+                k = int(np.argmin(mm))
+                a, b = fine[max(k - 1, 0)], fine[min(k + 1, fine.size - 1)]
+            if mm[k] < best[0]:
+                best = (float(mm[k]), float(fine[k]), int(r))
     return best
 
 
