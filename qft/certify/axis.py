@@ -358,12 +358,17 @@ def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth:
     seq = _sturm(p)
     stack = [(lo, top, _variations(seq, lo), _variations(seq, top), 0)]
     isolated: list[tuple[Fraction, Fraction]] = []
+    unresolved = False
     while stack:
         a, b, va, vb, depth = stack.pop()
         count = va - vb
         if count <= 0:
             continue
-        if count == 1 or depth >= max_depth:
+        if count == 1:
+            isolated.append((a, b))
+            continue
+        if depth >= max_depth:        # unresolved cluster of roots: never a PASS that was not proven
+            unresolved = True
             isolated.append((a, b))
             continue
         mid = (a + b) / 2
@@ -388,7 +393,7 @@ def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth:
             negative.append((float(t0), float(t1)))
     if hi is None and signs[top] < 0:
         negative.append((float(top), math.inf))
-    ok = all(s > 0 for s in signs.values())
+    ok = all(s > 0 for s in signs.values()) and not unresolved
     brackets = tuple((float(a), float(b)) for a, b in isolated)
     return SignResult(ok, False, tuple(touching), tuple(_merge(negative)), brackets, len(isolated))
 
