@@ -359,54 +359,47 @@ def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
             found = on_batch(pc, wc, bub)
             if found is not None:
                 return _Result("refuted", math.inf, found, math.inf, explored)
-        # try every split dimension, keep the best
-        cl, ch, cwl, cwh = [], [], [], []
-        for d in dims:
-            for half in (0, 1):
-                a, b, wa, wb = bl.copy(), bh.copy(), bwl.copy(), bwh.copy()
-                if d < n:
-                    mid = 0.5 * (bl[:, d] + bh[:, d])
-                    if half == 0:
-                        b[:, d] = mid
-                    else:
-                        a[:, d] = mid
-                else:
-                    mid = np.sqrt(bwl * bwh)
-                    if half == 0:
-                        wb = mid
-                    else:
-                        wa = mid
-                cl.append(a)
-                ch.append(b)
-                cwl.append(wa)
-                cwh.append(wb)
+        # the split dimension: the one whose width alone gives the largest bound
+        # (every other dimension collapsed to the centre; one vectorized evaluation)
         nd = len(dims)
-        ub = upper(np.concatenate(cl), np.concatenate(ch), np.concatenate(cwl), np.concatenate(cwh))
-        explored += ub.size
-        ub = np.minimum(ub.reshape(nd, 2, k), bub[None, None, :])
-        worst_half = ub.max(axis=1)                              # (nd, k)
-        # relative widths (what the overestimation of a factor scales with)
+        sl, sh = np.tile(pc, (nd, 1)), np.tile(pc, (nd, 1))
+        swl, swh = np.tile(wc, nd), np.tile(wc, nd)
+        for i, d in enumerate(dims):
+            rows = slice(i * k, (i + 1) * k)
+            if d < n:
+                sl[rows, d], sh[rows, d] = bl[:, d], bh[:, d]
+            else:
+                swl[rows], swh[rows] = bwl, bwh
+        alone = upper(sl, sh, swl, swh).reshape(nd, k)
+        explored += alone.size
+        # relative widths break ties (and choose among dimensions that alone are unbounded)
         width = np.array([(bh[:, d] - bl[:, d]) / np.maximum(np.abs(bh[:, d] + bl[:, d]) / 2, 1e-300)
                           if d < n else (bwh - bwl) / np.sqrt(bwl * bwh) for d in dims])
-        finite = np.isfinite(worst_half)
-        score = np.where(finite, worst_half, np.inf)
-        best = np.argmin(score - 1e-12 * width * np.abs(np.where(finite, score, 0)), axis=0)   # ties: widest
-        unbounded = ~finite.any(axis=0)
-        best[unbounded] = np.argmax(width[:, unbounded], axis=0)
+        inf = ~np.isfinite(alone)
+        best = np.argmax(np.where(inf, -np.inf, alone + 1e-12 * width * np.abs(np.where(inf, 0, alone))), axis=0)
+        any_inf = inf.any(axis=0)
+        best[any_inf] = np.argmax(np.where(inf, width, -1.0)[:, any_inf], axis=0)
         cols = np.arange(k)
-        for half in (0, 1):
-            u = ub[best, half, cols]
-            keep = u > 1.0
-            if not np.any(keep):
-                continue
-            idx = best[keep] * 2 + half
-            rows = cols[keep]
-            flat = idx * k + rows
-            PL = np.concatenate([PL, np.concatenate(cl)[flat]])
-            PH = np.concatenate([PH, np.concatenate(ch)[flat]])
-            WL = np.concatenate([WL, np.concatenate(cwl)[flat]])
-            WH = np.concatenate([WH, np.concatenate(cwh)[flat]])
-            UB = np.concatenate([UB, u[keep]])
+        dim = np.asarray(dims)[best]
+        a_lo, a_hi, b_lo, b_hi = bl.copy(), bh.copy(), bl.copy(), bh.copy()
+        a_wl, a_wh, b_wl, b_wh = bwl.copy(), bwh.copy(), bwl.copy(), bwh.copy()
+        on_p = dim < n
+        r, dd = cols[on_p], dim[on_p]
+        mid = 0.5 * (bl[r, dd] + bh[r, dd])
+        a_hi[r, dd] = mid
+        b_lo[r, dd] = mid
+        on_w = ~on_p
+        wmid = np.sqrt(bwl[on_w] * bwh[on_w])
+        a_wh[on_w] = wmid
+        b_wl[on_w] = wmid
+        cl, ch = np.concatenate([a_lo, b_lo]), np.concatenate([a_hi, b_hi])
+        cwl, cwh = np.concatenate([a_wl, b_wl]), np.concatenate([a_wh, b_wh])
+        u = np.minimum(upper(cl, ch, cwl, cwh), np.tile(bub, 2))
+        explored += u.size
+        keep = u > 1.0
+        PL, PH = np.concatenate([PL, cl[keep]]), np.concatenate([PH, ch[keep]])
+        WL, WH = np.concatenate([WL, cwl[keep]]), np.concatenate([WH, cwh[keep]])
+        UB = np.concatenate([UB, u[keep]])
     return _Result("proved", worst_ratio, worst_point, 0.0, explored)
 
 
