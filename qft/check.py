@@ -19,7 +19,7 @@ import numpy as np
 
 from .bounds import forbidden_intervals, union
 from .limits import check_check_work
-from .loop import Design, Loop, continuous_stability, high_frequency_gain
+from .loop import ContinuousLoop, Design, Loop, continuous_stability, high_frequency_gain
 from .report import (
     DenseGrid,
     DesignFrequencyRow,
@@ -29,6 +29,7 @@ from .report import (
     SpecResult,
     Spread,
     Stability,
+    WholeAxis,
     WorstPoint,
     json_clean,
 )
@@ -151,7 +152,66 @@ def _margin_at(l, lo, hi):
     return float(d.min())
 
 
-def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> Report:
+#: Wall-time budget (s) of the branch and bound that decides one weight spec of
+#: one plant with a dead time over the whole axis; past it the certificate is
+#: "inconclusive" and the spec is judged on the dense grid (the evidence says so).
+DELAY_CERTIFY_BUDGET_S = 2.0
+
+
+def _has_delay(problem, loop) -> bool:
+    exprs = [loop.controller] + ([loop.prefilter] if loop.prefilter is not None else [])
+    exprs += [e for s in problem.specs for e in (s.weight, s.lower, s.upper) if e is not None]
+    if any(e.rational().delay > 0 for e in exprs):
+        return True
+    return any(problem.plant.rational(i).delay > 0 for i in range(problem.plant.n_plants))
+
+
+def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
+    """Each spec decided beyond the dense grid: ``({label: WholeAxis}, how, tail)``.
+
+    Rational continuous loops: the exact polynomial sign test on (0, inf)
+    (:mod:`qft.certify.axis`; tracking on its band).  A dead time: the
+    rigorous interval bound with a proven tail (:mod:`qft.certify.delay`) for
+    every weight spec and plant; tracking with a dead time stays on the grid.
+    Other loop forms (sampled-data, firmware cascades) are judged on the
+    dense grid only.
+    """
+    if not isinstance(loop, ContinuousLoop):
+        return {}, "dense grid only (this loop form has no whole-axis certificate)", None
+    if not _has_delay(problem, loop):
+        from .certify.axis import certify_whole_axis
+
+        out = {}
+        for v in certify_whole_axis(problem, loop):
+            ok = v.passed or (v.certified and v.worst_margin_db >= -EQUALITY_TOL_DB)
+            out[v.label] = WholeAxis(ok, v.certified, v.equality or (ok and not v.passed), v.worst_margin_db,
+                                     v.worst_omega, problem.plant.parameters_of(v.worst_plant), v.span, v.method)
+        return out, "exact polynomial sign test on the whole axis (tracking on its band)", \
+            "none needed: the sign test covers w -> 0 and w -> inf exactly"
+    from .certify.delay import DELAY_SPEC_TYPES, certify_delay_spec
+
+    C = loop.controller.rational()
+    out = {}
+    for spec in problem.specs:
+        if spec.type not in DELAY_SPEC_TYPES or spec.frequencies is not None:
+            out[spec.label] = WholeAxis(False, False, False, math.nan, math.nan, {}, (0.0, math.inf),
+                                        "a dead time: judged on the dense grid only for this spec")
+            continue
+        W = spec.weight.rational()
+        verdicts = [(certify_delay_spec(problem.plant.rational(i), C, spec.type, W,
+                                        budget_s=DELAY_CERTIFY_BUDGET_S), i) for i in range(problem.plant.n_plants)]
+        failed = [(v, i) for v, i in verdicts if v.status == "failed"]
+        undecided = [(v, i) for v, i in verdicts if v.status == "inconclusive"]
+        v, i = min(failed or undecided or verdicts, key=lambda vi: vi[0].margin_db)
+        certified = bool(failed) or not undecided
+        method = v.method if certified else f"{len(undecided)} plants inconclusive within the budget: {v.method}"
+        out[spec.label] = WholeAxis(not failed and certified, certified, False, v.margin_db, v.omega,
+                                    problem.plant.parameters_of(i), tuple(v.span), method)
+    return out, "rigorous interval bounds with a dead time, closed by a proven tail", \
+        "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
+
+
+def check_design(problem, design, points: int = 1000, decades: float = 1.0, whole_axis: bool = True) -> Report:
     """Check a design (or one loop form of it) against every spec of ``problem``.
 
     Parameters
@@ -166,6 +226,12 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
         Dense grid size before refinement (>= 1000 recommended).
     decades : float
         How far beyond the design frequencies the dense grid reaches, in decades.
+    whole_axis : bool
+        Also decide every spec beyond the dense grid (default): exactly on
+        the whole axis for rational loops, by rigorous bounds with a dead
+        time.  A spec the certificate refutes fails even where the dense
+        grid passed it.  False: the dense grid only (the automatic design's
+        fast screen; the evidence says so).
 
     Returns
     -------
@@ -189,6 +255,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
     phase_deg = np.degrees(phase)
     phase_deg = np.where(phase_deg > 0, phase_deg - 360.0, phase_deg)
 
+    certs, how, tail = _whole_axis(problem, loop) if whole_axis else ({}, "dense grid only (not asked)", None)
     specs = []
     per_freq_intervals: list[list] = [[] for _ in omega]
     for spec in problem.specs:
@@ -225,7 +292,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
         worst = WorstPoint(w["value"], w["limit"], -w["violation_db"], w["omega"],
                            problem.plant.parameters_of(w["plant"]), kind)
         specs.append(SpecResult(spec.type, spec.label, tuple(rows), all(r.passed for r in rows), worst,
-                                w["violation_db"] <= EQUALITY_TOL_DB, spread, used))
+                                w["violation_db"] <= EQUALITY_TOL_DB, spread, used, certs.get(spec.label)))
 
     rows_all = []
     for j, w in enumerate(omega):
@@ -250,8 +317,15 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0) -> R
     dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
     passed = all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
     hf, rd = loop.hf_gain()
-    evidence = Evidence(f"dense log grid of {dense.points} points refined at the peaks; tracking on its band",
-                        dense.omega_min, dense.omega_max, False, None, st.method, _grid_text(problem), False)
+    all_axis = bool(certs) and all(c.certified for c in certs.values()) and len(certs) == len(specs)
+    if all_axis:
+        evidence = Evidence(how, 0.0, math.inf, True, tail, st.method, _grid_text(problem), False)
+    else:
+        undecided = [label for label, c in certs.items() if not c.certified]
+        note = f"; {how}" + (f" (not certified: {', '.join(undecided)})" if undecided else "")
+        evidence = Evidence(f"dense log grid of {dense.points} points refined at the peaks; tracking on its band"
+                            + (note if certs else f"; {how}"), dense.omega_min, dense.omega_max, False, tail,
+                            st.method, _grid_text(problem), False)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
                   loop.kind, tuple(warnings), hf, rd, evidence)
 

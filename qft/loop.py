@@ -32,10 +32,11 @@ if TYPE_CHECKING:
 
 __all__ = ["Design", "Loop", "ContinuousLoop", "PADE_ORDER", "continuous_stability", "high_frequency_gain"]
 
-#: Order of the Pade approximant that replaces a dead time in the closed-loop
-#: pole test.  Order 8 keeps the phase error below 1e-3 deg up to omega tau = 6
-#: (the Pade phase error grows like (omega tau)^(2n+1)); beyond that the test
-#: is approximate, and the method string of the result says so.
+#: Order of the Pade approximant of a dead time where one is only a model for
+#: a search (the automatic design's fast stability screen, the flight and
+#: export state-space models): order 8 keeps the phase error below 1e-3 deg up
+#: to omega tau = 6.  No verdict of the checker rests on it: stability with a
+#: dead time is decided by the exact Nyquist count (qft.certify.nyquist).
 PADE_ORDER = 8
 
 #: A closed-loop pole counts as stable when its real part is below
@@ -50,25 +51,35 @@ def high_frequency_gain(expr: Expression) -> tuple[float, int]:
     return float(r.num[0] / r.den[0]), int(r.relative_degree)
 
 
-def continuous_stability(plant: Plant, controller: Expression) -> Stability:
-    """Closed-loop stability of every plant with a continuous controller.
+class _PlantSet:
+    """The ``problem.plant`` view that :func:`qft.certify.nyquist.family_delay_stability` reads."""
 
-    Roots of ``num(C P) + den(C P)``; a dead time is replaced by a Pade
-    approximant of order :data:`PADE_ORDER` (the method string says so).
+    def __init__(self, plant: Plant):
+        self.plant = plant
+
+
+def continuous_stability(plant: Plant, controller: Expression) -> Stability:
+    """Closed-loop stability of every plant with a continuous controller, decided exactly.
+
+    - Rational loops: the roots of ``num(C P) + den(C P)`` (``np.roots``, which
+      also give the largest pole real part), cross-checked by an exact
+      Routh-Hurwitz count of the right-half-plane roots on the exact rational
+      coefficients (:func:`qft.certify.nyquist.family_delay_stability`); where
+      the two disagree the exact count decides and the method says so.
+    - A dead time: the Nyquist criterion on the exact frequency response with
+      a proven tail (:mod:`qft.certify.nyquist`); a Pade approximant never
+      decides (it only seeds the root search for ``max_pole_real``).
     """
-    import control
+    from .certify.nyquist import family_delay_stability
 
     C = controller.rational()
+    rationals = [plant.rational(i) for i in range(plant.n_plants)]
+    if C.delay > 0 or any(r.delay > 0 for r in rationals):
+        return family_delay_stability(_PlantSet(plant), C)
     unstable, nominal_stable, worst = [], True, -math.inf
-    pade = False
-    for i in range(plant.n_plants):
-        L = C * plant.rational(i)
-        num, den = L.num, L.den
-        if L.delay > 0:
-            pade = True
-            pn, pd = control.pade(L.delay, PADE_ORDER)
-            num, den = np.polymul(num, pn), np.polymul(den, pd)
-        poles = np.roots(np.polyadd(num, den))
+    for i, r in enumerate(rationals):
+        L = C * r
+        poles = np.roots(np.polyadd(L.num, L.den))
         re = float(poles.real.max()) if poles.size else -math.inf
         worst = max(worst, re)
         tol = STABILITY_REL_TOL * max(1.0, float(np.abs(poles).max()) if poles.size else 1.0)
@@ -76,7 +87,14 @@ def continuous_stability(plant: Plant, controller: Expression) -> Stability:
             unstable.append(UnstablePlant(plant.parameters_of(i), re))
             if i == 0:
                 nominal_stable = False
-    method = "roots of num(CP) + den(CP)" + (f", dead time by Pade order {PADE_ORDER}" if pade else "")
+    exact = family_delay_stability(_PlantSet(plant), C)
+    method = "roots of num(CP) + den(CP), cross-checked by an exact Routh-Hurwitz count"
+    same = {tuple(sorted(u.parameters.items())) for u in unstable} == \
+        {tuple(sorted(u.parameters.items())) for u in exact.unstable_plants}
+    if not same:
+        # the exact count decides; the float roots only estimate the pole real parts
+        return Stability(exact.passed, exact.nominal_stable, exact.unstable_plants, plant.n_plants, worst,
+                         method + " (the float roots disagreed: the exact count decides)")
     return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, method)
 
 

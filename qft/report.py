@@ -11,8 +11,8 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-__all__ = ["Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin", "WorstPoint", "Spread",
-           "SpecResult", "DesignFrequencyRow", "DenseGrid", "Report", "json_clean"]
+__all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin",
+           "WorstPoint", "Spread", "SpecResult", "DesignFrequencyRow", "DenseGrid", "Report", "json_clean"]
 
 #: Version of the JSON rendering; 2 added ``report_version`` itself, the loop
 #: ``kind`` and ``evidence`` (fields of version 1 are unchanged).
@@ -111,6 +111,31 @@ class Spread:
 
 
 @dataclass(frozen=True)
+class WholeAxis:
+    """One spec decided beyond the dense grid: on the whole axis (tracking: on its band).
+
+    ``certified`` False means the certificate could not decide (the spec is
+    then judged on the dense grid only, and the evidence says so); ``passed``
+    is the certificate's verdict (met, or met with equality within
+    :data:`qft.check.EQUALITY_TOL_DB`).
+    """
+
+    passed: bool
+    certified: bool
+    equality: bool
+    margin_db: float
+    omega: float
+    parameters: dict
+    span: tuple[float, float]
+    method: str
+
+    def to_dict(self) -> dict:
+        return {"passed": self.passed, "certified": self.certified, "equality": self.equality,
+                "margin_db": self.margin_db, "omega": self.omega, "parameters": dict(self.parameters),
+                "span": list(self.span), "method": self.method}
+
+
+@dataclass(frozen=True)
 class SpecResult:
     """Everything the checker found for one spec."""
 
@@ -122,10 +147,16 @@ class SpecResult:
     dense_passed: bool
     spread: Spread | None = None
     prefilter_used: bool | None = None
+    whole_axis: WholeAxis | None = None
+
+    @property
+    def whole_axis_passed(self) -> bool:
+        """The whole-axis certificate does not refute the spec (True when there is none or it is undecided)."""
+        return self.whole_axis is None or not self.whole_axis.certified or self.whole_axis.passed
 
     @property
     def passed(self) -> bool:
-        return self.bounds_passed and self.dense_passed
+        return self.bounds_passed and self.dense_passed and self.whole_axis_passed
 
     @property
     def smallest_design_margin_db(self) -> float | None:
@@ -139,7 +170,9 @@ class SpecResult:
         if self.spread is not None:
             d["spread"] = self.spread.to_dict()
             d["prefilter_used"] = self.prefilter_used
-        d.update({"worst": self.worst.to_dict(), "dense_passed": self.dense_passed, "passed": self.passed})
+        d.update({"worst": self.worst.to_dict(), "dense_passed": self.dense_passed,
+                  "whole_axis": None if self.whole_axis is None else self.whole_axis.to_dict(),
+                  "passed": self.passed})
         return d
 
 
@@ -279,6 +312,17 @@ class Report:
             if s.spread is not None and s.prefilter_used:
                 out.append(f"   {'':<20}      spread max|T|/min|T| margin {s.spread.margin_db:+.2f} dB at "
                            f"omega={s.spread.omega:.4g} rad/s")
+            a = s.whole_axis
+            if a is not None:
+                span = "whole axis" if a.span[0] == 0 and a.span[1] == math.inf else \
+                    f"band {a.span[0]:g} to {a.span[1]:g} rad/s"
+                if not a.certified:
+                    out.append(f"   {'':<20} -    {span}: not certified ({a.method})")
+                else:
+                    where = ", ".join(f"{k}={v:.6g}" for k, v in a.parameters.items())
+                    verdict = ("met with equality" if a.equality and a.passed else "ok  " if a.passed else "FAIL")
+                    out.append(f"   {'':<20} {verdict} {span}: worst margin {a.margin_db:+.2f} dB at omega="
+                               f"{a.omega:.4g} rad/s [{where}] ({a.method})")
         out.append("")
         st = self.stability
         out.append(f"3. closed-loop stability of all {st.n_plants} plants: "
@@ -305,6 +349,9 @@ class Report:
                 fails.append(f"{s.label} bounds at omega = {at}")
             if not s.dense_passed:
                 fails.append(f"{s.label} dense grid by {-s.worst.margin_db:.2f} dB at {s.worst.omega:.4g} rad/s")
+            if not s.whole_axis_passed and s.whole_axis is not None:
+                fails.append(f"{s.label} beyond the grid by {-s.whole_axis.margin_db:.2f} dB at "
+                             f"{s.whole_axis.omega:.4g} rad/s")
         if not self.stability.passed:
             fails.append(f"{len(self.stability.unstable_plants)} unstable plants")
         return fails

@@ -149,9 +149,13 @@ def _resonant_problem():
 def test_resonance_above_the_grid_fails_where_the_dense_check_passes():
     problem, design = _resonant_problem()
     loop = design.loop()
-    report = check_design(problem, loop)
-    assert report.specs[0].passed and report.passed           # the old dense check: PASS (grid ends at 100 rad/s)
+    dense_only = check_design(problem, loop, whole_axis=False)
+    assert dense_only.specs[0].passed and dense_only.passed   # the dense grid alone: PASS (it ends at 100 rad/s)
+    report = check_design(problem, loop)                      # the checker with the certificate: FAIL
+    assert not report.passed and report.specs[0].dense_passed and not report.specs[0].passed
+    assert "beyond the grid" in report.to_text() and report.specs[0].whole_axis.certified
     (v,) = certify_whole_axis(problem, loop)
+    assert report.specs[0].whole_axis.margin_db == pytest.approx(v.worst_margin_db)
     assert not v.passed and v.certified
     fine = np.linspace(WN * (1 - 0.01), WN * (1 + 0.01), int(0.02 * WN / (ZETA * WN / 50)) + 1)
     m, w, plant = dense_worst(problem, loop, problem.specs[0], extra=fine)

@@ -24,6 +24,21 @@ from qft.loop import ContinuousLoop
 from qft.spec import parse
 
 
+def pade_stable(problem, controller, order=8):
+    """The old checker's test, kept as an oracle of what Pade gets wrong: roots with exp replaced by Pade."""
+    C = controller.rational()
+    pn, pd = control.pade(1.0, order)
+    for i in range(problem.plant.n_plants):
+        L = C * problem.plant.rational(i)
+        num, den = L.num, L.den
+        if L.delay:
+            pn, pd = control.pade(L.delay, order)
+            num, den = np.polymul(num, pn), np.polymul(den, pd)
+        if np.roots(np.polyadd(num, den)).real.max() >= 0:
+            return False
+    return True
+
+
 def spec_dict(expression, params, freqs, specs, controller):
     return {"qft": 1, "name": "t", "plant": {"expression": expression, "parameters": params},
             "frequencies": freqs, "specs": specs, "controller": controller}
@@ -151,12 +166,10 @@ def test_first_order_lag_with_delay_hand_case():
 def test_family_matches_hand_case_and_report_fields(gain, stable):
     p, design = parse(spec_dict("exp(-s)/(s + 1)", {}, [1], [{"type": "stability", "weight": 100}], str(gain)))
     s = family_delay_stability(p, design.controller.rational())
-    pade = ContinuousLoop(design.controller).stability(p.plant)
-    assert s.passed is stable and s.nominal_stable is stable and pade.passed is stable
+    checker = ContinuousLoop(design.controller).stability(p.plant)      # the checker uses the certificate
+    assert s.passed is stable and s.nominal_stable is stable and checker == s
+    assert pade_stable(p, design.controller) is stable                # Pade is right at omega tau ~ 2
     assert s.n_plants == 1 and "Nyquist" in s.method
-    assert set(s.to_dict()) == set(pade.to_dict())
-    # rightmost root: Newton agrees with the Pade estimate here (omega tau ~ 2 is inside Pade's range)
-    assert s.max_pole_real == pytest.approx(pade.max_pole_real, abs=1e-6)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -170,8 +183,9 @@ def resonant_problem():
 
 def test_resonance_far_above_band_pade_passes_certified_fails():
     p, design = resonant_problem()
-    pade = ContinuousLoop(design.controller).stability(p.plant)
-    assert pade.passed and "Pade order 8" in pade.method            # the wrong PASS
+    assert pade_stable(p, design.controller)                        # Pade order 8: the wrong PASS
+    checker = ContinuousLoop(design.controller).stability(p.plant)
+    assert not checker.passed and "Nyquist" in checker.method        # the checker now: unstable
     cert = family_delay_stability(p, design.controller.rational())
     assert not cert.passed and not cert.nominal_stable
     assert sorted(u.parameters["k"] for u in cert.unstable_plants) == [0.4, 0.5]
@@ -351,8 +365,11 @@ def test_peak_far_above_dense_grid_checker_passes_certified_fails():
     expr = (f"{HI_WR ** 2}*exp(-{HI_TAU}*s)/((s + 1)*(s^2 + {2 * HI_ZETA * HI_WR}*s + {HI_WR ** 2}))")
     p, design = parse(spec_dict(expr, {}, [0.1, 1, 10], [{"type": "stability", "weight": 1.2}],
                                 f"{HI_K}*(s + 1)/s"))
-    rep = check_design(p, design)
-    assert rep.spec("stability").passed                       # the dense grid ends at 100 rad/s
+    rep = check_design(p, design, whole_axis=False)
+    assert rep.spec("stability").passed                       # the dense grid alone passes: it ends at 100 rad/s
+    full = check_design(p, design)                            # with the delay certificate: FAIL near 300 rad/s
+    assert not full.passed and full.spec("stability").dense_passed and not full.spec("stability").passed
+    assert 299 < full.spec("stability").whole_axis.omega < 301
     assert family_delay_stability(p, design.controller.rational()).passed
     v = certify_delay_spec(p.plant.rational(0), design.controller.rational(), "stability", Rational.const(1.2))
     assert v.status == "failed" and not v.passed

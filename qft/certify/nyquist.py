@@ -872,6 +872,5 @@ def family_delay_stability(problem, controller_rational):
     poles = ("max_pole_real: rightmost root by Newton on den + num e^{-s tau} from Pade seeds"
              + (f" (an estimate for {estimated} plants)" if estimated else "")
              + (f", NaN for {missing} plants where no root converged" if missing else ""))
-    per = f"; {1e3 * float(np.mean(times)):.1f} ms per plant" if times else ""
-    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst,
-                     f"{verdict}; {poles}{per}")
+    # (no timing in the method: reports stay reproducible)
+    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, f"{verdict}; {poles}")
