@@ -431,7 +431,7 @@ def simulate(spec, scenario, out, attitude, position):
 
 def _exit_code(exc: BaseException, debug: bool = False) -> int:
     """Print what ``exc`` means for the user and return the exit code it maps to."""
-    from qft.errors import DesignNotFound, QFTError
+    from qft.errors import DesignNotFoundError, QFTError
 
     if isinstance(exc, (KeyboardInterrupt, click.exceptions.Abort)):
         click.echo("interrupted", err=True)
@@ -439,7 +439,7 @@ def _exit_code(exc: BaseException, debug: bool = False) -> int:
     if isinstance(exc, click.exceptions.ClickException):
         exc.show()
         return EXIT_BAD_INPUT
-    if isinstance(exc, DesignNotFound):
+    if isinstance(exc, DesignNotFoundError):
         _say(f"no design: {exc}", err=True)
         return EXIT_FAIL
     if isinstance(exc, QFTError):

@@ -202,11 +202,11 @@ def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
                                         budget_s=DELAY_CERTIFY_BUDGET_S), i) for i in range(problem.plant.n_plants)]
         failed = [(v, i) for v, i in verdicts if v.status == "failed"]
         undecided = [(v, i) for v, i in verdicts if v.status == "inconclusive"]
-        v, i = min(failed or undecided or verdicts, key=lambda vi: vi[0].margin_db)
+        dv, i = min(failed or undecided or verdicts, key=lambda vi: vi[0].margin_db)
         certified = bool(failed) or not undecided
-        method = v.method if certified else f"{len(undecided)} plants inconclusive within the budget: {v.method}"
-        out[spec.label] = WholeAxis(not failed and certified, certified, False, v.margin_db, v.omega,
-                                    problem.plant.parameters_of(i), tuple(v.span), method)
+        method = dv.method if certified else f"{len(undecided)} plants inconclusive within the budget: {dv.method}"
+        out[spec.label] = WholeAxis(not failed and certified, certified, False, dv.margin_db, dv.omega,
+                                    problem.plant.parameters_of(i), (float(dv.span[0]), float(dv.span[1])), method)
     return out, "rigorous interval bounds with a dead time, closed by a proven tail", \
         "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
 

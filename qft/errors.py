@@ -26,7 +26,7 @@ class ExpressionError(SpecError):
     """An expression could not be parsed or evaluated."""
 
 
-class DesignNotFound(QFTError):
+class DesignNotFoundError(QFTError):
     """An automatic search ended without a design: not bad input (the CLI exits 1, not 2).
 
     The message says how long the search ran and what the best shape misses;

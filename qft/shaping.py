@@ -29,7 +29,7 @@ import numpy as np
 
 from .bounds import _merge, forbidden_at_own_phase, hull_vertices
 from .check import check_design, dense_grid
-from .errors import DesignNotFound, QFTError
+from .errors import DesignNotFoundError, QFTError
 from .loop import PADE_ORDER, ContinuousLoop, Design, high_frequency_gain
 
 if TYPE_CHECKING:
@@ -320,7 +320,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     hold and delay, and between grid points).
 
     Returns a :class:`ControllerDesign` whose controller passes
-    :func:`qft.check.check_design`, or raises :class:`qft.errors.DesignNotFound`
+    :func:`qft.check.check_design`, or raises :class:`qft.errors.DesignNotFoundError`
     saying how long the search ran and what the best shape misses.  Deterministic for a given ``seed`` unless the time
     budget cuts the search short.
 
@@ -367,7 +367,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     ------
     ShapingError
         When the structure has no ``auto`` gain.
-    qft.errors.DesignNotFound
+    qft.errors.DesignNotFoundError
         When the search ends without a design that passes the check.
 
     Example
@@ -482,7 +482,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                                         count[0], time.perf_counter() - t0, "dense" if dense else
                                         "design frequencies only", m)
     x_best = candidates[0] if candidates else None
-    raise DesignNotFound(_why(pre, problem, design, x_best, shape_of, points, count[0],
+    raise DesignNotFoundError(_why(pre, problem, design, x_best, shape_of, points, count[0],
                               time.perf_counter() - t0))
 
 

@@ -134,15 +134,15 @@ def test_design_controller_small_budget_is_verified():
 def test_failed_search_says_what_it_found_and_exits_1(tmp_path):
     # no phase lead: the double integrator cannot be stabilized; the search says what the best shape
     # misses, never that the structure is infeasible (it has not proved that), and the CLI exits 1, not 2
-    from qft.errors import DesignNotFound
+    from qft.errors import DesignNotFoundError
 
     with open(SEARCH) as fh:
         spec = yaml.safe_load(fh)
     spec["controller"] = [{"gain": "auto"}, {"real_pole": {"free": [0.1, 10]}}]
     spec.pop("prefilter")
-    with pytest.raises(DesignNotFound, match=r"the search found no design in [0-9.]+ s \([0-9]+ shapes\); the best "
-                                             r"shape at .* leaves 37 of 37 plants unstable.*does not prove the "
-                                             r"structure infeasible"):
+    expected = (r"the search found no design in [0-9.]+ s \([0-9]+ shapes\); the best shape at .* leaves 37 of 37 "
+                r"plants unstable.*does not prove the structure infeasible")
+    with pytest.raises(DesignNotFoundError, match=expected):
         design_controller(*parse(spec), time_budget_s=3.0, maxiter=5)
     path = tmp_path / "s.yaml"
     path.write_text(yaml.safe_dump(spec))
