@@ -323,13 +323,21 @@ class _Result:
     explored: int
 
 
+def _wmid(wlo, whi):
+    """Split point of frequency intervals: the geometric midpoint, or ``whi/8`` for ``[0, whi]``."""
+    return np.where(wlo > 0, np.sqrt(wlo * whi), whi / 8.0)
+
+
 def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
     """Branch and bound of ``upper`` over box x frequency regions; ``point`` searches for counterexamples."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
     n = lo.size
     dims = [i for i in range(n) if hi[i] > lo[i]] + [n]        # n: the frequency
-    edges = np.geomspace(w_span[0], w_span[1], _INITIAL_W_INTERVALS + 1)
-    edges[0], edges[-1] = w_span
+    if w_span[0] > 0:
+        edges = np.geomspace(w_span[0], w_span[1], _INITIAL_W_INTERVALS + 1)
+        edges[0], edges[-1] = w_span
+    else:           # down to w = 0: [0, w1] and a log grid above
+        edges = np.r_[0.0, np.geomspace(w_span[1] * 1e-6, w_span[1], _INITIAL_W_INTERVALS)]
     m = edges.size - 1
     PL, PH = np.tile(lo, (m, 1)), np.tile(hi, (m, 1))
     WL, WH = edges[:-1].copy(), edges[1:].copy()
@@ -348,7 +356,7 @@ def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
         bl, bh, bwl, bwh, bub = PL[sel], PH[sel], WL[sel], WH[sel], UB[sel]
         PL, PH, WL, WH, UB = PL[rest], PH[rest], WL[rest], WH[rest], UB[rest]
         # counterexample search at the centres
-        pc, wc = 0.5 * (bl + bh), np.sqrt(bwl * bwh)
+        pc, wc = 0.5 * (bl + bh), _wmid(bwl, bwh)
         ratio, _, _ = point(pc, wc)
         j = int(np.argmax(ratio))
         if ratio[j] > worst_ratio:
@@ -374,7 +382,7 @@ def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
         explored += alone.size
         # relative widths break ties (and choose among dimensions that alone are unbounded)
         width = np.array([(bh[:, d] - bl[:, d]) / np.maximum(np.abs(bh[:, d] + bl[:, d]) / 2, 1e-300)
-                          if d < n else (bwh - bwl) / np.sqrt(bwl * bwh) for d in dims])
+                          if d < n else (bwh - bwl) / (0.5 * (bwh + bwl)) for d in dims])
         inf = ~np.isfinite(alone)
         best = np.argmax(np.where(inf, -np.inf, alone + 1e-12 * width * np.abs(np.where(inf, 0, alone))), axis=0)
         any_inf = inf.any(axis=0)
@@ -389,7 +397,7 @@ def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
         a_hi[r, dd] = mid
         b_lo[r, dd] = mid
         on_w = ~on_p
-        wmid = np.sqrt(bwl[on_w] * bwh[on_w])
+        wmid = _wmid(bwl[on_w], bwh[on_w])
         a_wh[on_w] = wmid
         b_wl[on_w] = wmid
         cl, ch = np.concatenate([a_lo, b_lo]), np.concatenate([a_hi, b_hi])
@@ -401,6 +409,11 @@ def _bnb(upper, point, lo, hi, w_span, deadline, on_batch=None) -> _Result:
         WL, WH = np.concatenate([WL, cwl[keep]]), np.concatenate([WH, cwh[keep]])
         UB = np.concatenate([UB, u[keep]])
     return _Result("proved", worst_ratio, worst_point, 0.0, explored)
+
+
+def _bounded_to_zero(upper, lo, hi, w_lo) -> bool:
+    """Is the region bound finite on box x [0, w_lo] (then the B&B can start at w = 0)?"""
+    return bool(np.isfinite(upper(lo[None, :], hi[None, :], np.zeros(1), np.array([float(w_lo)])))[0])
 
 
 def _box(plant: Plant) -> dict:
@@ -418,8 +431,10 @@ def _default_span(problem, spec, points=1000, decades=1.0):
 def _grid_search(model, problem, span):
     """The old check at the grid plants on a log grid of the span: the worst ``(ratio, p, w)``."""
     values = problem.plant.values
-    w = np.union1d(np.geomspace(span[0], span[1], 400), problem.frequencies[(problem.frequencies >= span[0])
-                                                                         & (problem.frequencies <= span[1])])
+    inside = problem.frequencies[(problem.frequencies >= span[0]) & (problem.frequencies <= span[1])]
+    w = np.union1d(np.geomspace(max(span[0], span[1] * 1e-6), span[1], 400), inside)
+    if span[0] == 0:
+        w = np.r_[0.0, w]
     p = np.repeat(values, w.size, axis=0)
     ww = np.tile(w, values.shape[0])
     ratio, _, _ = model.point(p, ww)
@@ -473,9 +488,14 @@ def _certify_spec(problem, loop, spec, budget_s, omega_span) -> SpecVerdict:
                            if model.tail_ratio(box, w_hi * 10.0 ** k, True) <= 1.0), None)
             lo_end = next((w_lo / 10.0 ** k for k in range(_TAIL_DECADES + 1)
                            if model.tail_ratio(box, w_lo / 10.0 ** k, False) <= 1.0), None)
+            if lo_end is None and _bounded_to_zero(model.upper_ratio, lo, hi, w_lo):
+                lo_end = 0.0            # enclosed down to w = 0 (no pole at s = 0)
             span = (lo_end if lo_end is not None else w_lo, hi_end if hi_end is not None else w_hi)
             whole = lo_end is not None and hi_end is not None
-            tails = ("tails (0, {:.3g}] and [{:.3g}, inf) closed by power-law bounds".format(*span) if whole else
+            tails = ("tails (0, {:.3g}] and [{:.3g}, inf) closed by power-law bounds".format(*span)
+                     if whole and span[0] > 0 else
+                     "enclosed down to w = 0, tail [{1:.3g}, inf) closed by power-law bounds".format(*span)
+                     if whole else
                      f"tails: low {'closed' if lo_end is not None else 'not closed'}, "
                      f"high {'closed' if hi_end is not None else 'not closed'}")
     method = (f"branch and bound over box x [{span[0]:.3g}, {span[1]:.3g}] rad/s, disc arithmetic "
@@ -645,14 +665,17 @@ def certify_box_stability(problem, loop, time_budget_s: float = 10.0) -> BoxVerd
 
     hi_end = next((span[1] * 10.0 ** k for k in range(_TAIL_DECADES + 1) if tail_ok(span[1] * 10.0 ** k, True)), None)
     lo_end = next((span[0] / 10.0 ** k for k in range(_TAIL_DECADES + 1) if tail_ok(span[0] / 10.0 ** k, False)), None)
-    whole = hi_end is not None and lo_end is not None
-    span = (lo_end or span[0], hi_end or span[1])
-    method = (f"zero-exclusion: nominal stable, degree {p.degree} constant, p(0) != 0, "
-              + ("tails closed by power laws, " if whole else "tails NOT closed, ")
-              + f"branch and bound of 0 notin 1+L or 1+1/L on [{span[0]:.3g}, {span[1]:.3g}] rad/s")
-
     def score(plo, phi, wlo, whi):
         return _stability_score(plant.expression, C, names, plo, phi, wlo, whi)
+
+    if lo_end is None and _bounded_to_zero(score, lo, hi, span[0]):
+        lo_end = 0.0                    # enclosed down to w = 0 (no pole at s = 0)
+    whole = hi_end is not None and lo_end is not None
+    span = (span[0] if lo_end is None else lo_end, span[1] if hi_end is None else hi_end)
+    method = (f"zero-exclusion: nominal stable, degree {p.degree} constant, p(0) != 0, "
+              + ("tails NOT closed, " if not whole else "enclosed down to w = 0 and high tail closed by a power "
+                 "law, " if span[0] == 0 else "tails closed by power laws, ")
+              + f"branch and bound of 0 notin 1+L or 1+1/L on [{span[0]:.3g}, {span[1]:.3g}] rad/s")
 
     def no_point(pc, wc):
         z = np.zeros(wc.shape)
