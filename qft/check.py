@@ -166,6 +166,17 @@ def _has_delay(problem, loop) -> bool:
     return any(problem.plant.rational(i).delay > 0 for i in range(problem.plant.n_plants))
 
 
+def _has_delay_plants(problem) -> bool:
+    return any(problem.plant.rational(i).delay > 0 for i in range(problem.plant.n_plants))
+
+
+def _whole(problem, v) -> WholeAxis:
+    """A :class:`WholeAxis` from a :class:`qft.certify.axis.AxisVerdict` (equality within the tolerance)."""
+    ok = v.passed or (v.certified and v.worst_margin_db >= -EQUALITY_TOL_DB)
+    return WholeAxis(ok, v.certified, v.equality or (ok and not v.passed), v.worst_margin_db, v.worst_omega,
+                     problem.plant.parameters_of(v.worst_plant), v.span, v.method)
+
+
 def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
     """Each spec decided beyond the dense grid: ``({label: WholeAxis}, how, tail)``.
 
@@ -176,16 +187,20 @@ def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
     Other loop forms (sampled-data, firmware cascades) are judged on the
     dense grid only.
     """
+    if getattr(loop, "kind", None) == "sampled-data" and not _has_delay_plants(problem):
+        from .certify.axis import certify_discrete
+
+        d = loop.controller
+        out = {v.label: _whole(problem, v) for v in certify_discrete(problem, d.num, d.den, d.dt)}
+        return out, ("exact polynomial sign test in cos(wT) on [0, pi/T] for the discrete equivalent "
+                     "(zero-order-hold plant at the sample instants), with the dense grid of the hybrid response"), \
+            "none needed on [0, pi/T]: the discrete equivalent is periodic in w"
     if not isinstance(loop, ContinuousLoop):
         return {}, "dense grid only (this loop form has no whole-axis certificate)", None
     if not _has_delay(problem, loop):
         from .certify.axis import certify_whole_axis
 
-        out = {}
-        for v in certify_whole_axis(problem, loop):
-            ok = v.passed or (v.certified and v.worst_margin_db >= -EQUALITY_TOL_DB)
-            out[v.label] = WholeAxis(ok, v.certified, v.equality or (ok and not v.passed), v.worst_margin_db,
-                                     v.worst_omega, problem.plant.parameters_of(v.worst_plant), v.span, v.method)
+        out = {v.label: _whole(problem, v) for v in certify_whole_axis(problem, loop)}
         return out, "exact polynomial sign test on the whole axis (tracking on its band)", \
             "none needed: the sign test covers w -> 0 and w -> inf exactly"
     from .certify.delay import DELAY_SPEC_TYPES, certify_delay_spec
