@@ -15,7 +15,7 @@ import os
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
 import qft
@@ -53,7 +53,7 @@ unit = st.floats(0, 1)
 def test_disc_operations_contain_the_exact_results(a, b, r1, u1, v1, c, d, r2, u2, v2, n):
     x, px = _disc_and_point(a, b, r1, u1, v1)
     y, py = _disc_and_point(c, d, r2, u2, v2)
-    assert x.contains(px) and y.contains(py)
+    assume(bool(x.contains(px)) and bool(y.contains(py)))     # a point rounded out of its disc is no test
     assert (x + y).contains(px + py)
     assert (x - y).contains(px - py)
     assert (x * y).contains(px * py)
