@@ -216,7 +216,13 @@ def _write_json_option(path, data):
               help="Also validate in the time domain: step responses of F T of every plant against the TL/TU "
                    "steps, and the disturbance step response (PNG and JSON into DIR); a response outside the "
                    "envelope fails the check.")
-def check(spec, controller, prefilter, json_path, points, time_dir):
+@click.option("--certify", is_flag=True,
+              help="Prove the verdict for every plant of the continuous parameter box (branch and bound), not "
+                   "only the grid; exit 1 unless proved.")
+@click.option("--certify-budget", "certify_budget", type=float, default=30.0, show_default=True, metavar="S",
+              callback=_finite("--certify-budget", 0.0, MAX_TIME_BUDGET_S, lo_open=True),
+              help="Time budget of --certify in seconds.")
+def check(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget):
     """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
     from qft.check import check_problem
     from qft.outdir import OutputDir, check_output_file
@@ -225,6 +231,12 @@ def check(spec, controller, prefilter, json_path, points, time_dir):
         check_output_file(json_path, option="--json")
     problem, design = _load(spec, controller, prefilter)
     report, cost = check_problem(problem, design, points=points)
+    cert = None
+    if certify:
+        from qft.certify.verdict import certify_design, with_certificate
+
+        cert = certify_design(problem, design.loop(), certify_budget)
+        report = with_certificate(report, cert)
     data = report.to_dict()
     lines = [report.to_text()]
     passed = report.passed
@@ -239,9 +251,14 @@ def check(spec, controller, prefilter, json_path, points, time_dir):
         data["time"] = tv.to_dict()
         lines.append(tv.line())
         passed = passed and tv.passed
+    if cert is not None:
+        data["certify"] = cert.to_dict()
+        lines += cert.lines()
+        passed = passed and cert.proved
     data["overall_passed"] = passed
-    lines.append(f"overall: {'PASS' if passed else 'FAIL'}" + ("" if tv is None else
-                                                              " (frequency domain and time domain)"))
+    scope = ("" if tv is None else " (frequency domain and time domain)") + \
+        (" (proved for the parameter box)" if certify and passed else "")
+    lines.append(f"overall: {'PASS' if passed else 'FAIL'}" + scope)
     if tv is not None:
         from qft.plotting import time_figures
 
