@@ -5,8 +5,8 @@ import os
 
 import numpy as np
 import pytest
-
 from conftest import SPECS
+
 from qft_cli import main as cli_main
 
 FLEX = os.path.join(SPECS, "flexible_mode.yaml")
