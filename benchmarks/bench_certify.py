@@ -49,29 +49,32 @@ def certify_all(problem, loop, labels, budget):
 def main(repeats=3):
     check_design(*qft.load(os.path.join(ROOT, "specs", "pitch_handshaped.yaml")))   # warm-up (imports)
     rows = []
+
+    def measure(name, problem, loop, labels, target):
+        t_dense, _ = median_time(lambda: check_design(problem, loop, whole_axis=False), repeats)
+        t_axis, report = median_time(lambda: check_design(problem, loop), repeats)
+        t_cert, (v, s) = median_time(lambda: certify_all(problem, loop, labels, target or 60.0), repeats)
+        grid = "PASS" if report.passed else "FAIL"
+        rows.append((f"{name} (whole-axis check {grid})", t_dense, t_axis, t_cert, f"{v.status}/{s.status}", target))
+
     problem, design = qft.load(os.path.join(ROOT, "specs", "pitch_handshaped.yaml"))
-    loop = design.loop()
     labels = [s.label for s in problem.specs if s.type != "tracking"]
-    t_grid, _ = median_time(lambda: check_design(problem, loop), repeats)
-    t_cert, (v, s) = median_time(lambda: certify_all(problem, loop, labels, TARGET_PITCH_S), repeats)
-    rows.append(("pitch_handshaped " + "+".join(labels) + " + stability", t_grid, t_cert,
-                 f"{v.status}/{s.status}", TARGET_PITCH_S))
-
+    measure("pitch_handshaped " + "+".join(labels) + " + stability", problem, design.loop(), labels, TARGET_PITCH_S)
+    t_track, (v, _) = median_time(lambda: certify_all(problem, design.loop(), ["tracking"], 5.0), 1)
     problem, design = qft.load(os.path.join(ROOT, "specs", "flexible_mode.yaml"))
-    notched = design.loop()
-    t_grid, report = median_time(lambda: check_design(problem, notched), repeats)
-    t_cert, (v, s) = median_time(lambda: certify_all(problem, notched, None, TARGET_FLEX_PROOF_S), repeats)
-    rows.append((f"flexible_mode notched (grid {'PASS' if report.passed else 'FAIL'})", t_grid, t_cert,
-                 f"{v.status}/{s.status}", None))
-    robust = design.with_filters(controller=FLEX_ROBUST).loop()
-    t_grid, _ = median_time(lambda: check_design(problem, robust), repeats)
-    t_cert, (v, s) = median_time(lambda: certify_all(problem, robust, None, TARGET_FLEX_PROOF_S), repeats)
-    rows.append(("flexible_mode gain-stabilized", t_grid, t_cert, f"{v.status}/{s.status}", TARGET_FLEX_PROOF_S))
+    measure("flexible_mode notched", problem, design.loop(), None, None)
+    measure("flexible_mode gain-stabilized", problem, design.with_filters(controller=FLEX_ROBUST).loop(), None,
+            TARGET_FLEX_PROOF_S)
 
-    print(f"{'case':<58} {'grid check s':>12} {'certify s':>10} {'ratio':>7} {'verdict':>22}  target")
-    for name, tg, tc, verdict, target in rows:
-        tgt = "" if target is None else f"<= {target:g} s {'ok' if tc <= target else 'MISSED'}"
-        print(f"{name:<58} {tg:12.3f} {tc:10.3f} {tc / tg:7.2f} {verdict:>22}  {tgt}")
+    print("baseline: the dense-grid check alone (check_design(..., whole_axis=False)), same run, median of "
+          f"{repeats}")
+    print(f"{'case':<70} {'dense s':>8} {'+axis s':>8} {'axis/dense':>10} {'box s':>7} {'box/dense':>9} "
+          f"{'box verdict':>22}  target")
+    for name, td, ta, tc, verdict, target in rows:
+        tgt = "" if target is None else f"<= {target:g} s {'met' if tc <= target else 'NOT met'}"
+        print(f"{name:<70} {td:8.3f} {ta:8.3f} {ta / td:10.2f} {tc:7.3f} {tc / td:9.2f} {verdict:>22}  {tgt}")
+    print(f"pitch_handshaped tracking over the box, 5 s budget: {v.status} "
+          f"(the corridor closes at DC; proven margin >= {v.specs[0].proven_margin_db:.3g} dB)")
 
 
 if __name__ == "__main__":
