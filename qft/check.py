@@ -158,6 +158,14 @@ def _margin_at(l, lo, hi):
 DELAY_CERTIFY_BUDGET_S = 2.0
 
 
+#: Tracking without a prefilter (the loop's spread max|T|/min|T|) is certified
+#: pairwise (every ordered plant pair, one Sturm test each) only up to this many
+#: pairs in the checker: 37 plants make 1332 pairs, ~10 s.  Above it the spread
+#: stays judged on its band's dense grid and the evidence says "not certified".
+#: (With a prefilter, tracking is certified per plant at any size.)
+CHECK_SPREAD_PAIRS = 400
+
+
 def _has_delay(problem, loop) -> bool:
     exprs = [loop.controller] + ([loop.prefilter] if loop.prefilter is not None else [])
     exprs += [e for s in problem.specs for e in (s.weight, s.lower, s.upper) if e is not None]
@@ -200,7 +208,8 @@ def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
     if not _has_delay(problem, loop):
         from .certify.axis import certify_whole_axis
 
-        out = {v.label: _whole(problem, v) for v in certify_whole_axis(problem, loop)}
+        out = {v.label: _whole(problem, v)
+               for v in certify_whole_axis(problem, loop, max_spread_pairs=CHECK_SPREAD_PAIRS)}
         return out, "exact polynomial sign test on the whole axis (tracking on its band)", \
             "none needed: the sign test covers w -> 0 and w -> inf exactly"
     from .certify.delay import DELAY_SPEC_TYPES, certify_delay_spec

@@ -465,16 +465,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 break           # the cheap piece vanished: a far costlier gain is no answer
             expr = structure.expression(tuple(10 ** np.asarray(x)), k)
             realized = _realize(design.realization, expr)
-            report = check_design(problem, ContinuousLoop(realized), points)
-            # dense mode: the dense check must pass (tracking: the spread, before any prefilter);
-            # design-frequencies mode: the bounds at the design frequencies and stability only
-            ok = report.stability.passed and all(
-                s.bounds_passed and (s.dense_passed or not dense)
-                for s in report.specs if s.type != "tracking")
-            spread_ok = all(s.bounds_passed and (s.spread is None or s.spread.passed
-                                                 or not (dense and dense_tracking))
-                            for s in report.specs if s.type == "tracking")
-            if ok and spread_ok:
+            # screen on the dense grid (fast), then verify the accepted candidate beyond the grid too
+            report = check_design(problem, ContinuousLoop(realized), points, whole_axis=False)
+            ok = _acceptable(report, dense, dense_tracking)
+            if ok and dense:
+                report = check_design(problem, ContinuousLoop(realized), points)
+                ok = _acceptable(report, dense, dense_tracking)
+            if ok:
                 hf, rd = high_frequency_gain(realized)
                 if progress:
                     progress(1.0)
@@ -484,6 +481,21 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     x_best = candidates[0] if candidates else None
     raise DesignNotFoundError(_why(pre, problem, design, x_best, shape_of, points, count[0],
                               time.perf_counter() - t0))
+
+
+def _acceptable(report, dense: bool, dense_tracking: bool) -> bool:
+    """Does a candidate's report meet what the search mode asks?
+
+    Dense mode: every spec but tracking passes (design frequencies, dense grid
+    and, when the report has it, the whole-axis certificate), tracking's
+    bounds and spread (before any prefilter); design-frequencies mode: the
+    bounds at the design frequencies and stability only.
+    """
+    ok = report.stability.passed and all(
+        s.bounds_passed and ((s.dense_passed and s.whole_axis_passed) or not dense)
+        for s in report.specs if s.type != "tracking")
+    return ok and all(s.bounds_passed and (s.spread is None or s.spread.passed or not (dense and dense_tracking))
+                      for s in report.specs if s.type == "tracking")
 
 
 def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s):
