@@ -56,6 +56,13 @@ def _say(text: str, err: bool = False) -> None:
     click.echo(escape_control(str(text)), err=err)
 
 
+def _committed() -> None:
+    """The command's output is in place: from here on an interrupt must not turn into 130/143."""
+    from qft.outdir import ignore_signals_from_now
+
+    ignore_signals_from_now()
+
+
 def _debug(flag: bool = False) -> bool:
     return flag or os.environ.get("QFT_DEBUG", "") not in ("", "0")
 
@@ -262,11 +269,12 @@ def check(spec, controller, prefilter, json_path, points, time_dir, certify, cer
     if tv is not None:
         from qft.plotting import time_figures
 
-        with OutputDir(time_dir, command="check --time") as od:
+        with OutputDir(time_dir, command="check --time", option="--time") as od:
             _save_figures(od, time_figures(tv))
             od.write_text("time.json", _json_text(tv.to_dict()))
     if json_path:
         _write_json_option(json_path, data)
+    _committed()
     _say("\n".join(lines), err=json_path == "-")
     sys.exit(EXIT_PASS if passed else EXIT_FAIL)
 
@@ -402,6 +410,8 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
 
     problem, des = _load(spec)
     names = tuple(t.strip() for t in targets.split(",") if t.strip())
+    if not names:
+        raise click.BadParameter("give at least one of yaml, c, ardupilot, px4", param_hint="--target")
     stem = os.path.splitext(os.path.basename(spec))[0]
     # every target is checked before anything is computed at length: a refusal writes nothing
     with _progress_bar(4 + len(names), "qft export") as bar:
@@ -476,6 +486,9 @@ def _exit_code(exc: BaseException, debug: bool = False) -> int:
 
 def run(argv=None) -> int:
     """Run the CLI and return its exit code (never raises, never prints a traceback unless asked)."""
+    import signal
+
+    saved = {n: signal.getsignal(n) for n in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)}
     try:
         from qft.outdir import install_signal_handlers
 
@@ -484,11 +497,26 @@ def run(argv=None) -> int:
         return rv if isinstance(rv, int) else EXIT_PASS
     except SystemExit as exc:
         code = exc.code
+        if code == EXIT_SIGTERM:
+            click.echo("terminated", err=True)
         return code if isinstance(code, int) else (EXIT_PASS if code is None else EXIT_FAIL)
     except click.exceptions.Exit as exc:
         return exc.exit_code
     except BaseException as exc:   # noqa: BLE001 - the one place every error becomes an exit code
         return _exit_code(exc)
+    finally:
+        _restore_signals(saved)
+
+
+def _restore_signals(saved) -> None:
+    """Put back the signal handlers ``run`` found (it may be called in-process, e.g. by tests)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        for signum, handler in saved.items():
+            if handler is not None:
+                signal.signal(signum, handler)
 
 
 def main():

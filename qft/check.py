@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .bounds import forbidden_intervals, union
+from .errors import SpecError
 from .limits import check_check_work
 from .loop import ContinuousLoop, Design, Loop, continuous_stability, high_frequency_gain
 from .report import (
@@ -195,16 +196,26 @@ def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
     Other loop forms (sampled-data, firmware cascades) are judged on the
     dense grid only.
     """
-    if getattr(loop, "kind", None) == "sampled-data" and not _has_delay_plants(problem):
-        from .certify.axis import certify_discrete
+    try:
+        if getattr(loop, "kind", None) == "sampled-data" and not _has_delay_plants(problem):
+            from .certify.axis import certify_discrete
 
-        d = loop.controller
-        out = {v.label: _whole(problem, v) for v in certify_discrete(problem, d.num, d.den, d.dt)}
-        return out, ("exact polynomial sign test in cos(wT) on [0, pi/T] for the discrete equivalent "
-                     "(zero-order-hold plant at the sample instants), with the dense grid of the hybrid response"), \
-            "none needed on [0, pi/T]: the discrete equivalent is periodic in w"
-    if not isinstance(loop, ContinuousLoop):
-        return {}, "dense grid only (this loop form has no whole-axis certificate)", None
+            d = loop.controller
+            out = {v.label: _whole(problem, v) for v in certify_discrete(problem, d.num, d.den, d.dt)}
+            return out, ("exact polynomial sign test in cos(wT) on [0, pi/T] for the discrete equivalent "
+                         "(zero-order-hold plant at the sample instants), with the dense grid of the hybrid "
+                         "response"), "none needed on [0, pi/T]: the discrete equivalent is periodic in w"
+        if not isinstance(loop, ContinuousLoop):
+            return {}, "dense grid only (this loop form has no whole-axis certificate)", None
+        return _whole_axis_continuous(problem, loop)
+    except (OverflowError, ZeroDivisionError, FloatingPointError, ValueError) as exc:
+        # numbers beyond what the exact test can represent (e.g. a weight of 1e-200): say so, never a crash
+        note = f"not certified ({type(exc).__name__}: {exc})"
+        return ({s.label: WholeAxis(False, False, False, math.nan, math.nan, {}, (0.0, math.inf), note)
+                 for s in problem.specs}, note, None)
+
+
+def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
     if not _has_delay(problem, loop):
         from .certify.axis import certify_whole_axis
 
@@ -273,7 +284,14 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     omega = problem.frequencies
     P = problem.plant.freqresp(omega)
     P0 = P[0]
-    L0 = loop.controller_response(omega) * P0
+    C0 = loop.controller_response(omega)
+    bad = ~np.isfinite(C0)
+    if bad.any():
+        # like a plant pole at a design frequency (refused by the spec): the bounds are not defined there
+        raise SpecError(f"controller (or --controller): infinite at the design frequency omega = "
+                        f"{', '.join(f'{w:g}' for w in omega[bad])} rad/s (a pole on the imaginary axis there): "
+                        "move the pole or the design frequency")
+    L0 = C0 * P0
     mag = np.abs(L0)
     phase = np.angle(L0)
     phase_deg = np.degrees(phase)

@@ -74,7 +74,13 @@ def continuous_stability(plant: Plant, controller: Expression) -> Stability:
 
     C = controller.rational()
     rationals = [plant.rational(i) for i in range(plant.n_plants)]
+    improper = any((C * r).relative_degree < 0 for r in rationals)
     if C.delay > 0 or any(r.delay > 0 for r in rationals):
+        if improper:
+            # D(s) + N(s) e^{-s tau} with deg N > deg D is of advanced type: infinitely many roots with Re s > 0
+            return Stability(False, False, tuple(UnstablePlant(plant.parameters_of(i), math.inf)
+                                                 for i in range(plant.n_plants)), plant.n_plants, math.inf,
+                             "an improper loop with a dead time (advanced type): unstable")
         return family_delay_stability(_PlantSet(plant), C)
     unstable, nominal_stable, worst = [], True, -math.inf
     for i, r in enumerate(rationals):
@@ -87,8 +93,12 @@ def continuous_stability(plant: Plant, controller: Expression) -> Stability:
             unstable.append(UnstablePlant(plant.parameters_of(i), re))
             if i == 0:
                 nominal_stable = False
-    exact = family_delay_stability(_PlantSet(plant), C)
     method = "roots of num(CP) + den(CP), cross-checked by an exact Routh-Hurwitz count"
+    if improper:
+        # the exact count is written for proper loops; the closed-loop polynomial is still num + den
+        return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst,
+                         "roots of num(CP) + den(CP) (an improper loop: no exact cross-check)")
+    exact = family_delay_stability(_PlantSet(plant), C)
     same = {tuple(sorted(u.parameters.items())) for u in unstable} == \
         {tuple(sorted(u.parameters.items())) for u in exact.unstable_plants}
     if not same:

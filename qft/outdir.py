@@ -52,8 +52,8 @@ from types import TracebackType
 from qft.errors import QFTError
 
 __all__ = ["OutputError", "OutputDir", "OutputSubdir", "check_output_file", "write_file_atomic",
-           "create_temp_file", "current_umask", "install_signal_handlers", "deferred_signals",
-           "escape_control", "LOCK_NAME", "MANIFEST_NAME", "STAGING_PREFIX"]
+           "create_temp_file", "current_umask", "install_signal_handlers", "ignore_signals_from_now",
+           "deferred_signals", "escape_control", "LOCK_NAME", "MANIFEST_NAME", "STAGING_PREFIX"]
 
 LOCK_NAME = ".qft.lock"
 MANIFEST_NAME = ".qft-manifest.json"
@@ -446,6 +446,21 @@ def install_signal_handlers() -> bool:
     return True
 
 
+def ignore_signals_from_now() -> None:
+    """Ignore SIGINT, SIGTERM and SIGHUP from here on (main thread only).
+
+    Called once a command's output is committed: an interrupt after that point
+    would exit 130/143 although everything was written, and the exit codes
+    130/143 promise that nothing was.  The command then finishes with its own
+    exit code.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        return
+    for signum in (signal.SIGTERM, signal.SIGHUP, signal.SIGINT):
+        if signal.getsignal(signum) is _handler:      # only where qft installed its own handler
+            signal.signal(signum, signal.SIG_IGN)
+
+
 # ----------------------------------------------------------------------------- names
 
 def _split_name(name: str | os.PathLike[str], *, top: bool = True) -> tuple[str, ...]:
@@ -752,6 +767,12 @@ class OutputDir(_Tree):
                     self._state = "failed"
                 self._discard()
                 self._unlock()
+                if self._state == "committed":
+                    # the output is in place: an interrupt that arrived during the commit, or comes later,
+                    # must not exit 130/143 ("nothing written"); the command finishes with its own code
+                    global _pending_signal
+                    _pending_signal = None
+                    ignore_signals_from_now()
 
     # -- commit -----------------------------------------------------------------------
 

@@ -231,6 +231,10 @@ class Evidence:
         return f"evidence: holds on {where} ({self.frequency}) for {who}; stability: {self.stability}"
 
 
+def _gain_db(gain: float) -> str:
+    return f"{20 * math.log10(abs(gain)):.2f}" if gain else "-inf"
+
+
 def _fmt(m: float | None) -> str:
     return "none" if m is None or m == math.inf else f"{m:+.2f}"
 
@@ -285,7 +289,7 @@ class Report:
         out = [f"controller: {self.controller}"]
         if self.hf_gain is not None:
             out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
-                       f" ({20 * math.log10(abs(self.hf_gain)):.2f} dB), relative degree {self.relative_degree}")
+                       f" ({_gain_db(self.hf_gain)} dB), relative degree {self.relative_degree}")
         if self.prefilter:
             out.append(f"prefilter:  {self.prefilter}")
         out.append("")

@@ -234,8 +234,10 @@ def _parameter(name, body, path, col):
     spacing = body.get("spacing", "linear")
     if spacing not in ("linear", "log"):
         col.add(f"{path}.spacing", f"expected 'linear' or 'log', got {short(spacing)}")
-    elif spacing == "log" and lo is not None and lo <= 0:
-        col.add(f"{path}.spacing", "log spacing needs a range above 0")
+        return None
+    if spacing == "log" and lo is not None and lo <= 0:
+        col.add(f"{path}.spacing", f"log spacing needs a range above 0 (range starts at {lo:g})")
+        return None
     if nominal is None or lo is None or hi is None or points is None:
         return None
     return Parameter(name, nominal, lo, hi, points, spacing)

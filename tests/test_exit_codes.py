@@ -153,3 +153,26 @@ def test_control_characters_in_names_are_escaped(tmp_path, capsys):
     printed = capsys.readouterr().out
     assert "\x1b" not in printed and "\u202e" not in printed
     assert "\\x1b[2J" in printed and "\\u202e" in printed
+
+
+def test_signal_after_the_output_is_committed_does_not_claim_nothing_was_written(tmp_path):
+    # 130/143 promise that nothing was written; once the files and manifest are in place, an interrupt
+    # lets the command finish with its own exit code
+    out = tmp_path / "out"
+    proc = subprocess.Popen([sys.executable, "-m", "qft_cli.main", "design", GATE, "--out", str(out),
+                             "--points", "300", "--phase-step", "5"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while not (out / ".qft-manifest.json").exists() and time.time() < deadline:
+            time.sleep(0.002)
+        proc.send_signal(signal.SIGTERM)
+        proc.wait(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode in (0, 143)
+    if proc.returncode == 143:       # the signal beat the commit: then nothing may be in place
+        assert _names(out) == []
+    else:
+        assert "summary.json" in _names(out)

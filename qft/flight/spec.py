@@ -276,6 +276,14 @@ def _vehicle(body, col):
     ok &= col.choice(frame, "vehicle.frame", FRAMES) is not None
     if not ok:
         return None
+    try:
+        thrust = float(v["kT"]) * float(v["max_motor_speed_rad_s"]) ** 2
+    except OverflowError:
+        thrust = math.inf
+    if not math.isfinite(thrust) or thrust <= 0:
+        col.add("vehicle.max_motor_speed_rad_s", "kT * max_motor_speed_rad_s^2 (the largest thrust, N) is not a "
+                                                 "finite number above 0")
+        return None
     return Vehicle.for_flight(v["mass_kg"], v["arm_length_m"], v["kT"], v["kQ"], v["Ixx"], v["Iyy"], v["Izz"],
                               v["km"], v["max_motor_speed_rad_s"], frame)
 
