@@ -130,8 +130,14 @@ class _Group(click.Group):
     """The command group: every error a command raises becomes its exit code (also under CliRunner)."""
 
     def invoke(self, ctx):
+        import warnings
+
         try:
-            return super().invoke(ctx)
+            with warnings.catch_warnings():
+                # numpy/scipy numerical warnings (overflow in a tail, an ill-conditioned solve) are not messages
+                # for the user: verdicts and errors say what matters; the filters are restored afterwards
+                warnings.simplefilter("ignore", RuntimeWarning)
+                return super().invoke(ctx)
         except (SystemExit, click.exceptions.Exit):
             raise
         except BaseException as exc:   # noqa: BLE001 - mapped to 2 (input), 3 (bug) or 130
@@ -401,8 +407,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
 def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     """Discrete controller and prefilter for a flight stack, re-verified.
 
-    Exit 0 when every exported loop meets what the continuous design met,
-    1 when one does not (the files are still written, with the figures),
+    Exit 0 when the continuous design passes and every exported loop meets
+    what it met, 1 when not (the files are still written, with the figures),
     2 when the design cannot be exported as asked (nothing is written).
     """
     from qft.export import run_export

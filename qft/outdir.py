@@ -697,6 +697,7 @@ class OutputDir(_Tree):
                     raise self._error(f"is a symlink to {_kind(target.st_mode)}, not a directory")
             elif not stat.S_ISDIR(st.st_mode):
                 raise self._error(f"exists and is {_kind(st.st_mode)}, not a directory")
+        self._created = st is None
         try:
             os.makedirs(p, exist_ok=True)
         except OSError as exc:
@@ -767,6 +768,11 @@ class OutputDir(_Tree):
                     self._state = "failed"
                 self._discard()
                 self._unlock()
+                if self._state != "committed" and getattr(self, "_created", False):
+                    # a folder this run created and wrote nothing into: leave no trace of the failed run
+                    with contextlib.suppress(OSError):
+                        os.unlink(os.path.join(self.target, LOCK_NAME))
+                        os.rmdir(self.target)
                 if self._state == "committed":
                     # the output is in place: an interrupt that arrived during the commit, or comes later,
                     # must not exit 130/143 ("nothing written"); the command finishes with its own code

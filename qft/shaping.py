@@ -44,6 +44,11 @@ if TYPE_CHECKING:
 __all__ = ["ShapingError", "ControllerDesign", "design_controller", "design_prefilter", "admissible_gains"]
 
 
+#: Objective value of a shape not evaluated because the time budget is spent
+#: (above every evaluated value: 1e3 + coverage marks shapes with no admissible gain).
+OVER_BUDGET = 1e6
+
+
 class ShapingError(QFTError):
     """No design was found, or the structure cannot be searched.
 
@@ -417,6 +422,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         key = tuple(np.round(x, 12))
         if key in cache:
             return cache[key]
+        if budget_left() < 0:
+            return OVER_BUDGET          # the budget is spent: no more shapes are evaluated (not cached)
         count[0] += 1
         shape = shape_of(x)
         cov: list[float] = []
@@ -454,7 +461,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
     best_val = min(cache.values()) if cache else None
-    for x in candidates:
+    for n_tried, x in enumerate(candidates):
+        if n_tried and budget_left() < 0:
+            break                       # the best candidate is always verified; the others only within budget
         x = clip(x) if free else x
         shape = shape_of(x)
         hf_unit = abs(high_frequency_gain(_realize(design.realization, shape))[0])

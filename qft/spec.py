@@ -434,6 +434,9 @@ def parse(data, source=None, text=None):
     name = data.get("name", "unnamed")
     if not isinstance(name, str):
         col.add("name", f"expected a string, got {short(name)}")
+    elif any(not ch.isprintable() for ch in name):
+        col.add("name", "control characters (newlines, escapes) are not allowed in a name: it is printed in "
+                        "reports and titles")
     elif len(name) > limits.MAX_NAME_LENGTH:
         col.add("name", f"{len(name)} characters; the limit is {limits.MAX_NAME_LENGTH} (use description: "
                         "for longer text)")

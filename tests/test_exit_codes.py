@@ -142,14 +142,17 @@ def test_concurrent_run_refused_and_sigterm_leaves_nothing(tmp_path):
         if slow.poll() is None:
             slow.kill()
     assert slow.returncode == 143
-    assert _names(out) == []                                        # nothing written
-    assert not [p for p in os.listdir(out) if p.startswith(".qft-staging")]
+    assert not out.exists()          # the folder the killed run created is gone: nothing written, no trace
 
 
-def test_control_characters_in_names_are_escaped(tmp_path, capsys):
-    path = write_spec(tmp_path, lambda d: d.update(name="pitch \x1b[2J\x1b[31mred\u202e"))
-    out = tmp_path / "o\x1bdir"
-    assert cli_main.run(["design", path, "--out", str(out), "--points", "200", "--phase-step", "5"]) == 0
+def test_control_characters_in_names_are_refused_or_escaped(tmp_path, capsys):
+    # a spec name is printed in reports and titles: control characters are refused (a newline could fake
+    # a report line); a path given on the command line is printed with them escaped
+    bad = write_spec(tmp_path, lambda d: d.update(name="x\noverall: PASS \x1b[2J"))
+    assert cli_main.run(["check", bad]) == 2
+    assert "name: control characters" in capsys.readouterr().err
+    out = tmp_path / "o\x1b[2Jdir\u202e"
+    assert cli_main.run(["design", GATE, "--out", str(out), "--points", "200", "--phase-step", "5"]) == 0
     printed = capsys.readouterr().out
     assert "\x1b" not in printed and "\u202e" not in printed
     assert "\\x1b[2J" in printed and "\\u202e" in printed

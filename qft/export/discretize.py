@@ -196,6 +196,11 @@ def discretize(expr: Expression, fs_hz: float, method: str = "tustin", prewarp_r
     if method not in METHODS:
         raise ExportError(f"--method: expected one of {', '.join(METHODS)}, got {method!r}")
     r = expr.rational()
+    if r.delay:
+        raise ExportError(f"{expr}: a controller or prefilter with a dead time cannot be exported as a discrete "
+                          "filter (the dead time is the plant's)")
+    if not np.any(r.num):
+        raise ExportError(f"{expr}: a zero controller or prefilter has nothing to export")
     if r.relative_degree < 0:
         raise ExportError(f"{expr} is improper (relative degree {r.relative_degree}): "
                           "add a realization roll-off (spec key 'realization') before export")

@@ -309,8 +309,11 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         x = np.round(rng.uniform(-0.1, 0.1, 240), 6)
         files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dc, df, torque_limit, x, sosfilt(dc.sos, x),
                                           None if df is None else sosfilt(df.sos, x))
-    passed = not any(failures.values())
-    if not passed:
+    passed = cont.passed and not any(failures.values())
+    if any(failures.values()):
         lines.append("export FAILS: " + "; ".join(f"{k}: {', '.join(v)}" for k, v in failures.items() if v)
                      + " (the continuous design met these)")
+    if not cont.passed:
+        lines.append("export FAILS: the continuous (realized) design itself fails its specs: "
+                     + "; ".join(cont.failures()))
     return ExportResult(files, data, passed, tuple(lines), loops, reports)

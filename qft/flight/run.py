@@ -247,11 +247,16 @@ def _exported_filters(design_path, rate_hz: float, method: str):
 
     The one place that knows the export API.
     """
+    from ..errors import QFTError, SpecError
     from ..export import run_export
     from ..spec import load
 
-    problem, design = load(design_path)
-    return problem, run_export(problem, design, rate_hz, method, targets=("yaml",), points=400).data
+    try:
+        problem, design = load(design_path)
+        return problem, run_export(problem, design, rate_hz, method, targets=("yaml",), points=400).data
+    except QFTError as exc:
+        problems = getattr(exc, "problems", None) or [str(exc)]
+        raise SpecError([f"design: {design_path}: {p}" for p in problems]) from None
 
 
 def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", position: str = "fuzzy",
