@@ -13,18 +13,17 @@ are refused with :class:`qft.outdir.OutputError` (see
 
 from __future__ import annotations
 
-import contextlib
 import csv
 import io
 import json
 import math
 import os
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from typing import Any, Protocol
 
 import numpy as np
 
-from qft.outdir import OutputError, _check_file_target, _show, create_temp_file
+from qft.outdir import atomic_path
 
 __all__ = ["csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text", "write_csv",
            "write_json", "save_figure", "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
@@ -42,65 +41,6 @@ class _HasTable(Protocol):
 
 class _Figure(Protocol):
     def savefig(self, fname: Any, **kwargs: Any) -> Any: ...
-
-
-@contextlib.contextmanager
-def atomic_path(path: str | os.PathLike[str], option: str = "output file") -> Iterator[str]:
-    """Yield a temporary path next to ``path``; rename it over ``path`` on success.
-
-    The folder of ``path`` is created if missing.  If the block raises, the
-    temporary file is removed and ``path`` is untouched.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file.  ``"-"`` is an ordinary file name here.
-    option : str
-        How to name the target in error messages (``"--json"``).
-
-    Yields
-    ------
-    str
-        A new empty file in the same folder, with the suffix of ``path`` and
-        mode ``0o666 & ~umask``; write it (or replace it) inside the block.
-
-    Raises
-    ------
-    OutputError
-        ``path`` is a device, FIFO, socket, folder or under ``/proc``,
-        ``/sys``, ``/dev``; or an ``OSError`` occurred while writing (disk
-        full, no permission).  ``OutputError`` is an ``OSError``.
-
-    Examples
-    --------
-    >>> import tempfile
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     target = os.path.join(d, "out.txt")
-    ...     with atomic_path(target) as tmp:
-    ...         with open(tmp, "w") as fh:
-    ...             _ = fh.write("done\\n")
-    ...     open(target).read()
-    'done\\n'
-    """
-    path = os.fspath(path)
-    _check_file_target(path, option)
-    folder = os.path.dirname(os.path.abspath(path))
-    tmp = None
-    try:
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = create_temp_file(folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
-        os.close(fd)
-        yield tmp
-        os.replace(tmp, path)
-        tmp = None
-    except OSError as exc:
-        if isinstance(exc, OutputError):
-            raise
-        raise OutputError(f"{option} {_show(path)}: cannot write: {exc.strerror or exc}") from exc
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> None:

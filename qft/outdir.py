@@ -51,7 +51,7 @@ from types import TracebackType
 
 from qft.errors import QFTError
 
-__all__ = ["OutputError", "OutputDir", "OutputSubdir", "check_output_file", "write_file_atomic",
+__all__ = ["atomic_path", "OutputError", "OutputDir", "OutputSubdir", "check_output_file", "write_file_atomic",
            "create_temp_file", "current_umask", "install_signal_handlers", "ignore_signals_from_now",
            "deferred_signals", "escape_control", "LOCK_NAME", "MANIFEST_NAME", "STAGING_PREFIX"]
 
@@ -305,6 +305,65 @@ def _write_fd(fd: int, data: bytes) -> None:
         view = view[n:]
 
 
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], option: str = "output file") -> Iterator[str]:
+    """Yield a temporary path next to ``path``; rename it over ``path`` on success.
+
+    The folder of ``path`` is created if missing.  If the block raises, the
+    temporary file is removed and ``path`` is untouched.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        Target file.  ``"-"`` is an ordinary file name here.
+    option : str
+        How to name the target in error messages (``"--json"``).
+
+    Yields
+    ------
+    str
+        A new empty file in the same folder, with the suffix of ``path`` and
+        mode ``0o666 & ~umask``; write it (or replace it) inside the block.
+
+    Raises
+    ------
+    OutputError
+        ``path`` is a device, FIFO, socket, folder or under ``/proc``,
+        ``/sys``, ``/dev``; or an ``OSError`` occurred while writing (disk
+        full, no permission).  ``OutputError`` is an ``OSError``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> with tempfile.TemporaryDirectory() as d:
+    ...     target = os.path.join(d, "out.txt")
+    ...     with atomic_path(target) as tmp:
+    ...         with open(tmp, "w") as fh:
+    ...             _ = fh.write("done\\n")
+    ...     open(target).read()
+    'done\\n'
+    """
+    path = os.fspath(path)
+    _check_file_target(path, option)
+    folder = os.path.dirname(os.path.abspath(path))
+    tmp = None
+    try:
+        os.makedirs(folder, exist_ok=True)
+        fd, tmp = create_temp_file(folder, prefix=".tmp-", suffix=os.path.splitext(path)[1])
+        os.close(fd)
+        yield tmp
+        os.replace(tmp, path)
+        tmp = None
+    except OSError as exc:
+        if isinstance(exc, OutputError):
+            raise
+        raise OutputError(f"{option} {_show(path)}: cannot write: {exc.strerror or exc}") from exc
+    finally:
+        if tmp is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(tmp)
+
+
 def write_file_atomic(path: str | os.PathLike[str], text: str, option: str = "--json") -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically, or to standard output for ``"-"``.
 
@@ -343,27 +402,13 @@ def write_file_atomic(path: str | os.PathLike[str], text: str, option: str = "--
         sys.stdout.write(text)
         sys.stdout.flush()
         return
-    _check_file_target(p, option)
-    folder = os.path.dirname(os.path.abspath(p))
-    tmp = None
-    try:
-        os.makedirs(folder, exist_ok=True)
-        fd, tmp = create_temp_file(folder, prefix=".tmp-", suffix=os.path.splitext(p)[1])
+    with atomic_path(p, option) as tmp:
+        fd = os.open(tmp, os.O_WRONLY | os.O_TRUNC | os.O_CLOEXEC)
         try:
             _write_fd(fd, text.encode("utf-8"))
             os.fsync(fd)
         finally:
             os.close(fd)
-        os.replace(tmp, p)
-        tmp = None
-    except OSError as exc:
-        if isinstance(exc, OutputError):
-            raise
-        raise OutputError(f"{option} {_show(p)}: cannot write: {exc.strerror or exc}") from exc
-    finally:
-        if tmp is not None:
-            with contextlib.suppress(OSError):
-                os.unlink(tmp)
 
 
 # ----------------------------------------------------------------------------- signals
