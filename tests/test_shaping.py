@@ -150,7 +150,7 @@ def test_failed_search_says_what_it_found_and_exits_1(tmp_path):
     res = CliRunner().invoke(cli, ["design", str(path), "--auto", "--time-budget", "3", "--out", str(out)])
     assert res.exit_code == 1, res.output
     assert "no design: the search found no design" in res.output
-    assert not [p for p in out.iterdir() if not p.name.startswith(".qft")]
+    assert not out.exists()          # nothing written, not even the folder
 
 
 @pytest.mark.slow
