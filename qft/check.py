@@ -20,7 +20,7 @@ import numpy as np
 from .bounds import forbidden_intervals, union
 from .errors import SpecError
 from .limits import check_check_work
-from .loop import ContinuousLoop, Design, Loop, continuous_stability, high_frequency_gain
+from .loop import ContinuousLoop, Design, Loop, high_frequency_gain
 from .report import (
     DenseGrid,
     DesignFrequencyRow,
@@ -29,14 +29,13 @@ from .report import (
     Report,
     SpecResult,
     Spread,
-    Stability,
     WholeAxis,
     WorstPoint,
     json_clean,
 )
 from .spectypes import SPEC_TABLE, TRACKING
 
-__all__ = ["Report", "check_design", "check_problem", "closed_loop_values", "dense_grid", "stability",
+__all__ = ["Report", "check_design", "check_problem", "closed_loop_values", "dense_grid",
            "rolloff_cost", "RolloffCost", "as_loop", "high_frequency_gain", "EQUALITY_TOL_DB"]
 
 #: Margins within this many dB of zero count as equality.  Tracking corridors
@@ -64,11 +63,6 @@ def closed_loop_values(spec_type, P, C):
     if kind is None or kind.value is None:
         raise ValueError(spec_type)
     return kind.value(P, C)
-
-
-def stability(problem, controller_expr) -> Stability:
-    """Closed-loop stability of every plant of ``problem`` with a continuous controller expression."""
-    return continuous_stability(problem.plant, controller_expr)
 
 
 def as_loop(design_or_loop) -> Loop:

@@ -23,7 +23,7 @@ __all__ = ["MAX_BOUND_VALUES", "BLOCK_BYTES_PER_VALUE",
     "MAX_POINTS_PER_PARAMETER", "MAX_PARAMETERS", "MAX_PLANTS", "MAX_FREQUENCIES", "MIN_OMEGA_RAD_S",
     "MAX_OMEGA_RAD_S", "MAX_SPECS", "MAX_ELEMENTS", "MIN_FREE", "MAX_FREE", "MIN_ELEMENT_VALUE",
     "MAX_ELEMENT_VALUE", "MAX_EXPRESSION_LENGTH", "MAX_EXPRESSION_DEPTH", "MAX_EXPONENT", "MAX_DEGREE",
-    "MAX_COEFFICIENT", "MAX_WORK_BYTES", "MAX_WORK_VALUES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
+    "MAX_COEFFICIENT", "MAX_WORK_BYTES", "BYTES_PER_VALUE", "REFINE_POINTS", "Work",
     "estimate_work", "check_work", "check_problem_work", "check_bounds_work", "check_check_work",
 ]
 
@@ -50,7 +50,8 @@ MAX_POINTS_PER_PARAMETER = 1000
 #: Plants in the set (grid product plus the nominal).  10^4 plants (e.g. 100 x
 #: 100) must pass; the plant table, templates (n_plants x n_freqs complex) and
 #: the per-plant stability test grow linearly, and 10^5 keeps the set itself
-#: under ~100 MB.  The bound engine's own memory is limited by MAX_WORK_VALUES.
+#: under ~100 MB.  The bound engine works in blocks (memory bounded) and its
+#: work is limited by MAX_BOUND_VALUES.
 MAX_PLANTS = 100_000
 #: Design frequencies.  QFT designs use 5 to 20; every one multiplies the
 #: bound engine's work.
@@ -115,8 +116,6 @@ MAX_WORK_BYTES = 2.0e9
 #: checker (plants x dense grid points, refinement included): 36 measured on
 #: 10^4 plants x 1000 points (785 MB), 58 on 2501 plants x 5000 points.
 BYTES_PER_VALUE = {"bounds": 48.0, "tracking": 20.0, "check": 60.0}
-#: The same limit as a count of values for the costliest kind (weight-spec bounds).
-MAX_WORK_VALUES = int(MAX_WORK_BYTES / BYTES_PER_VALUE["bounds"])
 #: The bound engine evaluates its rows (plants, or plant pairs for tracking)
 #: in blocks of ``qft.bounds.BLOCK_VALUES`` rows x phases, so its memory no
 #: longer grows with the plant count: ~50 bytes per value of one block, plus
