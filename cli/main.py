@@ -37,10 +37,8 @@ MIN_PHASE_STEP_DEG = 0.01
 
 
 def _echo_problems(exc) -> None:
-    from qft.outdir import escape_control
-
+    """One line per problem (``_say`` escapes control characters)."""
     problems = getattr(exc, "problems", None) or [str(exc)]
-    problems = [escape_control(p) for p in problems]
     if len(problems) > 1:
         click.echo(f"error: {len(problems)} problem(s) in the input:", err=True)
         for p in problems:
@@ -206,11 +204,10 @@ def bounds(spec, out, phase_step, svg):
 
 def _write_json_option(path, data):
     """``--json FILE`` (``-`` for stdout), refused for devices, FIFOs and /proc paths."""
-    import json
-
+    from qft.io import json_text
     from qft.outdir import write_file_atomic
 
-    text = json.dumps(data, indent=2, allow_nan=False) + "\n"
+    text = json_text(data)
     if path == "-":
         click.echo(text, nl=False)
     else:
@@ -286,11 +283,10 @@ def check(spec, controller, prefilter, json_path, points, time_dir, certify, cer
 
 
 def _json_text(data):
-    import json
-
+    from qft.io import json_text
     from qft.report import json_clean
 
-    return json.dumps(json_clean(data), indent=2, allow_nan=False) + "\n"
+    return json_text(json_clean(data))
 
 
 def _progress_bar(length, label):

@@ -25,8 +25,8 @@ import numpy as np
 
 from qft.outdir import atomic_path
 
-__all__ = ["csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text", "write_csv",
-           "write_json", "save_figure", "write_bounds_csv", "read_bounds_csv", "write_templates_csv", "BOUNDS_HEADER"]
+__all__ = ["json_text", "csv_text", "bounds_csv_text", "templates_csv_text", "atomic_path", "write_text",
+           "write_csv", "write_json", "read_bounds_csv", "BOUNDS_HEADER"]
 
 BOUNDS_HEADER = ("spec", "omega", "phase_deg", "forbidden_lo_db", "forbidden_hi_db")
 
@@ -37,10 +37,6 @@ class _HasRows(Protocol):
 
 class _HasTable(Protocol):
     def table(self) -> tuple[Sequence[str], Iterable[Sequence[Any]]]: ...
-
-
-class _Figure(Protocol):
-    def savefig(self, fname: Any, **kwargs: Any) -> Any: ...
 
 
 def write_text(path: str | os.PathLike[str], text: str) -> None:
@@ -56,9 +52,10 @@ def write_text(path: str | os.PathLike[str], text: str) -> None:
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_text(os.path.join(d, "a.txt"), "x\\n")
-    ...     open(os.path.join(d, "a.txt")).read()
+    ...     Path(os.path.join(d, "a.txt")).read_text()
     'x\\n'
     """
     with atomic_path(path) as tmp:
@@ -92,9 +89,10 @@ def write_csv(path: str | os.PathLike[str], header: Sequence[str], rows: Iterabl
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_csv(os.path.join(d, "t.csv"), ["omega", "mag_db"], [(1.0, float("-inf"))])
-    ...     open(os.path.join(d, "t.csv")).read()
+    ...     Path(os.path.join(d, "t.csv")).read_text()
     'omega,mag_db\\n1.0,-inf\\n'
     """
     write_text(path, csv_text(header, rows))
@@ -113,51 +111,24 @@ def write_json(path: str | os.PathLike[str], data: Any) -> None:
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_json(os.path.join(d, "r.json"), {"passed": True})
-    ...     open(os.path.join(d, "r.json")).read()
+    ...     Path(os.path.join(d, "r.json")).read_text()
     '{\\n  "passed": true\\n}\\n'
     """
-    write_text(path, json.dumps(data, indent=2, allow_nan=False) + "\n")
+    write_text(path, json_text(data))
 
 
-def save_figure(fig: _Figure, path: str | os.PathLike[str], **kwargs: Any) -> None:
-    """``fig.savefig`` through a temporary file (format from ``path``'s suffix).
-
-    Parameters
-    ----------
-    fig : matplotlib.figure.Figure
-        The figure to save.
-    path : str or os.PathLike
-        Target file; its suffix (``.png``, ``.svg``) picks the format, ``png`` if none.
-    **kwargs
-        Passed to ``savefig`` (``dpi``, ``bbox_inches`` ...).
+def json_text(data: Any) -> str:
+    """``data`` as the indented JSON text every qft JSON file holds; NaN and infinities are refused.
 
     Examples
     --------
-    >>> import tempfile
-    >>> from matplotlib.figure import Figure
-    >>> with tempfile.TemporaryDirectory() as d:
-    ...     save_figure(Figure(), os.path.join(d, "f.svg"))
-    ...     open(os.path.join(d, "f.svg")).read(5)
-    '<?xml'
+    >>> json_text({"passed": True})
+    '{\\n  "passed": true\\n}\\n'
     """
-    fmt = os.path.splitext(os.fspath(path))[1].lstrip(".") or "png"
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format=fmt, **kwargs)
-
-
-def write_bounds_csv(path: str | os.PathLike[str], bounds: _HasRows) -> None:
-    """Write ``bounds.csv`` (columns :data:`BOUNDS_HEADER`; omega in rad/s, phase in deg, dB).
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file.
-    bounds : qft.bounds.Bounds
-        Bounds whose ``rows()`` give ``(spec, omega, phase_deg, lo_db, hi_db)``.
-    """
-    write_csv(path, BOUNDS_HEADER, bounds.rows())
+    return json.dumps(data, indent=2, allow_nan=False) + "\n"
 
 
 def read_bounds_csv(path: str | os.PathLike[str]) -> list[tuple[str, float, float, float, float]]:
@@ -166,7 +137,7 @@ def read_bounds_csv(path: str | os.PathLike[str]) -> list[tuple[str, float, floa
     Parameters
     ----------
     path : str or os.PathLike
-        A file written by :func:`write_bounds_csv`.
+        A ``bounds.csv`` (as :func:`bounds_csv_text` renders it).
 
     Returns
     -------
@@ -181,6 +152,7 @@ def read_bounds_csv(path: str | os.PathLike[str]) -> list[tuple[str, float, floa
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     p = os.path.join(d, "bounds.csv")
     ...     write_csv(p, BOUNDS_HEADER, [("all", 1.0, -180.0, -3.0, float("inf"))])
@@ -193,20 +165,6 @@ def read_bounds_csv(path: str | os.PathLike[str]) -> list[tuple[str, float, floa
         if header != BOUNDS_HEADER:
             raise ValueError(f"{path}: unexpected header {header}")
         return [(r[0], float(r[1]), float(r[2]), float(r[3]), float(r[4])) for r in reader]
-
-
-def write_templates_csv(path: str | os.PathLike[str], templates: _HasTable) -> None:
-    """Write ``templates.csv``: omega [rad/s], parameters, is_nominal, mag_db [dB], phase_deg [deg].
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        Target file.
-    templates : qft.templates.TemplateSet
-        Templates whose ``table()`` gives ``(header, rows)``.
-    """
-    header, rows = templates.table()
-    write_csv(path, header, rows)
 
 
 def csv_text(header: Sequence[str], rows: Iterable[Sequence[Any]]) -> str:

@@ -191,6 +191,7 @@ def create_temp_file(folder: str, prefix: str = _TMP_PREFIX, suffix: str = "") -
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     fd, p = create_temp_file(d, suffix=".json")
     ...     os.close(fd)
@@ -335,12 +336,13 @@ def atomic_path(path: str | os.PathLike[str], option: str = "output file") -> It
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     target = os.path.join(d, "out.txt")
     ...     with atomic_path(target) as tmp:
     ...         with open(tmp, "w") as fh:
     ...             _ = fh.write("done\\n")
-    ...     open(target).read()
+    ...     Path(target).read_text()
     'done\\n'
     """
     path = os.fspath(path)
@@ -390,9 +392,10 @@ def write_file_atomic(path: str | os.PathLike[str], text: str, option: str = "--
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     write_file_atomic(os.path.join(d, "r.json"), "{}\\n")
-    ...     open(os.path.join(d, "r.json")).read()
+    ...     Path(os.path.join(d, "r.json")).read_text()
     '{}\\n'
     """
     import sys
@@ -664,6 +667,7 @@ class OutputDir(_Tree):
     Examples
     --------
     >>> import tempfile
+    >>> from pathlib import Path
     >>> with tempfile.TemporaryDirectory() as d:
     ...     with OutputDir(os.path.join(d, "run"), command="demo") as out:
     ...         _ = out.write_text("summary.txt", "ok\\n")
