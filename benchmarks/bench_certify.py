@@ -5,7 +5,7 @@ Run from the repository root:  python benchmarks/bench_certify.py
 Prints, in one run (median of repeats), the time of
 - the old grid check (``qft.check.check_design``: every grid plant on the
   dense grid, closed-loop roots of every grid plant), the baseline;
-- ``certify_box`` (every weight spec but tracking) plus
+- ``certify_box`` (every spec, tracking included) plus
   ``certify_box_stability`` on specs/pitch_handshaped.yaml (target <= 10 s);
 - the refutation of the notched design of specs/flexible_mode.yaml, and the
   proof of its gain-stabilized design (target <= 60 s);
@@ -58,9 +58,9 @@ def main(repeats=3):
         rows.append((f"{name} (whole-axis check {grid})", t_dense, t_axis, t_cert, f"{v.status}/{s.status}", target))
 
     problem, design = qft.load(os.path.join(ROOT, "specs", "pitch_handshaped.yaml"))
-    labels = [s.label for s in problem.specs if s.type != "tracking"]
+    labels = [s.label for s in problem.specs]
     measure("pitch_handshaped " + "+".join(labels) + " + stability", problem, design.loop(), labels, TARGET_PITCH_S)
-    t_track, (v, _) = median_time(lambda: certify_all(problem, design.loop(), ["tracking"], 5.0), 1)
+    t_track, (v, _) = median_time(lambda: certify_all(problem, design.loop(), ["tracking"], 10.0), repeats)
     problem, design = qft.load(os.path.join(ROOT, "specs", "flexible_mode.yaml"))
     measure("flexible_mode notched", problem, design.loop(), None, None)
     measure("flexible_mode gain-stabilized", problem, design.with_filters(controller=FLEX_ROBUST).loop(), None,
@@ -73,8 +73,9 @@ def main(repeats=3):
     for name, td, ta, tc, verdict, target in rows:
         tgt = "" if target is None else f"<= {target:g} s {'met' if tc <= target else 'NOT met'}"
         print(f"{name:<70} {td:8.3f} {ta:8.3f} {ta / td:10.2f} {tc:7.3f} {tc / td:9.2f} {verdict:>22}  {tgt}")
-    print(f"pitch_handshaped tracking over the box, 5 s budget: {v.status} "
-          f"(the corridor closes at DC; proven margin >= {v.specs[0].proven_margin_db:.3g} dB)")
+    s = v.specs[0]
+    print(f"pitch_handshaped tracking alone over the box: {s.status} in {t_track:.3f} s (the corridor closes at "
+          f"DC; worst margin found {s.worst_margin_db:.3g} dB on {s.omega_span[0]:g} to {s.omega_span[1]:g} rad/s)")
 
 
 if __name__ == "__main__":

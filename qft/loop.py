@@ -24,7 +24,7 @@ import numpy as np
 
 from .errors import ExpressionError, SpecError
 from .expr import Expression
-from .report import Stability, UnstablePlant
+from .report import PlantStability, Stability, UnstablePlant
 
 if TYPE_CHECKING:
     from .plant import Plant
@@ -80,32 +80,45 @@ def continuous_stability(plant: Plant, controller: Expression) -> Stability:
             # D(s) + N(s) e^{-s tau} with deg N > deg D is of advanced type: infinitely many roots with Re s > 0
             return Stability(False, False, tuple(UnstablePlant(plant.parameters_of(i), math.inf)
                                                  for i in range(plant.n_plants)), plant.n_plants, math.inf,
-                             "an improper loop with a dead time (advanced type): unstable")
+                             "an improper loop with a dead time (advanced type): unstable",
+                             plants=tuple(PlantStability(plant.parameters_of(i), False, "advanced-type loop",
+                                                         "improper with a dead time: infinitely many roots in "
+                                                         "Re s > 0", math.inf) for i in range(plant.n_plants)))
         return family_delay_stability(_PlantSet(plant), C)
-    unstable, nominal_stable, worst = [], True, -math.inf
+    unstable, nominal_stable, worst, pole_re = [], True, -math.inf, []
+    unstable_idx: set[int] = set()
     for i, r in enumerate(rationals):
         L = C * r
         poles = np.roots(np.polyadd(L.num, L.den))
         re = float(poles.real.max()) if poles.size else -math.inf
+        pole_re.append(re)
         worst = max(worst, re)
         tol = STABILITY_REL_TOL * max(1.0, float(np.abs(poles).max()) if poles.size else 1.0)
         if not re < -tol:
             unstable.append(UnstablePlant(plant.parameters_of(i), re))
+            unstable_idx.add(i)
             if i == 0:
                 nominal_stable = False
     method = "roots of num(CP) + den(CP), cross-checked by an exact Routh-Hurwitz count"
     if improper:
         # the exact count is written for proper loops; the closed-loop polynomial is still num + den
+        records = tuple(PlantStability(plant.parameters_of(i), i not in unstable_idx, "closed-loop roots (np.roots)",
+                                       "an improper loop: no exact cross-check", re)
+                        for i, re in enumerate(pole_re))
         return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst,
-                         "roots of num(CP) + den(CP) (an improper loop: no exact cross-check)")
+                         "roots of num(CP) + den(CP) (an improper loop: no exact cross-check)", plants=records)
     exact = family_delay_stability(_PlantSet(plant), C)
+    records = tuple(replace(rec, how=rec.how + ", roots cross-check",
+                                        detail=f"{rec.detail}; rightmost root (np.roots) {re:.6g}",
+                                        max_pole_real=re)
+                    for rec, re in zip(exact.plants, pole_re))
     same = {tuple(sorted(u.parameters.items())) for u in unstable} == \
         {tuple(sorted(u.parameters.items())) for u in exact.unstable_plants}
     if not same:
         # the exact count decides; the float roots only estimate the pole real parts
         return Stability(exact.passed, exact.nominal_stable, exact.unstable_plants, plant.n_plants, worst,
-                         method + " (the float roots disagreed: the exact count decides)")
-    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, method)
+                         method + " (the float roots disagreed: the exact count decides)", plants=records)
+    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, method, plants=records)
 
 
 class Loop:

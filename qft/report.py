@@ -12,11 +12,13 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin",
-           "WorstPoint", "Spread", "SpecResult", "DesignFrequencyRow", "DenseGrid", "Report", "json_clean"]
+           "WorstPoint", "Spread", "SpecResult", "PlantStability", "DesignFrequencyRow", "DenseGrid", "Report",
+           "json_clean"]
 
 #: Version of the JSON rendering; 2 added ``report_version`` itself, the loop
-#: ``kind`` and ``evidence`` (fields of version 1 are unchanged).
-REPORT_VERSION = 2
+#: ``kind`` and ``evidence`` (fields of version 1 are unchanged); 3 added
+#: ``stability.per_plant`` (how each plant's stability was decided).
+REPORT_VERSION = 3
 
 
 def json_clean(x: Any) -> Any:
@@ -46,8 +48,29 @@ class UnstablePlant:
 
 
 @dataclass(frozen=True)
+class PlantStability:
+    """How closed-loop stability of one plant was established.
+
+    ``how`` is the method's short name (``exact root count``, ``Nyquist``,
+    ``eigenvalues``, ``not decided`` ...), ``detail`` its evidence (``Z = P + N_cw =
+    0 + 0``, ``max |z| = 0.98``); ``max_pole_real`` the rightmost closed-loop
+    pole's real part (1/s) where it was computed.
+    """
+
+    parameters: dict
+    stable: bool
+    how: str
+    detail: str
+    max_pole_real: float
+
+    def to_dict(self) -> dict:
+        return json_clean({"parameters": dict(self.parameters), "stable": self.stable, "how": self.how,
+                           "detail": self.detail, "max_pole_real": self.max_pole_real})
+
+
+@dataclass(frozen=True)
 class Stability:
-    """Closed-loop stability of every plant of the set."""
+    """Closed-loop stability of every plant of the set (``plants``: one record per plant, how it was decided)."""
 
     passed: bool
     nominal_stable: bool
@@ -56,6 +79,7 @@ class Stability:
     max_pole_real: float
     method: str
     max_pole_abs: float | None = None
+    plants: tuple[PlantStability, ...] = ()
 
     def to_dict(self) -> dict:
         d: dict = {"passed": self.passed, "nominal_stable": self.nominal_stable,
@@ -63,6 +87,7 @@ class Stability:
                    "max_pole_real": self.max_pole_real, "method": self.method}
         if self.max_pole_abs is not None:
             d["max_pole_abs"] = self.max_pole_abs
+        d["per_plant"] = [p.to_dict() for p in self.plants]
         return d
 
 

@@ -225,13 +225,71 @@ def test_pitch_handshaped_stability_and_input_disturbance_proved_over_the_box():
     assert st_v.status == "proved", st_v.specs[0].method
 
 
-def test_pitch_handshaped_tracking_stays_inconclusive_at_its_dc_equality():
-    # TL(0) = TU(0) = 1 and F(0) T(0) = 1: the corridor closes at DC, margin 3e-9 dB at 0.01 rad/s
+def test_pitch_handshaped_tracking_proved_over_the_box_although_the_corridor_closes_at_dc():
+    # TL(0) = TU(0) = 1 and F(0) T(0) = 1: the corridor closes at DC, margin 3e-9 dB at 0.01 rad/s;
+    # the corridor polynomials cancel the DC value symbolically, so the band is proved
     problem, design = qft.load(PITCH)
-    v = certify_box(problem, design.loop(), ["tracking"], time_budget_s=1.0)
+    v = certify_box(problem, design.loop(), ["tracking"], time_budget_s=10.0)
     s = v.specs[0]
-    assert s.status == "inconclusive"
-    assert -1e-3 < s.proven_margin_db <= s.worst_margin_db < 1e-6
+    assert s.status == "proved", s
+    assert s.omega_span == (0.01, 400.0) and not s.whole_axis      # tracking: its band only
+    assert 0 < s.worst_margin_db < 1e-6
+
+
+def _random_regions(problem, rng, n, w_lo, w_hi):
+    box = {p.name: (min(p.lo, p.hi), max(p.lo, p.hi)) for p in problem.plant.parameters}
+    names = problem.plant.names
+    lo = np.array([box[k][0] for k in names])
+    hi = np.array([box[k][1] for k in names])
+    u = rng.random((n, 2, lo.size))
+    plo = lo + (hi - lo) * u.min(axis=1)
+    phi = lo + (hi - lo) * u.max(axis=1) ** rng.uniform(0.2, 8, (n, lo.size))
+    phi = np.maximum(phi, plo)
+    lw = rng.uniform(math.log10(w_lo), math.log10(w_hi), (n, 2))
+    lw.sort(axis=1)
+    lw[:, 1] = lw[:, 0] + (lw[:, 1] - lw[:, 0]) * rng.random(n) ** 3
+    return plo, phi, 10 ** lw[:, 0], 10 ** lw[:, 1]
+
+
+@pytest.mark.parametrize("spec_file", ["pitch_handshaped.yaml", "pitch_auto.yaml", "toolbox_ex2_auto.yaml"])
+def test_corridor_bound_is_above_every_sampled_point_of_its_region(spec_file):
+    # oracle: direct floating evaluation of max(|F T|/|TU|, |TL|/|F T|) at random points of random regions
+    from qft.certify.box import _Model
+    from qft.certify.corridor import CorridorBound
+
+    problem, design = qft.load(os.path.join(ROOT, "specs", spec_file))
+    loop = design.loop()
+    spec = problem.spec("tracking")
+    bound = CorridorBound(problem.plant, loop.controller, loop.prefilter, spec.upper, spec.lower)
+    model = _Model(problem, loop, spec)
+    rng = np.random.default_rng(7)
+    f = problem.frequencies
+    plo, phi, wlo, whi = _random_regions(problem, rng, 400, f.min() / 10, f.max())
+    ub = bound.upper_ratio(plo, phi, wlo, whi)
+    assert np.isfinite(ub).sum() > 100                    # the bound is informative on many regions
+    for _ in range(20):
+        t = rng.random(plo.shape)
+        p = plo + (phi - plo) * t
+        w = wlo * (whi / wlo) ** rng.random(wlo.size)
+        ratio, _, _ = model.point(p, w)
+        assert np.all(ratio <= ub * (1 + 1e-12)), float(np.max(ratio / ub))
+    # degenerate regions: the bound is the point value to rounding
+    p = 0.5 * (plo + phi)
+    ub0 = bound.upper_ratio(p, p, wlo, wlo)
+    ratio, _, _ = model.point(p, wlo)
+    ok = np.isfinite(ub0)
+    assert np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
+
+
+def test_corridor_refutes_a_prefilter_with_the_wrong_dc_gain():
+    # F(0) = 1.001 puts |F T| above TU(0) = 1 at the band's low end for every plant: refuted near 0.01 rad/s
+    problem, design = qft.load(PITCH)
+    loop = design.with_filters(
+        prefilter="1.001*(s/100 + 1)*(s/400 + 1)/((s/6 + 1)*(s/10 + 1))").loop()
+    v = certify_box(problem, loop, ["tracking"], time_budget_s=10.0)
+    s = v.specs[0]
+    assert s.status == "refuted" and s.counterexample is not None
+    assert s.counterexample.omega < 0.1 and s.counterexample.value > s.counterexample.limit
 
 
 # --- the flexible mode -------------------------------------------------------------------------

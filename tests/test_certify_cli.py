@@ -48,11 +48,18 @@ def test_robust_design_proved_over_the_box(tmp_path, capsys):
     assert data["certify"]["status"] == "proved" and data["evidence"]["box_certified"] is True
 
 
-@pytest.mark.slow
-def test_inconclusive_is_not_a_pass(capsys):
-    # pitch_handshaped: stability and input disturbance are proved over the box; the tracking corridor
-    # closes at DC and the branch and bound cannot prove its 3e-9 dB margin: exit 1, and it says why
+def test_pitch_handshaped_proved_on_every_spec(capsys):
+    # the DC-closing tracking corridor included (the corridor polynomials cancel its DC value)
     assert cli_main.run(["check", os.path.join(SPECS, "pitch_handshaped.yaml"), "--points", "300", "--certify",
-                         "--certify-budget", "4"]) == 1
+                         "--certify-budget", "10"]) == 0
+    out = capsys.readouterr().out
+    assert "PROVED" in out and "overall: PASS" in out
+
+
+def test_inconclusive_is_not_a_pass(capsys):
+    # toolbox_ex2_auto: tracking margin +0.004 dB near 19 rad/s over a 10x gain and pole range; a 2 s
+    # budget does not prove it: exit 1, and it says why
+    assert cli_main.run(["check", os.path.join(SPECS, "toolbox_ex2_auto.yaml"), "--points", "300", "--certify",
+                         "--certify-budget", "2"]) == 1
     out = capsys.readouterr().out
     assert "INCONCLUSIVE" in out and "tracking" in out and "overall: FAIL" in out

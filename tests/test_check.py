@@ -105,7 +105,7 @@ def test_tracking_envelope_and_prefilter_dc_warning():
 
 def test_handshaped_pitch_design_passes_and_report_fields():
     d = check_design(*qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))).to_dict()
-    assert d["passed"] is True and d["report_version"] == 2
+    assert d["passed"] is True and d["report_version"] == 3
     assert {"passed", "specs", "stability", "design_frequencies"} <= set(d)
     for s in d["specs"]:
         assert {"type", "passed", "worst", "design_frequencies"} <= set(s)
@@ -113,6 +113,22 @@ def test_handshaped_pitch_design_passes_and_report_fields():
         for row in s["design_frequencies"]:
             assert {"omega", "margin_db", "passed"} <= set(row)
     assert d["stability"]["passed"] and d["stability"]["unstable_plants"] == []
+    # per plant: how stability was decided (report_version 3)
+    per = d["stability"]["per_plant"]
+    assert len(per) == d["stability"]["n_plants"] == 37
+    assert all(r["stable"] and r["how"].startswith("exact root count") and r["max_pole_real"] < 0 for r in per)
+
+
+def test_per_plant_stability_records_name_the_method_and_the_unstable_plants():
+    # a dead time: each plant by the Nyquist count; a gain too high: the unstable plants are marked
+    p, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    from qft.loop import continuous_stability
+
+    st = continuous_stability(p.plant, qft.Expression.parse("2*(s/6 + 1)^2*(s + 1)/s*exp(-0.004*s)"))
+    assert {r.how for r in st.plants} == {"Nyquist count, exact dead time"} and all(r.stable for r in st.plants)
+    st = continuous_stability(p.plant, qft.Expression.parse("2*(s/6 + 1)^2*(s + 1)/s*exp(-0.05*s)"))
+    marked = {tuple(sorted(r.parameters.items())) for r in st.plants if not r.stable}
+    assert marked == {tuple(sorted(u.parameters.items())) for u in st.unstable_plants} and marked
 
 
 def test_override_controller():

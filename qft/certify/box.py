@@ -61,6 +61,7 @@ from ..loop import continuous_stability
 from ..plant import Plant
 from ..report import json_clean
 from ..spectypes import TRACKING
+from .corridor import CorridorBound
 from .interval import (
     Disc,
     PowerLaw,
@@ -461,6 +462,27 @@ def _counterexample(model, p, w) -> Counterexample | None:
     return Counterexample(env, float(w), value, limit, model.quantity)
 
 
+def _upper_bound(model, problem, loop, spec):
+    """The region bound: the disc enclosure, and for tracking the smaller of it and the corridor polynomials.
+
+    The corridor bound (:class:`qft.certify.corridor.CorridorBound`) cancels
+    the common DC value of ``|F T|``, ``TU`` and ``TL`` symbolically, so the
+    low end of the band, where the corridor closes, is proved; both bounds are
+    rigorous, so their minimum is.
+    """
+    if spec.type != TRACKING:
+        return model.upper_ratio
+    try:
+        corridor = CorridorBound(problem.plant, loop.controller, loop.prefilter, spec.upper, spec.lower)
+    except UnsupportedExpressionError:
+        return model.upper_ratio
+
+    def upper(plo, phi, wlo, whi):
+        return np.minimum(model.upper_ratio(plo, phi, wlo, whi), corridor.upper_ratio(plo, phi, wlo, whi))
+
+    return upper
+
+
 def _certify_spec(problem, loop, spec, budget_s, omega_span) -> SpecVerdict:
     t0 = time.perf_counter()
     deadline = t0 + budget_s
@@ -507,7 +529,7 @@ def _certify_spec(problem, loop, spec, budget_s, omega_span) -> SpecVerdict:
             ce = _counterexample(model, g_p, g_w)
             if ce is not None:
                 return verdict("refuted", ce, -math.inf, -_db(g_ratio), span, whole, 0, method + "; a grid plant")
-        res = _bnb(model.upper_ratio, model.point, lo, hi, span, deadline)
+        res = _bnb(_upper_bound(model, problem, loop, spec), model.point, lo, hi, span, deadline)
     except UnsupportedExpressionError as exc:
         return verdict("inconclusive", None, -math.inf, math.nan, span, whole, 0, f"not enclosed: {exc}")
     worst = max(g_ratio, res.worst_ratio)

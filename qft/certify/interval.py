@@ -344,40 +344,52 @@ def _upr(x):
     return np.where(np.isnan(out), _INF, out)
 
 
+def _pad(a: np.ndarray, n: int, batch: tuple) -> np.ndarray:
+    """``a`` (coefficients first) zero-padded to ``n`` coefficients and broadcast to ``batch``."""
+    out = np.zeros((n,) + batch)
+    out[: a.shape[0]] = a.reshape(a.shape + (1,) * (1 + len(batch) - a.ndim))
+    return out
+
+
 @dataclass(frozen=True)
 class IntervalPoly:
-    """A polynomial in ``s`` with interval coefficients, **lowest power first** (``lo[k] <= a_k <= hi[k]``)."""
+    """A polynomial in ``s`` with interval coefficients, **lowest power first** (``lo[k] <= a_k <= hi[k]``).
+
+    ``lo`` and ``hi`` have shape ``(K,)`` or ``(K, N)``: a batch of ``N``
+    polynomials (one per parameter sub-box) shares the coefficient axis 0;
+    arithmetic broadcasts the batch axes.  The tail and degree helpers
+    (:meth:`degree`, :meth:`lowest`, :meth:`excludes_zero`) treat a batch as
+    one polynomial whose coefficient is zero only where it is zero for all.
+    """
 
     lo: np.ndarray
     hi: np.ndarray
 
     @classmethod
     def const(cls, lo, hi=None) -> IntervalPoly:
-        return cls(np.array([float(lo)]), np.array([float(lo if hi is None else hi)]))
+        lo_a = np.asarray(lo, dtype=float)
+        hi_a = lo_a if hi is None else np.asarray(hi, dtype=float)
+        return cls(lo_a[None, ...].copy(), hi_a[None, ...].copy())
+
+    @property
+    def batch(self) -> tuple:
+        return tuple(self.lo.shape[1:])
 
     def trim(self) -> IntervalPoly:
-        nz = np.flatnonzero((self.lo != 0) | (self.hi != 0))
+        nonzero = ((self.lo != 0) | (self.hi != 0)).reshape(self.lo.shape[0], -1).any(axis=1)
+        nz = np.flatnonzero(nonzero)
         if nz.size == 0:
-            return IntervalPoly(np.zeros(1), np.zeros(1))
+            return IntervalPoly(np.zeros((1,) + self.batch), np.zeros((1,) + self.batch))
         return IntervalPoly(self.lo[: nz[-1] + 1], self.hi[: nz[-1] + 1])
 
     def __add__(self, other: IntervalPoly) -> IntervalPoly:
-        n = max(self.lo.size, other.lo.size)
-        lo, hi = np.zeros(n), np.zeros(n)
-        lo[: self.lo.size] += self.lo
-        hi[: self.hi.size] += self.hi
-        lo2, hi2 = np.zeros(n), np.zeros(n)
-        lo2[: other.lo.size] = other.lo
-        hi2[: other.hi.size] = other.hi
-        exact_a = np.zeros(n, bool)
-        exact_a[: self.lo.size] = (self.lo == 0) & (self.hi == 0)
-        exact_a[self.lo.size:] = True
-        exact_b = np.zeros(n, bool)
-        exact_b[: other.lo.size] = (other.lo == 0) & (other.hi == 0)
-        exact_b[other.lo.size:] = True
+        n = max(self.lo.shape[0], other.lo.shape[0])
+        batch = np.broadcast_shapes(self.batch, other.batch)
+        lo, hi = _pad(self.lo, n, batch), _pad(self.hi, n, batch)
+        lo2, hi2 = _pad(other.lo, n, batch), _pad(other.hi, n, batch)
         with np.errstate(invalid="ignore", over="ignore"):
             s_lo, s_hi = lo + lo2, hi + hi2
-        exact = exact_a | exact_b                     # adding an exact zero is exact
+        exact = ((lo == 0) & (hi == 0)) | ((lo2 == 0) & (hi2 == 0))     # adding an exact zero is exact
         s_lo = np.where(exact, s_lo, _down(s_lo))
         s_hi = np.where(exact, s_hi, _upr(s_hi))
         return IntervalPoly(s_lo, s_hi).trim()
@@ -385,19 +397,28 @@ class IntervalPoly:
     def __neg__(self) -> IntervalPoly:
         return IntervalPoly(-self.hi, -self.lo)
 
+    def __sub__(self, other: IntervalPoly) -> IntervalPoly:
+        return self + (-other)
+
     def __mul__(self, other: IntervalPoly) -> IntervalPoly:
-        n = self.lo.size + other.lo.size - 1
-        lo, hi = np.zeros(n), np.zeros(n)
-        for i in range(self.lo.size):
-            if self.lo[i] == 0 and self.hi[i] == 0:
+        n = self.lo.shape[0] + other.lo.shape[0] - 1
+        batch = np.broadcast_shapes(self.batch, other.batch)
+        m = other.lo.shape[0]
+        o_lo, o_hi = _pad(other.lo, m, batch), _pad(other.hi, m, batch)
+        s_lo, s_hi = _pad(self.lo, self.lo.shape[0], batch), _pad(self.hi, self.hi.shape[0], batch)
+        o_zero = (o_lo == 0) & (o_hi == 0)
+        lo, hi = np.zeros((n,) + batch), np.zeros((n,) + batch)
+        for i in range(s_lo.shape[0]):
+            a_lo, a_hi = s_lo[i], s_hi[i]
+            if not (np.any(a_lo != 0) or np.any(a_hi != 0)):
                 continue
-            if self.lo[i] == 1 and self.hi[i] == 1:
-                p_lo, p_hi = other.lo.copy(), other.hi.copy()
+            if np.all(a_lo == 1) and np.all(a_hi == 1):
+                p_lo, p_hi = o_lo.copy(), o_hi.copy()
             else:
-                p_lo, p_hi = _mul_iv(self.lo[i], self.hi[i], other.lo, other.hi)
-                zero = (other.lo == 0) & (other.hi == 0)
+                p_lo, p_hi = _mul_iv(a_lo, a_hi, o_lo, o_hi)
+                zero = o_zero | ((a_lo == 0) & (a_hi == 0))
                 p_lo, p_hi = np.where(zero, 0.0, p_lo), np.where(zero, 0.0, p_hi)
-            seg = slice(i, i + other.lo.size)
+            seg = slice(i, i + m)
             was_zero = (lo[seg] == 0) & (hi[seg] == 0)
             with np.errstate(invalid="ignore", over="ignore"):
                 a, b = lo[seg] + p_lo, hi[seg] + p_hi
@@ -411,7 +432,8 @@ class IntervalPoly:
 
     def lowest(self) -> int:
         """Index of the lowest coefficient that is not exactly zero."""
-        nz = np.flatnonzero((self.lo != 0) | (self.hi != 0))
+        nonzero = ((self.lo != 0) | (self.hi != 0)).reshape(self.lo.shape[0], -1).any(axis=1)
+        nz = np.flatnonzero(nonzero)
         return int(nz[0]) if nz.size else 0
 
     def abs_max(self) -> np.ndarray:
@@ -422,7 +444,7 @@ class IntervalPoly:
         return np.where((self.lo > 0) | (self.hi < 0), np.minimum(np.abs(self.lo), np.abs(self.hi)), 0.0)
 
     def excludes_zero(self, k: int) -> bool:
-        return bool(self.lo[k] > 0 or self.hi[k] < 0)
+        return bool(np.all(self.lo[k] > 0) or np.all(self.hi[k] < 0))
 
 
 @dataclass(frozen=True)

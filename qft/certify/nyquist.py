@@ -829,10 +829,11 @@ def family_delay_stability(problem, controller_rational):
     -------
     qft.report.Stability
     """
-    from ..report import Stability, UnstablePlant
+    from ..report import PlantStability, Stability, UnstablePlant
 
     plant = problem.plant
     unstable = []
+    records = []
     nominal_stable = True
     worst = -math.inf
     estimated = 0
@@ -862,6 +863,9 @@ def family_delay_stability(problem, controller_rational):
             unstable.append(UnstablePlant(plant.parameters_of(i), re))
             if i == 0:
                 nominal_stable = False
+        how = res.method.split(":")[0]
+        records.append(PlantStability(plant.parameters_of(i), bool(res.stable),
+                                      _HOW.get(how, how), res.detail, re))
     if missing and not math.isfinite(worst):
         worst = math.nan
     verdict = ("certified Nyquist count on the exact dead time (Z = P + N_cw)"
@@ -873,4 +877,11 @@ def family_delay_stability(problem, controller_rational):
              + (f" (an estimate for {estimated} plants)" if estimated else "")
              + (f", NaN for {missing} plants where no root converged" if missing else ""))
     # (no timing in the method: reports stay reproducible)
-    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, f"{verdict}; {poles}")
+    return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants, worst, f"{verdict}; {poles}",
+                     plants=tuple(records))
+
+
+#: the per-plant method names of :class:`qft.report.PlantStability`
+_HOW = {"nyquist": "Nyquist count, exact dead time", "polynomial": "exact root count (Cauchy index)",
+        "marginal": "marginal (a root on the imaginary axis)", "neutral": "neutral type (not decided)",
+        "undecidable": "not decided"}

@@ -9,7 +9,7 @@ import numpy as np
 
 from ..errors import ExportError
 from ..loop import PADE_ORDER, Loop
-from ..report import Stability, UnstablePlant
+from ..report import PlantStability, Stability, UnstablePlant
 
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
@@ -82,18 +82,22 @@ def _sampled_stability(plant, dt, K, with_rate=False, label=""):
     """
     import control
 
-    unstable, nominal_stable, worst = [], True, 0.0
+    unstable, nominal_stable, worst, records = [], True, 0.0, []
     for i in range(plant.n_plants):
         Pd = control.sample_system(_plant_ss(plant, i, with_rate=with_rate), dt, "zoh")
         poles = control.feedback(Pd, K).poles()
         mag = float(np.abs(poles).max()) if poles.size else 0.0
         worst = max(worst, mag)
-        if not mag < 1.0 - SAMPLED_STABILITY_TOL:
+        stable = mag < 1.0 - SAMPLED_STABILITY_TOL
+        if not stable:
             unstable.append(UnstablePlant(plant.parameters_of(i), math.log(max(mag, 1e-300)) / dt, mag))
             nominal_stable &= i != 0
+        records.append(PlantStability(plant.parameters_of(i), stable, "eigenvalues of the sampled-data loop",
+                                      f"max |z| = {mag:.6g}", math.log(max(mag, 1e-300)) / dt))
     return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants,
                      math.log(max(worst, 1e-300)) / dt,
-                     f"eigenvalues of the sampled-data loop {label}(plant by zero-order hold, |z| < 1)", worst)
+                     f"eigenvalues of the sampled-data loop {label}(plant by zero-order hold, |z| < 1)", worst,
+                     plants=tuple(records))
 
 
 def _lpf(fc_hz, dt):
