@@ -186,7 +186,9 @@ def _whole_axis(problem, loop) -> tuple[dict, str, str | None]:
     Rational continuous loops: the exact polynomial sign test on (0, inf)
     (:mod:`qft.certify.axis`; tracking on its band).  A dead time: the
     rigorous interval bound with a proven tail (:mod:`qft.certify.delay`) for
-    every weight spec and plant; tracking with a dead time stays on the grid.
+    every weight spec and plant; tracking (and a spec on some design
+    frequencies) with a dead time on its band, each grid plant by branch and
+    bound (:func:`qft.certify.box.certify_grid_band`).
     Other loop forms (sampled-data, firmware cascades) are judged on the
     dense grid only.
     """
@@ -217,14 +219,20 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
                for v in certify_whole_axis(problem, loop, max_spread_pairs=CHECK_SPREAD_PAIRS)}
         return out, "exact polynomial sign test on the whole axis (tracking on its band)", \
             "none needed: the sign test covers w -> 0 and w -> inf exactly"
+    from .certify.box import certify_grid_band
     from .certify.delay import DELAY_SPEC_TYPES, certify_delay_spec
 
     C = loop.controller.rational()
     out = {}
     for spec in problem.specs:
         if spec.type not in DELAY_SPEC_TYPES or spec.frequencies is not None:
-            out[spec.label] = WholeAxis(False, False, False, math.nan, math.nan, {}, (0.0, math.inf),
-                                        "a dead time: judged on the dense grid only for this spec")
+            # tracking, or a spec on some design frequencies: on its band, each grid plant by branch and bound
+            g = certify_grid_band(problem, loop, spec, DELAY_CERTIFY_BUDGET_S)
+            certified = g.status != "inconclusive"
+            ok = g.status == "proved"
+            out[spec.label] = WholeAxis(ok, certified, False, g.worst_margin_db, g.omega,
+                                        problem.plant.parameters_of(g.plant) if certified else {}, g.span,
+                                        g.method if certified else f"not certified: {g.method}")
             continue
         W = spec.weight.rational()
         verdicts = [(certify_delay_spec(problem.plant.rational(i), C, spec.type, W,
@@ -236,7 +244,7 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
         method = dv.method if certified else f"{len(undecided)} plants inconclusive within the budget: {dv.method}"
         out[spec.label] = WholeAxis(not failed and certified, certified, False, dv.margin_db, dv.omega,
                                     problem.plant.parameters_of(i), (float(dv.span[0]), float(dv.span[1])), method)
-    return out, "rigorous interval bounds with a dead time, closed by a proven tail", \
+    return out, "rigorous interval bounds with a dead time, closed by a proven tail (tracking on its band)", \
         "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
 
 

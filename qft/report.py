@@ -253,7 +253,7 @@ class Evidence:
         where = "the whole frequency axis" if self.whole_axis else \
             f"the frequency span {self.omega_min:g} to {self.omega_max:g} rad/s"
         who = "every plant of the parameter box" if self.box_certified else self.parameters
-        return f"evidence: holds on {where} ({self.frequency}) for {who}; stability: {self.stability}"
+        return f"evidence: judged on {where} ({self.frequency}) for {who}; stability: {self.stability}"
 
 
 def _gain_db(gain: float) -> str:

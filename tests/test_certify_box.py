@@ -281,6 +281,79 @@ def test_corridor_bound_is_above_every_sampled_point_of_its_region(spec_file):
     assert np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
 
 
+def _pitch_with_delay(tmp_path, tau):
+    """pitch_handshaped with an uncertain dead time exp(-tau s), tau = nominal +-50 %."""
+    with open(PITCH, encoding="utf-8") as fh:
+        text = fh.read()
+    text = text.replace('expression: "1/(Iyy*s^2*(km*s + 1))"', 'expression: "exp(-tau*s)/(Iyy*s^2*(km*s + 1))"')
+    text = text.replace('    km:  {nominal: 0.1,     range: ["-25%", "+25%"], points: 6}',
+                        '    km:  {nominal: 0.1,     range: ["-25%", "+25%"], points: 6}\n'
+                        f'    tau: {{nominal: {tau}, range: ["-50%", "+50%"], points: 2}}')
+    assert "tau:" in text and "exp(-tau*s)" in text
+    path = tmp_path / f"pitch_delay_{tau}.yaml"
+    path.write_text(text)
+    return qft.load(str(path))
+
+
+def test_corridor_bound_with_an_uncertain_dead_time_is_above_every_sampled_point(tmp_path):
+    from qft.certify.box import _Model
+    from qft.certify.corridor import CorridorBound
+
+    problem, design = _pitch_with_delay(tmp_path, 0.01)
+    loop = design.loop()
+    spec = problem.spec("tracking")
+    bound = CorridorBound(problem.plant, loop.controller, loop.prefilter, spec.upper, spec.lower)
+    model = _Model(problem, loop, spec)
+    rng = np.random.default_rng(11)
+    plo, phi, wlo, whi = _random_regions(problem, rng, 600, 0.001, 400.0)
+    ub = bound.upper_ratio(plo, phi, wlo, whi)
+    assert np.isfinite(ub).sum() > 100
+    for _ in range(20):
+        p = plo + (phi - plo) * rng.random(plo.shape)
+        w = wlo * (whi / wlo) ** rng.random(wlo.size)
+        ratio, _, _ = model.point(p, w)
+        assert np.all(ratio <= ub * (1 + 1e-12)), float(np.max(ratio / ub))
+    p = 0.5 * (plo + phi)
+    ub0 = bound.upper_ratio(p, p, wlo, wlo)
+    ratio, _, _ = model.point(p, wlo)
+    ok = np.isfinite(ub0)
+    assert ok.sum() > 100 and np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
+
+
+def test_interval_cos_and_sin_contain_every_sampled_value():
+    from qft.certify.corridor import _cos, _sin
+
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 60, (2, 20000)) * rng.random((1, 20000)) ** 2
+    lo, hi = x.min(axis=0), x.max(axis=0)
+    cl, ch = _cos(lo, hi)
+    sl, sh = _sin(lo, hi)
+    t = np.linspace(lo, hi, 41)
+    assert np.all(np.cos(t) >= cl) and np.all(np.cos(t) <= ch)
+    assert np.all(np.sin(t) >= sl) and np.all(np.sin(t) <= sh)
+    # tight where no extremum lies inside
+    lo, hi = np.array([0.1, 2.0]), np.array([0.2, 3.0])
+    assert np.allclose(_cos(lo, hi), (np.cos(hi), np.cos(lo)), atol=1e-14)
+    s_lo, s_hi = _sin(np.array([0.1]), np.array([0.2]))
+    assert abs(s_lo[0] - np.sin(0.1)) < 1e-14 and abs(s_hi[0] - np.sin(0.2)) < 1e-14
+
+
+def test_tracking_with_a_dead_time_proved_over_the_box_and_on_the_band_of_each_grid_plant(tmp_path):
+    problem, design = _pitch_with_delay(tmp_path, 0.0005)
+    loop = design.loop()
+    v = certify_box(problem, loop, ["tracking"], time_budget_s=20.0)
+    assert v.specs[0].status == "proved", v.specs[0]
+    report = check_design(problem, loop, points=300)
+    wa = report.spec("tracking").whole_axis
+    assert wa.certified and wa.passed and wa.span == (0.01, 400.0) and "each grid plant" in wa.method
+    # a longer dead time: the band check refutes with a grid plant, as the dense grid does
+    problem, design = _pitch_with_delay(tmp_path, 0.01)
+    report = check_design(problem, design.loop(), points=300)
+    r = report.spec("tracking")
+    assert r.whole_axis.certified and not r.whole_axis.passed and r.whole_axis.margin_db < -1
+    assert not r.passed
+
+
 def test_corridor_refutes_a_prefilter_with_the_wrong_dc_gain():
     # F(0) = 1.001 puts |F T| above TU(0) = 1 at the band's low end for every plant: refuted near 0.01 rad/s
     problem, design = qft.load(PITCH)

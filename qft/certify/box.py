@@ -71,7 +71,8 @@ from .interval import (
     rational_enclosure,
 )
 
-__all__ = ["Counterexample", "SpecVerdict", "BoxVerdict", "certify_box", "certify_box_stability", "STATUSES"]
+__all__ = ["Counterexample", "SpecVerdict", "BoxVerdict", "GridBandVerdict", "certify_box", "certify_box_stability",
+           "certify_grid_band", "STATUSES"]
 
 STATUSES = ("proved", "refuted", "inconclusive")
 #: a point violates the spec when value/limit exceeds this (the checker's equality tolerance)
@@ -541,6 +542,69 @@ def _certify_spec(problem, loop, spec, budget_s, omega_span) -> SpecVerdict:
         res = dataclasses.replace(res, status="inconclusive")
     proven = math.inf if res.status == "proved" else -_db(res.open_ratio)
     return verdict(res.status, None, proven, -_db(worst), span, whole, res.explored, method)
+
+
+@dataclass(frozen=True)
+class GridBandVerdict:
+    """One spec decided for every *grid* plant on its band (:func:`certify_grid_band`).
+
+    ``status`` is ``proved`` (every plant proved on the band), ``refuted``
+    (a plant and frequency that violate, re-checked directly) or
+    ``inconclusive`` (some plant not decided within the budget, or an
+    expression the enclosures do not cover).  ``worst_margin_db`` is the
+    smallest margin found at a point (a log grid of the band and the branch
+    and bound's centres), at ``omega`` for ``plant`` (an index of the grid).
+    """
+
+    status: str
+    worst_margin_db: float
+    omega: float
+    plant: int
+    span: tuple[float, float]
+    method: str
+
+
+def certify_grid_band(problem, loop, spec, budget_per_plant_s: float = 2.0) -> GridBandVerdict:
+    """Decide a spec for each grid plant on its band by branch and bound over frequency intervals.
+
+    The band is the checker's: the span of the spec's design frequencies
+    (tracking; a spec restricted to some design frequencies).  Each plant is
+    a degenerate parameter box, so this is the rigorous per-plant check of a
+    band (disc enclosures; for tracking also the corridor polynomials, which
+    cover a dead time ``exp(-tau s)``) where no polynomial sign test applies.
+    """
+    model = _Model(problem, loop, spec)
+    span, _ = _default_span(problem, spec)
+    method = (f"branch and bound over frequency intervals of [{span[0]:.3g}, {span[1]:.3g}] rad/s for each grid "
+              f"plant, disc arithmetic (outward rounded), exact dead time; quantity {model.quantity}")
+    if spec.type == TRACKING and model.F is None:
+        return GridBandVerdict("inconclusive", math.nan, math.nan, 0, span,
+                               "tracking without a prefilter is a spread over plant pairs: not certified here")
+    try:
+        upper = _upper_bound(model, problem, loop, spec)
+        g_ratio, g_p, g_w = _grid_search(model, problem, span)
+        values = problem.plant.values
+        worst = (g_ratio, int(np.flatnonzero(np.all(values == g_p, axis=1))[0]), g_w)
+        undecided, refuted = 0, None
+        for i, v in enumerate(values):
+            res = _bnb(upper, model.point, v, v, span, time.perf_counter() + budget_per_plant_s)
+            if res.worst_point is not None and res.worst_ratio > worst[0]:
+                worst = (res.worst_ratio, i, res.worst_point[1])
+            if res.status == "refuted" and res.worst_point is not None and refuted is None:
+                if _counterexample(model, v, res.worst_point[1]) is not None:
+                    refuted = i
+            if res.status != "proved":
+                undecided += 1
+    except UnsupportedExpressionError as exc:
+        return GridBandVerdict("inconclusive", math.nan, math.nan, 0, span, f"not enclosed: {exc}")
+    if worst[0] > _VIOLATION_RATIO:
+        # a violation re-checked directly (the grid search's, or a plant's branch and bound's)
+        if refuted is not None or _counterexample(model, values[worst[1]], worst[2]) is not None:
+            return GridBandVerdict("refuted", -_db(worst[0]), float(worst[2]), worst[1], span, method)
+    status = "proved" if not undecided else "inconclusive"
+    if undecided:
+        method = f"{undecided} plants not decided within {budget_per_plant_s:g} s each: " + method
+    return GridBandVerdict(status, -_db(worst[0]), float(worst[2]), worst[1], span, method)
 
 
 def certify_box(problem, loop, spec_labels=None, time_budget_s: float = 10.0, omega_span=None) -> BoxVerdict:

@@ -449,14 +449,23 @@ class IntervalPoly:
 
 @dataclass(frozen=True)
 class IntervalRational:
-    """``num(s)/den(s)`` with interval coefficients; ``delay`` says a unit-modulus ``exp(-tau s)`` factor is present."""
+    """``num(s)/den(s)`` with interval coefficients; ``delay`` says a unit-modulus ``exp(-tau s)`` factor is present.
+
+    ``tau`` encloses the total dead time, ``(lo, hi)`` in s (arrays over a
+    batch), when every ``exp`` argument is ``-tau s`` with a real ``tau``;
+    None when some argument has another form (then only ``|exp| = 1`` is known).
+    """
 
     num: IntervalPoly
     den: IntervalPoly
     delay: bool = False
+    tau: tuple | None = (0.0, 0.0)
 
     def __mul__(self, other: IntervalRational) -> IntervalRational:
-        return IntervalRational(self.num * other.num, self.den * other.den, self.delay or other.delay)
+        tau = None
+        if self.tau is not None and other.tau is not None:
+            tau = (_down_signed(np.asarray(self.tau[0]) + other.tau[0]), _upr(np.asarray(self.tau[1]) + other.tau[1]))
+        return IntervalRational(self.num * other.num, self.den * other.den, self.delay or other.delay, tau)
 
     def inverse(self) -> IntervalRational:
         if self.delay:
@@ -469,7 +478,27 @@ class IntervalRational:
         return IntervalRational(self.num * other.den + other.num * self.den, self.den * other.den)
 
     def __neg__(self) -> IntervalRational:
-        return IntervalRational(-self.num, self.den, self.delay)
+        return IntervalRational(-self.num, self.den, self.delay, self.tau)
+
+
+def _down_signed(x):
+    """Round a signed value down (outward for a lower end); exact zeros stay zero."""
+    x = np.asarray(x, dtype=float)
+    return np.where(x == 0, 0.0, _down(x))
+
+
+def _delay_of(arg: IntervalRational):
+    """``tau`` as an interval when the exponent ``arg`` is ``-tau s`` (no constant term, a constant denominator)."""
+    num, den = arg.num.trim(), arg.den.trim()
+    if arg.delay or den.lo.shape[0] != 1 or num.lo.shape[0] != 2:
+        return None
+    if np.any(num.lo[0] != 0) or np.any(num.hi[0] != 0) or not (np.all(den.lo[0] > 0) or np.all(den.hi[0] < 0)):
+        return None
+    # tau = -num_1 / den_0: the four end-point quotients, rounded outward
+    with np.errstate(all="ignore"):
+        q = np.array([-num.lo[1] / den.lo[0], -num.lo[1] / den.hi[0], -num.hi[1] / den.lo[0],
+                      -num.hi[1] / den.hi[0]])
+    return _down_signed(q.min(axis=0)), _upr(q.max(axis=0))
 
 
 _ONE = IntervalPoly.const(1.0)
@@ -486,7 +515,8 @@ def _rat(node, box):
     if isinstance(node, _Neg):
         return -_rat(node.arg, box)
     if isinstance(node, _Exp):
-        return IntervalRational(_ONE, _ONE, True)     # |exp(-tau j w)| = 1 (folded constants never get here)
+        # |exp(-tau j w)| = 1 (folded constants never get here); tau enclosed when the argument is -tau s
+        return IntervalRational(_ONE, _ONE, True, _delay_of(_rat(node.arg, box)))
     if isinstance(node, _Bin):
         n = _integer_exponent(node.right)
         base = _rat(node.left, box)
