@@ -354,6 +354,30 @@ def test_tracking_with_a_dead_time_proved_over_the_box_and_on_the_band_of_each_g
     assert not r.passed
 
 
+def test_box_stability_with_a_dead_time_proved_and_confirmed_by_nyquist_on_random_plants(tmp_path):
+    # retarded type (strictly proper rational part): zero exclusion applies; oracle: the exact Nyquist
+    # count (qft.loop.continuous_stability) on random plants of the box
+    problem, design = _pitch_with_delay(tmp_path, 0.002)
+    loop = design.loop()
+    v = certify_box_stability(problem, loop, 20.0)
+    assert v.status == "proved", v.specs[0].method
+    assert "retarded type" in v.specs[0].method
+    rng = np.random.default_rng(5)
+    lo = np.array([min(p.lo, p.hi) for p in problem.plant.parameters])
+    hi = np.array([max(p.lo, p.hi) for p in problem.plant.parameters])
+    values = lo + (hi - lo) * rng.random((40, lo.size))
+    st = continuous_stability(Plant(problem.plant.expression, problem.plant.parameters, values), loop.controller)
+    assert st.passed and {r.how for r in st.plants} == {"Nyquist count, exact dead time"}
+    # a longer dead time: refuted with a plant the Nyquist count confirms unstable
+    problem, design = _pitch_with_delay(tmp_path, 0.01)
+    v = certify_box_stability(problem, design.loop(), 20.0)
+    assert v.status == "refuted"
+    ce = v.specs[0].counterexample
+    one = np.array([[ce.parameters[n] for n in problem.plant.names]])
+    assert not continuous_stability(Plant(problem.plant.expression, problem.plant.parameters, one),
+                                    design.loop().controller).passed
+
+
 def test_corridor_refutes_a_prefilter_with_the_wrong_dc_gain():
     # F(0) = 1.001 puts |F T| above TU(0) = 1 at the band's low end for every plant: refuted near 0.01 rad/s
     problem, design = qft.load(PITCH)

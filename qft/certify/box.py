@@ -690,7 +690,14 @@ def certify_box_stability(problem, loop, time_budget_s: float = 10.0) -> BoxVerd
        was enclosed away from 0), so ``0 not in 1 + L`` gives ``p != 0``;
        likewise ``1/L`` and ``Nc Np``.
 
-    Delay-free plants and controllers only (a dead time gives a quasi-polynomial).
+    With a dead time the characteristic function is the quasi-polynomial
+    ``Dc Dp + Nc Np e^{-s tau}``; when the rational part of the loop is
+    strictly proper over the whole box (retarded type: ``deg num < deg den``,
+    the leading coefficient of ``den`` away from 0), its roots in any right
+    half-plane stay bounded and move continuously with the parameters, so the
+    same argument holds with condition 2 replaced by that one (the enclosures
+    carry ``|e^{-j w tau}| = 1`` and the exact phase).  Neutral and advanced
+    loops are left inconclusive.
 
     Returns
     -------
@@ -731,15 +738,21 @@ def certify_box_stability(problem, loop, time_budget_s: float = 10.0) -> BoxVerd
         Pr, Cr = rational_enclosure(plant.expression, box), rational_enclosure(C, {})
     except UnsupportedExpressionError as exc:
         return verdict("inconclusive", None, 0, f"not enclosed: {exc}", False)
-    if Pr.delay or Cr.delay:
-        return verdict("inconclusive", None, 0, "a dead time: the zero-exclusion test covers delay-free loops only",
-                       False)
     L = Cr * Pr
+    delay = Pr.delay or Cr.delay
     p = (L.num + L.den).trim()
-    # 2. constant degree; 3a. w = 0
-    if not p.excludes_zero(p.degree):
+    if delay:
+        # 2'. retarded type over the whole box: deg num < deg den and den's leading coefficient excludes 0,
+        #     so no root can enter Re s >= 0 from infinity and roots move continuously with the parameters
+        num, den = L.num.trim(), L.den.trim()
+        if not (num.degree < den.degree and den.excludes_zero(den.degree)):
+            return verdict("inconclusive", None, 0, "a dead time with a loop that is not strictly proper over the "
+                           "whole box (neutral or advanced type): the zero-exclusion test does not apply", False)
+    elif not p.excludes_zero(p.degree):
+        # 2. constant degree
         return verdict("inconclusive", None, 0, "the leading coefficient's interval holds 0: the degree may "
                        "drop inside the box", False)
+    # 3a. w = 0 (e^0 = 1: the same test with a dead time)
     if not p.excludes_zero(0):
         return verdict("inconclusive", None, 0, "the constant coefficient's interval holds 0 (a pole at s = 0 "
                        "for some plant?)", False)
@@ -758,7 +771,10 @@ def certify_box_stability(problem, loop, time_budget_s: float = 10.0) -> BoxVerd
         lo_end = 0.0                    # enclosed down to w = 0 (no pole at s = 0)
     whole = hi_end is not None and lo_end is not None
     span = (span[0] if lo_end is None else lo_end, span[1] if hi_end is None else hi_end)
-    method = (f"zero-exclusion: nominal stable, degree {p.degree} constant, p(0) != 0, "
+    method = ("zero-exclusion: nominal stable, "
+              + ("a dead time with a strictly proper rational part over the box (retarded type), " if delay else
+                 f"degree {p.degree} constant, ")
+              + "p(0) != 0, "
               + ("tails NOT closed, " if not whole else "enclosed down to w = 0 and high tail closed by a power "
                  "law, " if span[0] == 0 else "tails closed by power laws, ")
               + f"branch and bound of 0 notin 1+L or 1+1/L on [{span[0]:.3g}, {span[1]:.3g}] rad/s")

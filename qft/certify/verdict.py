@@ -95,7 +95,7 @@ def certify_design(problem, loop, time_budget_s: float = 30.0) -> BoxCertificate
     stability, note = None, None
     try:
         stability = certify_box_stability(problem, loop, time_budget_s=left)
-    except ValueError as exc:        # e.g. a dead time: the zero-exclusion proof covers delay-free loops
+    except ValueError as exc:        # an expression the enclosures do not cover
         note = f"not certified over the box ({exc})"
     return BoxCertificate(specs, stability, note, time.perf_counter() - t0)
 
