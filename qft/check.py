@@ -19,6 +19,7 @@ import numpy as np
 
 from .bounds import forbidden_intervals, union
 from .errors import SpecError
+from .guidance import admissible_gain, dense_hint, guidance_from_intervals
 from .limits import check_check_work
 from .loop import ContinuousLoop, Design, Loop, high_frequency_gain
 from .report import (
@@ -313,7 +314,9 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             per_freq_intervals[j].append(flat)
             _, lo, hi = flat
             m = _margin_at(mag[j], lo, hi)
-            rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB))
+            g = guidance_from_intervals(float(_db(mag[j])), lo, hi)
+            rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db,
+                                        g.allowed_db))
         if spec.frequencies is None and spec.type != TRACKING:
             grid = dense_grid(problem, points, decades)
         else:
@@ -333,8 +336,10 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             sp = _worst_on_grid(lambda g, spec=spec: _spread_violation(problem, loop, spec, g), grid)
             spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
                             sp["violation_db"] <= EQUALITY_TOL_DB)
+        needed, hint = (None, None) if w["violation_db"] <= EQUALITY_TOL_DB else \
+            dense_hint(problem, loop, spec, w["omega"])
         worst = WorstPoint(w["value"], w["limit"], -w["violation_db"], w["omega"],
-                           problem.plant.parameters_of(w["plant"]), kind)
+                           problem.plant.parameters_of(w["plant"]), kind, needed, hint)
         specs.append(SpecResult(spec.type, spec.label, tuple(rows), all(r.passed for r in rows), worst,
                                 w["violation_db"] <= EQUALITY_TOL_DB, spread, used, certs.get(spec.label)))
 
@@ -344,9 +349,11 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             _, lo, hi = union(*per_freq_intervals[j])
             m = _margin_at(mag[j], lo, hi)
         else:
+            lo = hi = np.zeros(0)
             m = math.inf
+        g = guidance_from_intervals(float(_db(mag[j])), lo, hi)
         rows_all.append(DesignFrequencyRow(float(w), float(_db(mag[j])), float(phase_deg[j]), m,
-                                           m >= -EQUALITY_TOL_DB))
+                                           m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db, g.allowed_db))
 
     st = loop.stability(problem.plant)
     warnings = []
@@ -371,7 +378,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
                             + (note if certs else f"; {how}"), dense.omega_min, dense.omega_max, False, tail,
                             st.method, _grid_text(problem), False)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
-                  loop.kind, tuple(warnings), hf, rd, evidence)
+                  loop.kind, tuple(warnings), hf, rd, evidence, admissible_gain(problem, loop))
 
 
 def _grid_text(problem) -> str:

@@ -8,17 +8,21 @@ in this module computes a verdict: :mod:`qft.check` does, and builds these.
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin",
-           "WorstPoint", "Spread", "SpecResult", "PlantStability", "DesignFrequencyRow", "DenseGrid", "Report",
+           "WorstPoint", "Spread", "direction_text", "round_numbers", "SpecResult", "PlantStability", "DesignFrequencyRow", "DenseGrid", "Report",
            "json_clean"]
 
 #: Version of the JSON rendering; 2 added ``report_version`` itself, the loop
 #: ``kind`` and ``evidence`` (fields of version 1 are unchanged); 3 added
 #: ``stability.per_plant`` (how each plant's stability was decided).
-REPORT_VERSION = 3
+REPORT_VERSION = 4
+#: 4 added the guidance: ``needed_db``, ``other_db``, ``allowed_db`` per design
+#: frequency (each spec's and the combined row), ``worst.needed_db`` and ``worst.hint``
+#: of the dense grid, and ``controller.admissible_gain``.
 
 
 def json_clean(x: Any) -> Any:
@@ -99,9 +103,14 @@ class FrequencyMargin:
     applies: bool
     margin_db: float | None     # None: the spec does not apply here; inf: nothing forbidden
     passed: bool
+    needed_db: float | None = None      # signed change of |L0| (dB) to the nearest allowed magnitude; 0 = allowed
+    other_db: float | None = None       # the change in the other direction, if any
+    allowed_db: tuple[tuple[float, float], ...] = ()   # allowed |L0| intervals (dB) at the loop's phase
 
     def to_dict(self) -> dict:
-        return {"omega": self.omega, "applies": self.applies, "margin_db": self.margin_db, "passed": self.passed}
+        return {"omega": self.omega, "applies": self.applies, "margin_db": self.margin_db, "passed": self.passed,
+                "needed_db": self.needed_db, "other_db": self.other_db,
+                "allowed_db": [list(iv) for iv in self.allowed_db]}
 
 
 @dataclass(frozen=True)
@@ -114,10 +123,13 @@ class WorstPoint:
     omega: float
     parameters: dict
     kind: str
+    needed_db: float | None = None     # change of |L0| (or |F|, see hint) at omega meeting the spec for every plant
+    hint: str | None = None            # the same in words ("raise |L0| by 1.20 dB at 17.35 rad/s")
 
     def to_dict(self) -> dict:
         return {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
-                "parameters": dict(self.parameters), "kind": self.kind}
+                "parameters": dict(self.parameters), "kind": self.kind, "needed_db": self.needed_db,
+                "hint": self.hint}
 
 
 @dataclass(frozen=True)
@@ -210,10 +222,14 @@ class DesignFrequencyRow:
     phase_deg: float
     margin_db: float
     passed: bool
+    needed_db: float | None = None      # every spec together: the signed change of |L0| (dB); 0 = allowed
+    other_db: float | None = None
+    allowed_db: tuple[tuple[float, float], ...] = ()
 
     def to_dict(self) -> dict:
         return {"omega": self.omega, "mag_db": self.mag_db, "phase_deg": self.phase_deg,
-                "margin_db": self.margin_db, "passed": self.passed}
+                "margin_db": self.margin_db, "passed": self.passed, "needed_db": self.needed_db,
+                "other_db": self.other_db, "allowed_db": [list(iv) for iv in self.allowed_db]}
 
 
 @dataclass(frozen=True)
@@ -256,12 +272,40 @@ class Evidence:
         return f"evidence: judged on {where} ({self.frequency}) for {who}; stability: {self.stability}"
 
 
+_LONG_NUMBER = re.compile(r"(?<![\w.])\d+\.\d{7,}(?:[eE][+-]?\d+)?")
+
+
+def round_numbers(text: str, digits: int = 6) -> str:
+    """``text`` with long decimal numbers rounded to ``digits`` significant digits (for reading, not for files).
+
+    >>> round_numbers("0.08548997428562037*s + 1.0")
+    '0.08549*s + 1.0'
+    """
+    return _LONG_NUMBER.sub(lambda m: f"{float(m.group()):.{digits}g}", text)
+
+
 def _gain_db(gain: float) -> str:
     return f"{20 * math.log10(abs(gain)):.2f}" if gain else "-inf"
 
 
 def _fmt(m: float | None) -> str:
     return "none" if m is None or m == math.inf else f"{m:+.2f}"
+
+
+def direction_text(needed: float | None, other: float | None = None, what: str = "|L0|") -> str:
+    """``"raise |L0| by 3.61 dB (or lower it by 8.20 dB)"``, ``"allowed"`` (``needed_db`` 0), or "no ... allowed".
+
+    >>> direction_text(-4.357, 8.02)
+    'lower |L0| by 4.36 dB (or raise it by 8.02 dB)'
+    """
+    if needed is None:
+        return f"no {what} is allowed at this phase (change the phase)"
+    if needed == 0.0:
+        return "allowed"
+    text = f"{'raise' if needed > 0 else 'lower'} {what} by {abs(needed):.2f} dB"
+    if other is not None:
+        text += f" (or {'raise' if other > 0 else 'lower'} it by {abs(other):.2f} dB)"
+    return text
 
 
 @dataclass(frozen=True)
@@ -280,6 +324,7 @@ class Report:
     hf_gain: float | None = None
     relative_degree: int | None = None
     evidence: Evidence | None = None
+    admissible_gain: Any = None        # a qft.guidance.GainSet (kept untyped here: this module computes nothing)
 
     def spec(self, label: str) -> SpecResult:
         """The result of the spec labelled ``label`` (``tracking``, ``stability#2`` ...)."""
@@ -300,7 +345,12 @@ class Report:
             "loop": {"kind": self.loop_kind},
             "controller": {"expression": self.controller, "hf_gain": self.hf_gain,
                            "hf_gain_db": None if not self.hf_gain else 20 * math.log10(abs(self.hf_gain)),
-                           "relative_degree": self.relative_degree},
+                           "relative_degree": self.relative_degree,
+                           "admissible_gain": None if self.admissible_gain is None or
+                           self.admissible_gain.intervals is None else
+                           [list(iv) for iv in self.admissible_gain.intervals],
+                           "admissible_gain_reason": None if self.admissible_gain is None else
+                           self.admissible_gain.reason},
             "prefilter": None if self.prefilter is None else {"expression": self.prefilter},
             "specs": [s.to_dict() for s in self.specs],
             "stability": self.stability.to_dict(),
@@ -311,12 +361,12 @@ class Report:
         })
 
     def to_text(self) -> str:
-        out = [f"controller: {self.controller}"]
+        out = [f"controller: {round_numbers(self.controller)}"]
         if self.hf_gain is not None:
             out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
                        f" ({_gain_db(self.hf_gain)} dB), relative degree {self.relative_degree}")
         if self.prefilter:
-            out.append(f"prefilter:  {self.prefilter}")
+            out.append(f"prefilter:  {round_numbers(self.prefilter)}")
         out.append("")
         out.append("1. nominal loop at the design frequencies (margin to the nearest forbidden edge, dB)")
         head = "   omega rad/s  |L0| dB  phase deg  " + "  ".join(f"{s.label:>18}" for s in self.specs)
@@ -328,6 +378,7 @@ class Report:
                 cells.append(f"{'-':>18}" if r.margin_db is None and not r.applies else f"{_fmt(r.margin_db):>18}")
             out.append(f"   {row.omega:>11g}  {row.mag_db:>7.2f}  {row.phase_deg:>9.2f}  "
                        + "  ".join(cells) + f"   {_fmt(row.margin_db)} {'ok' if row.passed else 'FAIL'}")
+        out += self.guidance_lines()
         out.append("")
         d = self.dense
         out.append(f"2. every plant on a dense grid ({d.points} points, {d.omega_min:g} to "
@@ -338,6 +389,8 @@ class Report:
             out.append(f"   {s.label:<20} {'ok  ' if s.dense_passed else 'FAIL'} worst {w.value:.4g}"
                        f" vs limit {w.limit:.4g} (margin {w.margin_db:+.2f} dB) at omega="
                        f"{w.omega:.4g} rad/s [{where}] ({w.kind})")
+            if not s.dense_passed and w.hint:
+                out.append(f"   {'':<20}      to meet it there: {w.hint}")
             if s.spread is not None and s.prefilter_used:
                 out.append(f"   {'':<20}      spread max|T|/min|T| margin {s.spread.margin_db:+.2f} dB at "
                            f"omega={s.spread.omega:.4g} rad/s")
@@ -367,6 +420,22 @@ class Report:
         out.append("")
         out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
         return "\n".join(out)
+
+    def guidance_lines(self) -> list[str]:
+        """What to change at the design frequencies, and the admissible gain factors on this controller."""
+        out = []
+        for k, row in enumerate(self.design_frequencies):
+            if row.passed:
+                continue
+            what = [f"all specs: {direction_text(row.needed_db, row.other_db)}"]
+            for s in self.specs:
+                r = s.design_frequencies[k]
+                if r.applies and not r.passed:
+                    what.append(f"{s.label}: {direction_text(r.needed_db, r.other_db)}")
+            out.append(f"   at {row.omega:g} rad/s " + "; ".join(what))
+        if self.admissible_gain is not None:
+            out.append("   " + self.admissible_gain.text())
+        return out
 
     def failures(self) -> list[str]:
         """One line per failed item (empty when the design passes)."""

@@ -105,7 +105,7 @@ def test_tracking_envelope_and_prefilter_dc_warning():
 
 def test_handshaped_pitch_design_passes_and_report_fields():
     d = check_design(*qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))).to_dict()
-    assert d["passed"] is True and d["report_version"] == 3
+    assert d["passed"] is True and d["report_version"] == 4
     assert {"passed", "specs", "stability", "design_frequencies"} <= set(d)
     for s in d["specs"]:
         assert {"type", "passed", "worst", "design_frequencies"} <= set(s)
