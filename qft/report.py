@@ -13,7 +13,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 __all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin",
-           "WorstPoint", "Spread", "direction_text", "round_numbers", "SpecResult", "PlantStability", "DesignFrequencyRow", "DenseGrid", "Report",
+           "WorstPoint", "Spread", "direction_text", "round_numbers", "SpecResult", "PlantStability",
+           "DesignFrequencyRow", "DenseGrid", "Report",
            "json_clean"]
 
 #: Version of the JSON rendering; 2 added ``report_version`` itself, the loop

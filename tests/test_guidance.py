@@ -55,7 +55,7 @@ def test_needed_db_reaches_the_allowed_edge(pitch):
     assert row["needed_db"] == pytest.approx(3.61, abs=0.005)        # the figure for eq. 20
     checked = 0
     for s, spec in zip(report.specs, problem.specs):
-        for j, r in enumerate(s.design_frequencies):
+        for r in s.design_frequencies:
             if not r.applies or r.passed or r.needed_db is None:
                 continue
             w = r.omega
