@@ -45,7 +45,7 @@ def _db(x: float) -> float:
     return 20.0 * math.log10(x)
 
 
-def allowed_db(lo: Sequence[float], hi: Sequence[float]) -> tuple[Interval, ...]:
+def allowed_db(lo: Sequence[float] | np.ndarray, hi: Sequence[float] | np.ndarray) -> tuple[Interval, ...]:
     """Allowed intervals of ``20 log10 |L0|`` (dB) given the forbidden ones at one phase.
 
     Parameters
@@ -117,9 +117,9 @@ def other_direction_db(mag_db: float, allowed: Sequence[Interval]) -> float | No
     near = needed_db(mag_db, allowed)
     if near is None or near == 0.0:
         return None
-    cands = [(a - mag_db) if a > mag_db else (b - mag_db) for a, b in allowed if not (a <= mag_db <= b)]
+    cands = [float(a - mag_db) if a > mag_db else float(b - mag_db) for a, b in allowed if not (a <= mag_db <= b)]
     other = [d for d in cands if d * near < 0]
-    return round(min(other, key=abs), 12) if other else None
+    return round(min(other, key=lambda d: abs(d)), 12) if other else None
 
 
 @dataclass(frozen=True)
@@ -141,7 +141,7 @@ class Guidance:
                 "allowed_db": [list(iv) for iv in self.allowed_db]}
 
 
-def guidance_from_intervals(mag_db: float, lo: Sequence[float], hi: Sequence[float]) -> Guidance:
+def guidance_from_intervals(mag_db: float, lo: Sequence[float] | np.ndarray, hi: Sequence[float] | np.ndarray) -> Guidance:
     """:class:`Guidance` for a magnitude (dB) and the forbidden ratio intervals at its phase."""
     allowed = allowed_db(lo, hi)
     return Guidance(float(mag_db), needed_db(mag_db, allowed), other_direction_db(mag_db, allowed), allowed)
@@ -251,9 +251,9 @@ def _crossing_gains(num: np.ndarray, den: np.ndarray) -> np.ndarray:
         s = 1j * w
         Nv, Dv = np.polyval(N, s), np.polyval(D, s)
         if abs(Nv) > 0:
-            k = -Dv / Nv
+            k = complex(-Dv / Nv)
             if k.real > 0 and abs(k.imag) <= 1e-6 * max(1.0, abs(k)):
-                ks.append(float(k.real))
+                ks.append(k.real)
     if N[0] != 0 and D[0] != 0 and -D[0] / N[0] > 0:
         ks.append(float(-D[0] / N[0]))      # the leading coefficient vanishes: a root through infinity
     return np.array(ks)
