@@ -1,0 +1,320 @@
+"""A flight stack's attitude loop as its processor runs it: the :class:`FirmwareLoop` (a :class:`qft.loop.Loop`).
+
+The loop has three rates' worth of parts, each a difference equation at its
+own period (:mod:`qft.stack.filters`):
+
+- the **gyro path** at the raw IMU rate ``1/T_g``: the body rate ``q = s theta`` is
+  sampled every ``T_g``, filtered (``q_f``), and, for stacks that take D on the
+  measurement, differenced and filtered again (``a_f``, the angular
+  acceleration);
+- the **controller** at the loop rate ``1/T_r`` (``T_r = N T_g``, ``N`` an
+  integer): a linear map of the reference ``theta_r``, the angle ``theta``
+  (the attitude estimate, taken as exact), ``q_f`` and ``a_f`` to the
+  normalized rate-controller output ``u``, given as four channels
+  ``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f`` (each a
+  :class:`~qft.stack.filters.Filter`);
+- the **output**: ``d`` samples of computation delay, a zero-order hold at
+  ``T_r``, and the torque per unit command ``k_tau`` (N m; the mixer and the
+  thrust model at hover).
+
+Frequency response (the loop's fundamental, as the sampled-data check of
+:class:`qft.export.loops.SampledDataLoop` uses it, aliases ignored):
+``C_y(w) = -k_tau (K_theta + K_q j w G_q + K_a j w G_a) H_zoh(j w) e^{-j w d T_r}``
+with ``K`` at ``z = e^{j w T_r}`` and the gyro filters ``G`` at
+``e^{j w T_g}``; the loop is ``L = C_y P`` under negative feedback.  The
+reference path ``C_r = k_tau K_r H e^{..}`` differs from ``C_y`` (a stack puts
+neither D nor the angle-P zero on the setpoint the way the feedback path has
+them), so the tracking transfer function is ``T_r = (C_r/C_y) L/(1 + L)``:
+:meth:`FirmwareLoop.prefilter_response` returns ``F_extra C_r/C_y`` (the
+setpoint path, times an optional extra prefilter applied to the setpoint),
+and the checker's ``|F T|`` is then the tracking response the stack really
+implements.
+
+Stability is exact for rational plants: the plant is discretized with a
+zero-order hold at ``T_g``, and one loop period is the composition of the
+controller tick and ``N`` gyro sub-steps (the multirate system lifted to
+``T_r``); the eigenvalues of that map are the closed-loop poles in ``z``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from ..errors import ExportError
+from ..loop import Loop
+from ..report import PlantStability, Stability, UnstablePlant
+from .filters import Filter, gain, series
+
+if TYPE_CHECKING:
+    from ..expr import Expression
+    from ..plant import Plant
+
+__all__ = ["GyroPath", "RateController", "FirmwareLoop", "STABILITY_TOL"]
+
+#: a closed-loop pole counts as stable when ``|z| < 1 - STABILITY_TOL`` (eigenvalue noise ~1e-12)
+STABILITY_TOL = 1e-9
+
+
+@dataclass(frozen=True)
+class GyroPath:
+    """The gyro at its raw rate: ``q_f = G_q q`` and (optional) ``a_f = G_a q``, filters at ``1/dt``.
+
+    ``rate_filters`` act on the sampled rate; ``accel_filters`` (None: no
+    acceleration output) on the backward difference of the *filtered* rate.
+    """
+
+    dt: float
+    rate_filters: tuple[Filter, ...] = ()
+    accel_filters: tuple[Filter, ...] | None = None
+
+    def _rate(self) -> Filter:
+        return series(*(self.rate_filters or (gain(1.0, self.dt),)))
+
+    def _accel(self) -> Filter | None:
+        if self.accel_filters is None:
+            return None
+        diff = Filter((1.0 / self.dt, -1.0 / self.dt), (1.0,), self.dt, "difference")
+        return series(self._rate(), diff, *self.accel_filters)
+
+    def responses(self, omega) -> tuple[np.ndarray, np.ndarray]:
+        """``(G_q, G_a)`` at ``omega`` (rad/s); ``G_a`` is 0 without an acceleration output."""
+        gq = self._rate().freqresp(omega)
+        acc = self._accel()
+        ga = acc.freqresp(omega) if acc is not None else np.zeros_like(gq)
+        return gq, ga
+
+    def ss(self):
+        """State space with input ``q`` and outputs ``[q_f, a_f]`` (``a_f`` row 0 without one)."""
+        parts = [self._rate()]
+        acc = self._accel()
+        parts.append(acc if acc is not None else gain(0.0, self.dt))
+        return _stack_outputs([p.ss() for p in parts])
+
+
+@dataclass(frozen=True)
+class RateController:
+    """``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f`` at period ``dt`` (normalized command)."""
+
+    dt: float
+    k_ref: Filter
+    k_theta: Filter
+    k_q: Filter
+    k_a: Filter | None = None
+
+    def channels(self) -> tuple[Filter, Filter, Filter, Filter]:
+        return self.k_ref, self.k_theta, self.k_q, self.k_a if self.k_a is not None else gain(0.0, self.dt)
+
+    def ss(self):
+        """State space with inputs ``[theta_r, theta, q_f, a_f]`` and output ``u``."""
+        return _stack_inputs([c.ss() for c in self.channels()])
+
+
+def _stack_outputs(systems):
+    """Single-input systems side by side: one input, one output each."""
+    n = sum(s[0].shape[0] for s in systems)
+    A = np.zeros((n, n))
+    B = np.zeros((n, 1))
+    C = np.zeros((len(systems), n))
+    D = np.zeros((len(systems), 1))
+    i = 0
+    for k, (a, b, c, d) in enumerate(systems):
+        m = a.shape[0]
+        A[i:i + m, i:i + m] = a
+        B[i:i + m, :] = b
+        C[k, i:i + m] = c
+        D[k, 0] = d[0, 0]
+        i += m
+    return A, B, C, D
+
+
+def _stack_inputs(systems):
+    """Single-output systems summed: one input each, one output."""
+    n = sum(s[0].shape[0] for s in systems)
+    A = np.zeros((n, n))
+    B = np.zeros((n, len(systems)))
+    C = np.zeros((1, n))
+    D = np.zeros((1, len(systems)))
+    i = 0
+    for k, (a, b, c, d) in enumerate(systems):
+        m = a.shape[0]
+        A[i:i + m, i:i + m] = a
+        B[i:i + m, k:k + 1] = b
+        C[0, i:i + m] = c
+        D[0, k] = d[0, 0]
+        i += m
+    return A, B, C, D
+
+
+def _zoh(omega, dt):
+    x = np.asarray(omega, dtype=float) * dt
+    return np.exp(-0.5j * x) * np.sinc(x / (2 * math.pi))
+
+
+@dataclass(frozen=True)
+class FirmwareLoop(Loop):
+    """A stack's attitude loop: gyro path, rate controller, delay, hold and torque scale.
+
+    Parameters
+    ----------
+    stack : str
+        ``ardupilot`` or ``px4`` (names the loop form).
+    gyro : GyroPath
+        The gyro filters at the raw IMU rate.
+    controller : RateController
+        The cascade at the loop rate (``controller.dt`` an integer multiple of ``gyro.dt``).
+    torque_per_unit_nm : float
+        Torque (N m) about the axis per unit of the normalized command.
+    delay_samples : int
+        Loop periods between reading the sensors and the motors taking the output.
+    prefilter : qft.expr.Expression, optional
+        An extra filter applied to the setpoint before the stack (e.g. the C header on a companion computer).
+    parameters : dict
+        The firmware parameters the model was built from (recorded in reports and exports).
+    assumptions : tuple of str
+        What the model assumes, each citing the firmware file it models.
+    """
+
+    stack: str
+    gyro: GyroPath
+    controller: RateController
+    torque_per_unit_nm: float
+    delay_samples: int = 0
+    prefilter: Expression | None = None
+    parameters: dict = field(default_factory=dict)
+    assumptions: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        ratio = self.controller.dt / self.gyro.dt
+        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
+            raise ExportError(f"{self.stack}: the loop period {self.controller.dt:g} s is not an integer multiple "
+                              f"of the gyro period {self.gyro.dt:g} s")
+
+    # --- the Loop interface -------------------------------------------------------------
+    @property
+    def kind(self) -> str:          # type: ignore[override]
+        return f"{self.stack} firmware loop"
+
+    @property
+    def description(self) -> str:   # type: ignore[override]
+        p = ", ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}" for k, v in self.parameters.items())
+        return f"{self.stack} firmware loop at {1 / self.controller.dt:g} Hz ({p})"
+
+    @property
+    def prefilter_text(self) -> str:
+        extra = f" after {self.prefilter}" if self.prefilter is not None else ""
+        return f"the {self.stack} setpoint path{extra}"
+
+    @property
+    def dt(self) -> float:
+        return self.controller.dt
+
+    def _feedback(self, omega):
+        w = np.asarray(omega, dtype=float)
+        kr, kt, kq, ka = (c.freqresp(w) for c in self.controller.channels())
+        gq, ga = self.gyro.responses(w)
+        jw = 1j * w
+        return kr, -(kt + kq * jw * gq + ka * jw * ga)
+
+    def _output(self, omega):
+        w = np.asarray(omega, dtype=float)
+        return self.torque_per_unit_nm * _zoh(w, self.dt) * np.exp(-1j * w * self.delay_samples * self.dt)
+
+    def controller_response(self, omega) -> np.ndarray:
+        """``C_y(j w)``, N m per rad of angle, with the hold, delay and torque scale."""
+        _, fb = self._feedback(omega)
+        return fb * self._output(omega)
+
+    def reference_response(self, omega) -> np.ndarray:
+        """``C_r(j w)``: torque per rad of the setpoint (the stack's setpoint path)."""
+        kr, _ = self._feedback(omega)
+        return kr * self._output(omega)
+
+    def prefilter_response(self, omega) -> np.ndarray:
+        """``F_extra C_r/C_y``: the effective prefilter of the checker's ``|F T|``."""
+        kr, fb = self._feedback(omega)
+        with np.errstate(all="ignore"):
+            eff = kr / fb
+        if self.prefilter is not None:
+            eff = eff * self.prefilter.freqresp(np.asarray(omega, dtype=float))
+        return eff
+
+    def stability(self, plant: Plant) -> Stability:
+        """Closed-loop poles of the multirate loop (lifted to the loop period) for every plant."""
+        unstable, nominal_stable, worst, records = [], True, 0.0, []
+        for i in range(plant.n_plants):
+            mag = float(np.abs(np.linalg.eigvals(self.lifted(plant, i))).max())
+            worst = max(worst, mag)
+            stable = mag < 1.0 - STABILITY_TOL
+            re = math.log(max(mag, 1e-300)) / self.dt
+            if not stable:
+                unstable.append(UnstablePlant(plant.parameters_of(i), re, mag))
+                nominal_stable &= i != 0
+            records.append(PlantStability(plant.parameters_of(i), stable, "eigenvalues of the lifted multirate loop",
+                                          f"max |z| = {mag:.6g}", re))
+        return Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants,
+                         math.log(max(worst, 1e-300)) / self.dt,
+                         f"eigenvalues of the {self.stack} firmware loop lifted to its {1 / self.dt:g} Hz period "
+                         f"(plant by zero-order hold at the {1 / self.gyro.dt:g} Hz gyro rate, gyro filters "
+                         f"sub-stepped, |z| < 1)", worst, plants=tuple(records))
+
+    # --- the lifted multirate model ------------------------------------------------------
+    def lifted(self, plant: Plant, i: int) -> np.ndarray:
+        """The state-transition matrix over one loop period of plant ``i`` in closed loop (reference 0)."""
+        from scipy.linalg import expm
+
+        from ..export.loops import _plant_ss
+
+        sys = _plant_ss(plant, i, with_rate=True)
+        Ap, Bp, Cp = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+        n_p = Ap.shape[0]
+        Tg = self.gyro.dt
+        N = int(round(self.controller.dt / Tg))
+        # exact ZOH of the plant over one gyro period
+        M = expm(np.block([[Ap, Bp], [np.zeros((1, n_p + 1))]]) * Tg)
+        Phi, Gam = M[:n_p, :n_p], M[:n_p, n_p:]
+        Ag, Bg, Cg, Dg = self.gyro.ss()
+        Ac, Bc, Cc, Dc = self.controller.ss()
+        n_g, n_c, d = Ag.shape[0], Ac.shape[0], self.delay_samples
+        # X = [x_p, x_g, x_c, x_u (d delayed commands), x_h (the held command)]
+        o_p, o_g, o_c, o_u = 0, n_p, n_p + n_g, n_p + n_g + n_c
+        o_h = o_u + d
+        dim = o_h + 1
+        c_theta, c_q = Cp[0:1, :], Cp[1:2, :]
+
+        def rows(block, offset):
+            r = np.zeros((block.shape[0], dim))
+            r[:, offset:offset + block.shape[1]] = block
+            return r
+
+        q = rows(c_q, o_p)                                   # the gyro sample
+        yg = rows(Cg, o_g) + Dg @ q                          # [q_f, a_f] at the tick
+        v = np.vstack([rows(c_theta, o_p), yg])              # controller inputs theta, q_f, a_f
+        u_new = rows(Cc, o_c) + Dc[:, 1:] @ v                # theta_r = 0
+        tick = np.zeros((dim, dim))
+        tick[o_p:o_g, o_p:o_g] = np.eye(n_p)
+        tick[o_g:o_c, :] = rows(Ag, o_g) + Bg @ q
+        tick[o_c:o_u, :] = rows(Ac, o_c) + Bc[:, 1:] @ v
+        if d == 0:
+            tick[o_h, :] = u_new[0]
+        else:
+            tick[o_h, o_u] = 1.0                              # the oldest delayed command is applied now
+            for k in range(d - 1):
+                tick[o_u + k, o_u + k + 1] = 1.0
+            tick[o_u + d - 1, :] = u_new[0]
+        k_tau = self.torque_per_unit_nm
+        step = np.eye(dim)
+        step[o_p:o_g, :] = 0.0
+        step[o_p:o_g, o_p:o_g] = Phi
+        step[o_p:o_g, o_h] = (Gam * k_tau)[:, 0]
+        sub = np.eye(dim)                                     # a gyro sample between ticks advances its filters
+        sub[o_g:o_c, :] = rows(Ag, o_g) + Bg @ q
+        out = tick
+        for k in range(N):
+            out = step @ out
+            if k < N - 1:
+                out = sub @ out
+        return out
