@@ -18,7 +18,7 @@ from scipy.signal import freqz
 
 from qft.expr import Expression
 from qft.plant import Parameter, Plant
-from qft.stack.filters import Filter, difference, gain, integrator, lowpass1p, lowpass2p, series
+from qft.stack.filters import difference, gain, integrator, lowpass1p, lowpass2p, series
 from qft.stack.firmware import FirmwareLoop, GyroPath, RateController
 
 
@@ -53,7 +53,8 @@ def test_filter_state_space_reproduces_the_difference_equation():
 
 
 def _plant(expr="1/(J*s^2*(tau*s + 1))", J=0.0123, tau=0.1):
-    return Plant.from_parameters(Expression.parse(expr), [Parameter("J", J, J, J, 1), Parameter("tau", tau, tau, tau, 1)])
+    return Plant.from_parameters(Expression.parse(expr),
+                                 [Parameter("J", J, J, J, 1), Parameter("tau", tau, tau, tau, 1)])
 
 
 def test_single_rate_pure_gain_loop_poles_match_python_control():

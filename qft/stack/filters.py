@@ -80,7 +80,8 @@ def series(*filters: Filter, label: str = "") -> Filter:
     for f in filters:
         b = np.convolve(b, f.b)
         a = np.convolve(a, f.a)
-    return Filter(tuple(float(x) for x in b), tuple(float(x) for x in a), dt, label or " * ".join(f.label for f in filters))
+    return Filter(tuple(float(x) for x in b), tuple(float(x) for x in a), dt,
+                  label or " * ".join(f.label for f in filters))
 
 
 def gain(k: float, dt: float) -> Filter:
