@@ -118,8 +118,8 @@ def other_direction_db(mag_db: float, allowed: Sequence[Interval]) -> float | No
     if near is None or near == 0.0:
         return None
     cands = [float(a - mag_db) if a > mag_db else float(b - mag_db) for a, b in allowed if not (a <= mag_db <= b)]
-    other = [d for d in cands if d * near < 0]
-    return round(min(other, key=lambda d: abs(d)), 12) if other else None
+    other: list[float] = sorted((d for d in cands if d * near < 0), key=abs)
+    return round(other[0], 12) if other else None
 
 
 @dataclass(frozen=True)
@@ -141,7 +141,8 @@ class Guidance:
                 "allowed_db": [list(iv) for iv in self.allowed_db]}
 
 
-def guidance_from_intervals(mag_db: float, lo: Sequence[float] | np.ndarray, hi: Sequence[float] | np.ndarray) -> Guidance:
+def guidance_from_intervals(mag_db: float, lo: Sequence[float] | np.ndarray,
+                            hi: Sequence[float] | np.ndarray) -> Guidance:
     """:class:`Guidance` for a magnitude (dB) and the forbidden ratio intervals at its phase."""
     allowed = allowed_db(lo, hi)
     return Guidance(float(mag_db), needed_db(mag_db, allowed), other_direction_db(mag_db, allowed), allowed)
