@@ -204,7 +204,7 @@ class FirmwareLoop(Loop):
         return f"{self.stack} firmware loop at {1 / self.controller.dt:g} Hz ({p})"
 
     @property
-    def prefilter_text(self) -> str:
+    def prefilter_text(self) -> str:  # type: ignore[override]
         extra = f" after {self.prefilter}" if self.prefilter is not None else ""
         return f"the {self.stack} setpoint path{extra}"
 
