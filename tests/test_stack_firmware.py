@@ -77,78 +77,84 @@ def test_single_rate_pure_gain_loop_poles_match_python_control():
 
 
 def _simulate(loop, plant, x0, ticks):
-    """The firmware's update order, sample by sample: returns the plant state at every tick."""
+    """The firmware's update order, event by event in time: the plant state at every hyperperiod.
+
+    Gyro samples every T_g (filters as difference equations, the output latched), loop
+    ticks every T_r (read the latch, run the channels, hold the command), the plant
+    propagated exactly between events.
+    """
+    from fractions import Fraction
+
     from qft.export.loops import _plant_ss
 
     sys = _plant_ss(plant, 0, with_rate=True)
     A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
     n = A.shape[0]
-    Tg = loop.gyro.dt
-    N = int(round(loop.controller.dt / Tg))
-    M = expm(np.block([[A, B], [np.zeros((1, n + 1))]]) * Tg)
-    Phi, Gam = M[:n, :n], M[:n, n:]
+    Tg, Tr = loop.gyro.dt, loop.controller.dt
+    ratio = Fraction(Tr / Tg).limit_denominator(1000)
+    p, q = ratio.numerator, ratio.denominator
     rate = series(*loop.gyro.rate_filters) if loop.gyro.rate_filters else gain(1.0, Tg)
     acc = loop.gyro._accel()
-    hist_q = []
     chans = loop.controller.channels()
-    ins = {1: [], 2: [], 3: []}
-    outs = {1: [], 2: [], 3: []}
 
     def lfilt(f, xs, ys):
-        # y[k] = sum b_i x[k-i] - sum a_i y[k-i]
         b, a = f.b, f.a
         y = sum(b[i] * xs[-1 - i] for i in range(len(b)) if len(xs) > i)
-        y -= sum(a[i] * ys[-i] for i in range(1, len(a)) if len(ys) >= i)
-        return y
+        return y - sum(a[i] * ys[-i] for i in range(1, len(a)) if len(ys) >= i)
+
+    def prop(x, h, u):
+        M = expm(np.block([[A, B * loop.torque_per_unit_nm], [np.zeros((1, n + 1))]]) * h)
+        return M[:n, :n] @ x + M[:n, n] * u
 
     x = np.array(x0, float)
-    qf_in, qf_out, af_out = [], [], []
+    q_in, qf_out, af_out = [], [], []
+    ins = {1: [], 2: [], 3: []}
+    outs = {1: [], 2: [], 3: []}
+    latch = (0.0, 0.0)
     held = 0.0
-    states = [x.copy()]
     delayed = [0.0] * loop.delay_samples
-    for _ in range(ticks):
-        # tick: gyro sample, filters, controller
-        q = float(C[1] @ x)
-        hist_q.append(q)
-        qf_in.append(q)
-        qf = lfilt(rate, qf_in, qf_out)
-        qf_out.append(qf)
-        af = lfilt(acc, qf_in, af_out) if acc is not None else 0.0
-        af_out.append(af)
-        theta = float(C[0] @ x)
-        u = 0.0
-        for j, val in ((1, theta), (2, qf), (3, af)):
-            ins[j].append(val)
-            yj = lfilt(chans[j], ins[j], outs[j])
-            outs[j].append(yj)
-            u += yj
-        if loop.delay_samples:
-            delayed.append(u)
-            held = delayed.pop(0)
-        else:
-            held = u
-        for k in range(N):
-            x = Phi @ x + Gam[:, 0] * loop.torque_per_unit_nm * held
-            if k < N - 1:
-                q = float(C[1] @ x)
-                qf_in.append(q)
-                qf_out.append(lfilt(rate, qf_in, qf_out))
-                af_out.append(lfilt(acc, qf_in, af_out) if acc is not None else 0.0)
+    states = [x.copy()]
+    t = 0.0
+    for period in range(ticks):
+        base = period * q * Tr
+        events = sorted([(base + k * Tg, 0) for k in range(p)] + [(base + j * Tr, 1) for j in range(q)])
+        for time_, kind in events:
+            x = prop(x, time_ - t, held)
+            t = time_
+            if kind == 0:
+                q_in.append(float(C[1] @ x))
+                qf_out.append(lfilt(rate, q_in, qf_out))
+                af_out.append(lfilt(acc, q_in, af_out) if acc is not None else 0.0)
+                latch = (qf_out[-1], af_out[-1])
+            else:
+                u = 0.0
+                for j, val in ((1, float(C[0] @ x)), (2, latch[0]), (3, latch[1])):
+                    ins[j].append(val)
+                    outs[j].append(lfilt(chans[j], ins[j], outs[j]))
+                    u += outs[j][-1]
+                if loop.delay_samples:
+                    delayed.append(u)
+                    held = delayed.pop(0)
+                else:
+                    held = u
+        x = prop(x, (period + 1) * q * Tr - t, held)
+        t = (period + 1) * q * Tr
         states.append(x.copy())
     return np.array(states)
 
 
-@pytest.mark.parametrize("delay", [0, 1])
-def test_lifted_matrix_equals_a_step_by_step_simulation_of_the_multirate_loop(delay):
+@pytest.mark.parametrize("delay, fs_g", [(0, 2000.0), (1, 2000.0), (0, 1000.0), (2, 1000.0)])
+def test_lifted_matrix_equals_a_step_by_step_simulation_of_the_multirate_loop(delay, fs_g):
+    # 2000/400: five gyro samples per tick; 1000/400: 2.5, so the ticks read gyro outputs of varying age
     plant = _plant()
-    fs_g, fs_r = 2000.0, 400.0
+    fs_r = 400.0
     dt = 1 / fs_r
     gyro = GyroPath(1 / fs_g, (lowpass2p(80.0, fs_g),), (lowpass2p(60.0, fs_g),))
     ctrl = RateController(dt, gain(0.0, dt), series(gain(-0.3, dt), integrator(0.5, fs_r)),
                           series(gain(-0.02, dt), lowpass1p(40.0, fs_r)), gain(-0.0005, dt))
     loop = FirmwareLoop("test", gyro, ctrl, 1.0, delay_samples=delay)
     M = loop.lifted(plant, 0)
-    sim = _simulate(loop, plant, [0.0, 0.0, 0.01], 60)
+    sim = _simulate(loop, plant, [0.0, 0.0, 0.01], 40)
     # iterate the lifted map from the same initial state (filters and controller at rest)
     X = np.zeros(M.shape[0])
     X[:3] = [0.0, 0.0, 0.01]
@@ -156,7 +162,41 @@ def test_lifted_matrix_equals_a_step_by_step_simulation_of_the_multirate_loop(de
 
     n_p = np.asarray(_plant_ss(plant, 0, with_rate=True).A).shape[0]
     got = [X[:n_p].copy()]
-    for _ in range(60):
+    for _ in range(40):
         X = M @ X
         got.append(X[:n_p].copy())
     assert np.allclose(np.array(got), sim, rtol=1e-9, atol=1e-12 * np.abs(sim).max())
+
+
+@pytest.mark.parametrize("fs_g", [2000.0, 1000.0])
+def test_hybrid_response_is_the_fundamental_of_the_held_command(fs_g):
+    # open loop: theta(t) = cos(w t) prescribed; the firmware's held command u(t) (a staircase) has the
+    # fundamental -C_y(w)/k_tau e^{j w t}; extracted by exact integration of the staircase over whole periods
+    fs_r = 400.0
+    dt = 1 / fs_r
+    gyro = GyroPath(1 / fs_g, (lowpass2p(80.0, fs_g),), (lowpass2p(60.0, fs_g),))
+    ctrl = RateController(dt, gain(0.0, dt), gain(-0.3, dt), series(gain(-0.02, dt), lowpass1p(40.0, fs_r)),
+                          gain(-0.0005, dt))
+    loop = FirmwareLoop("test", gyro, ctrl, 1.0)
+    for w in (3.0, 40.0, 300.0):
+        periods = 60
+        t_end = periods * 2 * math.pi / w
+        tg = np.arange(0.0, t_end + 1.0, gyro.dt)
+        qs = -w * np.sin(w * tg)                              # the gyro samples of d/dt cos(w t)
+        from scipy.signal import lfilter
+
+        rate = series(*gyro.rate_filters)
+        qf = lfilter(rate.b, rate.a, qs)
+        af = lfilter(gyro._accel().b, gyro._accel().a, qs)
+        ticks = np.arange(0.0, t_end, dt)
+        idx = np.floor(ticks / gyro.dt + 1e-9).astype(int)
+        th = np.cos(w * ticks)
+        u = sum(lfilter(c.b, c.a, x) for c, x in zip(ctrl.channels()[1:], (th, qf[idx], af[idx])))
+        # fundamental of the staircase over the last half (transients gone): integral of u e^{-j w t}
+        keep = ticks >= t_end / 2
+        t0, t1 = ticks[keep], ticks[keep] + dt
+        seg = (np.exp(-1j * w * t1) - np.exp(-1j * w * t0)) / (-1j * w)
+        span = t1[-1] - t0[0]
+        fund = 2 * np.sum(u[keep] * seg) / span
+        expect = -loop.controller_response(np.array([w]))[0]
+        assert abs(fund - expect) < 2e-3 * abs(expect), (w, fund, expect)

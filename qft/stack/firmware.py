@@ -188,10 +188,26 @@ class FirmwareLoop(Loop):
     assumptions: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
-        ratio = self.controller.dt / self.gyro.dt
-        if abs(ratio - round(ratio)) > 1e-9 * ratio or round(ratio) < 1:
-            raise ExportError(f"{self.stack}: the loop period {self.controller.dt:g} s is not an integer multiple "
-                              f"of the gyro period {self.gyro.dt:g} s")
+        self.schedule()         # refuses loop and gyro periods without a common hyperperiod
+
+    def schedule(self) -> tuple[int, int, tuple[float, ...]]:
+        """``(p, q, staleness)``: ``q`` loop periods equal ``p`` gyro periods; each tick's gyro age (s).
+
+        A tick reads the latest filtered gyro output, computed at the last gyro
+        sample at or before the tick (a sample at the tick's instant comes first).
+        """
+        from fractions import Fraction
+
+        ratio = Fraction(self.controller.dt / self.gyro.dt).limit_denominator(1000)
+        if ratio <= 0 or abs(float(ratio) - self.controller.dt / self.gyro.dt) > 1e-9 * float(ratio):
+            raise ExportError(f"{self.stack}: the loop period {self.controller.dt:g} s and the gyro period "
+                              f"{self.gyro.dt:g} s have no common period of at most 1000 gyro samples")
+        p, q = ratio.numerator, ratio.denominator
+        stale = []
+        for j in range(q):
+            k = math.floor(j * p / q + 1e-9)          # the last gyro sample index at or before tick j
+            stale.append(max(j * self.controller.dt - k * self.gyro.dt, 0.0))
+        return p, q, tuple(stale)
 
     # --- the Loop interface -------------------------------------------------------------
     @property
@@ -216,6 +232,10 @@ class FirmwareLoop(Loop):
         w = np.asarray(omega, dtype=float)
         kr, kt, kq, ka = (c.freqresp(w) for c in self.controller.channels())
         gq, ga = self.gyro.responses(w)
+        _, _, stale = self.schedule()
+        # the fundamental of reading the latest gyro output: the mean phase lag of the ticks' gyro ages
+        age = np.mean([np.exp(-1j * w * a) for a in stale], axis=0)
+        gq, ga = gq * age, ga * age
         jw = 1j * w
         return kr, -(kt + kq * jw * gq + ka * jw * ga)
 
@@ -245,8 +265,9 @@ class FirmwareLoop(Loop):
     def stability(self, plant: Plant) -> Stability:
         """Closed-loop poles of the multirate loop (lifted to the loop period) for every plant."""
         unstable, nominal_stable, worst, records = [], True, 0.0, []
+        _, q, _ = self.schedule()
         for i in range(plant.n_plants):
-            mag = float(np.abs(np.linalg.eigvals(self.lifted(plant, i))).max())
+            mag = float(np.abs(np.linalg.eigvals(self.lifted(plant, i))).max()) ** (1.0 / q)
             worst = max(worst, mag)
             stable = mag < 1.0 - STABILITY_TOL
             re = math.log(max(mag, 1e-300)) / self.dt
@@ -263,7 +284,16 @@ class FirmwareLoop(Loop):
 
     # --- the lifted multirate model ------------------------------------------------------
     def lifted(self, plant: Plant, i: int) -> np.ndarray:
-        """The state-transition matrix over one loop period of plant ``i`` in closed loop (reference 0)."""
+        """The state-transition matrix over one hyperperiod of plant ``i`` in closed loop (reference 0).
+
+        Events in time order over ``q`` loop periods (= ``p`` gyro periods):
+        a gyro sample latches ``[q_f, a_f]`` and advances the gyro filters; a
+        loop tick reads the latch and the angle, runs the controller and
+        (after ``delay_samples`` ticks) changes the held command; between
+        events the plant evolves under the held command (exact matrix
+        exponential).  Its eigenvalues are the closed-loop poles over the
+        hyperperiod (``|z|^(1/q)`` per loop period).
+        """
         from scipy.linalg import expm
 
         from ..export.loops import _plant_ss
@@ -271,50 +301,61 @@ class FirmwareLoop(Loop):
         sys = _plant_ss(plant, i, with_rate=True)
         Ap, Bp, Cp = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
         n_p = Ap.shape[0]
-        Tg = self.gyro.dt
-        N = int(round(self.controller.dt / Tg))
-        # exact ZOH of the plant over one gyro period
-        M = expm(np.block([[Ap, Bp], [np.zeros((1, n_p + 1))]]) * Tg)
-        Phi, Gam = M[:n_p, :n_p], M[:n_p, n_p:]
+        p, q, _ = self.schedule()
+        Tg, Tr = self.gyro.dt, self.controller.dt
         Ag, Bg, Cg, Dg = self.gyro.ss()
         Ac, Bc, Cc, Dc = self.controller.ss()
         n_g, n_c, d = Ag.shape[0], Ac.shape[0], self.delay_samples
-        # X = [x_p, x_g, x_c, x_u (d delayed commands), x_h (the held command)]
-        o_p, o_g, o_c, o_u = 0, n_p, n_p + n_g, n_p + n_g + n_c
+        # X = [x_p, x_g, x_y (latched q_f, a_f), x_c, x_u (d delayed commands), x_h (the held command)]
+        o_g = n_p
+        o_y = o_g + n_g
+        o_c = o_y + 2
+        o_u = o_c + n_c
         o_h = o_u + d
         dim = o_h + 1
-        c_theta, c_q = Cp[0:1, :], Cp[1:2, :]
 
         def rows(block, offset):
             r = np.zeros((block.shape[0], dim))
             r[:, offset:offset + block.shape[1]] = block
             return r
 
-        q = rows(c_q, o_p)                                   # the gyro sample
-        yg = rows(Cg, o_g) + Dg @ q                          # [q_f, a_f] at the tick
-        v = np.vstack([rows(c_theta, o_p), yg])              # controller inputs theta, q_f, a_f
-        u_new = rows(Cc, o_c) + Dc[:, 1:] @ v                # theta_r = 0
-        tick = np.zeros((dim, dim))
-        tick[o_p:o_g, o_p:o_g] = np.eye(n_p)
-        tick[o_g:o_c, :] = rows(Ag, o_g) + Bg @ q
+        qrow = rows(Cp[1:2, :], 0)
+        gyro = np.eye(dim)
+        gyro[o_y:o_c, :] = rows(Cg, o_g) + Dg @ qrow
+        gyro[o_g:o_y, :] = rows(Ag, o_g) + Bg @ qrow
+        v = np.vstack([rows(Cp[0:1, :], 0), rows(np.eye(2), o_y)])       # theta, q_f, a_f
+        u_new = rows(Cc, o_c) + Dc[:, 1:] @ v                              # theta_r = 0
+        tick = np.eye(dim)
         tick[o_c:o_u, :] = rows(Ac, o_c) + Bc[:, 1:] @ v
         if d == 0:
             tick[o_h, :] = u_new[0]
         else:
-            tick[o_h, o_u] = 1.0                              # the oldest delayed command is applied now
+            tick[o_h, :] = 0.0
+            tick[o_h, o_u] = 1.0                                           # the oldest delayed command goes out
             for k in range(d - 1):
+                tick[o_u + k, :] = 0.0
                 tick[o_u + k, o_u + k + 1] = 1.0
             tick[o_u + d - 1, :] = u_new[0]
         k_tau = self.torque_per_unit_nm
-        step = np.eye(dim)
-        step[o_p:o_g, :] = 0.0
-        step[o_p:o_g, o_p:o_g] = Phi
-        step[o_p:o_g, o_h] = (Gam * k_tau)[:, 0]
-        sub = np.eye(dim)                                     # a gyro sample between ticks advances its filters
-        sub[o_g:o_c, :] = rows(Ag, o_g) + Bg @ q
-        out = tick
-        for k in range(N):
-            out = step @ out
-            if k < N - 1:
-                out = sub @ out
-        return out
+        cache: dict[float, np.ndarray] = {}
+
+        def flow(h):
+            key = round(h, 15)
+            if key not in cache:
+                M = expm(np.block([[Ap, Bp * k_tau], [np.zeros((1, n_p + 1))]]) * h)
+                F = np.eye(dim)
+                F[:n_p, :] = 0.0
+                F[:n_p, :n_p] = M[:n_p, :n_p]
+                F[:n_p, o_h] = M[:n_p, n_p]
+                cache[key] = F
+            return cache[key]
+
+        events = sorted([(k * Tg, 0) for k in range(p)] + [(j * Tr, 1) for j in range(q)])
+        out = np.eye(dim)
+        t = 0.0
+        for time_, kind in events:
+            if time_ > t:
+                out = flow(time_ - t) @ out
+                t = time_
+            out = (gyro if kind == 0 else tick) @ out
+        return flow(q * Tr - t) @ out
