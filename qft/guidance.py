@@ -32,7 +32,8 @@ from .bounds import forbidden_at_own_phase, forbidden_intervals, hull_vertices, 
 from .report import direction_text
 
 __all__ = ["Guidance", "GainSet", "allowed_db", "needed_db", "guidance_at", "stabilizing_gains",
-           "admissible_gain", "design_frequency_gains", "intersect_intervals", "direction_text"]
+           "admissible_gain", "design_frequency_gains", "design_frequency_guidance", "dense_hint",
+           "guidance_from_intervals", "other_direction_db", "intersect_intervals", "direction_text"]
 
 Interval = tuple[float, float]
 
@@ -478,3 +479,41 @@ def dense_hint(problem, loop, spec, omega: float) -> tuple[float | None, str | N
     W = float(spec.limit(float(omega)))
     g = guidance_at(spec.type, P, P[0], W, L0)
     return g.needed_db, f"{direction_text(g.needed_db, g.other_db)} {at} (every plant)"
+
+
+def design_frequency_guidance(problem, loop, label: str = "all") -> list[Guidance | None]:
+    """:class:`Guidance` of the nominal loop at every design frequency, for one spec label or ``"all"``.
+
+    Exact at the loop's own phase (the bounds recomputed there, never read off
+    a phase grid); None at a frequency where no spec of ``label`` applies.
+    This is what the Nichols chart rings and annotates, and what the browser
+    app shows beside each loop point.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+    loop : qft.loop.Loop
+    label : str
+        A spec label (``"stability"``, ``"tracking#2"``) or ``"all"`` (every spec together).
+
+    Returns
+    -------
+    list of Guidance or None
+        One entry per design frequency.
+    """
+    omega = problem.frequencies
+    P = problem.plant.freqresp(omega)
+    L0 = loop.controller_response(omega) * P[0]
+    specs = [s for s in problem.specs if label in ("all", s.label)]
+    if not specs:
+        raise ValueError(f"no spec labelled {label!r}; the labels are {[s.label for s in problem.specs]}")
+    out: list[Guidance | None] = []
+    for j, w in enumerate(omega):
+        flats = [forbidden_intervals(s.type, P[:, j], P[0, j], float(s.limit(float(w))), [float(np.angle(L0[j]))])
+                 for s in specs if s.applies(omega)[j]]
+        if not flats:
+            out.append(None)
+            continue
+        _, lo, hi = union(*flats)
+        out.append(guidance_from_intervals(_db(abs(complex(L0[j]))), lo, hi))
+    return out

@@ -18,6 +18,7 @@ if TYPE_CHECKING:
 
     from .bounds import Bounds
     from .loop import Design, Loop
+    from .report import Report
     from .spec import Problem
     from .templates import TemplateSet
     from .timedomain import TimeValidation
@@ -51,15 +52,32 @@ def new_axes(figsize: tuple[float, float] = (11, 7.5)) -> Axes:
     return fig.add_subplot()
 
 
-def _colours(n):
-    from matplotlib import colormaps
+#: Font size (points) of bound and loop labels.
+LABEL_FONTSIZE = 8
 
-    cmap = colormaps["turbo"]
-    return [cmap(0.05 + 0.9 * k / max(n - 1, 1)) for k in range(n)]
+
+def _char_size(ax: Axes, xlim, ylim, fontsize: float = LABEL_FONTSIZE) -> tuple[float, float]:
+    """One character's width (deg) and height (dB) on ``ax`` for the view ``xlim`` x ``ylim``.
+
+    The axes' final size is only known after layout; the estimate uses the
+    figure size times the axes' share of it (about 0.74 x 0.82 with the legend
+    on the right), which is what the labels need to avoid one another.
+    """
+    fig = ax.get_figure(root=True)
+    w_in, h_in = fig.get_size_inches() if fig is not None else (11.0, 7.5)
+    pos = ax.get_position()
+    ax_w = max(w_in * min(pos.width, 0.74), 1.0)
+    ax_h = max(h_in * min(pos.height, 0.82), 1.0)
+    cw_in, ch_in = 0.62 * fontsize / 72, 1.25 * fontsize / 72
+    return (xlim[1] - xlim[0]) * cw_in / ax_w, (ylim[1] - ylim[0]) * ch_in / ax_h
+
+
+def _omega_text(w: float) -> str:
+    return f"{w:g}"
 
 
 def plot_templates(templates: TemplateSet, ax: Axes | None = None) -> Axes:
-    """Templates on the Nichols plane, one colour per frequency, nominal marked.
+    """Templates on the Nichols plane: points, convex outline and ω label per frequency, nominal hollow.
 
     Parameters
     ----------
@@ -83,18 +101,29 @@ def plot_templates(templates: TemplateSet, ax: Axes | None = None) -> Axes:
     >>> [round(float(x), 2) for x in ax.collections[0].get_offsets()[0]]
     [-45.0, -3.01]
     """
+    from .chartgeom import colour, convex_outline
+
     ax = ax if ax is not None else new_axes()
     mag, ph = templates.mag_db, templates.phase_deg
-    for j, (w, c) in enumerate(zip(templates.omega, _colours(templates.omega.size))):
-        ax.scatter(ph[:, j], mag[:, j], s=10, color=c, label=f"{w:g} rad/s")
-        k = templates.nominal_index
-        ax.scatter(ph[k, j], mag[k, j], s=60, marker="x", color="k", zorder=3)
-    ax.scatter([], [], s=60, marker="x", color="k", label="nominal plant")
+    k = templates.nominal_index
+    for j, w in enumerate(templates.omega):
+        c = colour(j)
+        ax.scatter(ph[:, j], mag[:, j], s=9, color=c, label=f"ω = {_omega_text(w)} rad/s", zorder=2)
+        x, y = convex_outline(ph[:, j], mag[:, j])
+        ax.plot(x, y, "-", color=c, lw=0.9, alpha=0.8, gid="template-outline")
+        ax.plot(ph[k, j], mag[k, j], "o", ms=8, mfc="none", mec="k", mew=1.3, zorder=3, gid="nominal")
+        top = int(np.argmax(mag[:, j]))
+        ax.annotate(f"{_omega_text(w)}", (ph[top, j], mag[top, j]), xytext=(0, 5), textcoords="offset points",
+                    ha="center", va="bottom", color=c, fontsize=LABEL_FONTSIZE, fontweight="bold",
+                    gid="omega-label")
+    ax.plot([], [], "o", ms=8, mfc="none", mec="k", mew=1.3, label="nominal plant")
     ax.set_xlabel("phase (deg)")
     ax.set_ylabel("magnitude (dB)")
-    ax.set_title(f"plant templates ({templates.values.shape[0]} plants)")
+    ax.set_title(f"plant templates: {templates.values.shape[0]} plants at {templates.omega.size} design "
+                 "frequencies (labels in rad/s)")
     ax.grid(True, alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
+    ax.margins(0.06)
+    ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     return ax
 
 
@@ -104,12 +133,26 @@ def _loop_phase_window(phase_deg):
     return phase_deg - 360.0 * np.ceil(mid / 360.0) if mid > 0 or mid < -360 else phase_deg
 
 
-def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim: tuple[float, float] | None = None,
-                omega_indices: Sequence[int] | None = None) -> Axes:
-    """Forbidden regions (shaded) and their edges per design frequency.
+def _polylines(bounds: Bounds, label: str, idx) -> list:
+    from .chartgeom import bound_polylines
 
-    The shaded side of each edge is forbidden for the nominal loop; labels
-    name the frequency in rad/s.
+    out = []
+    for j in idx:
+        out += bound_polylines(*bounds.select(label, j), omega_index=j)
+    return out
+
+
+def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim: tuple[float, float] | None = None,
+                omega_indices: Sequence[int] | None = None, xlim: tuple[float, float] | None = None,
+                shade: bool | None = None, avoid: Sequence[tuple[float, float, float, float]] = ()) -> Axes:
+    """Bounds per design frequency as connected polylines: solid = stay above, dashed = stay below.
+
+    Each frequency has one colour of a qualitative palette
+    (:data:`qft.chartgeom.PALETTE`) and one label (its ω in rad/s) at an end
+    of its bound, placed so that no two labels overlap; a frequency whose
+    bound lies wholly outside the view is marked at the edge with its ω and
+    an arrow.  Forbidden regions are shaded only when one frequency is drawn
+    (``shade`` overrides).
 
     Parameters
     ----------
@@ -119,16 +162,22 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
         A spec label or ``"all"`` (the intersection).
     ax : matplotlib.axes.Axes, optional
         Axes to draw on; default a new figure's.
-    ylim : (float, float), optional
-        Magnitude range in dB; default the finite bound edges +-10 dB
-        (-40 to 40 dB without any).  Open ends are clipped to it.
+    ylim, xlim : (float, float), optional
+        Magnitude range in dB and phase range in degrees; default
+        :func:`qft.chartgeom.default_view` of the bounds alone.
     omega_indices : sequence of int, optional
         Design frequencies (indices into ``bounds.omega``) to draw; default all.
+    shade : bool, optional
+        Shade the forbidden side; default only for a single frequency.
+    avoid : sequence of (x0, y0, x1, y1)
+        Boxes (data units) the labels must not cover.
 
     Returns
     -------
     matplotlib.axes.Axes
-        Open-loop phase in degrees on [-360, 0] (x) against magnitude in dB (y).
+        Open-loop phase in degrees (x) against magnitude in dB (y).  Bound
+        lines carry ``gid="bound-above"`` / ``"bound-below"``, labels
+        ``gid="bound-label"``, edge markers ``gid="bound-clipped"``.
 
     Example
     -------
@@ -140,48 +189,119 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
     """
     from matplotlib.collections import PolyCollection
 
+    from .chartgeom import clipped_bounds, colour, default_view, label_anchors
+
     ax = ax if ax is not None else new_axes()
-    idx = range(bounds.omega.size) if omega_indices is None else omega_indices
-    colours = _colours(bounds.omega.size)
-    step = bounds.phase_deg[1] - bounds.phase_deg[0] if bounds.phase_deg.size > 1 else 1.0
-    finite = np.concatenate([bounds.lo_db[np.isfinite(bounds.lo_db)], bounds.hi_db[np.isfinite(bounds.hi_db)]])
-    lo_clip, hi_clip = ylim if ylim is not None else (
-        (finite.min() - 10, finite.max() + 10) if finite.size else (-40, 40))
+    idx = list(range(bounds.omega.size) if omega_indices is None else omega_indices)
+    lines = _polylines(bounds, label, idx)
+    if ylim is None or xlim is None:
+        vx, vy = default_view([], [], lines)
+        xlim = xlim if xlim is not None else vx
+        ylim = ylim if ylim is not None else vy
+    shade = len(idx) == 1 if shade is None else shade
+    if shade:
+        step = bounds.phase_deg[1] - bounds.phase_deg[0] if bounds.phase_deg.size > 1 else 1.0
+        for j in idx:
+            ph, lo, hi = bounds.select(label, j)
+            if ph.size == 0:
+                continue
+            y0, y1 = np.clip(lo, ylim[0] - 1, ylim[1] + 1), np.clip(hi, ylim[0] - 1, ylim[1] + 1)
+            x0, x1 = np.maximum(ph - step / 2, -360), np.minimum(ph + step / 2, 0)
+            rects = np.stack([np.c_[x0, y0], np.c_[x1, y0], np.c_[x1, y1], np.c_[x0, y1]], axis=1)
+            ax.add_collection(PolyCollection(list(rects), facecolors=[colour(j)], edgecolors="none", alpha=0.15,
+                                             gid="forbidden-shade"))
+    for p in lines:
+        ax.plot(p.phase_deg, p.mag_db, "-" if p.side == "above" else "--", color=colour(p.omega_index),
+                lw=1.6 if p.side == "above" else 1.3, gid=f"bound-{p.side}", zorder=2)
+    texts = [_omega_text(w) for w in bounds.omega]
+    cw, ch = _char_size(ax, xlim, ylim)
+    for a in label_anchors(lines, texts, xlim, ylim, cw, ch, avoid):
+        ax.annotate(a.text, a.target, xytext=(a.phase_deg, a.mag_db), textcoords="data", va="center", ha="left",
+                    color=colour(a.omega_index), fontsize=LABEL_FONTSIZE, fontweight="bold", gid="bound-label",
+                    zorder=6, bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8),
+                    arrowprops=dict(arrowstyle="-", color=colour(a.omega_index), lw=0.6, alpha=0.7))
+    taken: dict[str, list[tuple[float, float]]] = {"top": [], "bottom": []}
+    for c in clipped_bounds(lines, ylim):
+        top = c.edge == "top"
+        y = ylim[1] if top else ylim[0]
+        w = (len(texts[c.omega_index]) + 2.5) * cw
+        x = min(max(c.phase_deg, xlim[0] + w / 2), xlim[1] - w / 2)
+        for x0, x1 in sorted(taken[c.edge]):
+            if x0 < x + w / 2 and x - w / 2 < x1:
+                x = x1 + w / 2 + 0.5 * cw          # stack to the right of the marker already there
+        taken[c.edge].append((x - w / 2, x + w / 2))
+        ax.annotate(f"{texts[c.omega_index]} {'↑' if top else '↓'}", (x, y), xytext=(0, -3 if top else 3),
+                    textcoords="offset points", ha="center", va="top" if top else "bottom",
+                    color=colour(c.omega_index), fontsize=LABEL_FONTSIZE, fontweight="bold", gid="bound-clipped",
+                    zorder=6, annotation_clip=False)
     for j in idx:
-        ph, lo, hi = bounds.select(label, j)
-        c = colours[j]
-        if ph.size == 0:
-            continue
-        y0, y1 = np.clip(lo, lo_clip, hi_clip), np.clip(hi, lo_clip, hi_clip)
-        x0, x1 = np.maximum(ph - step / 2, -360), np.minimum(ph + step / 2, 0)
-        rects = np.stack([np.c_[x0, y0], np.c_[x1, y0], np.c_[x1, y1], np.c_[x0, y1]], axis=1)
-        ax.add_collection(PolyCollection(list(rects), facecolors=[c], edgecolors="none", alpha=0.08))
-        for edge in (lo, hi):
-            ok = np.isfinite(edge)
-            ax.plot(ph[ok], edge[ok], ".", ms=1.6, color=c)
-        top = np.where(np.isfinite(hi), hi, np.where(np.isfinite(lo), lo, np.nan))
-        if np.any(np.isfinite(top)):
-            k = np.nanargmax(np.where(np.isfinite(top), top, -np.inf))
-            ax.annotate(f"{bounds.omega[j]:g}", (ph[k], top[k]), color=c, fontsize=8, fontweight="bold",
-                        xytext=(2, 3), textcoords="offset points")
-        ax.plot([], [], "-", color=c, lw=3, alpha=0.6, label=f"{bounds.omega[j]:g} rad/s")
-    ax.set_xlim(-360, 0)
-    ax.set_ylim(lo_clip, hi_clip)
+        ax.plot([], [], "-", color=colour(j), lw=2.2, label=f"{texts[j]} rad/s")
+    ax.plot([], [], "k-", lw=1.4, label="stay above (solid)")
+    ax.plot([], [], "k--", lw=1.2, label="stay below (dashed)")
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
     ax.set_xticks(np.arange(-360, 1, 45))
     ax.set_xlabel("open-loop phase (deg)")
     ax.set_ylabel("open-loop magnitude (dB)")
-    ax.set_title(f"QFT bounds: {label} (shaded = forbidden for the nominal loop)")
+    ax.set_title(f"QFT bounds: {label}")
     return ax
 
 
+def _draw_m_circles(ax: Axes, xlim, ylim, cw: float, ch: float) -> list[tuple[float, float, float, float]]:
+    """Draw the M-circles with their ``|T|`` labels; return the labels' boxes (data units)."""
+    from .chartgeom import m_circles
+
+    boxes = []
+    for c in m_circles():
+        for ph, mag in c.branches:
+            ax.plot(ph, mag, "-", color="0.6", lw=0.6, alpha=0.7, zorder=1, gid="m-circle")
+        x, y = c.label_at
+        if xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1]:
+            text = f"|T| {c.text}"
+            ax.text(x, y, text, color="0.45", fontsize=6.5, ha="center", va="bottom", zorder=1,
+                    gid="m-circle-label")
+            w = 0.85 * len(text) * cw
+            boxes.append((x - w / 2, y, x + w / 2, y + 0.9 * ch))
+    return boxes
+
+
+def _summary_title(problem, loop, label, report, fails) -> str:
+    from .report import round_numbers
+
+    what = "all specs" if label == "all" else label
+    desc = round_numbers(loop.description, 4) if loop is not None else "no controller"
+    if len(desc) > 70:
+        desc = desc[:67] + "..."
+    if report is not None:
+        verdict = "PASS" if report.passed else "FAIL"
+        if label != "all":
+            s = report.spec(label)
+            verdict = "PASS" if s.passed else "FAIL"
+        scope = "full check"
+    elif loop is not None:
+        verdict = "PASS" if not fails else "FAIL"
+        scope = "design frequencies"
+    else:
+        return f"{problem.name}: bounds, {what}"
+    n = f" at {len(fails)} design frequenc{'y' if len(fails) == 1 else 'ies'}" if fails else ""
+    return f"{problem.name}: {what}; {verdict}{n} ({scope})\nL0 = C P0, C(s) = {desc} [{loop.kind}]"
+
+
 def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = None, label: str = "all",
-                 ax: Axes | None = None, omega_dense: np.ndarray | None = None) -> Axes:
-    """The full chart: bounds, M-circle grid and the nominal loop ``C P0`` of ``loop``.
+                 ax: Axes | None = None, omega_dense: np.ndarray | None = None,
+                 xlim: tuple[float, float] | None = None, ylim: tuple[float, float] | None = None,
+                 report: Report | None = None) -> Axes:
+    """The full chart: bounds, labelled M-circles and the nominal loop ``C P0`` of ``loop``.
 
     ``loop`` is a :class:`qft.loop.Loop` (or a :class:`qft.loop.Design`,
     drawn as its realized loop: the loop the checker judges); None draws the
-    bounds only.  The loop is drawn over a dense frequency range; the design
-    frequencies are marked on it in their bound's colour.
+    bounds only.  The loop is drawn over a dense frequency range; each
+    design frequency is marked in its bound's colour with its ω beside it, and
+    a point that violates its bound (recomputed exactly at the loop's own
+    phase) is ringed in red with the change of ``|L0|`` it needs.  The default
+    view (:func:`qft.chartgeom.default_view`) frames the loop's design-frequency
+    points within +-30 dB of 0 dB and the bounds near them; bounds outside it
+    are marked at the edge.
 
     Parameters
     ----------
@@ -198,12 +318,17 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
     omega_dense : np.ndarray, optional
         Frequencies in rad/s for the loop curve (the design frequencies are
         added); default 2000 points from a decade below to a decade above them.
+    xlim, ylim : (float, float), optional
+        Phase window (deg) and magnitude window (dB), overriding the default view.
+    report : qft.report.Report, optional
+        The check of this loop: its verdict goes into the title.
 
     Returns
     -------
     matplotlib.axes.Axes
-        Open-loop phase in degrees on [-360, 0] against magnitude in dB, with
-        the closed-loop M-circle grid.
+        Open-loop phase in degrees against magnitude in dB.  Loop markers carry
+        ``gid="loop-point"``, their ω labels ``"loop-omega"``, red rings ``"fail-ring"``
+        and their needed-dB texts ``"fail-needed"``.
 
     Example
     -------
@@ -213,17 +338,19 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
     >>> from qft.bounds import compute_bounds
     >>> problem, design = qft.load("specs/pitch.yaml")
     >>> ax = plot_nichols(problem, compute_bounds(problem, 5.0), design)
-    >>> [float(x) for x in ax.get_xlim()]
-    [-360.0, 0.0]
+    >>> [float(x) for x in ax.get_xlim()], [t.get_text() for t in ax.texts if t.get_gid() == "fail-needed"]
+    ([-360.0, 0.0], ['+3.61 dB'])
     """
-    import control
-
+    from .chartgeom import colour, default_view
     from .check import as_loop
+    from .guidance import design_frequency_guidance
 
     loop = None if loop is None else as_loop(loop)
     ax = ax if ax is not None else new_axes()
-    colours = _colours(bounds.omega.size)
-    ylim = None
+    idx = list(range(bounds.omega.size))
+    lines = _polylines(bounds, label, idx)
+    fails: list[tuple[int, float | None]] = []
+    avoid: list[tuple[float, float, float, float]] = []
     if loop is not None:
         w = np.geomspace(problem.frequencies.min() / 10, problem.frequencies.max() * 10, 2000) \
             if omega_dense is None else omega_dense
@@ -232,18 +359,47 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
         mag = 20 * np.log10(np.abs(L))
         ph = _loop_phase_window(np.degrees(np.unwrap(np.angle(L))))
         at = np.searchsorted(w, problem.frequencies)
-        finite = np.concatenate([bounds.lo_db[np.isfinite(bounds.lo_db)], bounds.hi_db[np.isfinite(bounds.hi_db)]])
-        lo = min(finite.min() if finite.size else 0, mag[at].min()) - 10
-        hi = max(finite.max() if finite.size else 0, mag[at].max()) + 10
-        ylim = (lo, hi)
-    plot_bounds(bounds, label, ax=ax, ylim=ylim)
-    control.nichols_grid(ax=ax, label_cl_phases=False)
+        vx, vy = default_view(ph[at], mag[at], lines)
+        guide = design_frequency_guidance(problem, loop, label)
+        fails = [(k, g.needed_db) for k, g in enumerate(guide) if g is not None and g.needed_db != 0.0]
+    else:
+        vx, vy = default_view([], [], lines)
+    xlim = xlim if xlim is not None else vx
+    ylim = ylim if ylim is not None else vy
+    cw, ch = _char_size(ax, xlim, ylim)
     if loop is not None:
-        ax.plot(ph, mag, "k-", lw=1.4, label=f"nominal loop L0 = C P0 ({loop.kind})")
         for k, j in enumerate(at):
-            ax.plot(ph[j], mag[j], "o", ms=7, mfc=colours[k], mec="k", zorder=4)
-    ax.set_xlim(-360, 0)
-    ax.set_ylim(*(ylim if ylim is not None else ax.get_ylim()))
+            text = _omega_text(problem.frequencies[k])
+            x0 = ph[j] + 1.2 * cw
+            avoid.append((x0, mag[j] - 0.7 * ch, x0 + (len(text) + 1) * cw, mag[j] + 0.7 * ch))
+    avoid += _draw_m_circles(ax, xlim, ylim, cw, ch)
+    plot_bounds(bounds, label, ax=ax, ylim=ylim, xlim=xlim, shade=False, avoid=avoid)
+    if loop is not None:
+        inview = (ph >= xlim[0] - 30) & (ph <= xlim[1] + 30)
+        ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 = C P0 ({loop.kind})",
+                zorder=4)
+        for k, j in enumerate(at):
+            ax.plot(ph[j], mag[j], "o", ms=7, mfc=colour(k), mec="k", zorder=5, gid="loop-point")
+            if xlim[0] <= ph[j] <= xlim[1] and ylim[0] <= mag[j] <= ylim[1]:
+                ax.annotate(_omega_text(problem.frequencies[k]), (ph[j], mag[j]), xytext=(6, 0),
+                            textcoords="offset points", va="center", ha="left", fontsize=LABEL_FONTSIZE,
+                            color="k", gid="loop-omega", zorder=7,
+                            bbox=dict(boxstyle="square,pad=0.05", fc="white", ec="none", alpha=0.7))
+        for k, need in fails:
+            j = at[k]
+            ax.plot(ph[j], mag[j], "o", ms=17, mfc="none", mec="red", mew=2.0, zorder=6, gid="fail-ring")
+            text = "nothing allowed" if need is None else f"{need:+.2f} dB"
+            ax.annotate(text, (ph[j], mag[j]), xytext=(-10, 12 if (need or 0) >= 0 else -12),
+                        textcoords="offset points", ha="right", va="center", color="red", fontsize=9,
+                        fontweight="bold", gid="fail-needed", zorder=7,
+                        bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="red", lw=0.6, alpha=0.9))
+        if fails:
+            ax.plot([], [], "o", ms=10, mfc="none", mec="red", mew=2.0, label="violates its bound (needed |L0| change)")
+    ax.plot([], [], "-", color="0.55", lw=0.6, label="closed-loop |T| (M-circles, dB)")
+    ax.set_xlim(*xlim)
+    ax.set_ylim(*ylim)
+    ax.grid(True, alpha=0.25)
+    ax.set_title(_summary_title(problem, loop, label, report, fails), fontsize=10)
     ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.01, 1.0), title="design frequency")
     return ax
 
@@ -440,9 +596,10 @@ def time_figures(tv: TimeValidation) -> dict[str, Figure | SubFigure]:
     return figs
 
 
-def nichols_figures(problem: Problem, bounds: Bounds,
-                    loop: Loop | Design | None = None) -> dict[str, Figure | SubFigure]:
-    """``{name: Figure}``: ``nichols`` (every spec) and ``nichols_<spec>`` (one per spec), of ``loop``.
+def nichols_figures(problem: Problem, bounds: Bounds, loop: Loop | Design | None = None, charts: str = "all",
+                    report: Report | None = None, xlim: tuple[float, float] | None = None,
+                    ylim: tuple[float, float] | None = None) -> dict[str, Figure | SubFigure]:
+    """``{name: Figure}``: ``nichols`` (every spec) and, with ``charts="all"``, ``nichols_<spec>`` per spec.
 
     Parameters
     ----------
@@ -452,6 +609,13 @@ def nichols_figures(problem: Problem, bounds: Bounds,
         The bounds to draw.
     loop : qft.loop.Loop or qft.loop.Design, optional
         The loop drawn on every chart (see :func:`plot_nichols`).
+    charts : {"all", "combined"}
+        ``"combined"``: the one chart of every spec together; ``"all"``: also
+        one chart per spec.
+    report : qft.report.Report, optional
+        The check of ``loop`` (its verdict goes into the titles).
+    xlim, ylim : (float, float), optional
+        The view (degrees, dB); default :func:`qft.chartgeom.default_view`.
 
     Returns
     -------
@@ -468,7 +632,11 @@ def nichols_figures(problem: Problem, bounds: Bounds,
     >>> list(nichols_figures(problem, compute_bounds(problem, 10.0)))
     ['nichols', 'nichols_stability', 'nichols_tracking', 'nichols_input_disturbance']
     """
-    figs = {"nichols": plot_nichols(problem, bounds, loop).figure}
-    for label in bounds.labels[:-1]:
-        figs["nichols_" + label.replace("#", "_")] = plot_nichols(problem, bounds, loop, label=label).figure
+    if charts not in ("all", "combined"):
+        raise ValueError(f"charts: expected 'all' or 'combined', got {charts!r}")
+    figs = {"nichols": plot_nichols(problem, bounds, loop, xlim=xlim, ylim=ylim, report=report).figure}
+    if charts == "all":
+        for label in bounds.labels[:-1]:
+            figs["nichols_" + label.replace("#", "_")] = plot_nichols(problem, bounds, loop, label=label, xlim=xlim,
+                                                                      ylim=ylim, report=report).figure
     return figs
