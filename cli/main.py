@@ -120,6 +120,27 @@ controller_option = click.option("--controller", default=None, metavar="EXPR",
                                  help="Controller C(s), overriding the spec's.")
 prefilter_option = click.option("--prefilter", default=None, metavar="EXPR",
                                 help="Prefilter F(s), overriding the spec's.")
+def _limits(name):
+    """A click callback: ``LO,HI`` (two finite numbers, LO < HI) -> ``(lo, hi)``."""
+    def parse(ctx, param, value):
+        if value is None:
+            return None
+        parts = str(value).replace(":", ",").split(",")
+        try:
+            lo, hi = (float(x) for x in parts)
+        except ValueError:
+            raise click.BadParameter(f"expected LO,HI (two numbers, e.g. -30,40), got {value!r}",
+                                     param_hint=name) from None
+        if not (math.isfinite(lo) and math.isfinite(hi)) or lo >= hi:
+            raise click.BadParameter(f"expected two finite numbers with LO < HI, got {value!r}", param_hint=name)
+        return (lo, hi)
+    return parse
+
+
+ylim_option = click.option("--ylim", default=None, metavar="LO,HI", callback=_limits("--ylim"),
+                           help="Magnitude window of the Nichols charts in dB (default: the crossover region).")
+xlim_option = click.option("--xlim", default=None, metavar="LO,HI", callback=_limits("--xlim"),
+                           help="Phase window of the Nichols charts in degrees (default -360,0).")
 points_option = click.option("--points", type=click.IntRange(min=10, max=MAX_POINTS), default=1000,
                              show_default=True, help="Dense-grid points of the closed-loop check (before refinement).")
 
@@ -183,7 +204,9 @@ def templates(spec, out, svg):
 @out_option
 @phase_option
 @svg_option
-def bounds(spec, out, phase_step, svg):
+@xlim_option
+@ylim_option
+def bounds(spec, out, phase_step, svg, xlim, ylim):
     """Exact bounds of every spec and their intersection: bounds.csv, nichols*.png."""
     from qft.bounds import compute_bounds
     from qft.io import bounds_csv_text
@@ -196,7 +219,7 @@ def bounds(spec, out, phase_step, svg):
     loop = design.loop() if design.controller is not None else None
     with OutputDir(out, command="bounds") as od:
         od.write_text("bounds.csv", bounds_csv_text(b))
-        names = _save_figures(od, nichols_figures(problem, b, loop), svg)
+        names = _save_figures(od, nichols_figures(problem, b, loop, xlim=xlim, ylim=ylim), svg)
     for line in bounds_notes(problem, b):
         _say(line)
     _say(f"{len(b.lo_db)} forbidden intervals -> {os.path.join(out, 'bounds.csv')}, {', '.join(names)}")
@@ -232,10 +255,65 @@ def _write_json_option(path, data):
 @click.option("--certify-budget", "certify_budget", type=float, default=30.0, show_default=True, metavar="S",
               callback=_finite("--certify-budget", 0.0, MAX_TIME_BUDGET_S, lo_open=True),
               help="Time budget of --certify in seconds.")
-def check(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget):
+@click.option("--watch", is_flag=True,
+              help="Re-check every time the spec file is saved (Ctrl-C to stop; the exit code is the last verdict's).")
+@click.option("--watch-runs", "watch_runs", type=click.IntRange(min=1), default=None, hidden=True,
+              help="With --watch: stop after this many checks (for tests).")
+def check(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, watch, watch_runs):
     """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
+    args = (spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget)
+    if not watch:
+        sys.exit(_check_once(*args))
+    sys.exit(_watch(spec, lambda: _check_once(*args, committed=False), watch_runs))
+
+
+def _spec_stamp(path):
+    try:
+        st = os.stat(path)
+        return (st.st_mtime_ns, st.st_size)
+    except OSError:
+        return None
+
+
+def _watch(spec, run_once, max_runs=None, poll_s=0.1):
+    """Run ``run_once`` now and again on every save of ``spec``; return the last exit code (Ctrl-C stops)."""
+    import time
+
+    from qft.errors import QFTError
+
+    code, runs = EXIT_BAD_INPUT, 0
+    stamp = _spec_stamp(spec)
+    try:
+        while True:
+            start = time.perf_counter()
+            try:
+                code = run_once()
+            except QFTError as exc:       # a half-edited spec: say what is wrong and wait for the next save
+                _echo_problems(exc)
+                code = EXIT_BAD_INPUT
+            runs += 1
+            click.echo(f"--- checked in {time.perf_counter() - start:.2f} s at {time.strftime('%H:%M:%S')}; "
+                       f"watching {spec} (Ctrl-C to stop) ---", err=True)
+            if max_runs is not None and runs >= max_runs:
+                return code
+            while True:
+                time.sleep(poll_s)
+                new = _spec_stamp(spec)
+                if new != stamp and new is not None:
+                    stamp = new
+                    time.sleep(0.05)          # let the editor finish writing
+                    stamp = _spec_stamp(spec) or stamp
+                    break
+    except KeyboardInterrupt:
+        click.echo("stopped watching", err=True)
+        return code
+
+
+def _check_once(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, committed=True):
+    """One ``qft check``: print the report (and write --json, --time), return the exit code."""
     from qft.check import check_problem
     from qft.outdir import OutputDir, check_output_file
+    from qft.pipeline import overall_line
 
     if json_path not in (None, "-"):
         check_output_file(json_path, option="--json")
@@ -248,8 +326,9 @@ def check(spec, controller, prefilter, json_path, points, time_dir, certify, cer
         cert = certify_design(problem, design.loop(), certify_budget)
         report = with_certificate(report, cert)
     data = report.to_dict()
-    lines = [report.to_text()]
+    lines = [report.to_text(final=False)]
     passed = report.passed
+    parts = [("frequency domain", report.passed)]
     if cost is not None:
         lines += cost.lines()
         data["realization"] = cost.to_dict()
@@ -259,27 +338,29 @@ def check(spec, controller, prefilter, json_path, points, time_dir, certify, cer
 
         tv = time_validation(problem, design)
         data["time"] = tv.to_dict()
-        lines.append(tv.line())
+        lines += tv.lines()
         passed = passed and tv.passed
+        parts.append(("time domain", tv.passed))
     if cert is not None:
         data["certify"] = cert.to_dict()
         lines += cert.lines()
         passed = passed and cert.proved
+        parts.append(("parameter box proved" if cert.proved else "parameter box not proved", cert.proved))
     data["overall_passed"] = passed
-    scope = ("" if tv is None else " (frequency domain and time domain)") + \
-        (" (proved for the parameter box)" if certify and passed else "")
-    lines.append(f"overall: {'PASS' if passed else 'FAIL'}" + scope)
+    lines.append(overall_line(parts))
     if tv is not None:
         from qft.plotting import time_figures
 
         with OutputDir(time_dir, command="check --time", option="--time") as od:
             _save_figures(od, time_figures(tv))
             od.write_text("time.json", _json_text(tv.to_dict()))
+        lines.insert(len(lines) - 1, f"wrote {', '.join(od.written)} to {time_dir}")
     if json_path:
         _write_json_option(json_path, data)
-    _committed()
+    if committed:
+        _committed()
     _say("\n".join(lines), err=json_path == "-")
-    sys.exit(EXIT_PASS if passed else EXIT_FAIL)
+    return EXIT_PASS if passed else EXIT_FAIL
 
 
 def _json_text(data):
@@ -327,8 +408,12 @@ def _fraction_callback(bar):
 @click.option("--tracking-share", type=float, default=None, callback=_finite("--tracking-share", 0.0, 1.0, True),
               help="With --auto: the share (in dB) of the tracking corridor the loop's spread may use; the rest "
                    "is left for the prefilter. Default 0.8 when a prefilter is designed, else 1.")
+@click.option("--charts", type=click.Choice(["combined", "all"]), default="combined", show_default=True,
+              help="Nichols charts: the one chart of every spec together, or also one chart per spec.")
+@xlim_option
+@ylim_option
 def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only,
-           time_check, tracking_share):
+           time_check, tracking_share, charts, xlim, ylim):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
     With --auto, first find the controller of least high-frequency gain for
@@ -342,7 +427,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
 
     problem, des = _load(spec, controller, prefilter)
     if not auto:
-        des.require_controller()
+        des.require_loop()
     with OutputDir(out, command="design") as od:      # the lock is held for the whole run
         auto_result = None
         if auto:
@@ -367,7 +452,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             written += ["templates.csv"] + _save_figures(od, {"templates": plot_templates(run.templates).figure}, svg)
         if run.bounds is not None:
             od.write_text("bounds.csv", bounds_csv_text(run.bounds))
-            written += ["bounds.csv"] + _save_figures(od, nichols_figures(problem, run.bounds, des.loop()), svg)
+            written += ["bounds.csv"] + _save_figures(od, nichols_figures(problem, run.bounds, des.loop(), charts,
+                                                                          run.report, xlim, ylim), svg)
         if not run.verified:
             message = (f"time budget of {time_budget:g} s used up after {', '.join(run.steps_done) or 'nothing'} "
                        f"({run.elapsed_s:.1f} s): the design is NOT verified")
@@ -378,14 +464,14 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             data, text = summary(problem, run, None if auto_result is None else auto_result.info)
             if run.time is not None:
                 sub = od.subdir("time")
-                _save_figures(sub, time_figures(run.time))
+                written += [f"time/{n}" for n in _save_figures(sub, time_figures(run.time), svg)]
                 sub.write_text("time.json", _json_text(run.time.to_dict()))
-                written.append("time/")
+                written.append("time/time.json")
             od.write_text("summary.txt", text)
             od.write_text("summary.json", _json_text(data))
             written += ["summary.txt", "summary.json"]
             _say(text)
-    _say(f"wrote {', '.join(written)} to {out}")
+    _say(f"wrote {', '.join(od.written or written)} to {out}")
     sys.exit(EXIT_PASS if run.passed else EXIT_FAIL)
 
 
@@ -456,6 +542,11 @@ def simulate(spec, scenario, out, attitude, position):
             od.write_text(name, text)
     _say("\n".join(result.lines))
     sys.exit(EXIT_FAIL if result.passed is False else EXIT_PASS)
+
+
+from .shape import shape as _shape  # noqa: E402 - qft shape lives in cli/shape.py (Bokeh imported when run)
+
+cli.add_command(_shape)
 
 
 def _exit_code(exc: BaseException, debug: bool = False) -> int:

@@ -15,6 +15,7 @@ import yaml
 
 from .errors import SpecError
 from .loop import Design
+from .report import round_numbers
 
 __all__ = ["AutoDesign", "auto_design"]
 
@@ -86,20 +87,67 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
     elif f_vals is not None:
         data["prefilter"] = f_struct.instantiate(f_vals).to_yaml()
     hf_db = 20 * math.log10(abs(cd.hf_gain))
+    limits = range_limits(cd.structure, cd.free_values)
     info = {"hf_gain": cd.hf_gain, "hf_gain_db": hf_db, "relative_degree": cd.relative_degree,
             "mode": cd.mode, "seed": seed, "evaluations": cd.evaluations, "elapsed_s": round(cd.elapsed_s, 2),
-            "margin_db": cd.margin_db, "controller": str(cd.expression), "prefilter": pf_info}
+            "margin_db": cd.margin_db, "controller": str(cd.expression), "prefilter": pf_info,
+            "on_range_limit": limits}
     info["text"] = (f"automatic design ({cd.mode}, seed {seed}, {cd.evaluations} shapes in {cd.elapsed_s:.1f} s): "
-                    f"C(s) = {cd.expression}; realized high-frequency gain {cd.hf_gain:.6g} "
+                    f"C(s) = {round_numbers(str(cd.expression))}; realized high-frequency gain {cd.hf_gain:.6g} "
                     f"({hf_db:.2f} dB), relative degree {cd.relative_degree}")
     header = (f"# Designed by `qft design --auto` (seed {seed}, {cd.mode}); realized high-frequency gain "
               f"{cd.hf_gain:.6g} (lim s^{cd.relative_degree} C(s)).\n")
     lines = [info["text"]]
+    for lim in limits:
+        lines.append(f"warning: {lim['key']} = {lim['value']:.6g} ends on the {lim['end']} end of its search range "
+                     f"[{lim['lo']:g}, {lim['hi']:g}]: the optimum may lie beyond it (widen the range)")
     if pf_info and "window_kept" in pf_info:
-        lines.append(f"prefilter F(s) = {F} ({pf_info['method']}): centred with {pf_info['window_kept']:.3f} of the "
-                     "free window kept on each side (1 = exactly centred, 0 = touching an edge)")
+        lines.append(f"prefilter F(s) = {round_numbers(str(F))} ({pf_info['method']}): centred with "
+                     f"{pf_info['window_kept']:.3f} of the free window kept on each side (1 = exactly centred, 0 = touching an edge)")
     elif pf_info:
-        lines.append(f"prefilter F(s) = {F}: worst normalized position in the corridor "
+        lines.append(f"prefilter F(s) = {round_numbers(str(F))}: worst normalized position in the corridor "
                      f"{pf_info['worst_normalized_position']:.3f} (0.5 = centred), worst margin "
                      f"{pf_info['worst_margin_db']:+.3f} dB")
+    info["lines"] = list(lines)
     return AutoDesign(designed, info, header + yaml.safe_dump(data, sort_keys=False, width=100), tuple(lines))
+
+
+#: A free parameter within this factor (log scale) of an end of its range counts as on the limit.
+RANGE_LIMIT_REL = 1e-3
+
+
+def range_limits(structure, free_values) -> list[dict]:
+    """The free parameters that ended on (within 0.1 % of) an end of their search range.
+
+    Parameters
+    ----------
+    structure : qft.controller.Structure
+        The searched structure.
+    free_values : sequence of float
+        The values found, in ``structure.free`` order.
+
+    Returns
+    -------
+    list of dict
+        ``{"key": "controller[2].real_zero", "value", "lo", "hi", "end": "lower"|"upper"}`` per parameter.
+
+    Example
+    -------
+    >>> from qft.controller import Element, Free, Structure
+    >>> st = Structure((Element("gain", ("auto",)), Element("real_zero", (Free(0.1, 10.0),))))
+    >>> [(d["key"], d["end"]) for d in range_limits(st, [0.1000001])]
+    [('controller[1].real_zero', 'lower')]
+    """
+    from .controller import ELEMENTS
+
+    out = []
+    for (i, j, free), v in zip(structure.free, free_values):
+        e = structure.elements[i]
+        fields = ELEMENTS.get(e.kind, ())
+        name = f"{e.kind}.{fields[j]}" if len(fields) > 1 and j < len(fields) else e.kind
+        end = "lower" if v <= free.lo * (1 + RANGE_LIMIT_REL) else "upper" if v >= free.hi * (1 - RANGE_LIMIT_REL) \
+            else None
+        if end is not None:
+            out.append({"key": f"controller[{i}].{name}", "value": float(v), "lo": free.lo, "hi": free.hi,
+                        "end": end})
+    return out

@@ -19,7 +19,7 @@ from .spec import implied_margins
 from .templates import TemplateSet, compute_templates
 from .timedomain import TimeValidation, time_validation
 
-__all__ = ["DesignRun", "run_design", "bounds_notes"]
+__all__ = ["DesignRun", "run_design", "bounds_notes", "summary", "overall_line"]
 
 
 @dataclass(frozen=True)
@@ -43,6 +43,18 @@ class DesignRun:
     @property
     def passed(self) -> bool:
         return self.report is not None and self.report.passed and (self.time is None or self.time.passed)
+
+
+def overall_line(parts: list[tuple[str, bool]]) -> str:
+    """The one final verdict line over every check that ran, e.g.
+    ``overall: FAIL (frequency domain PASS; time domain FAIL)``.
+
+    >>> overall_line([("frequency domain", True), ("time domain", False)])
+    'overall: FAIL (frequency domain PASS; time domain FAIL)'
+    """
+    passed = all(ok for _, ok in parts)
+    return f"overall: {'PASS' if passed else 'FAIL'} (" + "; ".join(
+        f"{name} {'PASS' if ok else 'FAIL'}" for name, ok in parts) + ")"
 
 
 def bounds_notes(problem, bounds: Bounds) -> list[str]:
@@ -88,7 +100,7 @@ def run_design(problem, design: Design, phase_step_deg: float = 1.0, points: int
     -------
     DesignRun
     """
-    design.require_controller()
+    design.require_loop()
     start = time.perf_counter()
     state: dict = {}
     steps = [("templates", lambda: state.__setitem__("tpl", compute_templates(problem))),
@@ -134,14 +146,17 @@ def summary(problem, run: DesignRun, auto_info: dict | None = None) -> tuple[dic
         extra += run.cost.lines()
     if run.time is not None:
         data["time"] = run.time.to_dict()
-        extra.append(run.time.line())
+        extra += run.time.lines()
     if auto_info is not None:
         data["auto"] = auto_info
-        extra.append(auto_info["text"])
     grid = ", ".join(f"{k}: {v['points']} points" for k, v in sampling.items())
-    verdict = "PASS" if run.passed else "FAIL"
-    text = "\n".join([f"qft design: {problem.name}", f"spec: {problem.source} (sha256 {problem.sha256})",
-                      f"plants: {run.templates.values.shape[0]} ({grid} + nominal); phase step "
-                      f"{run.phase_step_deg:g} deg", *run.notes, "", run.report.to_text(), *extra,
-                      f"overall: {verdict}", ""])
+    parts = [("frequency domain", run.report.passed)]
+    if run.time is not None:
+        parts.append(("time domain", run.time.passed))
+    head = [f"qft design: {problem.name}", f"spec: {problem.source} (sha256 {problem.sha256})",
+            f"plants: {run.templates.values.shape[0]} ({grid} + nominal); phase step {run.phase_step_deg:g} deg"]
+    if auto_info is not None:
+        head += ["", *auto_info.get("lines", [auto_info["text"]])]
+    text = "\n".join([*head, *run.notes, "", run.report.to_text(final=False), *extra,
+                      overall_line(parts), ""])
     return json_clean(data), text

@@ -477,11 +477,23 @@ def plot_trajectories(hist: dict[str, np.ndarray], ax: Axes | None = None, title
     >>> plot_trajectories(hist).get_xlabel()
     'X (m)'
     """
+    from matplotlib import colormaps
+
     ax = ax if ax is not None else new_axes((8, 8))
-    for k in range(hist["x"].shape[0]):
-        ax.plot(hist["x"][k], hist["y"][k], color="tab:blue", lw=0.5, alpha=0.4)
+    n = hist["x"].shape[0]
+    cmap = colormaps["viridis"]
+    for k in range(n):
+        ax.plot(hist["x"][k], hist["y"][k], color=cmap(k / max(n - 1, 1)), lw=0.6, alpha=0.6)
     ax.plot(hist["xd"][0], hist["yd"][0], "k--", lw=1.5, label="desired")
-    ax.plot([], [], color="tab:blue", label=f"actual ({hist['x'].shape[0]} cases)")
+    # waypoints: where the desired path turns
+    xd, yd = np.asarray(hist["xd"][0]), np.asarray(hist["yd"][0])
+    d = np.c_[np.diff(xd), np.diff(yd)]
+    heading = np.arctan2(d[:, 1], d[:, 0])
+    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
+    turn = np.flatnonzero(moving[1:] & moving[:-1] & (np.abs(np.angle(np.exp(1j * np.diff(heading)))) > 0.5)) + 1
+    wp = np.r_[0, turn, xd.size - 1]
+    ax.plot(xd[wp], yd[wp], "s", ms=7, mfc="white", mec="k", zorder=4, label="waypoints")
+    ax.plot([], [], color=cmap(0.5), label=f"actual, all {n} flown configurations")
     ax.set_aspect("equal")
     return _finish(ax, "X (m)", "Y (m)", title)
 
@@ -517,6 +529,26 @@ def plot_time_series(hist: dict[str, np.ndarray], names: Sequence[tuple[str, str
     >>> len(plot_time_series(hist, [("pitch", "pitch")]).lines)
     1
     """
+    units = []
+    for _, label in names:
+        u = label[label.rfind("(") + 1:label.rfind(")")] if label.endswith(")") and "(" in label else ylabel
+        if u not in units:
+            units.append(u)
+    if ax is None and len(units) > 1:
+        # one subplot per unit (N and N m never share an axis)
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(11, 2.6 * len(units) + 0.8), dpi=110, layout="constrained")
+        axes = fig.subplots(len(units), 1, sharex=True)
+        for a, u in zip(axes, units):
+            for key, label in names:
+                lu = label[label.rfind("(") + 1:label.rfind(")")] if label.endswith(")") and "(" in label else ylabel
+                if lu == u:
+                    a.plot(hist["t"][case], hist[key][case] * scale, label=label)
+            _finish(a, "", u, "")
+        axes[-1].set_xlabel("time (s)")
+        axes[0].set_title(title)
+        return axes[0]
     ax = ax if ax is not None else new_axes((11, 5))
     for key, label in names:
         ax.plot(hist["t"][case], hist[key][case] * scale, label=label)
@@ -558,8 +590,27 @@ def plot_all_cases(hist: dict[str, np.ndarray], key: str, ax: Axes | None = None
     return _finish(ax, "time (s)", ylabel, title, legend=False)
 
 
+def _mark_worst(ax: Axes, t: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Ring the largest excursion outside the envelope and write its size (fraction of the step)."""
+    exc = np.maximum(y - upper[None, :], lower[None, :] - y)
+    i, j = np.unravel_index(np.argmax(exc), exc.shape)
+    if exc[i, j] <= 0:
+        return
+    ax.plot(t[j], y[i, j], "o", ms=13, mfc="none", mec="red", mew=1.8, zorder=5, gid="worst-excursion")
+    edge = upper[j] if y[i, j] > upper[j] else lower[j]
+    ax.plot([t[j], t[j]], [edge, y[i, j]], "-", color="red", lw=1.2, zorder=5)
+    ax.annotate(f"worst excursion {exc[i, j]:.3g} of the step\nat t = {t[j]:.3g} s", (t[j], y[i, j]),
+                xytext=(40, -45), textcoords="offset points", color="red", fontsize=9, gid="worst-excursion-text",
+                bbox=dict(boxstyle="round,pad=0.2", fc="white", ec="red", lw=0.6, alpha=0.9),
+                arrowprops=dict(arrowstyle="-", color="red", lw=0.8))
+
+
 def time_figures(tv: TimeValidation) -> dict[str, Figure | SubFigure]:
     """``{name: Figure}`` of a :class:`qft.timedomain.TimeValidation`: step envelope and disturbance step.
+
+    The step envelope has the worst excursion ringed and, when the window is
+    longer than the TL/TU time scale, a second panel with the whole window
+    (slow tails); the disturbance chart has its peak marked.
 
     Parameters
     ----------
@@ -576,21 +627,54 @@ def time_figures(tv: TimeValidation) -> dict[str, Figure | SubFigure]:
     -------
     >>> import qft
     >>> from qft.timedomain import time_validation
-    >>> problem, design = qft.load("specs/pitch.yaml")
+    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
     >>> sorted(time_figures(time_validation(problem, design, points=200)))
     ['disturbance_step', 'step_envelope']
     """
-    ax = plot_step_envelope(tv.t, tv.responses, tv.lower, tv.upper,
-                            title=f"step responses of F T, {tv.n_plants} plants, vs TL/TU steps")
+    from matplotlib.figure import Figure
+
+    verdict = "PASS" if tv.passed else "FAIL"
+    long = 0 < tv.fine_points < tv.t.size
+    fig = Figure(figsize=(11, 6.5 if not long else 9.0), dpi=110, layout="constrained")
+    axes = fig.subplots(2, 1, height_ratios=(2.0, 1.2)) if long else [fig.add_subplot()]
+    cut = tv.fine_points if long else tv.t.size
+    ax = axes[0]
+    t, y, lo, up = tv.t[:cut], tv.responses[:, :cut], tv.lower[:cut], tv.upper[:cut]
+    plot_step_envelope(t, y, lo, up, ax=ax,
+                       title=f"step responses of F T, {tv.n_plants} plants, against the TL/TU steps: {verdict}")
+    _mark_worst(ax, t, y, lo, up)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("output / reference step")
-    figs = {"step_envelope": ax.figure}
+    ax.set_ylabel("output / reference step (-)")
+    if long:
+        # the slow tail: distance from the final value on a log scale, over the whole window
+        ax2 = axes[1]
+        with np.errstate(divide="ignore"):
+            for row in tv.responses:
+                ax2.semilogy(tv.t, np.abs(1 - row), color="tab:blue", lw=0.6, alpha=0.5)
+            ax2.semilogy(tv.t, np.abs(1 - tv.lower), "k--", lw=1.2, label="TL step")
+            ax2.semilogy(tv.t, np.abs(1 - tv.upper), "k-", lw=1.2, label="TU step")
+        ax2.set_ylim(1e-7, 2)
+        ax2.set_xlim(0, tv.t[-1])
+        ax2.set_title(f"the whole window, {tv.duration_s:.3g} s ({tv.window_reason})", fontsize=9)
+        for k, d in enumerate(tv.dipoles[:3]):
+            ax2.text(0.99, 0.95 - 0.12 * k, d.text(), transform=ax2.transAxes, ha="right", va="top", fontsize=7.5,
+                     color="darkred", bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8))
+        ax2.set_xlabel("time (s)")
+        ax2.set_ylabel("|1 - output| (-), log")
+        ax2.grid(True, alpha=0.3, which="both")
+        ax2.legend(fontsize=8, loc="lower left")
+    figs: dict[str, Figure | SubFigure] = {"step_envelope": fig}
     ax = new_axes((10, 5))
     for row in tv.disturbance:
         ax.plot(tv.t, row, color="tab:red", lw=0.6, alpha=0.5)
+    i, j = np.unravel_index(np.argmax(np.abs(tv.disturbance)), tv.disturbance.shape)
+    ax.plot(tv.t[j], tv.disturbance[i, j], "o", ms=11, mfc="none", mec="k", mew=1.5, gid="disturbance-peak")
+    ax.annotate(f"peak {tv.disturbance[i, j]:.3g} at t = {tv.t[j]:.3g} s", (tv.t[j], tv.disturbance[i, j]),
+                xytext=(12, 8), textcoords="offset points", fontsize=9)
     ax.set_xlabel("time (s)")
-    ax.set_ylabel("output per unit input-disturbance step")
-    ax.set_title("plant-input disturbance step, every plant")
+    ax.set_ylabel("plant output per unit input step (output units / input units)")
+    ax.set_title(f"plant-input disturbance step, every plant ({tv.n_plants})"
+                 + (f"; dead time {tv.delay_s:.3g} s simulated exactly" if tv.delay_s else ""))
     ax.grid(True, alpha=0.3)
     figs["disturbance_step"] = ax.figure
     return figs

@@ -361,7 +361,9 @@ class Report:
             "evidence": None if self.evidence is None else self.evidence.to_dict(),
         })
 
-    def to_text(self) -> str:
+    def to_text(self, final: bool = True) -> str:
+        """The text report; ``final=False`` ends with ``frequency domain: ...`` (more checks follow, and one
+        ``overall:`` line after them says the verdict)."""
         out = [f"controller: {round_numbers(self.controller)}"]
         if self.hf_gain is not None:
             out.append(f"            high-frequency gain lim s^{self.relative_degree} C(s) = {self.hf_gain:.6g}"
@@ -419,7 +421,8 @@ class Report:
         if self.evidence is not None:
             out.append(self.evidence.line())
         out.append("")
-        out.append("verdict: " + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
+        out.append(("verdict: " if final else "frequency domain: ")
+                   + ("PASS" if self.passed else "FAIL: " + "; ".join(self.failures())))
         return "\n".join(out)
 
     def guidance_lines(self) -> list[str]:

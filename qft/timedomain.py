@@ -1,13 +1,25 @@
 """Time-domain validation: step responses of ``F T`` of every plant against the TL/TU steps.
 
-Uses the realized continuous loop of a design (python-control), and the
-plant-input disturbance step ``P/(1+L)`` of every plant.  QFT's frequency-
-domain specs do not imply the time-domain envelope; this check says whether
-the design also meets it.
+Uses the realized continuous loop of a design and the plant-input
+disturbance step ``P/(1+L)`` of every plant.  QFT's frequency-domain specs do
+not imply the time-domain envelope; this check says whether the design also
+meets it.
+
+- Rational loops are simulated exactly at the sample instants (python-control's
+  step response: zero-order-hold discretization of the closed loop, exact for a
+  step).  A plant dead time is kept *exact*: :func:`simulate_delay_loop` holds the
+  plant input in a buffer of whole samples (the sample time divides the delay),
+  the plant and controller discretized exactly for a held input; only the
+  controller's sampling of the error is an approximation (O(dt)).  No Padé.
+- The window is sized from the slowest closed-loop pole (every plant, the
+  prefilter and TL/TU): eight of its time constants, so that a slow tail (a
+  pole-zero dipole of the prefilter) is inside it; the start is also simulated
+  finely on the TL/TU time scale.  Slow dipoles are flagged.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,16 +27,43 @@ import numpy as np
 from .errors import SpecError
 from .loop import Design
 
-__all__ = ["TimeValidation", "time_validation", "ENVELOPE_TOL"]
+__all__ = ["TimeValidation", "time_validation", "ENVELOPE_TOL", "simulate_delay_loop", "slow_dipoles",
+           "closed_loop_poles", "Dipole"]
 
 #: A response counts as inside the step envelope up to this distance (of the
 #: step): the simulation's own rounding.
 ENVELOPE_TOL = 1e-9
 
+#: Longest simulated window (s) and the most samples per window.
+MAX_DURATION_S = 3600.0
+MAX_POINTS = 10_000
+
+#: A pole and a zero count as a dipole when they are this close relative to the pole's magnitude.
+DIPOLE_REL_DISTANCE = 0.25
+
+
+@dataclass(frozen=True)
+class Dipole:
+    """A slow pole-zero pair: its tail decays with ``time_constant_s`` and has a size of about ``residue``."""
+
+    where: str             # "prefilter" or "closed loop"
+    pole: complex
+    zero: complex
+    time_constant_s: float
+    residue: float         # |1 - pole/zero|: the tail's size per unit step (first order estimate)
+
+    def text(self) -> str:
+        return (f"slow {self.where} dipole: pole {_c(self.pole)} near zero {_c(self.zero)} (time constant "
+                f"{self.time_constant_s:.3g} s, a tail of about {self.residue:.2g} of the step)")
+
+
+def _c(z: complex) -> str:
+    return f"{z.real:.4g}" if abs(z.imag) < 1e-12 * max(1.0, abs(z)) else f"{z.real:.4g}{z.imag:+.4g}j"
+
 
 @dataclass(frozen=True)
 class TimeValidation:
-    """Step responses of the family against the TL/TU step envelope."""
+    """Step responses of the family against the TL/TU step envelope (times in s, outputs per unit step)."""
 
     passed: bool
     worst_excursion: float
@@ -38,17 +77,200 @@ class TimeValidation:
     lower: np.ndarray
     upper: np.ndarray
     disturbance: np.ndarray
+    worst_plant: int = 0
+    duration_s: float = 0.0
+    window_reason: str = ""
+    delay_s: float = 0.0
+    dipoles: tuple[Dipole, ...] = ()
+    fine_points: int = 0       # the first fine_points samples are the fine start window (the rest the long one)
 
     def to_dict(self) -> dict:
         """The JSON summary (no time series)."""
         return {"passed": self.passed, "worst_excursion": self.worst_excursion, "at_time_s": self.at_time_s,
                 "parameters": dict(self.parameters), "cases_outside": self.cases_outside,
-                "n_plants": self.n_plants, "disturbance_peak": self.disturbance_peak}
+                "n_plants": self.n_plants, "disturbance_peak": self.disturbance_peak,
+                "duration_s": self.duration_s, "window": self.window_reason, "dead_time_s": self.delay_s,
+                "dipoles": [{"where": d.where, "pole": [d.pole.real, d.pole.imag], "zero": [d.zero.real, d.zero.imag],
+                             "time_constant_s": d.time_constant_s, "residue": d.residue} for d in self.dipoles]}
 
     def line(self) -> str:
         return (f"time domain: {'PASS' if self.passed else 'FAIL'}: worst excursion outside the TL/TU step "
                 f"envelope {self.worst_excursion:.4g} at t = {self.at_time_s:.3g} s ({self.cases_outside} of "
                 f"{self.n_plants} plants outside); disturbance step peak {self.disturbance_peak:.4g}")
+
+    def lines(self) -> list[str]:
+        """:meth:`line`, the window and dead time used, and the slow dipoles."""
+        out = [self.line(), f"  window {self.duration_s:.4g} s ({self.window_reason})"
+               + (f"; plant dead time {self.delay_s:.4g} s simulated exactly" if self.delay_s else "")]
+        out += [f"  warning: {d.text()}" for d in self.dipoles]
+        return out
+
+
+def _pade(tau: float, order: int = 6) -> tuple[np.ndarray, np.ndarray]:
+    """Padé approximant of ``exp(-tau s)`` (num, den; highest power first): only to *size* the window."""
+    n = order
+    c = [math.factorial(2 * n - k) * math.factorial(n) / (math.factorial(2 * n) * math.factorial(k)
+                                                         * math.factorial(n - k)) for k in range(n + 1)]
+    num = np.array([c[k] * (-tau) ** k for k in range(n, -1, -1)])
+    den = np.array([c[k] * tau ** k for k in range(n, -1, -1)])
+    return num, den
+
+
+def closed_loop_poles(plant_rational, controller_rational) -> np.ndarray:
+    """Poles of ``C P / (1 + C P)`` (rad/s); a dead time by a Padé approximant (window sizing only)."""
+    C, P = controller_rational, plant_rational
+    num, den = np.polymul(C.num, P.num), np.polymul(C.den, P.den)
+    tau = C.delay + P.delay
+    if tau > 0:
+        pn, pd = _pade(tau)
+        num, den = np.polymul(num, pn), np.polymul(den, pd)
+    return np.roots(np.polyadd(num, den))
+
+
+def slow_dipoles(poles: np.ndarray, zeros: np.ndarray, where: str, slow_rad_s: float) -> list[Dipole]:
+    """Pole-zero pairs closer than :data:`DIPOLE_REL_DISTANCE` (relative) with the pole slower than ``slow_rad_s``.
+
+    Example
+    -------
+    >>> [d.time_constant_s for d in slow_dipoles(np.array([-0.1, -10.0]), np.array([-0.11]), "prefilter", 1.0)]
+    [10.0]
+    """
+    out = []
+    for p in poles:
+        if not (p.real < 0) or abs(p) >= slow_rad_s or zeros.size == 0:
+            continue
+        z = zeros[np.argmin(np.abs(zeros - p))]
+        if abs(z - p) <= DIPOLE_REL_DISTANCE * abs(p) and abs(z) > 0:
+            out.append(Dipole(where, complex(p), complex(z), float(1 / -p.real), float(abs(1 - p / z))))
+    return out
+
+
+def _ss(num: np.ndarray, den: np.ndarray):
+    """Controllable canonical state space ``(A, B, C, D)`` of a proper ``num/den``."""
+    num = np.trim_zeros(np.asarray(num, dtype=float), "f")
+    den = np.trim_zeros(np.asarray(den, dtype=float), "f")
+    if num.size > den.size:
+        raise SpecError("a dead-time loop with an improper part cannot be simulated")
+    num, den = num / den[0], den / den[0]
+    n = den.size - 1
+    num = np.r_[np.zeros(den.size - num.size), num]
+    D = num[0]
+    if n == 0:
+        return np.zeros((0, 0)), np.zeros((0, 1)), np.zeros((1, 0)), D
+    A = np.zeros((n, n))
+    A[0, :] = -den[1:]
+    A[1:, :-1] = np.eye(n - 1)
+    B = np.zeros((n, 1))
+    B[0, 0] = 1.0
+    Cm = (num[1:] - D * den[1:])[None, :]
+    return A, B, Cm, D
+
+
+def _zoh(A, B, dt):
+    from scipy.linalg import expm
+
+    n = A.shape[0]
+    if n == 0:
+        return A, B
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n], M[:n, n:] = A * dt, B * dt
+    E = expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def simulate_delay_loop(controller_rational, plant_rational, t: np.ndarray, r: np.ndarray | float = 1.0,
+                        d: np.ndarray | float = 0.0) -> np.ndarray:
+    """Output of the loop ``u = C (r - y)``, ``y = P_r(s) e^{-tau s} (u + d)``, with the dead time exact.
+
+    The plant input is held in a buffer of whole samples (``t`` must be uniform
+    with its step dividing ``tau``); plant and controller are discretized
+    exactly for a held input (zero-order hold); the controller samples the
+    error at the sample instants, an O(dt) approximation of the continuous
+    controller.
+
+    Parameters
+    ----------
+    controller_rational, plant_rational : qft.expr.Rational
+        ``C`` (no dead time) and ``P`` (its ``delay`` in s is kept exactly).
+    t : np.ndarray
+        Uniform times in s starting at 0.
+    r, d : float or np.ndarray
+        Reference and plant-input disturbance (per sample).
+
+    Returns
+    -------
+    np.ndarray
+        ``y`` at the times ``t``.
+    """
+    if controller_rational.delay:
+        raise SpecError("controller: a dead time in the controller is not supported in the time domain")
+    dt = float(t[1] - t[0])
+    tau = float(plant_rational.delay)
+    m = int(round(tau / dt))
+    if tau > 0 and (m < 1 or abs(m * dt - tau) > 1e-9 * max(tau, 1.0)):
+        raise ValueError("the time step must divide the dead time")
+    Ac, Bc, Cc, Dc = _ss(controller_rational.num, controller_rational.den)
+    Ap, Bp, Cp, Dp = _ss(plant_rational.num, plant_rational.den)
+    if tau == 0 and Dc * Dp != 0:
+        raise ValueError("an algebraic loop: use the rational closed loop")
+    Adc, Bdc = _zoh(Ac, Bc, dt)
+    Adp, Bdp = _zoh(Ap, Bp, dt)
+    n = t.size
+    rr = np.broadcast_to(np.asarray(r, dtype=float), (n,))
+    dd = np.broadcast_to(np.asarray(d, dtype=float), (n,))
+    xc, xp = np.zeros((Ac.shape[0], 1)), np.zeros((Ap.shape[0], 1))
+    buf = np.zeros(max(m, 1))                   # plant inputs u + d of the last m samples
+    y = np.zeros(n)
+    for k in range(n):
+        v = buf[k % m] if m > 0 else 0.0          # the input that entered m samples ago
+        if m == 0:
+            # no delay, strictly proper plant (Dp = 0) or controller: evaluate y first
+            yk = float(Cp @ xp) if Cp.size else 0.0
+            e = rr[k] - yk
+            u = (float(Cc @ xc) if Cc.size else 0.0) + Dc * e
+            v = u + dd[k]
+            yk += Dp * v
+        else:
+            yk = (float(Cp @ xp) if Cp.size else 0.0) + Dp * v
+            e = rr[k] - yk
+            u = (float(Cc @ xc) if Cc.size else 0.0) + Dc * e
+            buf[k % m] = u + dd[k]
+        y[k] = yk
+        if Ac.shape[0]:
+            xc = Adc @ xc + Bdc * e
+        if Ap.shape[0]:
+            xp = Adp @ xp + Bdp * v
+    return y
+
+
+def _window(problem, design, spec) -> tuple[float, float, str, list[Dipole]]:
+    """``(duration_s, fast_rad_s, reason, dipoles)`` from the closed-loop, prefilter and TL/TU poles."""
+    C = design.realized_controller.rational()
+    F = design.prefilter.rational()
+    env = np.r_[np.roots(spec.lower.rational().den), np.roots(spec.upper.rational().den)]
+    env = env[env.real < 0]
+    slow_env = float(np.abs(env.real).min()) if env.size else 1.0
+    fast_env = float(np.abs(env).max()) if env.size else 1.0
+    cl = np.concatenate([closed_loop_poles(problem.plant.rational(i), C) for i in range(problem.plant.n_plants)])
+    fp = np.roots(F.den) if F.den.size > 1 else np.zeros(0)
+    allp = np.r_[cl, fp]
+    stable = allp[allp.real < -1e-12]
+    slow = float(np.abs(stable.real).min()) if stable.size else slow_env
+    if slow < slow_env:
+        where = "a prefilter pole" if fp.size and np.isclose(np.abs(fp.real).min(), slow) else "a closed-loop pole"
+        reason = f"8 time constants of the slowest pole, {where} at {-slow:.4g} rad/s"
+    else:
+        slow = slow_env
+        reason = f"8 time constants of the slowest TL/TU pole, {-slow:.4g} rad/s"
+    duration = min(8.0 / slow, MAX_DURATION_S)
+    if duration == MAX_DURATION_S:
+        reason += f" (capped at {MAX_DURATION_S:g} s)"
+    bandwidth = max(fast_env, 1e-9)
+    dip = slow_dipoles(fp, np.roots(F.num) if F.num.size > 1 else np.zeros(0), "prefilter", slow_env)
+    r0 = problem.plant.rational(0)
+    zs = np.r_[np.roots(C.num) if C.num.size > 1 else np.zeros(0), np.roots(r0.num) if r0.num.size > 1 else []]
+    dip += slow_dipoles(closed_loop_poles(r0, C), zs, "closed loop", slow_env)
+    return duration, bandwidth, reason, dip
 
 
 def time_validation(problem, design: Design, duration_s: float | None = None, points: int = 2000) -> TimeValidation:
@@ -60,52 +282,110 @@ def time_validation(problem, design: Design, duration_s: float | None = None, po
     design : qft.loop.Design
         Needs a controller and a prefilter; the realized controller is used.
     duration_s : float, optional
-        Simulated time in s (default 8 time constants of the slowest TL/TU pole).
+        Simulated time in s (default eight time constants of the slowest
+        closed-loop, prefilter or TL/TU pole; the first ``8 /`` slowest TL/TU
+        pole seconds are also simulated with ``points`` samples).
     points : int
-        Time samples.
+        Samples of the fine start window (the long window has as many per
+        TL/TU time scale, up to :data:`MAX_POINTS`).
 
     Returns
     -------
     TimeValidation
     """
-    import control
-
     tracking = [s for s in problem.specs if s.type == "tracking"]
     if not tracking:
         raise SpecError("specs: time-domain validation needs a tracking spec (TL, TU)")
     if design.controller is None or design.prefilter is None:
         raise SpecError("controller/prefilter: time-domain validation needs both")
     spec = tracking[0]
-
-    def tf(expr):
-        r = expr.rational()
-        if r.delay:
-            raise SpecError(f"{expr}: a dead time is not supported in the time-domain validation")
-        return control.tf(r.num, r.den)
-
-    tl, tu = tf(spec.lower), tf(spec.upper)
-    if duration_s is None:
-        poles = np.r_[tl.poles(), tu.poles()]
-        slow = np.abs(poles.real[poles.real < 0]).min() if np.any(poles.real < 0) else 1.0
-        duration_s = 8.0 / slow
-    t = np.linspace(0.0, duration_s, points)
-    C, F = tf(design.realized_controller), tf(design.prefilter)
-    lo = control.step_response(tl, t).outputs
-    up = control.step_response(tu, t).outputs
-    ys, ds = [], []
-    for i in range(problem.plant.n_plants):
-        r = problem.plant.rational(i)
-        if r.delay:
-            raise SpecError("plant.expression: a dead time is not supported in the time-domain validation")
-        P = control.tf(r.num, r.den)
-        L = C * P
-        ys.append(control.step_response(F * control.feedback(L, 1), t).outputs)
-        ds.append(control.step_response(control.feedback(P, C), t).outputs)
-    Y = np.array(ys)
-    exc = np.maximum(Y - up, lo - Y)
+    for name, expr in (("tracking lower", spec.lower), ("tracking upper", spec.upper),
+                       ("prefilter", design.prefilter), ("controller", design.realized_controller)):
+        if expr is not None and expr.rational().delay:
+            raise SpecError(f"{name}: a dead time is not supported in the time-domain validation "
+                            "(only the plant's)")
+    auto_duration, fast, reason, dipoles = _window(problem, design, spec)
+    env = np.r_[np.roots(spec.lower.rational().den), np.roots(spec.upper.rational().den)]
+    env = env[env.real < 0]
+    short = 8.0 / (float(np.abs(env.real).min()) if env.size else 1.0)
+    if duration_s is not None:
+        auto_duration, short, reason = float(duration_s), min(short, float(duration_s)), "as asked"
+    delays = [problem.plant.rational(i).delay for i in range(problem.plant.n_plants)]
+    windows = [np.linspace(0.0, short, points)]
+    if auto_duration > short * 1.01:
+        n_long = int(min(MAX_POINTS, max(points, math.ceil(auto_duration / short * points / 10))))
+        windows.append(np.linspace(0.0, auto_duration, n_long))
+    results = [_simulate(problem, design, spec, t, delays) for t in windows]
+    # the worst over both windows; the plots show the long window when there is one
+    (Y, lo, up, D), t = results[-1], windows[-1]
+    exc_all = [np.maximum(Yw - upw, low - Yw) for (Yw, low, upw, _), tw in zip(results, windows)]
+    k = int(np.argmax([e.max() for e in exc_all]))
+    exc, tw = exc_all[k], windows[k]
     i, j = (int(x) for x in np.unravel_index(np.argmax(exc), exc.shape))
     worst = float(exc[i, j])
-    D = np.array(ds)
-    return TimeValidation(bool(worst <= ENVELOPE_TOL), worst, float(t[j]), problem.plant.parameters_of(int(i)),
-                          int((exc.max(axis=1) > ENVELOPE_TOL).sum()), problem.plant.n_plants,
-                          float(np.abs(D).max()), t, Y, lo, up, D)
+    outside = np.zeros(problem.plant.n_plants, dtype=bool)
+    for e in exc_all:
+        outside |= e.max(axis=1) > ENVELOPE_TOL
+    Dmax = max(float(np.abs(r[3]).max()) for r in results)
+    if len(windows) > 1:
+        # keep the fine start for the plot: splice the short window before the long one
+        t0, (Y0, lo0, up0, D0) = windows[0], results[0]
+        keep = t > t0[-1]
+        t = np.r_[t0, t[keep]]
+        Y, lo, up, D = (np.c_[Y0, Y[:, keep]], np.r_[lo0, lo[keep]], np.r_[up0, up[keep]], np.c_[D0, D[:, keep]])
+    return TimeValidation(bool(worst <= ENVELOPE_TOL), worst, float(tw[j]), problem.plant.parameters_of(i),
+                          int(outside.sum()), problem.plant.n_plants, Dmax, t, Y, lo, up, D, i,
+                          float(windows[-1][-1]), reason, float(max(delays)), tuple(dipoles),
+                          windows[0].size if len(windows) > 1 else t.size)
+
+
+def _simulate(problem, design, spec, t, delays):
+    """``(Y, TL step, TU step, disturbance)`` of every plant on the uniform times ``t``."""
+    Cr = design.realized_controller.rational()
+    Fr = design.prefilter.rational()
+    if any(delays):
+        return _simulate_delay(problem, Cr, Fr, spec, t)
+    import control
+
+    def tf(r):
+        return control.tf(r.num, r.den)
+
+    lo = control.step_response(tf(spec.lower.rational()), t).outputs
+    up = control.step_response(tf(spec.upper.rational()), t).outputs
+    C, F = tf(Cr), tf(Fr)
+    ys, ds = [], []
+    for i in range(problem.plant.n_plants):
+        P = tf(problem.plant.rational(i))
+        ys.append(control.step_response(F * control.feedback(C * P, 1), t).outputs)
+        ds.append(control.step_response(control.feedback(P, C), t).outputs)
+    return np.array(ys), lo, up, np.array(ds)
+
+
+def _simulate_delay(problem, Cr, Fr, spec, t):
+    """The same with the plant's dead time kept exact (:func:`simulate_delay_loop`)."""
+    from scipy.signal import lti, step
+
+    taus = {problem.plant.rational(i).delay for i in range(problem.plant.n_plants)}
+    # a uniform step dividing every dead time (and fine enough for the loop)
+    dt0 = float(t[1] - t[0])
+    g = min(taus - {0.0}) if taus - {0.0} else dt0
+    m = max(1, math.ceil(g / dt0))
+    dt = g / m
+    if any(abs(round(tau / dt) * dt - tau) > 1e-9 * max(tau, 1.0) for tau in taus):
+        dt = min(dt, dt0) / 4          # dead times without a common step: finer, and rounded below
+    tt = np.arange(0.0, t[-1] + dt / 2, dt)
+    _, lo = step(lti(spec.lower.rational().num, spec.lower.rational().den), T=tt)
+    _, up = step(lti(spec.upper.rational().num, spec.upper.rational().den), T=tt)
+    # the prefilter's step response is the reference of the loop
+    _, rF = step(lti(Fr.num, Fr.den), T=tt)
+    ys, ds = [], []
+    for i in range(problem.plant.n_plants):
+        P = problem.plant.rational(i)
+        if P.delay and abs(round(P.delay / dt) * dt - P.delay) > 1e-9:
+            from .expr import Rational
+
+            P = Rational(P.num, P.den, round(P.delay / dt) * dt)
+        ys.append(simulate_delay_loop(Cr, P, tt, r=rF))
+        ds.append(simulate_delay_loop(Cr, P, tt, r=0.0, d=1.0))
+    idx = np.clip(np.searchsorted(tt, t), 0, tt.size - 1)
+    return np.array(ys)[:, idx], lo[idx], up[idx], np.array(ds)[:, idx]
