@@ -103,7 +103,8 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
                      f"[{lim['lo']:g}, {lim['hi']:g}]: the optimum may lie beyond it (widen the range)")
     if pf_info and "window_kept" in pf_info:
         lines.append(f"prefilter F(s) = {round_numbers(str(F))} ({pf_info['method']}): centred with "
-                     f"{pf_info['window_kept']:.3f} of the free window kept on each side (1 = exactly centred, 0 = touching an edge)")
+                     f"{pf_info['window_kept']:.3f} of the free window kept on each side (1 = exactly centred, "
+                     "0 = touching an edge)")
     elif pf_info:
         lines.append(f"prefilter F(s) = {round_numbers(str(F))}: worst normalized position in the corridor "
                      f"{pf_info['worst_normalized_position']:.3f} (0.5 = centred), worst margin "
