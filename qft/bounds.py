@@ -82,11 +82,16 @@ def phase_grid(phase_step_deg: float = 1.0) -> np.ndarray:
     return np.linspace(-360.0, 0.0, int(round(n)) + 1)
 
 
+#: Above this many points :func:`hull_vertices` uses Qhull (scipy) instead of the Python monotone chain.
+HULL_QHULL_MIN = 64
+
+
 def hull_vertices(points: ArrayLike) -> np.ndarray:
     """Indices of the vertices of the convex hull of complex ``points``.
 
-    Andrew's monotone chain; collinear and repeated points are dropped, a
-    degenerate hull (a point or a segment) returns its one or two extremes.
+    Andrew's monotone chain (Qhull above :data:`HULL_QHULL_MIN` points);
+    collinear and repeated points are dropped, a degenerate hull (a point or
+    a segment) returns its one or two extremes.
 
     Parameters
     ----------
@@ -106,6 +111,13 @@ def hull_vertices(points: ArrayLike) -> np.ndarray:
     [0, 1, 2, 3]
     """
     pts = np.asarray(points, dtype=complex)
+    if pts.size > HULL_QHULL_MIN:
+        from scipy.spatial import ConvexHull, QhullError
+
+        try:
+            return np.unique(ConvexHull(np.c_[pts.real, pts.imag]).vertices)
+        except (QhullError, ValueError):
+            pass                                   # collinear or degenerate: the monotone chain below
     order = np.lexsort((pts.imag, pts.real))
     xs, ys = pts.real[order], pts.imag[order]
     if pts.size <= 2:
@@ -383,7 +395,8 @@ def _row_blocks(n_rows, n_phases):
 
 
 def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: ArrayLike, own_phase: bool = False,
-                hulls: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+                hulls: Sequence[np.ndarray] | None = None, prune: bool = True,
+                neighbours: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
     ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
@@ -417,6 +430,16 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     hulls : sequence of np.ndarray, optional
         Per frequency, integer indices of the hull vertices of ``P0/P``
         (tracking only; computed when not given).
+    prune : bool
+        On a phase grid (not ``own_phase``), evaluate each row only on the
+        phases where it can matter (:func:`_pruned_pieces`: power-diagram
+        cells for the plant-wise specs, the Voronoi cell of the plant nearest
+        ``-L0`` and the upper envelope of the farthest for tracking).  The
+        result is identical to ``prune=False`` (every row at every phase):
+        the dropped rows provably add nothing.
+    neighbours : sequence of np.ndarray, optional
+        Per frequency, :func:`qft.raycells.neighbours` of ``P0/P`` (shared by
+        the specs of one problem; computed when needed and not given).
 
     Returns
     -------
@@ -445,6 +468,8 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     n_groups = P.shape[1]
     P0 = np.broadcast_to(np.asarray(P0, dtype=complex), P.shape[1:])
     W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
+    if prune and not own_phase:
+        return _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours)
     m = 1 if own_phase else psi.size
     low, high = np.zeros(n_groups * m), np.full(n_groups * m, np.inf)
     holes: list = []
@@ -503,6 +528,243 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     else:
         holes_out = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
     return low, high, holes_out
+
+
+def _sparse_pieces(a, c, K, psi, seg, n_seg):
+    """:func:`_pieces` for rows that each carry their own phase and segment (1-D arrays).
+
+    The same case split and the same root formulas as :func:`_pieces`, so a
+    row gives bit-identical endpoints here and there; ``(0, x)`` pieces are
+    merged per segment by ``max``, ``(y, inf)`` by ``min``.
+    """
+    low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
+    b = 2.0 * (K.real * np.cos(psi) - K.imag * np.sin(psi))
+    holes = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        apos = a > 0
+        m1 = apos & (c > 0)
+        m1 &= b < -2.0 * np.sqrt(np.where(m1, a * c, 0.0))
+        if m1.any():
+            bb, aa, cc = b[m1], a[m1], c[m1]
+            q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
+            x1, x2 = q / aa, cc / q
+            holes = (seg[m1], np.minimum(x1, x2), np.maximum(x1, x2))
+        m2 = apos & (c <= 0)
+        if m2.any():
+            bb, aa, cc = b[m2], a[m2], c[m2]
+            q = -0.5 * (bb + np.copysign(np.sqrt(np.maximum(bb * bb - 4.0 * aa * cc, 0.0)), bb))
+            np.maximum.at(low, seg[m2], np.nan_to_num(np.fmax(q / aa, cc / q), nan=0.0))
+        m3 = a < 0
+        if m3.any():
+            bb, aa, cc, sg = b[m3], a[m3], c[m3], seg[m3]
+            disc = bb * bb - 4.0 * aa * cc
+            two = disc > 0
+            q = -0.5 * (bb + np.copysign(np.sqrt(np.maximum(disc, 0.0)), bb))
+            x1, x2 = q / aa, cc / q
+            r1, r2 = np.fmin(x1, x2), np.fmax(x1, x2)
+            np.maximum.at(low, sg, np.where(two, np.maximum(r1, 0.0), np.inf))
+            np.minimum.at(high, sg, np.where(two, np.maximum(r2, 0.0), np.inf))
+        m4 = a == 0
+        if m4.any():
+            bb, cc, sg = b[m4], c[m4], seg[m4]
+            root = np.maximum(-cc / bb, 0.0)
+            np.maximum.at(low, sg, np.where(bb > 0, root, np.where((bb == 0) & (cc < 0), np.inf, 0.0)))
+            np.minimum.at(high, sg, np.where(bb < 0, root, np.inf))
+    return low, high, holes
+
+
+def _expand(rows, phase, m):
+    """``(rows, phases)`` of every row at every one of ``m`` phases."""
+    return np.repeat(rows, m), np.tile(np.arange(m), rows.size)
+
+
+def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
+    """``(low, high, holes)`` on a phase grid, each row evaluated only where it can matter.
+
+    Proof sketch, plant-wise specs.  A row with ``a > 0`` forbids the open disc
+    ``|L0 + conj(K)/a|^2 < (|K|^2 - a c)/a^2`` of the ``L0`` plane (empty, so
+    dropped, when ``|K|^2 <= a c``).  In the power diagram of these discs a
+    point lies in the union ``U`` iff it lies in the disc of its own cell's
+    owner (the smallest power is negative), so on the ray at ``psi`` only the
+    discs whose cell meets the ray are needed (:func:`qft.raycells.ray_cells`).
+    Rows with ``a <= 0`` (a disc's complement, a half-plane) are kept at every
+    phase.
+
+    Proof sketch, tracking (``|q_k + L0| > delta |q_i + L0|`` forbidden,
+    ``q = P0/P``).  The maximizing side: ``max_k |q_k + L0|`` is attained at a
+    vertex of the hull of ``{q_k}`` (a convex function on a polytope), and
+    along the ray at ``psi`` only the ``k`` on the upper envelope of
+    ``|q_k + l e^{j psi}|^2 - l^2`` (lines in ``l``) can attain it
+    (:func:`_upper_envelope_mask`).  The minimizing side (the plant nearest
+    ``-L0``): with ``x = -L0`` and ``M(x)`` that maximum, ``L0`` is forbidden iff
+    ``d(x) = min_i |q_i - x| < M(x)/delta``.  The Voronoi cells ``V_i`` of the
+    ``q_i`` partition the plane and ``i`` attains ``d`` on ``V_i``, so the
+    forbidden set is ``⋃_i (F_i ∩ V_i)`` with ``F_i`` plant ``i``'s own
+    forbidden set: on the ray only the ``i`` whose cell meets it are needed,
+    each with its whole ``F_i`` (inside the union).  Interior plants are kept
+    exactly where the ray crosses their cell, so ``-L0`` near an interior
+    point is decided by that point.  Duplicated ``q_i`` are one site.
+
+    Deep sites (templates with at least :data:`DEEP_MIN_SITES` points).  A
+    site whose whole cell lies in the open interior of ``U`` owns no boundary
+    point of ``U`` (:func:`qft.raycells.covered_beyond` proves it: a power
+    cell inside its own disc; for tracking a Voronoi cell inside
+    ``|x - q_i| < M_i/(1 + delta)``, ``M_i = max_k |q_k - q_i|``, where
+    ``d(x) < r`` and ``M(x)/delta > (M_i - r)/delta = r``).  Dropping the deep
+    sites (and taking the cells of the remaining ones, which only grow) every
+    endpoint of ``U`` on a ray is still an endpoint of a kept row, so inside
+    each bounded gap of the kept union ``U`` is either empty or the whole gap:
+    one point of each such gap is tested against every row (tracking: the
+    nearest plant by a k-d tree and the hull vertices) and the gaps found
+    forbidden are added.  The result is the unpruned one.
+    """
+    from .raycells import covered_beyond, disc_rays, neighbours as knn, ray_cells
+
+    n_groups, m = P.shape[1], psi.size
+    n_seg = n_groups * m
+    low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
+    holes: list = []
+    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+
+    def evaluate(a, c, K, ph):
+        """Pieces of rows (each at its own phase index) on this frequency's ``m`` segments."""
+        lo_, hi_, hs = np.zeros(m), np.full(m, np.inf), []
+        for i0 in range(0, a.size, BLOCK_VALUES):
+            sl = slice(i0, i0 + BLOCK_VALUES)
+            l1, h1, h = _sparse_pieces(a[sl], c[sl], K[sl], psi[ph[sl]], ph[sl], m)
+            np.maximum(lo_, l1, out=lo_)
+            np.minimum(hi_, h1, out=hi_)
+            hs.append(h)
+        return lo_, hi_, tuple(np.concatenate(x) for x in zip(*hs))
+
+    def gaps(pieces):
+        """Bounded gaps ``(phase, lo, hi)`` of the union, ``hi < inf``, and a point inside each."""
+        seg, lo, hi = _assemble(*pieces)
+        nxt = np.r_[seg[1:], -1]
+        inner = (nxt == seg) & np.isfinite(hi)
+        g_ph, g_lo, g_hi = seg[inner], hi[inner], np.r_[lo[1:], 0.0][inner]
+        first = np.r_[True, seg[1:] != seg[:-1]] & (lo > 0) & np.isfinite(lo)
+        g_ph, g_lo, g_hi = np.r_[g_ph, seg[first]], np.r_[g_lo, np.zeros(first.sum())], np.r_[g_hi, lo[first]]
+        mid = np.where(g_lo > 0, np.sqrt(g_lo * g_hi), 0.5 * g_hi)
+        return g_ph, g_lo, g_hi, mid
+
+    def subset_nb(g, idx):
+        """Neighbours among the sites ``idx`` (plant indices), from the template's neighbour graph."""
+        nbg = knn(P0[g] / P[:, g]) if neighbours is None else neighbours[g]
+        pos = np.full(P.shape[0], -1, dtype=np.intp)
+        pos[idx] = np.arange(idx.size)
+        return np.where(nbg[idx] >= 0, pos[np.maximum(nbg[idx], 0)], -1)
+
+    for g in range(n_groups):
+        W2 = float(W[g]) ** 2
+        if spec_type == TRACKING:
+            r = P[:, g] / P0[g]
+            q = 1.0 / r
+            k = hull_vertices(q) if hulls is None else np.asarray(hulls[g])
+            env = _upper_envelope_mask(q[k], psi)                      # (H, m)
+            _, first = np.unique(q, return_index=True)
+            sites = -q[first]
+            deep = np.zeros(first.size, dtype=bool)
+            if first.size >= DEEP_MIN_SITES and W[g] > 1:
+                Mi = np.abs(q[k][None, :] - q[first][:, None]).max(axis=1)
+                deep = covered_beyond(sites, np.zeros(first.size), Mi / (1.0 + float(W[g])) * (1.0 - 1e-9),
+                                      nb=subset_nb(g, first))
+            kept = np.flatnonzero(~deep)
+            site, ph = ray_cells(sites[kept], np.zeros(kept.size), psi)
+            i = first[kept[site]]
+            # every (i, phase) with every envelope k at that phase
+            pk, kk = np.nonzero(env.T)                                 # sorted by phase
+            cnt = np.bincount(pk, minlength=m)
+            start = np.cumsum(cnt) - cnt
+            rep = cnt[ph]
+            ii, pp = np.repeat(i, rep), np.repeat(ph, rep)
+            off = np.arange(ii.size) - np.repeat(np.cumsum(rep) - rep, rep)
+            kr = r[k[kk[start[pp] + off]]]
+            ri = r[ii]
+            Bv = ri * kr                        # A = ri, B = D = ri rk, C = rk
+            a = W2 * np.abs(Bv) ** 2 - np.abs(Bv) ** 2
+            c = W2 * np.abs(kr) ** 2 - np.abs(ri) ** 2
+            K = W2 * np.conj(kr) * Bv - np.conj(ri) * Bv
+            pieces = evaluate(a, c, K, pp)
+            if deep.any():
+                from scipy.spatial import cKDTree
+
+                g_ph, g_lo, g_hi, mid = gaps(pieces)
+                if g_ph.size:
+                    x = -mid * np.exp(1j * psi[g_ph])                      # x = -L0
+                    d, _ = cKDTree(np.c_[sites.real, sites.imag]).query(np.c_[x.real, x.imag])
+                    M = np.abs(q[k][None, :] - x[:, None]).max(axis=1)
+                    fill = M > float(W[g]) * d
+                    pieces = (pieces[0], pieces[1], tuple(np.r_[h, f] for h, f in
+                                                          zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
+        else:
+            A, B, C, D, _ = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
+            a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
+            c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
+            K = W2 * np.conj(C) * D - np.conj(A) * B
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                R2 = (np.abs(K) ** 2 - a * c) / a ** 2
+                zc = -np.conj(K) / a
+            disc_mask = (a > 0) & (R2 > 0) & np.isfinite(R2) & np.isfinite(zc)
+            empty = (a > 0) & (np.abs(K) ** 2 - a * c <= 0)           # forbids nothing at any phase
+            disc = np.flatnonzero(disc_mask)
+            other = np.flatnonzero(~disc_mask & ~empty)
+            rows_l, ph_l = [], []
+            deep_rows = np.zeros(0, dtype=np.intp)
+            if disc.size:
+                _, u = np.unique(np.c_[zc[disc].real, zc[disc].imag, R2[disc]], axis=0, return_index=True)
+                disc = disc[np.sort(u)]                               # identical discs: one site
+                deep = np.zeros(disc.size, dtype=bool)
+                R = np.sqrt(R2[disc])
+                if disc.size >= DEEP_MIN_SITES:
+                    nb = subset_nb(g, disc)
+                    d1 = np.abs(zc[disc] - zc[disc][np.maximum(nb[:, 0], 0)])
+                    if np.median(R) > 2.0 * np.median(d1):       # discs large against the spacing: worth it
+                        deep = covered_beyond(zc[disc], R2[disc], R, nb=nb)
+                deep_rows, live = disc[deep], disc[~deep]
+                with np.errstate(invalid="ignore", divide="ignore"):
+                    est = np.sum(np.where(np.abs(zc[live]) > R[~deep],
+                                          np.arcsin(np.minimum(R[~deep] / np.abs(zc[live]), 1.0)), np.pi)) \
+                        * m / np.pi
+                if est <= 60.0 * live.size + 10.0 * m:            # small discs: each on the rays it meets
+                    site, ph = disc_rays(zc[live], R2[live], psi)
+                else:
+                    site, ph = ray_cells(zc[live], R2[live], psi)
+                rows_l.append(live[site])
+                ph_l.append(ph)
+            if other.size:
+                rows, ph = _expand(other, None, m)
+                rows_l.append(rows)
+                ph_l.append(ph)
+            rows = np.concatenate(rows_l) if rows_l else np.zeros(0, dtype=np.intp)
+            ph = np.concatenate(ph_l) if ph_l else np.zeros(0, dtype=np.intp)
+            pieces = evaluate(a[rows], c[rows], K[rows], ph)
+            if deep_rows.size:
+                g_ph, g_lo, g_hi, mid = gaps(pieces)
+                fill = np.zeros(g_ph.size, dtype=bool)
+                ad, cd, Kd = a[deep_rows], c[deep_rows], K[deep_rows]
+                step = max(1, BLOCK_VALUES // deep_rows.size)
+                for j0 in range(0, g_ph.size, step):
+                    sl = slice(j0, j0 + step)
+                    x = mid[sl, None] * np.exp(1j * psi[g_ph[sl]])[:, None]
+                    val = ad * np.abs(x) ** 2 + 2.0 * (Kd * x).real + cd
+                    fill[sl] = (val < 0).any(axis=1)
+                pieces = (pieces[0], pieces[1], tuple(np.r_[h, f] for h, f in
+                                                      zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
+        lo_, hi_, (hs, hl, hh) = pieces
+        low[g * m:(g + 1) * m] = lo_
+        high[g * m:(g + 1) * m] = hi_
+        holes.append((g * m + hs, hl, hh))
+    if holes:
+        holes_out = tuple(np.concatenate(x) for x in zip(*holes))
+    else:
+        holes_out = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
+    return low, high, holes_out
+
+
+#: Templates with at least this many distinct points drop their deep sites
+#: (:func:`_pruned_pieces`); smaller ones skip that test (it costs more than it saves).
+DEEP_MIN_SITES = 64
 
 
 def forbidden_at_own_phase(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: ArrayLike,
@@ -673,7 +935,8 @@ class Bounds:
                                            self.lo_db, self.hi_db)]
 
 
-def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: TemplateSet | None = None) -> Bounds:
+def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: TemplateSet | None = None,
+                   prune: bool = True) -> Bounds:
     """Exact bounds of every spec of ``problem`` and their intersection ``"all"``.
 
     Parameters
@@ -684,6 +947,11 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
         Phase grid spacing in degrees on [-360, 0]; must divide 360.
     templates : qft.templates.TemplateSet, optional
         Precomputed templates at the design frequencies.
+    prune : bool
+        Evaluate each plant only on the phases where it can matter (default;
+        see :func:`spec_pieces`).  False evaluates every plant (tracking: every
+        plant against every hull vertex on the upper envelope) at every phase:
+        the same bounds, the baseline of ``benchmarks/bench_scale.py``.
 
     Returns
     -------
@@ -714,12 +982,26 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
     n_freqs = tpl.omega.size
     labels = tuple(s.label for s in problem.specs) + ("all",)
     parts, merged = [], []
+    nbs: dict[int, np.ndarray] = {}
+
+    def shared_neighbours(at):
+        # one neighbour graph of P0/P per frequency, shared by the specs (only large templates use it)
+        if tpl.values.shape[0] < DEEP_MIN_SITES:
+            return None
+        from .raycells import neighbours
+
+        for j in at:
+            if j not in nbs:
+                nbs[j] = neighbours(tpl.nominal[j] / tpl.values[:, j])
+        return [nbs[j] for j in at]
+
     for s_idx, spec in enumerate(problem.specs):
         at = np.flatnonzero(spec.applies(tpl.omega))
         if at.size == 0:
             continue
         low, high, (seg, lo, hi) = spec_pieces(spec.type, tpl.values[:, at], tpl.nominal[at],
-                                               spec.limit(tpl.omega[at]), psi)
+                                               spec.limit(tpl.omega[at]), psi, prune=prune,
+                                               neighbours=shared_neighbours(at) if prune else None)
         # local frequency index -> global
         glow, ghigh = np.zeros((n_freqs, m)), np.full((n_freqs, m), np.inf)
         glow[at], ghigh[at] = low.reshape(at.size, m), high.reshape(at.size, m)
