@@ -396,7 +396,8 @@ def _row_blocks(n_rows, n_phases):
 
 def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: ArrayLike, own_phase: bool = False,
                 hulls: Sequence[np.ndarray] | None = None, prune: bool = True,
-                neighbours: Sequence[np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
+                neighbours: Sequence[np.ndarray] | None = None
+                ) -> tuple[np.ndarray, np.ndarray, tuple[np.ndarray, ...]]:
     """``(low, high, holes)`` of one spec at several frequencies at once.
 
     ``P`` is ``(n_plants, n_freqs)`` (or ``(n_plants,)``), ``P0`` and ``W`` one
@@ -618,23 +619,26 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
     nearest plant by a k-d tree and the hull vertices) and the gaps found
     forbidden are added.  The result is the unpruned one.
     """
-    from .raycells import covered_beyond, disc_rays, neighbours as knn, ray_cells
+    from .raycells import covered_beyond, disc_rays, ray_cells_many
+    from .raycells import neighbours as knn
 
     n_groups, m = P.shape[1], psi.size
     n_seg = n_groups * m
     low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
     holes: list = []
-    cos_psi, sin_psi = np.cos(psi), np.sin(psi)
+    pending: list = []          # rows of frequencies without deep sites, evaluated together at the end
 
-    def evaluate(a, c, K, ph):
-        """Pieces of rows (each at its own phase index) on this frequency's ``m`` segments."""
-        lo_, hi_, hs = np.zeros(m), np.full(m, np.inf), []
+    def evaluate(a, c, K, seg, n):
+        """Pieces of rows (``seg`` = their segment, which fixes the phase) on ``n`` segments."""
+        lo_, hi_, hs = np.zeros(n), np.full(n, np.inf), []
         for i0 in range(0, a.size, BLOCK_VALUES):
             sl = slice(i0, i0 + BLOCK_VALUES)
-            l1, h1, h = _sparse_pieces(a[sl], c[sl], K[sl], psi[ph[sl]], ph[sl], m)
+            l1, h1, h = _sparse_pieces(a[sl], c[sl], K[sl], psi[seg[sl] % m], seg[sl], n)
             np.maximum(lo_, l1, out=lo_)
             np.minimum(hi_, h1, out=hi_)
             hs.append(h)
+        if not hs:
+            hs = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
         return lo_, hi_, tuple(np.concatenate(x) for x in zip(*hs))
 
     def gaps(pieces):
@@ -655,13 +659,20 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
         pos[idx] = np.arange(idx.size)
         return np.where(nbg[idx] >= 0, pos[np.maximum(nbg[idx], 0)], -1)
 
+    def store(g, pieces):
+        lo_, hi_, (hs, hl, hh) = pieces
+        low[g * m:(g + 1) * m] = lo_
+        high[g * m:(g + 1) * m] = hi_
+        holes.append((g * m + hs, hl, hh))
+
+    # stage 1: per frequency, the sites (deep ones dropped) and what their rows need
+    plan: list = []
     for g in range(n_groups):
         W2 = float(W[g]) ** 2
         if spec_type == TRACKING:
             r = P[:, g] / P0[g]
             q = 1.0 / r
             k = hull_vertices(q) if hulls is None else np.asarray(hulls[g])
-            env = _upper_envelope_mask(q[k], psi)                      # (H, m)
             _, first = np.unique(q, return_index=True)
             sites = -q[first]
             deep = np.zeros(first.size, dtype=bool)
@@ -670,8 +681,55 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
                 deep = covered_beyond(sites, np.zeros(first.size), Mi / (1.0 + float(W[g])) * (1.0 - 1e-9),
                                       nb=subset_nb(g, first))
             kept = np.flatnonzero(~deep)
-            site, ph = ray_cells(sites[kept], np.zeros(kept.size), psi)
-            i = first[kept[site]]
+            plan.append(dict(r=r, q=q, k=k, first=first, sites=sites, deep=deep, kept=kept,
+                             diagram=(sites[kept], np.zeros(kept.size))))
+            continue
+        A, B, C, D, _ = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
+        a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
+        c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
+        K = W2 * np.conj(C) * D - np.conj(A) * B
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            R2 = (np.abs(K) ** 2 - a * c) / a ** 2
+            zc = -np.conj(K) / a
+        disc_mask = (a > 0) & (R2 > 0) & np.isfinite(R2) & np.isfinite(zc)
+        empty = (a > 0) & (np.abs(K) ** 2 - a * c <= 0)           # forbids nothing at any phase
+        disc = np.flatnonzero(disc_mask)
+        other = np.flatnonzero(~disc_mask & ~empty)
+        item = dict(a=a, c=c, K=K, other=other, deep_rows=np.zeros(0, dtype=np.intp), live=disc, diagram=None)
+        if disc.size:
+            _, u = np.unique(np.c_[zc[disc].real, zc[disc].imag, R2[disc]], axis=0, return_index=True)
+            disc = disc[np.sort(u)]                               # identical discs: one site
+            deep = np.zeros(disc.size, dtype=bool)
+            R = np.sqrt(R2[disc])
+            if disc.size >= DEEP_MIN_SITES:
+                nb = subset_nb(g, disc)
+                d1 = np.abs(zc[disc] - zc[disc][np.maximum(nb[:, 0], 0)])
+                if np.median(R) > 2.0 * np.median(d1):           # discs large against the spacing: worth it
+                    deep = covered_beyond(zc[disc], R2[disc], R, nb=nb)
+            live = disc[~deep]
+            item.update(deep_rows=disc[deep], live=live)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                est = np.sum(np.where(np.abs(zc[live]) > R[~deep],
+                                      np.arcsin(np.minimum(R[~deep] / np.abs(zc[live]), 1.0)), np.pi)) * m / np.pi
+            if est <= 60.0 * live.size + 10.0 * m:                # small discs: each on the rays it meets
+                item["pairs"] = disc_rays(zc[live], R2[live], psi)
+            else:
+                item["diagram"] = (zc[live], R2[live])
+        plan.append(item)
+
+    # stage 2: every power / Voronoi diagram of this spec in one batch
+    need = [g for g, it in enumerate(plan) if it.get("diagram") is not None]
+    for g, pairs in zip(need, ray_cells_many([plan[g]["diagram"] for g in need], psi)):
+        plan[g]["pairs"] = pairs
+
+    # stage 3: rows, evaluation, gap test
+    for g, it in enumerate(plan):
+        W2 = float(W[g]) ** 2
+        if spec_type == TRACKING:
+            r, q, k = it["r"], it["q"], it["k"]
+            site, ph = it["pairs"]
+            i = it["first"][it["kept"][site]]
+            env = _upper_envelope_mask(q[k], psi)                      # (H, m)
             # every (i, phase) with every envelope k at that phase
             pk, kk = np.nonzero(env.T)                                 # sorted by phase
             cnt = np.bincount(pk, minlength=m)
@@ -685,76 +743,57 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
             a = W2 * np.abs(Bv) ** 2 - np.abs(Bv) ** 2
             c = W2 * np.abs(kr) ** 2 - np.abs(ri) ** 2
             K = W2 * np.conj(kr) * Bv - np.conj(ri) * Bv
-            pieces = evaluate(a, c, K, pp)
-            if deep.any():
-                from scipy.spatial import cKDTree
+            if not it["deep"].any():
+                pending.append((a, c, K, g * m + pp))
+                continue
+            from scipy.spatial import cKDTree
 
-                g_ph, g_lo, g_hi, mid = gaps(pieces)
-                if g_ph.size:
-                    x = -mid * np.exp(1j * psi[g_ph])                      # x = -L0
-                    d, _ = cKDTree(np.c_[sites.real, sites.imag]).query(np.c_[x.real, x.imag])
-                    M = np.abs(q[k][None, :] - x[:, None]).max(axis=1)
-                    fill = M > float(W[g]) * d
-                    pieces = (pieces[0], pieces[1], tuple(np.r_[h, f] for h, f in
-                                                          zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
-        else:
-            A, B, C, D, _ = spec_coefficients(spec_type, P[:, g], P0[g], W[g])
-            a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
-            c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
-            K = W2 * np.conj(C) * D - np.conj(A) * B
-            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
-                R2 = (np.abs(K) ** 2 - a * c) / a ** 2
-                zc = -np.conj(K) / a
-            disc_mask = (a > 0) & (R2 > 0) & np.isfinite(R2) & np.isfinite(zc)
-            empty = (a > 0) & (np.abs(K) ** 2 - a * c <= 0)           # forbids nothing at any phase
-            disc = np.flatnonzero(disc_mask)
-            other = np.flatnonzero(~disc_mask & ~empty)
-            rows_l, ph_l = [], []
-            deep_rows = np.zeros(0, dtype=np.intp)
-            if disc.size:
-                _, u = np.unique(np.c_[zc[disc].real, zc[disc].imag, R2[disc]], axis=0, return_index=True)
-                disc = disc[np.sort(u)]                               # identical discs: one site
-                deep = np.zeros(disc.size, dtype=bool)
-                R = np.sqrt(R2[disc])
-                if disc.size >= DEEP_MIN_SITES:
-                    nb = subset_nb(g, disc)
-                    d1 = np.abs(zc[disc] - zc[disc][np.maximum(nb[:, 0], 0)])
-                    if np.median(R) > 2.0 * np.median(d1):       # discs large against the spacing: worth it
-                        deep = covered_beyond(zc[disc], R2[disc], R, nb=nb)
-                deep_rows, live = disc[deep], disc[~deep]
-                with np.errstate(invalid="ignore", divide="ignore"):
-                    est = np.sum(np.where(np.abs(zc[live]) > R[~deep],
-                                          np.arcsin(np.minimum(R[~deep] / np.abs(zc[live]), 1.0)), np.pi)) \
-                        * m / np.pi
-                if est <= 60.0 * live.size + 10.0 * m:            # small discs: each on the rays it meets
-                    site, ph = disc_rays(zc[live], R2[live], psi)
-                else:
-                    site, ph = ray_cells(zc[live], R2[live], psi)
-                rows_l.append(live[site])
-                ph_l.append(ph)
-            if other.size:
-                rows, ph = _expand(other, None, m)
-                rows_l.append(rows)
-                ph_l.append(ph)
-            rows = np.concatenate(rows_l) if rows_l else np.zeros(0, dtype=np.intp)
-            ph = np.concatenate(ph_l) if ph_l else np.zeros(0, dtype=np.intp)
-            pieces = evaluate(a[rows], c[rows], K[rows], ph)
-            if deep_rows.size:
-                g_ph, g_lo, g_hi, mid = gaps(pieces)
-                fill = np.zeros(g_ph.size, dtype=bool)
-                ad, cd, Kd = a[deep_rows], c[deep_rows], K[deep_rows]
-                step = max(1, BLOCK_VALUES // deep_rows.size)
-                for j0 in range(0, g_ph.size, step):
-                    sl = slice(j0, j0 + step)
-                    x = mid[sl, None] * np.exp(1j * psi[g_ph[sl]])[:, None]
-                    val = ad * np.abs(x) ** 2 + 2.0 * (Kd * x).real + cd
-                    fill[sl] = (val < 0).any(axis=1)
+            pieces = evaluate(a, c, K, pp, m)
+            g_ph, g_lo, g_hi, mid = gaps(pieces)
+            if g_ph.size:
+                L0 = mid * np.exp(1j * psi[g_ph])
+                sites = it["sites"]                                        # -q: |(-q_i) - L0| = |q_i + L0|
+                d, _ = cKDTree(np.c_[sites.real, sites.imag]).query(np.c_[L0.real, L0.imag])
+                M = np.abs(q[k][None, :] + L0[:, None]).max(axis=1)
+                fill = M > float(W[g]) * d
                 pieces = (pieces[0], pieces[1], tuple(np.r_[h, f] for h, f in
                                                       zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
-        lo_, hi_, (hs, hl, hh) = pieces
-        low[g * m:(g + 1) * m] = lo_
-        high[g * m:(g + 1) * m] = hi_
-        holes.append((g * m + hs, hl, hh))
+            store(g, pieces)
+            continue
+        a, c, K = it["a"], it["c"], it["K"]
+        rows_l, ph_l = [], []
+        if it["live"].size:
+            site, ph = it["pairs"]
+            rows_l.append(it["live"][site])
+            ph_l.append(ph)
+        if it["other"].size:
+            rows, ph = _expand(it["other"], None, m)
+            rows_l.append(rows)
+            ph_l.append(ph)
+        rows = np.concatenate(rows_l) if rows_l else np.zeros(0, dtype=np.intp)
+        ph = np.concatenate(ph_l) if ph_l else np.zeros(0, dtype=np.intp)
+        deep_rows = it["deep_rows"]
+        if not deep_rows.size:
+            pending.append((a[rows], c[rows], K[rows], g * m + ph))
+            continue
+        pieces = evaluate(a[rows], c[rows], K[rows], ph, m)
+        g_ph, g_lo, g_hi, mid = gaps(pieces)
+        fill = np.zeros(g_ph.size, dtype=bool)
+        ad, cd, Kd = a[deep_rows], c[deep_rows], K[deep_rows]
+        step = max(1, BLOCK_VALUES // deep_rows.size)
+        for j0 in range(0, g_ph.size, step):
+            sl = slice(j0, j0 + step)
+            x = mid[sl, None] * np.exp(1j * psi[g_ph[sl]])[:, None]
+            val = ad * np.abs(x) ** 2 + 2.0 * (Kd * x).real + cd
+            fill[sl] = (val < 0).any(axis=1)
+        pieces = (pieces[0], pieces[1], tuple(np.r_[h, f] for h, f in
+                                              zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
+        store(g, pieces)
+    if pending:
+        lo_, hi_, h = evaluate(*(np.concatenate(x) for x in zip(*pending)), n_seg)
+        np.maximum(low, lo_, out=low)
+        np.minimum(high, hi_, out=high)
+        holes.append(h)
     if holes:
         holes_out = tuple(np.concatenate(x) for x in zip(*holes))
     else:

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ray_cells", "covered_beyond", "neighbours", "disc_rays", "ANGLE_MARGIN_RAD"]
+__all__ = ["ray_cells", "ray_cells_many", "covered_beyond", "neighbours", "disc_rays", "ANGLE_MARGIN_RAD"]
 
 #: Each cell's arc of directions is widened by this much on both sides.
 ANGLE_MARGIN_RAD = 1e-7
@@ -49,19 +49,13 @@ def _all_pairs(n, m):
     return np.repeat(np.arange(n), m), np.tile(np.arange(m), n)
 
 
-def _cell_arcs(z, r2):
-    """Per site ``(mid, half, full)``: its cell's arc of directions seen from the origin.
+def _hull_rows(z, r2):
+    """Raw cell data of one diagram: ``(site, angle, near)`` rows, or None without a usable diagram."""
+    from scipy.spatial import ConvexHull, QhullError
 
-    ``full`` marks sites kept at every phase; sites with an empty cell get
-    ``half = -1``.  Returns None where the diagram cannot be built.
-    """
-    from scipy.spatial import ConvexHull
-    from scipy.spatial import QhullError
-
-    n = z.size
     t = z.mean()
     scale = float(np.abs(z - t).max())
-    if not np.isfinite(scale) or scale == 0.0:
+    if z.size < 4 or not np.isfinite(scale) or scale == 0.0:
         return None
     u = (z - t) / scale
     lift = np.abs(u) ** 2 - r2 / scale ** 2
@@ -78,49 +72,81 @@ def _cell_arcs(z, r2):
         return None
     fl = np.flatnonzero(lower)
     # the cell vertex of each lower facet z = alpha x + beta y + gamma is (alpha, beta)/2, back in L0 units
-    vx = -eq[fl, 0] / (2.0 * eq[fl, 2])
-    vy = -eq[fl, 1] / (2.0 * eq[fl, 2])
-    vert = t + scale * (vx + 1j * vy)
-    site = simp[fl].ravel()
-    ang = np.repeat(np.angle(vert), 3)
-    near = np.repeat(np.abs(vert) <= 1e-9 * (abs(t) + scale), 3)
+    e = eq[fl]
+    vert = t + scale * ((-e[:, 0] - 1j * e[:, 1]) / (2.0 * e[:, 2]))
+    sf = simp[fl]
     # unbounded edges: a lower facet's edge shared with a non-lower facet
-    opp = ~lower[nb[fl]]                                   # (F, 3): neighbour j is opposite vertex j
-    f_idx, j_idx = np.nonzero(opp)
-    extra_site, extra_ang = [], []
-    if f_idx.size:
-        s = simp[fl[f_idx]]
-        a = s[np.arange(f_idx.size), (j_idx + 1) % 3]
-        b = s[np.arange(f_idx.size), (j_idx + 2) % 3]
-        o = s[np.arange(f_idx.size), j_idx]
-        d = u[b] - u[a]
-        nrm = -1j * d                                      # perpendicular to the hull edge
-        flip = (nrm.real * (u[o] - u[a]).real + nrm.imag * (u[o] - u[a]).imag) > 0
-        nrm = np.where(flip, -nrm, nrm)                    # pointing away from the third site
-        extra_site = [a, b]
-        extra_ang = [np.angle(nrm), np.angle(nrm)]
-    site = np.concatenate([site, *extra_site]).astype(np.intp)
-    ang = np.concatenate([ang, *extra_ang])
-    near = np.concatenate([near, np.zeros(site.size - near.size, dtype=bool)])
+    f_idx, j_idx = np.nonzero(~lower[nb[fl]])             # neighbour j is opposite vertex j
+    s = sf[f_idx]
+    rng = np.arange(f_idx.size)
+    a, b, o = s[rng, (j_idx + 1) % 3], s[rng, (j_idx + 2) % 3], s[rng, j_idx]
+    nrm = -1j * (u[b] - u[a])                             # perpendicular to the sites' hull edge
+    flip = (nrm.real * (u[o] - u[a]).real + nrm.imag * (u[o] - u[a]).imag) > 0
+    nang = np.angle(np.where(flip, -nrm, nrm))            # pointing away from the third site
+    site = np.concatenate([sf.ravel(), a, b])
+    ang = np.concatenate([np.repeat(np.angle(vert), 3), nang, nang])
+    near = np.concatenate([np.repeat(np.abs(vert) <= 1e-9 * (abs(t) + scale), 3), np.zeros(2 * a.size, bool)])
+    return site, ang, near
+
+
+def _cell_arcs(groups):
+    """Per site of every group ``(mid, half, full)``: its cell's arc of directions seen from the origin.
+
+    ``groups`` is a list of ``(z, r2)`` diagrams; sites are numbered group
+    after group.  ``full`` marks sites kept at every phase (every site of a
+    group without a usable diagram); sites with an empty cell get ``half = -1``.
+    """
+    sizes = np.array([z.size for z, _ in groups], dtype=np.intp)
+    offset = np.r_[0, np.cumsum(sizes)]
+    n = int(offset[-1])
+    mid, half, full = np.zeros(n), np.full(n, -1.0), np.zeros(n, dtype=bool)
+    sites, angs, nears = [], [], []
+    for gi, (z, r2) in enumerate(groups):
+        rows = _hull_rows(z, r2)
+        if rows is None:
+            full[offset[gi]:offset[gi + 1]] = True
+            continue
+        sites.append(rows[0] + offset[gi])
+        angs.append(rows[1])
+        nears.append(rows[2])
+        # the cell holding the origin (smallest power there; ties kept): every direction
+        p0 = np.abs(z) ** 2 - r2
+        full[offset[gi]:offset[gi + 1]] |= p0 <= p0.min() + 1e-12 * (np.abs(z).max() ** 2 + np.abs(r2).max()
+                                                                    + 1e-300)     # ~1e4 roundings
+    if sites:
+        site, ang, near = np.concatenate(sites), np.concatenate(angs), np.concatenate(nears)
+        order = np.argsort(site, kind="stable")
+        site, ang, near = site[order], ang[order], near[order]
+        first = np.flatnonzero(np.r_[True, site[1:] != site[:-1]])
+        owners = site[first]
+        ref = ang[first]
+        rel = _wrap(ang - np.repeat(ref, np.diff(np.r_[first, site.size])))
+        lo = np.minimum.reduceat(rel, first)
+        hi = np.maximum.reduceat(rel, first)
+        touch = np.logical_or.reduceat(near, first)
+        mid[owners] = ref + 0.5 * (lo + hi)
+        half[owners] = 0.5 * (hi - lo)
+        full[owners] |= touch | (hi - lo >= np.pi - 1e-6)
+    return mid, half, full, offset
+
+
+def ray_cells_many(groups, psi):
+    """:func:`ray_cells` of several diagrams at once: ``[(site, phase), ...]``, one pair of arrays per group.
+
+    Example
+    -------
+    >>> z = np.array([10 + 0.1 * (x + 1j * y) for x in range(-2, 3) for y in range(-2, 3)])
+    >>> [s.size for s, _ in ray_cells_many([(z, np.zeros(25)), (z[:3], np.zeros(3))], np.array([0.5]))]
+    [7, 3]
+    """
+    psi = np.asarray(psi, dtype=float)
+    groups = [(np.asarray(z, dtype=complex), np.asarray(r2, dtype=float)) for z, r2 in groups]
+    mid, half, full, offset = _cell_arcs(groups)
+    site, phase = _arc_pairs(mid, half, full, psi)
     order = np.argsort(site, kind="stable")
-    site, ang, near = site[order], ang[order], near[order]
-    first = np.flatnonzero(np.r_[True, site[1:] != site[:-1]])
-    owners = site[first]
-    ref = ang[first]
-    rel = _wrap(ang - np.repeat(ref, np.diff(np.r_[first, site.size])))
-    lo = np.minimum.reduceat(rel, first)
-    hi = np.maximum.reduceat(rel, first)
-    touch = np.logical_or.reduceat(near, first)
-    mid = np.full(n, 0.0)
-    half = np.full(n, -1.0)
-    full = np.zeros(n, dtype=bool)
-    mid[owners] = ref + 0.5 * (lo + hi)
-    half[owners] = 0.5 * (hi - lo)
-    full[owners] = touch | (hi - lo >= np.pi - 1e-6)
-    # the cell holding the origin (smallest power there; ties kept): every direction
-    p0 = np.abs(z) ** 2 - r2
-    full |= p0 <= p0.min() + 1e-12 * (np.abs(z).max() ** 2 + np.abs(r2).max() + 1e-300)   # ~1e4 roundings
-    return mid, half, full
+    site, phase = site[order], phase[order]
+    cut = np.searchsorted(site, offset)
+    return [(site[cut[g]:cut[g + 1]] - offset[g], phase[cut[g]:cut[g + 1]]) for g in range(len(groups))]
 
 
 def ray_cells(z, r2, psi):
@@ -153,17 +179,7 @@ def ray_cells(z, r2, psi):
     >>> sorted((round(float(z[s].real), 1), round(float(z[s].imag), 1)) for s in site)
     [(9.8, 0.0), (9.8, 0.1), (9.8, 0.2), (9.9, 0.2), (10.0, 0.2), (10.1, 0.2), (10.2, 0.2)]
     """
-    z = np.asarray(z, dtype=complex)
-    r2 = np.asarray(r2, dtype=float)
-    psi = np.asarray(psi, dtype=float)
-    n, m = z.size, psi.size
-    if n < 4:
-        return _all_pairs(n, m)
-    arcs = _cell_arcs(z, r2)
-    if arcs is None:
-        return _all_pairs(n, m)
-    mid, half, full = arcs
-    return _arc_pairs(mid, half, full, psi)
+    return ray_cells_many([(z, r2)], psi)[0]
 
 
 def covered_beyond(z, r2, radius, nb=None, k=10):
