@@ -239,6 +239,7 @@ class Design:
     controller_structure: Any = None
     prefilter_structure: Any = None
     prefilter_synthesis: tuple[int, int] | None = None
+    stack: Any = None          # a qft.stack.spec.StackSpec: the flight stack's cascade is the controller
 
     @property
     def realized_controller(self) -> Expression | None:
@@ -252,7 +253,13 @@ class Design:
         return self.realization is not None and self.realization.rolloff != "none"
 
     def require_controller(self) -> Expression:
-        """The (ideal) controller, or a :class:`SpecError` that says what is missing."""
+        """The (ideal) controller, or a :class:`SpecError` that says what is missing.
+
+        A stack design (``stack``) has no controller expression: use :meth:`require_loop`.
+        """
+        if self.stack is not None:
+            raise SpecError("controller: this design is a flight-stack cascade (stack:), not a controller "
+                            "expression")
         if self.controller is None:
             if self.controller_structure is not None:
                 raise SpecError("controller: the controller has free parameters or an auto gain: "
@@ -260,8 +267,17 @@ class Design:
             raise SpecError("controller: no controller to check; give one in the spec or with --controller")
         return self.controller
 
-    def loop(self) -> ContinuousLoop:
-        """The realized continuous loop (controller with roll-off, prefilter)."""
+    def require_loop(self) -> None:
+        """A :class:`SpecError` unless the design has a loop to check (a controller, or a complete stack)."""
+        if self.stack is not None:
+            self.stack.loop()          # raises while gains are still 'auto'
+            return
+        self.require_controller()
+
+    def loop(self) -> Loop:
+        """The realized loop: the continuous loop (controller with roll-off, prefilter), or the stack's."""
+        if self.stack is not None:
+            return self.stack.loop()
         self.require_controller()
         realized = self.realized_controller
         assert realized is not None

@@ -565,9 +565,15 @@ def _corridor(problem, controller_expr, points):
     spec = tracking[0]
     f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
     w = np.union1d(np.geomspace(f.min(), f.max(), points), f)
-    P = problem.plant.freqresp(w)
-    C = controller_expr.freqresp(w)[None, :]
-    T = np.abs(C * P / (1 + C * P))
+    if hasattr(controller_expr, "open_loop"):
+        # a loop form (qft.loop.Loop): T of its loop times its own setpoint path (a flight stack's)
+        L = controller_expr.open_loop(problem.plant, w)
+        base = controller_expr.prefilter_response(w)
+        T = np.abs(L / (1 + L)) * (1.0 if base is None else np.abs(base)[None, :])
+    else:
+        P = problem.plant.freqresp(w)
+        C = controller_expr.freqresp(w)[None, :]
+        T = np.abs(C * P / (1 + C * P))
     return (w, f, np.log(T.min(axis=0)), np.log(T.max(axis=0)), np.log(np.abs(spec.lower.freqresp(w))),
             np.log(np.abs(spec.upper.freqresp(w))))
 
@@ -728,8 +734,10 @@ def synthesize_prefilter(problem: Problem, controller_expr: Expression, num_degr
     ----------
     problem : qft.spec.Problem
         Must hold a tracking spec (the first one is used).
-    controller_expr : qft.expr.Expression
-        The (realized) controller; ``T = C P / (1 + C P)``.
+    controller_expr : qft.expr.Expression or qft.loop.Loop
+        The (realized) controller; ``T = C P / (1 + C P)``.  A loop form (a
+        flight stack's firmware loop) gives its own ``T`` times its setpoint
+        path's response: ``F`` is then the extra filter on the setpoint.
     num_degree, den_degree : int
         Degrees of ``N`` and ``D`` in ``w^2`` (so of ``F``'s numerator and
         denominator in ``s``).

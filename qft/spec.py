@@ -29,7 +29,7 @@ __all__ = ["Spec", "Problem", "load", "load_spec", "parse", "parse_spec", "SPEC_
 
 SPEC_VERSION = 1
 _TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description",
-             "realization", "vehicle"}
+             "realization", "vehicle", "stack"}
 _REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
 _VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax"}
 _PLANT_KEYS = {"expression", "parameters"}
@@ -507,6 +507,16 @@ def parse(data, source=None, text=None):
         prefilter, f_struct = _filter(data.get("prefilter"), "prefilter", col)
     realization = _realization(data["realization"], col) if "realization" in data else None
     vehicle = _vehicle(data["vehicle"], col) if "vehicle" in data else None
+    stack = None
+    if "stack" in data:
+        from .stack.spec import parse_stack
+
+        try:
+            stack = parse_stack(data["stack"], vehicle,
+                                data.get("controller") is not None or "prefilter" in data or "realization" in data)
+        except SpecError as exc:
+            for msg in exc.problems:
+                col.problems.append(msg)
 
     if plant is not None:
         _check_plant(plant, freqs, col)
@@ -516,7 +526,7 @@ def parse(data, source=None, text=None):
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     assert plant is not None          # every way to lose it added a problem
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
-    return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth)
+    return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth, stack)
 
 
 def _distinct(p):

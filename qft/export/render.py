@@ -205,8 +205,9 @@ def ardupilot_param_text(name: str, params: Sequence[tuple[str, float]], notes: 
     return "\n".join(lines) + "\n"
 
 
-def px4_params_text(name: str, params: Sequence[tuple[str, float]], notes: Sequence[str]) -> str:
-    """Text of a PX4 QGroundControl ``.params`` file (vehicle 1, component 1, type 9 = float).
+def px4_params_text(name: str, params: Sequence[tuple[str, float]], notes: Sequence[str], vehicle_id: int = 1,
+                    int_params: Sequence[str] = ()) -> str:
+    """Text of a PX4 QGroundControl ``.params`` file (component 1; type 9 = float, 6 = int32 for ``int_params``).
 
     Parameters
     ----------
@@ -229,7 +230,8 @@ def px4_params_text(name: str, params: Sequence[tuple[str, float]], notes: Seque
     >>> px4_params_text("pitch", [("MC_PITCH_P", 2.5)], []).splitlines()[-1].split()
     ['1', '1', 'MC_PITCH_P', '2.5', '9']
     """
-    lines = [f"# Onboard parameters for Vehicle 1 ({name}, exported by qft)", *[f"# {n}" for n in notes],
+    lines = [f"# Onboard parameters for Vehicle {vehicle_id} ({name}, exported by qft)", *[f"# {n}" for n in notes],
              "#", "# Vehicle-Id Component-Id Name Value Type"]
-    lines += [f"1\t1\t{k}\t{v:.9g}\t9" for k, v in params]
+    lines += [f"{vehicle_id}\t1\t{k}\t{int(round(v))}\t6" if k in int_params else
+              f"{vehicle_id}\t1\t{k}\t{v:.9g}\t9" for k, v in params]
     return "\n".join(lines) + "\n"

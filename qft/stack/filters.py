@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Filter", "lowpass2p", "lowpass1p", "difference", "gain", "integrator", "series"]
+__all__ = ["Filter", "lowpass2p", "lowpass1p", "difference", "gain", "integrator", "series", "parallel",
+           "unit_delay"]
 
 
 @dataclass(frozen=True)
@@ -82,6 +83,31 @@ def series(*filters: Filter, label: str = "") -> Filter:
         a = np.convolve(a, f.a)
     return Filter(tuple(float(x) for x in b), tuple(float(x) for x in a), dt,
                   label or " * ".join(f.label for f in filters))
+
+
+def parallel(*filters: Filter, label: str = "") -> Filter:
+    """The sum of filters at the same sample period (over the product of their denominators)."""
+    dt = filters[0].dt
+    if any(abs(f.dt - dt) > 1e-15 * dt for f in filters):
+        raise ValueError("parallel: filters at different sample rates")
+    den = np.array([1.0])
+    for f in filters:
+        den = np.convolve(den, f.a)
+    num = np.zeros(1)
+    for i, f in enumerate(filters):
+        term = np.asarray(f.b, float)
+        for j, g in enumerate(filters):
+            if j != i:
+                term = np.convolve(term, g.a)
+        n = max(num.size, term.size)
+        num = np.pad(num, (0, n - num.size)) + np.pad(term, (0, n - term.size))
+    return Filter(tuple(float(x) for x in num), tuple(float(x) for x in den), dt,
+                  label or " + ".join(f.label for f in filters))
+
+
+def unit_delay(dt: float, label: str = "one sample") -> Filter:
+    """``z^-1``."""
+    return Filter((0.0, 1.0), (1.0,), dt, label)
 
 
 def gain(k: float, dt: float) -> Filter:

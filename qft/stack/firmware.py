@@ -97,20 +97,60 @@ class GyroPath:
 
 @dataclass(frozen=True)
 class RateController:
-    """``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f`` at period ``dt`` (normalized command)."""
+    """The cascade at period ``dt``: rate command, rate-target path, error path, feed-forwards.
+
+    As the firmware computes it, per tick::
+
+        r   = shaper(theta_r) - ka theta          # the attitude controller's rate command
+        t_f = target(r)                           # e.g. a loop of delay and the target low-pass
+        e   = t_f - q_f                           # the rate error
+        u   = error_path(e) + ff t_f + accel a_f  # P, I, D on the error; FF; D on the measurement
+
+    ``shaper`` acts on the setpoint only (input shaping); every block is a
+    :class:`~qft.stack.filters.Filter` at ``dt``.  One realization holds each
+    block's states once (so the firmware's single integrator is one state).
+    """
 
     dt: float
-    k_ref: Filter
-    k_theta: Filter
-    k_q: Filter
-    k_a: Filter | None = None
+    ka: float
+    shaper: Filter
+    target: Filter
+    error_path: Filter
+    ff: float = 0.0
+    accel: float = 0.0
 
-    def channels(self) -> tuple[Filter, Filter, Filter, Filter]:
-        return self.k_ref, self.k_theta, self.k_q, self.k_a if self.k_a is not None else gain(0.0, self.dt)
+    def channels(self, omega) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(K_r, K_theta, K_q, K_a)`` at ``omega``: ``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f``."""
+        w = np.asarray(omega, dtype=float)
+        s, t, e = (f.freqresp(w) for f in (self.shaper, self.target, self.error_path))
+        on_target = (e + self.ff) * t
+        return on_target * s, -self.ka * on_target, -e, np.full_like(e, self.accel)
 
     def ss(self):
-        """State space with inputs ``[theta_r, theta, q_f, a_f]`` and output ``u``."""
-        return _stack_inputs([c.ss() for c in self.channels()])
+        """State space with inputs ``[theta, q_f, a_f]`` (setpoint 0) and output ``u``."""
+        At, Bt, Ct, Dt = self.target.ss()
+        Ae, Be, Ce, De = self.error_path.ss()
+        nt, ne = At.shape[0], Ae.shape[0]
+        ka, dt_, de = self.ka, float(Dt[0, 0]), float(De[0, 0])
+        A = np.zeros((nt + ne, nt + ne))
+        B = np.zeros((nt + ne, 3))
+        C = np.zeros((1, nt + ne))
+        D = np.zeros((1, 3))
+        # x_t' = At x_t + Bt (-ka theta)
+        A[:nt, :nt] = At
+        B[:nt, 0] = -ka * Bt[:, 0]
+        # e = Ct x_t - Dt ka theta - q_f ; x_e' = Ae x_e + Be e
+        A[nt:, :nt] = Be @ Ct
+        A[nt:, nt:] = Ae
+        B[nt:, 0] = -ka * dt_ * Be[:, 0]
+        B[nt:, 1] = -Be[:, 0]
+        # u = Ce x_e + De e + ff t_f + accel a_f
+        C[0, :nt] = (de + self.ff) * Ct[0]
+        C[0, nt:] = Ce[0]
+        D[0, 0] = -(de + self.ff) * dt_ * ka
+        D[0, 1] = -de
+        D[0, 2] = self.accel
+        return A, B, C, D
 
 
 def _stack_outputs(systems):
@@ -127,24 +167,6 @@ def _stack_outputs(systems):
         B[i:i + m, :] = b
         C[k, i:i + m] = c
         D[k, 0] = d[0, 0]
-        i += m
-    return A, B, C, D
-
-
-def _stack_inputs(systems):
-    """Single-output systems summed: one input each, one output."""
-    n = sum(s[0].shape[0] for s in systems)
-    A = np.zeros((n, n))
-    B = np.zeros((n, len(systems)))
-    C = np.zeros((1, n))
-    D = np.zeros((1, len(systems)))
-    i = 0
-    for k, (a, b, c, d) in enumerate(systems):
-        m = a.shape[0]
-        A[i:i + m, i:i + m] = a
-        B[i:i + m, k:k + 1] = b
-        C[0, i:i + m] = c
-        D[0, k] = d[0, 0]
         i += m
     return A, B, C, D
 
@@ -230,7 +252,7 @@ class FirmwareLoop(Loop):
 
     def _feedback(self, omega):
         w = np.asarray(omega, dtype=float)
-        kr, kt, kq, ka = (c.freqresp(w) for c in self.controller.channels())
+        kr, kt, kq, ka = self.controller.channels(w)
         gq, ga = self.gyro.responses(w)
         _, _, stale = self.schedule()
         # the fundamental of reading the latest gyro output: the mean phase lag of the ticks' gyro ages
@@ -324,9 +346,9 @@ class FirmwareLoop(Loop):
         gyro[o_y:o_c, :] = rows(Cg, o_g) + Dg @ qrow
         gyro[o_g:o_y, :] = rows(Ag, o_g) + Bg @ qrow
         v = np.vstack([rows(Cp[0:1, :], 0), rows(np.eye(2), o_y)])       # theta, q_f, a_f
-        u_new = rows(Cc, o_c) + Dc[:, 1:] @ v                              # theta_r = 0
+        u_new = rows(Cc, o_c) + Dc @ v                                     # theta_r = 0
         tick = np.eye(dim)
-        tick[o_c:o_u, :] = rows(Ac, o_c) + Bc[:, 1:] @ v
+        tick[o_c:o_u, :] = rows(Ac, o_c) + Bc @ v
         if d == 0:
             tick[o_h, :] = u_new[0]
         else:
