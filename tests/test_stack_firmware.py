@@ -18,7 +18,7 @@ from scipy.signal import freqz
 
 from qft.expr import Expression
 from qft.plant import Parameter, Plant
-from qft.stack.filters import difference, gain, integrator, lowpass1p, lowpass2p, series
+from qft.stack.filters import difference, gain, integrator, lowpass1p, lowpass2p, parallel, series
 from qft.stack.firmware import FirmwareLoop, GyroPath, RateController
 
 
@@ -52,6 +52,16 @@ def test_filter_state_space_reproduces_the_difference_equation():
     assert np.allclose(y_ss, lfilter(f.b, f.a, u), rtol=1e-9, atol=1e-9)
 
 
+def _controller(dt, fs_r, integral=0.5):
+    """A cascade with every block: delay and low-pass on the target, PI + filtered D on the error, FF, D on a_f."""
+    from qft.stack.filters import unit_delay
+
+    error = parallel(gain(0.3, dt), integrator(integral, fs_r, delayed=True),
+                     series(gain(0.004, dt), difference(fs_r), lowpass1p(40.0, fs_r)))
+    return RateController(dt, 2.0, gain(2.0, dt), series(unit_delay(dt), lowpass1p(30.0, fs_r)), error,
+                          ff=0.05, accel=-0.0005)
+
+
 def _plant(expr="1/(J*s^2*(tau*s + 1))", J=0.0123, tau=0.1):
     return Plant.from_parameters(Expression.parse(expr),
                                  [Parameter("J", J, J, J, 1), Parameter("tau", tau, tau, tau, 1)])
@@ -62,7 +72,8 @@ def test_single_rate_pure_gain_loop_poles_match_python_control():
 
     plant = _plant()
     dt, k = 1 / 400, 0.05
-    ctrl = RateController(dt, gain(0.0, dt), gain(-k, dt), gain(0.0, dt))       # u = -k theta
+    # u = ff t_f with t_f = -ka theta and no error path: u = -k theta
+    ctrl = RateController(dt, k, gain(0.0, dt), gain(1.0, dt), gain(0.0, dt), ff=1.0)
     loop = FirmwareLoop("test", GyroPath(dt), ctrl, 1.0)
     P = control.tf([1.0], np.polymul([0.0123, 0, 0], [0.1, 1]))
     cl = control.feedback(control.sample_system(P, dt, "zoh"), k)
@@ -95,7 +106,7 @@ def _simulate(loop, plant, x0, ticks):
     p, q = ratio.numerator, ratio.denominator
     rate = series(*loop.gyro.rate_filters) if loop.gyro.rate_filters else gain(1.0, Tg)
     acc = loop.gyro._accel()
-    chans = loop.controller.channels()
+    rc = loop.controller
 
     def lfilt(f, xs, ys):
         b, a = f.b, f.a
@@ -108,8 +119,7 @@ def _simulate(loop, plant, x0, ticks):
 
     x = np.array(x0, float)
     q_in, qf_out, af_out = [], [], []
-    ins = {1: [], 2: [], 3: []}
-    outs = {1: [], 2: [], 3: []}
+    r_in, t_out, e_in, e_out = [], [], [], []
     latch = (0.0, 0.0)
     held = 0.0
     delayed = [0.0] * loop.delay_samples
@@ -127,11 +137,12 @@ def _simulate(loop, plant, x0, ticks):
                 af_out.append(lfilt(acc, q_in, af_out) if acc is not None else 0.0)
                 latch = (qf_out[-1], af_out[-1])
             else:
-                u = 0.0
-                for j, val in ((1, float(C[0] @ x)), (2, latch[0]), (3, latch[1])):
-                    ins[j].append(val)
-                    outs[j].append(lfilt(chans[j], ins[j], outs[j]))
-                    u += outs[j][-1]
+                # r = -ka theta; t_f = target(r); e = t_f - q_f; u = error_path(e) + ff t_f + accel a_f
+                r_in.append(-rc.ka * float(C[0] @ x))
+                t_out.append(lfilt(rc.target, r_in, t_out))
+                e_in.append(t_out[-1] - latch[0])
+                e_out.append(lfilt(rc.error_path, e_in, e_out))
+                u = e_out[-1] + rc.ff * t_out[-1] + rc.accel * latch[1]
                 if loop.delay_samples:
                     delayed.append(u)
                     held = delayed.pop(0)
@@ -150,8 +161,7 @@ def test_lifted_matrix_equals_a_step_by_step_simulation_of_the_multirate_loop(de
     fs_r = 400.0
     dt = 1 / fs_r
     gyro = GyroPath(1 / fs_g, (lowpass2p(80.0, fs_g),), (lowpass2p(60.0, fs_g),))
-    ctrl = RateController(dt, gain(0.0, dt), series(gain(-0.3, dt), integrator(0.5, fs_r)),
-                          series(gain(-0.02, dt), lowpass1p(40.0, fs_r)), gain(-0.0005, dt))
+    ctrl = _controller(dt, fs_r)
     loop = FirmwareLoop("test", gyro, ctrl, 1.0, delay_samples=delay)
     M = loop.lifted(plant, 0)
     sim = _simulate(loop, plant, [0.0, 0.0, 0.01], 40)
@@ -175,8 +185,7 @@ def test_hybrid_response_is_the_fundamental_of_the_held_command(fs_g):
     fs_r = 400.0
     dt = 1 / fs_r
     gyro = GyroPath(1 / fs_g, (lowpass2p(80.0, fs_g),), (lowpass2p(60.0, fs_g),))
-    ctrl = RateController(dt, gain(0.0, dt), gain(-0.3, dt), series(gain(-0.02, dt), lowpass1p(40.0, fs_r)),
-                          gain(-0.0005, dt))
+    ctrl = _controller(dt, fs_r, integral=0.0)
     loop = FirmwareLoop("test", gyro, ctrl, 1.0)
     for w in (3.0, 40.0, 300.0):
         periods = 60
@@ -191,7 +200,8 @@ def test_hybrid_response_is_the_fundamental_of_the_held_command(fs_g):
         ticks = np.arange(0.0, t_end, dt)
         idx = np.floor(ticks / gyro.dt + 1e-9).astype(int)
         th = np.cos(w * ticks)
-        u = sum(lfilter(c.b, c.a, x) for c, x in zip(ctrl.channels()[1:], (th, qf[idx], af[idx])))
+        t_f = lfilter(ctrl.target.b, ctrl.target.a, -ctrl.ka * th)
+        u = lfilter(ctrl.error_path.b, ctrl.error_path.a, t_f - qf[idx]) + ctrl.ff * t_f + ctrl.accel * af[idx]
         # fundamental of the staircase over the last half (transients gone): integral of u e^{-j w t}
         keep = ticks >= t_end / 2
         t0, t1 = ticks[keep], ticks[keep] + dt
