@@ -7,6 +7,7 @@ are errors.  Expressions go through the whitelist parser of :mod:`qft.expr`.
 
 from __future__ import annotations
 
+import difflib
 import hashlib
 import math
 import re
@@ -124,7 +125,34 @@ class _Collector:
         for key in mapping:
             if not isinstance(key, str) or key not in allowed:
                 where = f"{path}.{_key(key)}" if path else _key(key)
-                self.add(where, f"unknown key; valid keys: {', '.join(sorted(allowed))}")
+                near = difflib.get_close_matches(key, sorted(allowed), n=1, cutoff=0.6) \
+                    if isinstance(key, str) and len(key) <= 60 else []
+                hint = f"did you mean {near[0]!r}? " if near else ""
+                self.add(where, f"unknown key; {hint}valid keys: {', '.join(sorted(allowed))}")
+
+
+#: ``... at position 7 in '1/(s +* 2)'`` in an expression error (see :func:`_with_caret`).
+_POSITION = re.compile(r"at position (\d+) in '((?:[^'\\]|\\.)*)'")
+
+
+def _with_caret(message, text):
+    r"""``message`` with the spec line holding the expression and a caret under the error's position.
+
+    >>> print(_with_caret("x: found ')' at position 4 in '1/(s))'", "plant:\n  expression: 1/(s))"))
+    x: found ')' at position 4 in '1/(s))'
+        line 2:   expression: 1/(s))
+                                 ^
+    """
+    m = _POSITION.search(message)
+    if m is None or not text:
+        return message
+    pos, expr = int(m.group(1)) - 1, m.group(2)
+    for n, line in enumerate(text.splitlines(), 1):
+        col = line.find(expr)
+        if col >= 0 and len(line) <= 200:
+            lead = f"    line {n}: "
+            return f"{message}\n{lead}{line}\n{' ' * (len(lead) + col + pos)}^"
+    return message
 
 
 def _key(key):
@@ -522,7 +550,7 @@ def parse(data, source=None, text=None):
         _check_plant(plant, freqs, col)
 
     if col.problems:
-        raise SpecError(col.problems)
+        raise SpecError([_with_caret(p, text) for p in col.problems])
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     assert plant is not None          # every way to lose it added a problem
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
