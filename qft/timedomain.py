@@ -218,28 +218,27 @@ def simulate_delay_loop(controller_rational, plant_rational, t: np.ndarray, r: n
     n = t.size
     rr = np.broadcast_to(np.asarray(r, dtype=float), (n,))
     dd = np.broadcast_to(np.asarray(d, dtype=float), (n,))
-    xc, xp = np.zeros((Ac.shape[0], 1)), np.zeros((Ap.shape[0], 1))
+    # 1-D states: x+ = Ad x + bd * input, y = c . x + D * input
+    xc, xp = np.zeros(Ac.shape[0]), np.zeros(Ap.shape[0])
+    bc, bp = Bdc[:, 0] if Bdc.size else np.zeros(0), Bdp[:, 0] if Bdp.size else np.zeros(0)
+    cc, cp = Cc[0] if Cc.size else np.zeros(0), Cp[0] if Cp.size else np.zeros(0)
     buf = np.zeros(max(m, 1))                   # plant inputs u + d of the last m samples
     y = np.zeros(n)
     for k in range(n):
-        v = buf[k % m] if m > 0 else 0.0          # the input that entered m samples ago
         if m == 0:
-            # no delay, strictly proper plant (Dp = 0) or controller: evaluate y first
-            yk = float(Cp @ xp) if Cp.size else 0.0
+            # no delay: a strictly proper plant or controller (no algebraic loop), output first
+            yk = float(cp @ xp)
             e = rr[k] - yk
-            u = (float(Cc @ xc) if Cc.size else 0.0) + Dc * e
-            v = u + dd[k]
+            v = float(cc @ xc) + Dc * e + dd[k]
             yk += Dp * v
         else:
-            yk = (float(Cp @ xp) if Cp.size else 0.0) + Dp * v
+            v = buf[k % m]                      # the input that entered m samples ago
+            yk = float(cp @ xp) + Dp * v
             e = rr[k] - yk
-            u = (float(Cc @ xc) if Cc.size else 0.0) + Dc * e
-            buf[k % m] = u + dd[k]
+            buf[k % m] = float(cc @ xc) + Dc * e + dd[k]
         y[k] = yk
-        if Ac.shape[0]:
-            xc = Adc @ xc + Bdc * e
-        if Ap.shape[0]:
-            xp = Adp @ xp + Bdp * v
+        xc = Adc @ xc + bc * e
+        xp = Adp @ xp + bp * v
     return y
 
 

@@ -78,11 +78,11 @@ def test_check_gate_passes_and_thesis_design_fails(tmp_path):
     assert run("check", AUTO_GATE).exit_code == 0
     ok = run("check", GATE, "--json", tmp_path / "ok.json")
     assert ok.exit_code == 0, ok.output
-    assert "verdict: PASS" in ok.output
+    assert "overall: PASS" in ok.output and "frequency domain: PASS" in ok.output
     assert json.loads((tmp_path / "ok.json").read_text())["passed"] is True
     bad = run("check", PITCH, "--json", tmp_path / "bad.json")
     assert bad.exit_code == 1
-    assert "verdict: FAIL" in bad.output and "stability" in bad.output
+    assert "overall: FAIL" in bad.output and "frequency domain: FAIL: stability" in bad.output
     report = json.loads((tmp_path / "bad.json").read_text())
     assert report["passed"] is False
     assert {s["type"]: s["passed"] for s in report["specs"]} == {

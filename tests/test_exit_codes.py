@@ -78,7 +78,8 @@ def test_out_never_mixes_runs(tmp_path, capsys):
     # a run with --auto-like extra files, then another spec into the same folder: stale files go
     out = tmp_path / "out"
     two_specs = write_spec(tmp_path, lambda d: d.update(specs=d["specs"][:2]))
-    assert cli_main.run(["design", GATE, "--out", str(out), "--points", "200", "--phase-step", "5"]) == 0
+    assert cli_main.run(["design", GATE, "--out", str(out), "--points", "200", "--phase-step", "5",
+                         "--charts", "all"]) == 0
     first = _names(out)
     assert "nichols_input_disturbance.png" in first
     (out / "notes_of_mine.txt").write_text("kept")
@@ -103,7 +104,7 @@ def test_bad_input_writes_nothing_into_an_existing_out(tmp_path, capsys):
 def test_json_to_stdout_and_refused_targets(tmp_path, capsys):
     assert cli_main.run(["check", GATE, "--points", "200", "--json", "-"]) == 0
     cap = capsys.readouterr()
-    assert json.loads(cap.out)["passed"] is True and "verdict: PASS" in cap.err
+    assert json.loads(cap.out)["passed"] is True and "overall: PASS" in cap.err
     for target in ("/dev/null", "/proc/self/status"):
         assert cli_main.run(["check", GATE, "--json", target]) == 2
         assert "--json" in capsys.readouterr().err

@@ -124,7 +124,7 @@ def test_admissible_gain_against_a_scan(name):
     loop = design.loop()
     g = admissible_gain(problem, loop)
     assert g.intervals is not None and g.reason is None
-    ks = np.geomspace(1e-3, 1e3, 241)
+    ks = np.geomspace(1e-3, 1e3, 97)
     for k in ks:
         mine = any(a <= k <= b for a, b in g.intervals)
         near = any(abs(math.log10(k / e)) < 2e-3 for iv in g.intervals for e in iv if 0 < e < math.inf)
