@@ -26,13 +26,21 @@ if TYPE_CHECKING:
 __all__ = ["new_axes", "plot_templates", "plot_bounds", "plot_nichols"]
 
 
-def new_axes(figsize: tuple[float, float] = (11, 7.5)) -> Axes:
+#: Fixed margins of the charts with a legend on the right (figure fractions): a constrained layout
+#: costs ~0.2 s per chart at save time, and these charts always have the same furniture.
+CHART_MARGINS = dict(left=0.07, right=0.765, bottom=0.075, top=0.915)
+
+
+def new_axes(figsize: tuple[float, float] = (11, 7.5), margins: dict | None = None) -> Axes:
     """A new figure (not registered with pyplot) and its axes.
 
     Parameters
     ----------
     figsize : (float, float)
         Figure width and height in inches (drawn at 110 dpi).
+    margins : dict, optional
+        Fixed ``subplots_adjust`` margins (e.g. :data:`CHART_MARGINS`) instead
+        of the constrained layout.
 
     Returns
     -------
@@ -48,7 +56,11 @@ def new_axes(figsize: tuple[float, float] = (11, 7.5)) -> Axes:
     """
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=figsize, dpi=110, layout="constrained")
+    if margins is not None:
+        fig = Figure(figsize=figsize, dpi=110)
+        fig.subplots_adjust(**margins)
+    else:
+        fig = Figure(figsize=figsize, dpi=110, layout="constrained")
     return fig.add_subplot()
 
 
@@ -66,8 +78,8 @@ def _char_size(ax: Axes, xlim, ylim, fontsize: float = LABEL_FONTSIZE) -> tuple[
     fig = ax.get_figure(root=True)
     w_in, h_in = fig.get_size_inches() if fig is not None else (11.0, 7.5)
     pos = ax.get_position()
-    ax_w = max(w_in * min(pos.width, 0.74), 1.0)
-    ax_h = max(h_in * min(pos.height, 0.82), 1.0)
+    ax_w = max(w_in * min(pos.width, 0.7), 1.0)
+    ax_h = max(h_in * min(pos.height, 0.84), 1.0)
     cw_in, ch_in = 0.62 * fontsize / 72, 1.25 * fontsize / 72
     return (xlim[1] - xlim[0]) * cw_in / ax_w, (ylim[1] - ylim[0]) * ch_in / ax_h
 
@@ -103,7 +115,7 @@ def plot_templates(templates: TemplateSet, ax: Axes | None = None) -> Axes:
     """
     from .chartgeom import colour, convex_outline
 
-    ax = ax if ax is not None else new_axes()
+    ax = ax if ax is not None else new_axes(margins=dict(CHART_MARGINS, right=0.83, top=0.94))
     mag, ph = templates.mag_db, templates.phase_deg
     k = templates.nominal_index
     for j, w in enumerate(templates.omega):
@@ -191,7 +203,7 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
 
     from .chartgeom import clipped_bounds, colour, default_view, label_anchors
 
-    ax = ax if ax is not None else new_axes()
+    ax = ax if ax is not None else new_axes(margins=CHART_MARGINS)
     idx = list(range(bounds.omega.size) if omega_indices is None else omega_indices)
     lines = _polylines(bounds, label, idx)
     if ylim is None or xlim is None:
@@ -273,18 +285,20 @@ def _summary_title(problem, loop, label, report, fails) -> str:
     if len(desc) > 70:
         desc = desc[:67] + "..."
     if report is not None:
-        verdict = "PASS" if report.passed else "FAIL"
+        fails_r = report.failures()
         if label != "all":
-            s = report.spec(label)
-            verdict = "PASS" if s.passed else "FAIL"
-        scope = "full check"
+            fails_r = [f for f in fails_r if f.startswith(label + " ")]
+        verdict = "PASS" if not fails_r else "FAIL"
+        why = f": {fails_r[0]}" + (f" (+{len(fails_r) - 1} more)" if len(fails_r) > 1 else "") if fails_r else ""
+        if len(why) > 80:
+            why = why[:77] + "..."
+        head = f"{problem.name}: {what}; {verdict}{why}"
     elif loop is not None:
-        verdict = "PASS" if not fails else "FAIL"
-        scope = "design frequencies"
+        n = f" at {len(fails)} design frequenc{'y' if len(fails) == 1 else 'ies'}" if fails else ""
+        head = f"{problem.name}: {what}; {'PASS' if not fails else 'FAIL'}{n} (design frequencies only)"
     else:
         return f"{problem.name}: bounds, {what}"
-    n = f" at {len(fails)} design frequenc{'y' if len(fails) == 1 else 'ies'}" if fails else ""
-    return f"{problem.name}: {what}; {verdict}{n} ({scope})\nL0 = C P0, C(s) = {desc} [{loop.kind}]"
+    return f"{head}\nL0 = C P0, C(s) = {desc} [{loop.kind}]"
 
 
 def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = None, label: str = "all",
@@ -346,7 +360,7 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
     from .guidance import design_frequency_guidance
 
     loop = None if loop is None else as_loop(loop)
-    ax = ax if ax is not None else new_axes()
+    ax = ax if ax is not None else new_axes(margins=CHART_MARGINS)
     idx = list(range(bounds.omega.size))
     lines = _polylines(bounds, label, idx)
     fails: list[tuple[int, float | None]] = []
@@ -376,7 +390,7 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
     plot_bounds(bounds, label, ax=ax, ylim=ylim, xlim=xlim, shade=False, avoid=avoid)
     if loop is not None:
         inview = (ph >= xlim[0] - 30) & (ph <= xlim[1] + 30)
-        ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 = C P0 ({loop.kind})",
+        ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 ({loop.kind})",
                 zorder=4)
         for k, j in enumerate(at):
             ax.plot(ph[j], mag[j], "o", ms=7, mfc=colour(k), mec="k", zorder=5, gid="loop-point")
@@ -394,8 +408,8 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
                         fontweight="bold", gid="fail-needed", zorder=7,
                         bbox=dict(boxstyle="round,pad=0.15", fc="white", ec="red", lw=0.6, alpha=0.9))
         if fails:
-            ax.plot([], [], "o", ms=10, mfc="none", mec="red", mew=2.0, label="violates its bound (needed |L0| change)")
-    ax.plot([], [], "-", color="0.55", lw=0.6, label="closed-loop |T| (M-circles, dB)")
+            ax.plot([], [], "o", ms=10, mfc="none", mec="red", mew=2.0, label="fails its bound (needed dB)")
+    ax.plot([], [], "-", color="0.55", lw=0.6, label="M-circles: closed-loop |T| dB")
     ax.set_xlim(*xlim)
     ax.set_ylim(*ylim)
     ax.grid(True, alpha=0.25)
