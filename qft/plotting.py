@@ -156,7 +156,8 @@ def _polylines(bounds: Bounds, label: str, idx) -> list:
 
 def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim: tuple[float, float] | None = None,
                 omega_indices: Sequence[int] | None = None, xlim: tuple[float, float] | None = None,
-                shade: bool | None = None, avoid: Sequence[tuple[float, float, float, float]] = ()) -> Axes:
+                shade: bool | None = None, avoid: Sequence[tuple[float, float, float, float]] = (),
+                polylines: Sequence | None = None) -> Axes:
     """Bounds per design frequency as connected polylines: solid = stay above, dashed = stay below.
 
     Each frequency has one colour of a qualitative palette
@@ -183,6 +184,8 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
         Shade the forbidden side; default only for a single frequency.
     avoid : sequence of (x0, y0, x1, y1)
         Boxes (data units) the labels must not cover.
+    polylines : sequence of qft.chartgeom.Polyline, optional
+        The bounds' polylines when already computed (:func:`qft.chartgeom.bound_polylines`).
 
     Returns
     -------
@@ -205,7 +208,7 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
 
     ax = ax if ax is not None else new_axes(margins=CHART_MARGINS)
     idx = list(range(bounds.omega.size) if omega_indices is None else omega_indices)
-    lines = _polylines(bounds, label, idx)
+    lines = list(polylines) if polylines is not None else _polylines(bounds, label, idx)
     if ylim is None or xlim is None:
         vx, vy = default_view([], [], lines)
         xlim = xlim if xlim is not None else vx
@@ -374,8 +377,14 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
         ph = _loop_phase_window(np.degrees(np.unwrap(np.angle(L))))
         at = np.searchsorted(w, problem.frequencies)
         vx, vy = default_view(ph[at], mag[at], lines)
-        guide = design_frequency_guidance(problem, loop, label)
-        fails = [(k, g.needed_db) for k, g in enumerate(guide) if g is not None and g.needed_db != 0.0]
+        if report is not None and report.loop_kind == loop.kind:
+            # the checker already has them, exact at the loop's own phase
+            rows = report.design_frequencies if label == "all" else report.spec(label).design_frequencies
+            fails = [(k, r.needed_db) for k, r in enumerate(rows)
+                     if not r.passed and getattr(r, "applies", True)]
+        else:
+            guide = design_frequency_guidance(problem, loop, label)
+            fails = [(k, g.needed_db) for k, g in enumerate(guide) if g is not None and g.needed_db != 0.0]
     else:
         vx, vy = default_view([], [], lines)
     xlim = xlim if xlim is not None else vx
@@ -387,7 +396,7 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
             x0 = ph[j] + 1.2 * cw
             avoid.append((x0, mag[j] - 0.7 * ch, x0 + (len(text) + 1) * cw, mag[j] + 0.7 * ch))
     avoid += _draw_m_circles(ax, xlim, ylim, cw, ch)
-    plot_bounds(bounds, label, ax=ax, ylim=ylim, xlim=xlim, shade=False, avoid=avoid)
+    plot_bounds(bounds, label, ax=ax, ylim=ylim, xlim=xlim, shade=False, avoid=avoid, polylines=lines)
     if loop is not None:
         inview = (ph >= xlim[0] - 30) & (ph <= xlim[1] + 30)
         ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 ({loop.kind})",
