@@ -134,7 +134,7 @@ class ShapePage:
             self.refresh(structural=structural)
             self.message(f"{what}: ok")
         else:
-            self.refresh(structural=True)       # put the widgets back to the state's values
+            self.refresh()                      # put the widgets back to the state's values
         self.timings_ms["edit"] = 1e3 * (time.perf_counter() - t0)
 
     # ------------------------------------------------------------------- build
@@ -233,7 +233,7 @@ class ShapePage:
         self.band_loops = ColumnDataSource(dict(xs=[], ys=[]))
         rbl = self.nichols.multi_line("xs", "ys", source=self.band_loops, color="#2ca02c", line_dash="dashdot",
                                       line_width=1.5)
-        self.loop_src = ColumnDataSource(dict(x=[], y=[]))
+        self.loop_src = ColumnDataSource(dict(x=[], y=[]), name="loop")
         rl = self.nichols.line("x", "y", source=self.loop_src, color="black", line_width=2)
         items += [LegendItem(label="nominal L0", renderers=[rl]),
                   LegendItem(label="admissible gain", renderers=[rb, rbl])]

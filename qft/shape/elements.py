@@ -144,11 +144,27 @@ def _trailing_zeros(p: np.ndarray) -> int:
     return int(p.size - 1 - nz[-1]) if nz.size else 0
 
 
+def _merge_repeated(roots: np.ndarray, rel: float = 1e-5) -> np.ndarray:
+    """Roots closer than ``rel`` (relative) replaced by their mean: a repeated root splits in ``np.roots``
+    by ~sqrt(eps) while the mean of the split pair is accurate to ~eps."""
+    left = list(np.asarray(roots, dtype=complex))
+    out: list[complex] = []
+    while left:
+        a = left.pop(0)
+        group = [a] + [z for z in left if abs(z - a) <= rel * max(abs(a), abs(z))]
+        left = [z for z in left if abs(z - a) > rel * max(abs(a), abs(z))]
+        mean = complex(sum(group) / len(group))
+        if abs(mean.imag) <= 1e-9 * abs(mean) and all(abs(z.imag) <= rel * abs(z) for z in group):
+            mean = complex(mean.real, 0.0)
+        out += [mean] * len(group)
+    return np.array(out, dtype=complex)
+
+
 def _root_elements(roots: np.ndarray, zero: bool) -> list[Element] | None:
     """Unit-DC factors for ``roots`` (none at the origin), or None when one has no element form."""
     out: list[Element] = []
     tol = 1e-9
-    for z in roots:
+    for z in _merge_repeated(roots):
         if abs(z.imag) <= tol * abs(z):
             if z.real >= 0:
                 return None                       # a right-half-plane real root: no element writes it
@@ -197,15 +213,24 @@ def factor(expr: Expression) -> tuple[Element, ...]:
     if zeros is None or poles is None:
         return whole
     elems += sorted(zeros, key=_corner) + sorted(poles, key=_corner)
+    # values rounded to 10 significant digits where that changes the response by less than the tolerance
+    rounded = [Element(e.kind, tuple(v if isinstance(v, int) else float(f"{v:.10g}") for v in e.values))
+               for e in elems]
+    for cand in (rounded, elems):
+        if _same(expr, cand):
+            return tuple(cand)
+    return whole
+
+
+def _same(expr: Expression, elems: list[Element]) -> bool:
     try:
         rebuilt = Expression.parse(filter_text(elems), allowed_names=())
     except ExpressionError:
-        return whole
+        return False
     w = np.geomspace(1e-3, 1e4, 57)
     a, b = np.asarray(expr.freqresp(w)), np.asarray(rebuilt.freqresp(w))
     with np.errstate(all="ignore"):
-        ok = np.all(np.abs(a - b) <= FACTOR_RTOL * np.abs(a) + 1e-300)
-    return tuple(elems) if ok else whole
+        return bool(np.all(np.abs(a - b) <= FACTOR_RTOL * np.abs(a) + 1e-300))
 
 
 def _corner(e: Element) -> float:

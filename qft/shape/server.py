@@ -109,8 +109,11 @@ class ShapeServer:
                              num_procs=1)
         self.server.start()
 
-    def run(self, open_browser: bool = False) -> None:
-        """Serve until :meth:`stop`, SIGINT or SIGTERM (handlers installed in the main thread only)."""
+    def run(self, open_browser: bool = False, on_ready: Callable[[], None] | None = None) -> None:
+        """Serve until :meth:`stop`, SIGINT or SIGTERM (handlers installed in the main thread only).
+
+        ``on_ready`` is called once the server listens (the CLI prints the URL then).
+        """
         try:
             self._start()
         except BaseException as exc:
@@ -129,6 +132,8 @@ class ShapeServer:
                 self.io_loop.add_callback(lambda: threading.Thread(target=webbrowser.open, args=(self.url,),
                                                                    daemon=True).start())
             self._ready.set()
+            if on_ready is not None:
+                on_ready()
             if not self._stopped.is_set():
                 self.io_loop.start()
         finally:
@@ -153,8 +158,8 @@ def serve(spec: str, port: int = 0, open_browser: bool = True, out: str | None =
     """Start the page for ``spec``, print its URL, block until SIGINT/SIGTERM."""
     logging.getLogger("bokeh").setLevel(logging.WARNING)
     srv = ShapeServer(spec, port=port, out=out, on_saved=lambda p: echo(f"saved {p}"))
-    echo(f"qft shape: serving {srv.url} (127.0.0.1 only; Ctrl-C stops)")
-    srv.run(open_browser=open_browser)
+    srv.run(open_browser=open_browser,
+            on_ready=lambda: echo(f"qft shape: serving {srv.url} (127.0.0.1 only; Ctrl-C stops)"))
     echo("qft shape: stopped")
 
 
