@@ -99,9 +99,9 @@ def test_gain_band_is_the_guidance_set(pitch):
 
 def test_stability_flags_agree_with_the_exact_test():
     # P = 1/(s (s + 1) (s + 2)) with C = k: stable for k < 6 (Routh)
+    from qft.loop import Design
     from qft.plant import Plant
     from qft.spec import Problem, Spec
-    from qft.loop import Design
 
     prob = Problem("cubic", Plant.from_parameters(Expression.parse("1/(s*(s + 1)*(s + 2))"), []),
                    np.array([0.5, 1.0]), (Spec("stability", "stability", weight=Expression.parse("1.2")),))
@@ -155,7 +155,7 @@ def test_bad_edits_leave_the_state_unchanged(pitch):
         with pytest.raises(ShapeEditError):
             fn()
         assert m.state == s0
-    for i in range(len(m.state.controller) - 1):
+    for _ in range(len(m.state.controller) - 1):
         m.remove_element(CONTROLLER, 0)
     with pytest.raises(ShapeEditError, match="last element"):
         m.remove_element(CONTROLLER, 0)

@@ -7,6 +7,7 @@ without them (or without the ``[test]`` extra's selenium and bokeh) these tests 
 
 from __future__ import annotations
 
+import math
 import os
 import re
 import shutil
@@ -106,7 +107,6 @@ def click(d, host_selector):
 
 def not_blank(png_path):
     import matplotlib.image as mpimg
-    import numpy as np
 
     img = mpimg.imread(png_path)[..., :3]
     nonwhite = (img < 0.95).any(axis=2).mean()
@@ -141,8 +141,9 @@ def test_shape_page_end_to_end(browser, tmp_path):
         WebDriverWait(d, WAIT_S).until(lambda d: margins(d)[20.0] != before[20.0])
         after = margins(d)
         assert float(after[20.0][0]) > 0 and after[20.0][1] == "+0.00"
-        y1 = WebDriverWait(d, WAIT_S).until(lambda d: (lambda y: y if y[5] != y0[5] else None)(d.execute_script(LOOP_Y)))
-        shift = 20 * __import__("math").log10(4.4 / 2.6)
+        y1 = WebDriverWait(d, WAIT_S).until(
+            lambda d: (lambda y: y if y[5] != y0[5] else None)(d.execute_script(LOOP_Y)))
+        shift = 20 * math.log10(4.4 / 2.6)
         assert all(abs((b - a) - shift) < 1e-6 for a, b in zip(y0, y1) if a is not None and b is not None)
 
         # a bad value: a message in the page, nothing changes, the server keeps serving
