@@ -271,7 +271,7 @@ def _draw_m_circles(ax: Axes, xlim, ylim, cw: float, ch: float) -> list[tuple[fl
         for ph, mag in c.branches:
             ax.plot(ph, mag, "-", color="0.6", lw=0.6, alpha=0.7, zorder=1, gid="m-circle")
         x, y = c.label_at
-        if xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1]:
+        if xlim[0] <= x <= xlim[1] and ylim[0] <= y <= ylim[1] - 2.2 * ch:     # the top edge is for clipped bounds
             text = f"|T| {c.text}"
             ax.text(x, y, text, color="0.45", fontsize=6.5, ha="center", va="bottom", zorder=1,
                     gid="m-circle-label")
