@@ -478,15 +478,18 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
 @cli.command("export")
 @spec_argument
 @out_option
-@click.option("--rate", "rate_hz", type=float, default=400.0, show_default=True,
-              callback=_finite("--rate", 0.0, 100_000.0, lo_open=True), help="Loop rate in Hz.")
+@click.option("--rate", "rate_hz", type=float, default=None,
+              callback=_finite("--rate", 0.0, 100_000.0, lo_open=True),
+              help="Loop rate in Hz [default: 400, or a stack design's own loop rate].")
 @click.option("--method", type=click.Choice(["tustin", "zoh", "matched"]), default="tustin", show_default=True)
 @click.option("--prewarp", "prewarp_rad_s", type=float, default=None, metavar="RAD_S",
               callback=_finite("--prewarp", 0.0, lo_open=True), help="Tustin prewarp frequency (rad/s).")
 @click.option("--target", "targets", default="yaml,c", show_default=True,
               help="Comma-separated: yaml, c, ardupilot, px4.")
+@click.option("--vehicle-id", type=click.IntRange(1, 255), default=1, show_default=True,
+              help="QGroundControl vehicle id of the PX4 .params file.")
 @points_option
-def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
+def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, points):
     """Discrete controller and prefilter for a flight stack, re-verified.
 
     Exit 0 when the continuous design passes and every exported loop meets
@@ -503,8 +506,10 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, points):
     stem = os.path.splitext(os.path.basename(spec))[0]
     # every target is checked before anything is computed at length: a refusal writes nothing
     with _progress_bar(4 + len(names), "qft export") as bar:
+        if rate_hz is None:
+            rate_hz = des.stack.loop_rate_hz if des.stack is not None else 400.0
         result = run_export(problem, des, rate_hz, method, prewarp_rad_s, names, points, spec_name=stem,
-                            progress=lambda label: bar.update(1))
+                            progress=lambda label: bar.update(1), vehicle_id=vehicle_id)
     with OutputDir(out, command="export") as od:
         for fname, text in result.files.items():
             od.write_text(fname, text)

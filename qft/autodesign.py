@@ -60,6 +60,8 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
     """
     from .shaping import design_controller, design_prefilter, synthesize_prefilter
 
+    if design.stack is not None:
+        return _auto_stack(problem, design, time_budget_s, seed, dense, points, progress)
     if design.controller_structure is None or not design.controller_structure.auto_gain:
         raise SpecError("controller: --auto needs the controller as a list of elements with 'gain: auto'")
     f_struct = design.prefilter_structure
@@ -110,6 +112,40 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
                      f"{pf_info['worst_normalized_position']:.3f} (0.5 = centred), worst margin "
                      f"{pf_info['worst_margin_db']:+.3f} dB")
     info["lines"] = list(lines)
+    return AutoDesign(designed, info, header + yaml.safe_dump(data, sort_keys=False, width=100), tuple(lines))
+
+
+def _auto_stack(problem, design: Design, time_budget_s, seed, dense, points, progress) -> AutoDesign:
+    """``--auto`` for a flight-stack cascade (:func:`qft.stack.design.design_stack`)."""
+    from .stack.design import design_stack
+
+    stack = design.stack
+    if not stack.free:
+        raise SpecError("stack.parameters: nothing is 'auto': --auto needs gains to design")
+    d = design_stack(problem, stack, time_budget_s, dense, seed, points, progress)
+    designed = replace(design, stack=d.stack)
+    data = dict(problem.raw or {})
+    data["stack"] = d.stack.to_yaml()
+    limits = []
+    for name in stack.free:
+        if name == "setpoint_prefilter":
+            continue
+        p, v = d.stack.param(name), d.stack.values[name]
+        for end, edge in (("lower", p.lo), ("upper", p.hi)):
+            if math.isfinite(edge) and abs(v - edge) <= 1e-6 * max(1.0, abs(edge)):
+                limits.append({"key": f"stack.parameters.{name}", "value": v, "lo": p.lo, "hi": p.hi, "end": end})
+    info = {"stack": d.stack.name, "release": d.stack.release, "evaluations": d.evaluations,
+            "elapsed_s": round(d.elapsed_s, 2), "seed": seed,
+            "parameters": {k: d.stack.values[k] for k in stack.free if k in d.stack.values},
+            "setpoint_prefilter": None if d.stack.setpoint_prefilter is None else str(d.stack.setpoint_prefilter),
+            "on_range_limit": limits, "text": d.lines[0]}
+    lines = list(d.lines)
+    for lim in limits:
+        lines.append(f"warning: {lim['key']} = {lim['value']:.6g} ends on the {lim['end']} end of its documented "
+                     f"range [{lim['lo']:g}, {lim['hi']:g}]")
+    info["lines"] = list(lines)
+    header = (f"# Designed by `qft design --auto` (seed {seed}) for the {d.stack.name} cascade "
+              f"({d.stack.release}).\n")
     return AutoDesign(designed, info, header + yaml.safe_dump(data, sort_keys=False, width=100), tuple(lines))
 
 

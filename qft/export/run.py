@@ -137,7 +137,8 @@ class ExportResult:
 
 def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: str = "tustin",
                prewarp_rad_s: float | None = None, targets: Sequence[str] = ("yaml", "c"), points: int = 1000,
-               spec_name: str | None = None, progress: Callable[[str], Any] | None = None) -> ExportResult:
+               spec_name: str | None = None, progress: Callable[[str], Any] | None = None,
+               vehicle_id: int = 1) -> ExportResult:
     """Discretize, verify and render every requested target (nothing is written here).
 
     Raises :class:`ExportError` before anything is rendered when a target
@@ -165,6 +166,8 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         Base of the file names; default the slug of ``problem.name``.
     progress : callable, optional
         Called with the name of each step as it starts.
+    vehicle_id : int
+        The QGroundControl vehicle id of a PX4 ``.params`` file (1 to 255).
 
     Returns
     -------
@@ -192,6 +195,16 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
     bad = [t for t in targets if t not in TARGETS]
     if bad:
         raise ExportError(f"--target: unknown {', '.join(bad)}; valid targets: {', '.join(TARGETS)}")
+    if design.stack is not None:
+        # the design is the stack's own parameters: its file and the check of the loop they set
+        from ..stack.export import stack_export
+
+        tick(f"check {design.stack.name}")
+        files, data, passed, lines, loop, report = stack_export(
+            problem, design.stack, fs_hz, targets, points, spec_name or slug(problem.name), vehicle_id,
+            problem.source, __version__, export_date())
+        return ExportResult(files, data, passed, tuple(lines), {design.stack.name: loop},
+                            {design.stack.name: report})
     if design.controller is None:
         raise ExportError("controller: no controller to export")
     if method not in METHODS:

@@ -99,7 +99,7 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
     >>> from qft.stack.params import validate
     >>> loop = build_loop(validate(PARAMS, "pitch", {}, "stack.parameters"), "pitch", "x", 6.18, 0.26)
     >>> loop.kind, round(1 / loop.dt), round(1 / loop.gyro.dt)
-    ('ardupilot firmware loop', 400, 1000)
+    ('ardupilot firmware', 400, 1000)
     """
     a = "PIT" if axis == "pitch" else "RLL"
     v = {k: float(x) for k, x in values.items()}

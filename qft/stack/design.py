@@ -161,38 +161,47 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
     a_lo = max(a_lo, 0.5)
     p_rng, i_rng, d_rng = (par(pn).lo, par(pn).hi), (par(i_n).lo, par(i_n).hi), (par(dn).lo, par(dn).hi)
     if rate <= free:
-        ri_vals = np.geomspace(max(i_rng[0], 1e-3) / p_rng[1], min(i_rng[1], 1e3) / p_rng[0], 13)
-        d_top = min(d_rng[1], 1.0)
-        rd_vals = np.r_[0.0, np.geomspace(d_top / p_rng[1] * 1e-3, d_top / p_rng[0], 12)]
+        # the PI zero r_I (rad/s) and the D time r_D (s) the ranges allow, within [1e-2, 1e2] rad/s and [1e-4, 1] s
+        ri_vals = np.geomspace(max(max(i_rng[0], 1e-6) / p_rng[1], 1e-2), min(i_rng[1] / p_rng[0], 1e2), 20)
+        rd_vals = np.r_[0.0, np.geomspace(max(1e-4, d_rng[0] / p_rng[1]), min(d_rng[1] / p_rng[0], 1.0), 15)] \
+            if d_rng[0] == 0 else np.geomspace(d_rng[0] / p_rng[1], min(d_rng[1] / p_rng[0], 1.0), 16)
     else:
         ri_vals = np.array([stack.values[i_n] / stack.values[pn]])
         rd_vals = np.array([stack.values[dn] / stack.values[pn]])
-    ka_vals = np.geomspace(a_lo, a_hi, 9) if a_hi > a_lo else np.array([a_lo])
+    ka_vals = np.geomspace(a_lo, a_hi, 12) if a_hi > a_lo else np.array([a_lo])
     w_hi = np.geomspace(problem.frequencies.max(), math.pi * _rate_hz(stack) * 0.999, 40)
     evaluations = 0
 
     base = stack.with_setpoint(None) if SETPOINT in stack.free else stack
     base = base.with_values({n: base.param(n).default for n in shaping})
+    # the loop is linear in (P, I, D) for a given angle P: three basis responses per angle P
+    grid = np.union1d(bounds.omega, w_hi)
+    hi_idx = np.searchsorted(grid, w_hi)
+    cache: dict[float, tuple] = {}
 
-    def unit_loop(ka, ri, rd):
-        return base.with_values({angle: ka, pn: 1.0, i_n: ri, dn: rd}).loop()
+    def basis(ka):
+        if ka not in cache:
+            cache[ka] = tuple(base.with_values({angle: ka, pn: a, i_n: b, dn: c}).loop().controller_response(grid)
+                              for a, b, c in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0)))
+        return cache[ka]
 
     def evaluate(ka, ri, rd):
-        """(cost, k, shape) of a shape: the high-frequency gain at the smallest admissible k; inf if none."""
+        """(cost, piece starts, unit noise) of a shape: the high-frequency gain at the smallest admissible k."""
         nonlocal evaluations
         evaluations += 1
         try:
-            loop = unit_loop(ka, ri, rd)
+            cp, ci, cd = basis(ka)
         except (SpecError, ValueError):
-            return math.inf, None, math.inf
-        lo, hi = bounds.forbidden_k(loop.controller_response)
+            return math.inf, (), math.inf
+        resp = cp + ri * ci + rd * cd
+        lo, hi = bounds.forbidden_k(lambda w: resp[np.searchsorted(grid, w)])
         k_lo, k_hi = p_rng
         if ri > 0:
             k_lo, k_hi = max(k_lo, i_rng[0] / ri), min(k_hi, i_rng[1] / ri)
         if rd > 0:
             k_lo, k_hi = max(k_lo, d_rng[0] / rd), min(k_hi, d_rng[1] / rd)
         elif d_rng[0] > 0:
-            return math.inf, None, math.inf
+            return math.inf, (), math.inf
         if not rate <= free:
             k_lo = k_hi = stack.values[pn]
         pieces = _admissible(lo, hi, k_lo * (1 - 1e-12), k_hi * (1 + 1e-12)) if k_hi >= k_lo else []
@@ -202,10 +211,10 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
             usable = [(k_lo, k_lo)]
         # graded infeasibility: how far (in dB of k) the range is from any admissible piece
         if not usable:
-            return math.inf, None, _gap_db(lo, hi, k_lo, k_hi)
-        k = usable[0][0]
-        noise = float(np.abs(loop.controller_response(w_hi)).max()) * k
-        return noise, k, 0.0
+            return math.inf, (), _gap_db(lo, hi, k_lo, k_hi)
+        noise = float(np.abs(resp[hi_idx]).max())
+        # every piece's lowest gain (a conditionally stable loop may need a higher piece than the first)
+        return noise * usable[0][0], tuple(a for a, _ in usable), noise
 
     # 1. the grid
     cands = []
@@ -217,10 +226,10 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
                 n += 1
                 if time.perf_counter() > deadline - 0.3 * time_budget_s:
                     break
-                cost, k, gap = evaluate(ka, ri, rd)
-                cands.append((cost, gap, ka, ri, rd, k))
+                cost, ks, extra = evaluate(ka, ri, rd)
+                cands.append((cost, extra, ka, ri, rd, ks))
                 tick(0.6 * n / total)
-    cands.sort(key=lambda c: (c[0], c[1]))
+    cands.sort(key=lambda c: c[0])
     # 2. pattern refinement around the best feasible shapes
     best = [c for c in cands if math.isfinite(c[0])][:4]
     step = np.array([0.15, 0.3, 0.3])
@@ -235,32 +244,45 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
                 ka = float(np.clip(np.exp(y[0]), a_lo, a_hi))
                 ri = float(np.exp(y[1])) if rate <= free else c[3]
                 rd = float(np.exp(y[2])) if (rate <= free and c[4] > 0) else c[4]
-                cost, k, gap = evaluate(ka, ri, rd)
-                new.append((cost, gap, ka, ri, rd, k))
+                cost, ks, extra = evaluate(ka, ri, rd)
+                new.append((cost, extra, ka, ri, rd, ks))
         best = sorted(best + [c for c in new if math.isfinite(c[0])], key=lambda c: c[0])[:4]
         step = step * 0.7
         tick(0.6 + 0.1 * (it + 1) / 6)
-    feasible = sorted({(c[0], c[2], c[3], c[4], c[5]) for c in cands + best if math.isfinite(c[0])})
+    feasible = sorted({(c[0], c[2], c[3], c[4], c[5], c[1]) for c in cands + best if math.isfinite(c[0])})
     # 3. verify in order with the full firmware-loop check
     tried = 0
+    screened = 0
     last = None
-    for _cost, ka, ri, rd, k in feasible:
+    queue = []
+    for _cost, ka, ri, rd, ks, unit_noise in feasible:
+        for k in ks:
+            queue.append((unit_noise * k, ka, ri, rd, k))
+    queue.sort()
+    for _cost, ka, ri, rd, k in queue:
         if time.perf_counter() > deadline or tried >= 12:
             break
-        tried += 1
         vals = {angle: ka, pn: k, i_n: k * ri, dn: k * rd}
         if not rate <= free:
             vals = {angle: ka}
+        # screen: the nominal plant's multirate loop must be stable (meeting the M-circle bounds on
+        # the wrong side of the critical point is not stability)
+        screened += 1
+        nominal = base.with_values(vals).loop()
+        if float(np.abs(np.linalg.eigvals(nominal.lifted(problem.plant, 0))).max()) >= 1.0:
+            continue
+        tried += 1
         cand = _shape_setpoint(problem, stack.with_values(vals), shaping, deadline)
         report = check_design(problem, cand.loop(), points)
         last = report
         tick(0.7 + 0.3 * tried / 12)
         if report.passed:
             elapsed = time.perf_counter() - t0
-            lines = (f"stack design ({stack.name}): {', '.join(f'{n} = {cand.values[n]:.6g}' for n in sorted(free))}"
+            chosen = ", ".join(f"{n} = {cand.values[n]:.6g}" for n in sorted(free - {SETPOINT}))
+            lines = (f"stack design ({stack.name}): {chosen}"
                      + (f"; setpoint prefilter {cand.setpoint_prefilter}" if cand.setpoint_prefilter else ""),
-                     f"  {evaluations} shapes evaluated with the exact admissible rate-gain factor, {tried} verified "
-                     f"by the firmware-loop check, {elapsed:.1f} s")
+                     f"  {evaluations} shapes evaluated with the exact admissible rate-gain factor, {screened} "
+                     f"screened for nominal stability, {tried} verified by the firmware-loop check, {elapsed:.1f} s")
             return StackDesign(cand, report, evaluations, elapsed, lines)
     elapsed = time.perf_counter() - t0
     if last is not None:
@@ -268,13 +290,15 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
         why = (f"the best shape misses {worst.label} by {-worst.worst.margin_db:.2f} dB at "
                f"{worst.worst.omega:.4g} rad/s" if worst.worst.margin_db < 0 else
                "the best shape leaves a plant unstable")
+    elif screened:
+        why = f"all {screened} admissible gains tried leave the nominal plant unstable"
     elif cands:
         c = min(cands, key=lambda c: c[1])
         why = f"no shape has an admissible rate gain within the ranges (closest {c[1]:.2f} dB away)"
     else:
         why = "the budget ended before any shape was evaluated"
-    raise DesignNotFoundError(f"the search found no design in {elapsed:.1f} s ({evaluations} shapes, {tried} "
-                              f"verified); {why}")
+    raise DesignNotFoundError(f"the search found no design in {elapsed:.1f} s ({evaluations} shapes, {screened} "
+                              f"screened for nominal stability, {tried} verified); {why}")
 
 
 def _gap_db(lo, hi, k_lo, k_hi) -> float:
@@ -336,9 +360,22 @@ def _shape_setpoint(problem, cand, shaping, deadline):
         best_m = _tracking_margin_db(problem, best.loop(), w)
     assert best is not None
     if auto_pre and best_m < 0:
-        try:
-            F, _ = synthesize_prefilter(problem, best.loop(), 2, 3, extra_degrees=1)
-            best = best.with_setpoint(F)
-        except ShapingError:
-            pass
+        # the synthesis fits |F|^2 on the band; each candidate is verified here and the best kept
+        loop = best.loop()
+        fits: list = []
+        for nd in ((2, 2), (3, 3), (2, 3), (4, 4)):
+            if time.perf_counter() > deadline and fits:
+                break
+            try:
+                F, _ = synthesize_prefilter(problem, loop, *nd)
+            except ShapingError:
+                continue
+            if F.rational().relative_degree < 0:
+                continue                # not realizable on the setpoint
+            c = best.with_setpoint(F)
+            fits.append((_tracking_margin_db(problem, c.loop(), w), c))
+        if fits:
+            m, c = max(fits, key=lambda mc: mc[0])
+            if m > best_m:
+                best = c
     return best

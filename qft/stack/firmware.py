@@ -234,7 +234,7 @@ class FirmwareLoop(Loop):
     # --- the Loop interface -------------------------------------------------------------
     @property
     def kind(self) -> str:          # type: ignore[override]
-        return f"{self.stack} firmware loop"
+        return f"{self.stack} firmware"
 
     @property
     def description(self) -> str:   # type: ignore[override]

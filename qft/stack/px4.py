@@ -78,7 +78,7 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
     >>> from qft.stack.params import validate
     >>> loop = build_loop(validate(PARAMS, "pitch", {}, "stack.parameters"), "pitch", "x", 6.18, 0.26)
     >>> loop.kind, round(1 / loop.dt), round(loop.torque_per_unit_nm, 4)
-    ('px4 firmware loop', 400, 3.2136)
+    ('px4 firmware', 400, 3.2136)
     """
     p = "PITCH" if axis == "pitch" else "ROLL"
     v = {k: float(x) for k, x in values.items()}

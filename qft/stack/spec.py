@@ -69,6 +69,11 @@ class StackSpec:
     def release(self) -> str:
         return self.module.RELEASE
 
+    @property
+    def loop_rate_hz(self) -> float:
+        """The rate-loop rate (SCHED_LOOP_RATE, IMU_GYRO_RATEMAX)."""
+        return float(self.values.get("SCHED_LOOP_RATE", self.values.get("IMU_GYRO_RATEMAX", 400.0)))
+
     def param(self, name: str) -> Param:
         return next(p for p in self.table if p.named(self.axis) == name)
 
