@@ -579,7 +579,8 @@ def plot_time_series(hist: dict[str, np.ndarray], names: Sequence[tuple[str, str
 
 
 def plot_all_cases(hist: dict[str, np.ndarray], key: str, ax: Axes | None = None, title: str = "", scale: float = 1.0,
-                   ylabel: str = "") -> Axes:
+                   ylabel: str = "", events: Sequence[tuple[float, str]] = (),
+                   attenuation: tuple[float, float] | None = None) -> Axes:
     """One signal of every case against time (no legend).
 
     Parameters
@@ -595,6 +596,10 @@ def plot_all_cases(hist: dict[str, np.ndarray], key: str, ax: Axes | None = None
         Axes title and y label (the unit after ``scale``).
     scale : float
         Factor applied to the signal (e.g. 180/pi for rad -> deg).
+    events : sequence of (float, str)
+        Times in s to mark with a vertical line and a label (e.g. a disturbance's release and removal).
+    attenuation : (float, float), optional
+        ``(start_s, end_s)`` of the attenuation time, drawn as a span with its length.
 
     Returns
     -------
@@ -610,6 +615,15 @@ def plot_all_cases(hist: dict[str, np.ndarray], key: str, ax: Axes | None = None
     ax = ax if ax is not None else new_axes((11, 5))
     for k in range(hist[key].shape[0]):
         ax.plot(hist["t"][k], hist[key][k] * scale, color="tab:blue", lw=0.6, alpha=0.5)
+    for t_s, text in events:
+        ax.axvline(t_s, color="k", lw=0.8, ls=":", gid="event")
+        ax.annotate(text, (t_s, 1.0), xycoords=("data", "axes fraction"), xytext=(3, -3), textcoords="offset points",
+                    va="top", fontsize=8)
+    if attenuation is not None:
+        a, b = attenuation
+        ax.axvspan(a, b, color="tab:orange", alpha=0.15, gid="attenuation")
+        ax.annotate(f"attenuation time {b - a:.3g} s", ((a + b) / 2, 0.05), xycoords=("data", "axes fraction"),
+                    ha="center", fontsize=8, color="tab:orange")
     return _finish(ax, "time (s)", ylabel, title, legend=False)
 
 
