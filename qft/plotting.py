@@ -6,7 +6,7 @@ and returns the axes; nothing depends on pyplot's current figure.
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -379,7 +379,8 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
         vx, vy = default_view(ph[at], mag[at], lines)
         if report is not None and report.loop_kind == loop.kind:
             # the checker already has them, exact at the loop's own phase
-            rows = report.design_frequencies if label == "all" else report.spec(label).design_frequencies
+            rows: Sequence[Any] = report.design_frequencies if label == "all" else \
+                report.spec(label).design_frequencies
             fails = [(k, r.needed_db) for k, r in enumerate(rows)
                      if not r.passed and getattr(r, "applies", True)]
         else:
