@@ -228,8 +228,7 @@ def test_page_document_without_a_browser(pitch):
 
     page = build_document(Document(), lambda: fresh(pitch))
     page.doc = None                                  # run next-tick work inline
-    gain_row = page.lists[CONTROLLER].children[0]
-    box = [w for w in gain_row.children if type(w).__name__ == "TextInput"][0]
+    box = page._pool[CONTROLLER][0][1][0]            # row 0 (the gain), field 0
     box.value = "4.2"                                # what typing in the page does
     assert page.model.gain() == 4.2 and "ok" in page.status.text
     box.value = "4.2*("                              # a bad edit: a message, the state unchanged

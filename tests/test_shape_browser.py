@@ -101,6 +101,11 @@ def type_into(d, host_selector, value):
     box.send_keys(Keys.END + Keys.BACKSPACE * len(old) + value + Keys.ENTER)
 
 
+def visible_rows(d):
+    """The controller's editing rows on show (the page keeps a pool of rows and hides the unused ones)."""
+    return [r for r in deep(d, ".qft-controller-row") if r.is_displayed()]
+
+
 def click(d, host_selector):
     inner(d, host_selector, "button").click()
 
@@ -136,8 +141,8 @@ def test_shape_page_end_to_end(browser, tmp_path):
         assert y0 and len(y0) > 100
 
         # the gain by typing: 2.6 -> 4.4 (+5.57 dB) clears 20 rad/s; the loop moves up by that much
-        assert inner(d, ".qft-controller-0-k", "input").get_attribute("value") == "2.6"
-        type_into(d, ".qft-controller-0-k", "4.4")
+        assert inner(d, ".qft-controller-0-f0", "input").get_attribute("value") == "2.6"
+        type_into(d, ".qft-controller-0-f0", "4.4")
         WebDriverWait(d, WAIT_S).until(lambda d: margins(d)[20.0] != before[20.0])
         after = margins(d)
         assert float(after[20.0][0]) > 0 and after[20.0][1] == "+0.00"
@@ -147,18 +152,18 @@ def test_shape_page_end_to_end(browser, tmp_path):
         assert all(abs((b - a) - shift) < 1e-6 for a, b in zip(y0, y1) if a is not None and b is not None)
 
         # a bad value: a message in the page, nothing changes, the server keeps serving
-        type_into(d, ".qft-controller-0-k", "4.4*(")
+        type_into(d, ".qft-controller-0-f0", "4.4*(")
         WebDriverWait(d, WAIT_S).until(lambda d: "controller[0] k:" in text(d, ".qft-status"))
         assert margins(d) == after
 
         # add a real zero, then undo it
-        n_rows = len(deep(d, ".qft-controller-row"))
+        n_rows = len(visible_rows(d))
         click(d, ".qft-add-controller")
-        WebDriverWait(d, WAIT_S).until(lambda d: len(deep(d, ".qft-controller-row")) == n_rows + 1)
+        WebDriverWait(d, WAIT_S).until(lambda d: len(visible_rows(d)) == n_rows + 1)
         with_zero = text(d, ".qft-summary")
         assert with_zero.count("(s/") == 4
         click(d, ".qft-undo")
-        WebDriverWait(d, WAIT_S).until(lambda d: len(deep(d, ".qft-controller-row")) == n_rows)
+        WebDriverWait(d, WAIT_S).until(lambda d: len(visible_rows(d)) == n_rows)
         assert text(d, ".qft-summary").count("(s/") == 3 and margins(d) == after
 
         # the dense check: a verdict and the worst points marked

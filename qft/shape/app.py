@@ -51,7 +51,12 @@ from .chart import bound_polylines, forbidden_quads, m_circles
 from .elements import KINDS, POSITIVE_FIELDS, ShapeEditError, fields
 from .model import CONTROLLER, PREFILTER, ShapeModel
 
-__all__ = ["ShapePage", "build_document"]
+__all__ = ["ShapePage", "build_document", "CONTROLLER_ROWS", "PREFILTER_ROWS"]
+
+#: Editing rows made for the controller and the prefilter (more elements are edited as an expression).
+CONTROLLER_ROWS, PREFILTER_ROWS = 12, 8
+#: Most fields of one element (pidd2: k2, k1, k0, ki).
+MAX_FIELDS = 4
 
 _CSS_TABLE = ("<style>table.qft{border-collapse:collapse;font:12px monospace}"
               "table.qft td,table.qft th{border-bottom:1px solid #ddd;padding:2px 6px;text-align:right}"
@@ -101,6 +106,7 @@ class ShapePage:
         self._worker: threading.Thread | None = None
         self._cancel = threading.Event()
         self.doc: Any = None
+        self._pool: dict[str, list] = {}
         self.last_verdict: str | None = None
         self.timings_ms: dict[str, float] = {}
         self._build()
@@ -168,8 +174,9 @@ class ShapePage:
                       self.save_name, self.save_btn)
 
         # element editors
-        self.lists = {CONTROLLER: column(css_classes=["qft-controller-list"]),
-                      PREFILTER: column(css_classes=["qft-prefilter-list"])}
+        self.lists = {t: column(*self._build_pool(t, n), css_classes=[f"qft-{t}-list"])
+                      for t, n in ((CONTROLLER, CONTROLLER_ROWS), (PREFILTER, PREFILTER_ROWS))}
+        self.overflow = {t: Div(text="", css_classes=[f"qft-{t}-overflow"]) for t in (CONTROLLER, PREFILTER)}
         self.add_kind = {t: Select(value="real_zero", options=list(KINDS), width=130,
                                    css_classes=[f"qft-add-kind-{t}"]) for t in (CONTROLLER, PREFILTER)}
         self.add_btn = {t: Button(label="Add", width=60, css_classes=[f"qft-add-{t}"]) for t in (CONTROLLER, PREFILTER)}
@@ -207,26 +214,33 @@ class ShapePage:
                               tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll="wheel_zoom",
                               title="Nichols chart: bounds (solid: stay above, dashed: stay below), nominal loop",
                               css_classes=["qft-nichols"], output_backend="canvas")
+        # few renderers: every model of the document is walked when a row of widgets is added
+        mx, my, mlx, mly, mlt = [], [], [], [], []
         for lvl, xs, ys in m_circles():
-            self.nichols.line(xs, ys, color="#bbbbbb", line_dash="dotted", line_width=1)
+            mx.append(xs)
+            my.append(ys)
             # label at the rightmost point of a closed contour, near -20 deg on an open one
             xa = np.asarray(xs)
             k = int(np.nanargmax(xa)) if lvl > 0 else int(np.nanargmin(np.abs(xa + 20)))
-            self.nichols.text([xs[k]], [ys[k]], text=[f"|T| {lvl:+g} dB"], text_font_size="7pt",
-                              text_color="#999999", x_offset=2)
+            mlx.append(xs[k])
+            mly.append(ys[k])
+            mlt.append(f"|T| {lvl:+g} dB")
+        rm = self.nichols.multi_line(mx, my, color="#bbbbbb", line_dash="dotted", line_width=1)
+        self.nichols.text(mlx, mly, text=mlt, text_font_size="7pt", text_color="#999999", x_offset=2)
         self.quads = ColumnDataSource(dict(left=[], right=[], bottom=[], top=[]))
         self.nichols.quad(source=self.quads, left="left", right="right", bottom="bottom", top="top",
                           fill_color="#d62728", fill_alpha=0.18, line_alpha=0)
-        self.bound_srcs = []
-        items = []
-        for j, w in enumerate(p.frequencies):
-            colour = Category10_10[j % 10]
-            above = ColumnDataSource(dict(xs=[], ys=[]))
-            below = ColumnDataSource(dict(xs=[], ys=[]))
-            r1 = self.nichols.multi_line("xs", "ys", source=above, color=colour, line_width=2)
-            r2 = self.nichols.multi_line("xs", "ys", source=below, color=colour, line_width=2, line_dash="dashed")
-            self.bound_srcs.append((above, below))
-            items.append(LegendItem(label=f"{w:g} rad/s", renderers=[r1, r2]))
+        self.bounds_above = ColumnDataSource(dict(xs=[], ys=[], colour=[]))
+        self.bounds_below = ColumnDataSource(dict(xs=[], ys=[], colour=[]))
+        self.bound_labels = ColumnDataSource(dict(x=[], y=[], text=[], colour=[]))
+        r1 = self.nichols.multi_line("xs", "ys", source=self.bounds_above, color="colour", line_width=2)
+        r2 = self.nichols.multi_line("xs", "ys", source=self.bounds_below, color="colour", line_width=2,
+                                     line_dash="dashed")
+        self.nichols.text("x", "y", text="text", source=self.bound_labels, text_color="colour", text_font_size="8pt",
+                          x_offset=3, y_offset=-3)
+        items = [LegendItem(label="bound: stay above", renderers=[r1]),
+                 LegendItem(label="bound: stay below", renderers=[r2]),
+                 LegendItem(label="|T| contours", renderers=[rm])]
         self.band = ColumnDataSource(dict(x0=[], y0=[], x1=[], y1=[]))
         rb = self.nichols.segment("x0", "y0", "x1", "y1", source=self.band, line_color="#2ca02c", line_width=7,
                                   line_alpha=0.35)
@@ -237,8 +251,9 @@ class ShapePage:
         rl = self.nichols.line("x", "y", source=self.loop_src, color="black", line_width=2)
         items += [LegendItem(label="nominal L0", renderers=[rl]),
                   LegendItem(label="admissible gain", renderers=[rb, rbl])]
-        legend = Legend(items=items, click_policy="hide", label_text_font_size="8pt", spacing=0, padding=4)
-        self.nichols.add_layout(legend, "right")
+        legend = Legend(items=items, click_policy="hide", label_text_font_size="8pt", spacing=0, padding=4,
+                        location="bottom_left")
+        self.nichols.add_layout(legend)
         self.points = ColumnDataSource(dict(x=[], y=[], label=[], colour=[], needed=[]))
         pts = self.nichols.scatter("x", "y", source=self.points, size=8, color="colour", line_color="black")
         self.nichols.add_layout(LabelSet(x="x", y="y", text="label", source=self.points, x_offset=6, y_offset=2,
@@ -291,7 +306,7 @@ class ShapePage:
         self.pref_note = Div(text="", width=560, css_classes=["qft-prefilter-note"])
         pref_panel = column(self.pref, self.pref_note, row(self.add_kind[PREFILTER], self.add_btn[PREFILTER],
                                                           self.synth_btn),
-                            self.lists[PREFILTER], self.expr_input[PREFILTER])
+                            self.lists[PREFILTER], self.overflow[PREFILTER], self.expr_input[PREFILTER])
         self.tabs = Tabs(tabs=[TabPanel(child=column(self.margins), title="Margins"),
                                TabPanel(child=self.bode, title="Bode"),
                                TabPanel(child=column(self.step, self.step_note), title="Step"),
@@ -300,7 +315,8 @@ class ShapePage:
 
         left = column(Div(text="<b>Controller elements</b> (type a value, Enter; or slide; or drag the orange "
                                "markers on the chart)", width=420),
-                      self.lists[CONTROLLER], row(self.add_kind[CONTROLLER], self.add_btn[CONTROLLER]),
+                      self.lists[CONTROLLER], self.overflow[CONTROLLER],
+                      row(self.add_kind[CONTROLLER], self.add_btn[CONTROLLER]),
                       self.expr_input[CONTROLLER], row(self.rolloff, self.rolloff_wf), self.summary, width=440)
         centre = column(row(self.freq_select, self.spec_select), self.nichols)
         self.root = column(title, toolbar, self.status, self.verdict, row(left, centre, self.tabs))
@@ -308,60 +324,89 @@ class ShapePage:
         self.refresh(structural=True)
 
     # ------------------------------------------------------------ element lists
-    def _element_rows(self, target: str) -> list[Any]:
-        m = self.model
-        elems = m.state.elements(target) if (target == CONTROLLER or m.state.prefilter is not None) else ()
+    def _build_pool(self, target: str, n: int) -> list[Any]:
+        """``n`` rows of editing widgets made once and relabelled per element (no model is made by an edit:
+        adding models to a live document makes Bokeh walk every model, ~100 ms here)."""
         rows = []
-        for i, e in enumerate(elems):
-            names = fields(e.kind)
-            widgets: list[Any] = [Div(text=f"<b>{i}</b> {html.escape(e.kind)}", width=105)]
-            for j, (f, v) in enumerate(zip(names, e.values)):
-                ti = TextInput(value=_fmt_num(v) if f != "text" else str(v), title=f, width=80 if f != "text" else 240,
-                               css_classes=[f"qft-{target}-{i}-{f}", f"qft-{target}-field"])
-                ti.on_change("value", lambda a, o, n, i=i, j=j, target=target: self.edit(
-                    f"{target}[{i}] {fields(self.model.state.elements(target)[i].kind)[j]}",
-                    lambda: self.model.set_field(target, i, j, n)))
-                widgets.append(ti)
-            logf = next((j for j, f in enumerate(names) if f in POSITIVE_FIELDS), None)
-            if e.kind == "gain" and float(e.values[0]) > 0:
-                logf = 0
-            if logf is not None:
-                x = math.log10(float(e.values[logf]))
-                sl = Slider(start=round(x - 2, 3), end=round(x + 2, 3), value=x, step=0.005,
-                            title=f"log10 {names[logf]}", width=150, css_classes=[f"qft-{target}-{i}-slider"],
-                            show_value=False)
-                sl.on_change("value", lambda a, o, n, i=i, j=logf, target=target: self.edit(
-                    f"{target}[{i}] slider", lambda: self.model.set_field(target, i, j, 10 ** n)))
-                widgets.append(sl)
+        for i in range(n):
+            head = Div(text="", width=105)
+            inputs = []
+            for j in range(MAX_FIELDS):
+                ti = TextInput(value="", title="", width=80, visible=False,
+                               css_classes=[f"qft-{target}-{i}-f{j}", f"qft-{target}-field"])
+                ti.on_change("value", lambda a, o, n, i=i, j=j, target=target: self._field_typed(target, i, j, n))
+                inputs.append(ti)
+            sl = Slider(start=-2, end=2, value=0, step=0.005, title="log10", width=150, show_value=False,
+                        visible=False, css_classes=[f"qft-{target}-{i}-slider"])
+            sl.on_change("value", lambda a, o, n, i=i, target=target: self._slid(target, i, n))
             rm = Button(label="x", width=30, css_classes=[f"qft-{target}-{i}-remove"])
             rm.on_click(lambda i=i, target=target: self.edit(f"remove {target}[{i}]",
                                                            lambda: self.model.remove_element(target, i), True))
-            widgets.append(rm)
-            rows.append(row(*widgets, css_classes=[f"qft-{target}-row"]))
+            r = row(head, *inputs, sl, rm, visible=False, css_classes=[f"qft-{target}-row"])
+            rows.append(r)
+            self._pool.setdefault(target, []).append((head, inputs, sl))
         return rows
 
-    def _sync_fields(self, target: str) -> bool:
-        """Write the state's values into the existing widgets; False when the element kinds changed."""
+    def _elements_of(self, target: str) -> tuple:
         m = self.model
-        elems = m.state.elements(target) if (target == CONTROLLER or m.state.prefilter is not None) else ()
+        return m.state.elements(target) if (target == CONTROLLER or m.state.prefilter is not None) else ()
+
+    def _field_typed(self, target: str, i: int, j: int, text: str) -> None:
+        elems = self._elements_of(target)
+        if self._busy or i >= len(elems) or j >= len(fields(elems[i].kind)):
+            return
+        self.edit(f"{target}[{i}] {fields(elems[i].kind)[j]}", lambda: self.model.set_field(target, i, j, text))
+
+    def _slid(self, target: str, i: int, x: float) -> None:
+        elems = self._elements_of(target)
+        if self._busy or i >= len(elems):
+            return
+        j = self._slider_field(elems[i])
+        if j is not None:
+            self.edit(f"{target}[{i}] slider", lambda: self.model.set_field(target, i, j, 10 ** x))
+
+    @staticmethod
+    def _slider_field(e: Any) -> int | None:
+        """The field a log slider drives: the first frequency, or a positive gain."""
+        if e.kind == "gain":
+            return 0 if float(e.values[0]) > 0 else None
+        return next((j for j, f in enumerate(fields(e.kind)) if f in POSITIVE_FIELDS), None)
+
+    def _sync_rows(self, target: str) -> None:
+        """Show the state's elements in the pool's rows (relabelled, the rest hidden)."""
+        elems = self._elements_of(target)
         rows = self.lists[target].children
-        if len(rows) != len(elems):
-            return False
-        for r, e in zip(rows, elems):
-            head = r.children[0].text
-            if not head.endswith(" " + html.escape(e.kind)):
-                return False
-            inputs = [w for w in r.children if isinstance(w, TextInput)]
-            for w, v in zip(inputs, e.values):
-                w.value = _fmt_num(v) if not isinstance(v, str) else v
-            for w in r.children:
-                if isinstance(w, Slider):
-                    j = next((k for k, f in enumerate(fields(e.kind)) if f in POSITIVE_FIELDS), 0)
-                    x = math.log10(float(e.values[j])) if float(e.values[j]) > 0 else w.value
-                    if not w.start <= x <= w.end:
-                        w.start, w.end = round(x - 2, 3), round(x + 2, 3)
-                    w.value = x
-        return True
+        for i, r in enumerate(rows):
+            head, inputs, sl = self._pool[target][i]
+            if i >= len(elems):
+                if r.visible:
+                    r.visible = False
+                continue
+            e = elems[i]
+            names = fields(e.kind)
+            head.text = f"<b>{i}</b> {html.escape(e.kind)}"
+            for j, ti in enumerate(inputs):
+                if j < len(names):
+                    v = e.values[j]
+                    ti.title = names[j]
+                    ti.width = 240 if names[j] == "text" else 80
+                    ti.value = str(v) if isinstance(v, str) else _fmt_num(v)
+                    ti.visible = True
+                else:
+                    ti.visible = False
+            k = self._slider_field(e)
+            if k is None:
+                sl.visible = False
+            else:
+                x = math.log10(float(e.values[k]))
+                if not (sl.start <= x <= sl.end) or sl.title != f"log10 {names[k]}":
+                    sl.start, sl.end = round(x - 2, 3), round(x + 2, 3)
+                sl.title = f"log10 {names[k]}"
+                sl.value = x
+                sl.visible = True
+            r.visible = True
+        self.overflow[target].text = (f"{len(elems) - len(rows)} more elements not shown: edit them as an expression"
+                                      if len(elems) > len(rows) else "")
 
     # ------------------------------------------------------------------ refresh
     def refresh(self, structural: bool = False) -> None:
@@ -372,8 +417,7 @@ class ShapePage:
         self._busy = True
         try:
             for t in (CONTROLLER, PREFILTER):
-                if structural or not self._sync_fields(t):
-                    self.lists[t].children = self._element_rows(t)
+                self._sync_rows(t)
             st = m.state
             self.rolloff.value = st.realization.rolloff if st.realization else "none"
             if st.realization and st.realization.wf_rad_s:
@@ -495,19 +539,31 @@ class ShapePage:
             self._draw_bounds()
 
     def _draw_bounds(self) -> None:
+        """Bounds of the chosen spec at every (or one) design frequency, labelled with omega at their right end."""
         b = self.model.bounds
         label = self.spec_select.value
         sel = self.freq_select.value
         one = None if sel == "all" else [f"{w:g}" for w in b.omega].index(sel)
-        for j, (above, below) in enumerate(self.bound_srcs):
+        data: dict[str, dict[str, list]] = {k: dict(xs=[], ys=[], colour=[]) for k in ("above", "below")}
+        lab: dict[str, list] = dict(x=[], y=[], text=[], colour=[])
+        for j, w in enumerate(b.omega):
             if one is not None and j != one:
-                above.data, below.data = dict(xs=[], ys=[]), dict(xs=[], ys=[])
                 continue
+            colour = Category10_10[j % 10]
             xs, ys, kinds = bound_polylines(b, label, j)
-            above.data = dict(xs=[x for x, k in zip(xs, kinds) if k == "above"],
-                              ys=[y for y, k in zip(ys, kinds) if k == "above"])
-            below.data = dict(xs=[x for x, k in zip(xs, kinds) if k == "below"],
-                              ys=[y for y, k in zip(ys, kinds) if k == "below"])
+            for x, y, k in zip(xs, ys, kinds):
+                data[k]["xs"].append(x)
+                data[k]["ys"].append(y)
+                data[k]["colour"].append(colour)
+            if xs:
+                longest = max(range(len(xs)), key=lambda i: len(xs[i]))
+                lab["x"].append(xs[longest][-1])
+                lab["y"].append(ys[longest][-1])
+                lab["text"].append(f"{w:g}")
+                lab["colour"].append(colour)
+        self.bounds_above.data = data["above"]
+        self.bounds_below.data = data["below"]
+        self.bound_labels.data = lab
         self.quads.data = dict(forbidden_quads(b, label, one)) if one is not None else \
             dict(left=[], right=[], bottom=[], top=[])
 

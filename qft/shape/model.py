@@ -128,6 +128,54 @@ def max_pole_real(chars: list[tuple[np.ndarray, np.ndarray]], gains: np.ndarray)
     return out
 
 
+def _jw_parts(p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Real and imaginary parts of ``p(j w)`` as polynomials in ``w`` (descending)."""
+    unit = (1j) ** np.arange(p.size - 1, -1, -1)
+    return p * unit.real, p * unit.imag
+
+
+def fast_stabilizing_gains(num: np.ndarray, den: np.ndarray,
+                           plants: list[tuple[np.ndarray, np.ndarray]]) -> list[tuple[float, float]]:
+    """:func:`qft.guidance.stabilizing_gains` with every test gain of every plant in one batched eigenvalue call.
+
+    The same method (crossing gains where ``Im(D(jw) conj N(jw)) = 0`` or the
+    degree drops; one test inside each piece), vectorized so that an edit of
+    the page stays within its latency target; the tests check it against
+    :func:`qft.guidance.stabilizing_gains`.
+    """
+    chars = _char_polys(np.asarray(num, float), np.asarray(den, float), plants)
+    cuts: list[float] = []
+    for D, N in chars:
+        if D[0] != 0 and N[0] != 0:
+            cuts.append(-D[0] / N[0])
+        dr, di = _jw_parts(D)
+        nr, ni = _jw_parts(N)
+        q: np.ndarray = np.trim_zeros(np.polysub(np.convolve(di, nr), np.convolve(dr, ni)), "f")
+        ws = [0.0]
+        if q.size > 1:
+            ws += [float(r.real) for r in np.roots(q) if abs(r.imag) <= 1e-7 * max(1.0, abs(r)) and r.real > 0]
+        for w in ws:
+            nv = np.polyval(N, 1j * w)
+            if abs(nv) > 0:
+                k = complex(-np.polyval(D, 1j * w) / nv)
+                if abs(k.imag) <= 1e-6 * max(1.0, abs(k)):
+                    cuts.append(k.real)
+    ks = np.unique(np.array([k for k in cuts if k > 0 and math.isfinite(k)]))
+    edges = np.r_[0.0, ks, math.inf]
+    tests = np.array([(1.0 if b == math.inf else b / 2) if a == 0 else (2 * a if b == math.inf else math.sqrt(a * b))
+                      for a, b in zip(edges[:-1], edges[1:])])
+    stable: np.ndarray = np.asarray(max_pole_real(chars, tests) < -1e-9).all(axis=1)
+    ok = [bool(stable[i]) for i in range(stable.size)]
+    out: list[tuple[float, float]] = []
+    for good, a, b in zip(ok, edges[:-1], edges[1:]):
+        if good:
+            if out and out[-1][1] == a:
+                out[-1] = (out[-1][0], float(b))
+            else:
+                out.append((float(a), float(b)))
+    return out
+
+
 @dataclass(frozen=True)
 class ShapeState:
     """One state of the page: controller and prefilter elements, the roll-off."""
@@ -269,6 +317,8 @@ class ShapeModel:
         self.history: list[ShapeState] = [self._initial_state(design)]
         self.position = 0
         self._views: dict[ShapeState, LoopView] = {}
+        self._stab_cache: dict[tuple, list[tuple[float, float]]] = {}
+        self._realized_cache: dict[ShapeState, Expression] = {}
 
     @classmethod
     def from_spec(cls, path: str | os.PathLike[str], **kw: Any) -> ShapeModel:
@@ -474,10 +524,14 @@ class ShapeModel:
         return _wrap_deg(np.degrees(np.angle(L))), np.asarray(_db(np.abs(L)), float)
 
     def _realized(self, st: ShapeState) -> Expression:
-        d = st.design()
-        r = d.realized_controller
-        assert r is not None
-        return r
+        hit = self._realized_cache.get(st)
+        if hit is None:
+            r = st.design().realized_controller
+            assert r is not None
+            if len(self._realized_cache) > 64:
+                self._realized_cache.clear()
+            hit = self._realized_cache[st] = r
+        return hit
 
     def _loop_dense(self, st: ShapeState) -> np.ndarray:
         return np.asarray(self._realized(st).freqresp(self.omega_dense)) * self._P0_dense
@@ -571,11 +625,25 @@ class ShapeModel:
         pieces = [(a, b) for a, b in pieces if b > a]
         if self._has_delay or r.delay:
             return pieces, "a dead time in the loop: the band is not intersected with the stabilizing gains"
-        band = intersect_intervals(pieces, stabilizing_gains(self._plant_rationals, r))
+        band = intersect_intervals(pieces, self._stabilizing(r))
         note = None if band else ("no gain of this shape meets every design-frequency bound"
                                   if not pieces else "no gain of this shape both meets the bounds and "
                                                      "stabilizes every plant")
         return band, note
+
+    def _stabilizing(self, r) -> list[tuple[float, float]]:
+        """Stabilizing gain factors of the controller ``r``: those of its shape (cached) over its gain."""
+        num, den = np.asarray(r.num, float), np.asarray(r.den, float)
+        lead = num[np.flatnonzero(num)[0]]
+        key = (tuple(num / lead), tuple(den))
+        hit = self._stab_cache.get(key)
+        if hit is None:
+            hit = fast_stabilizing_gains(num / lead, den, [(n, d) for n, d, _ in self._plant_polys])
+            if len(self._stab_cache) > 256:
+                self._stab_cache.clear()
+            self._stab_cache[key] = hit
+        return [(a / lead, b / lead) for a, b in hit] if lead > 0 else \
+            stabilizing_gains(self._plant_rationals, r)
 
     def _stability(self, r) -> tuple[bool, int, float]:
         """Closed-loop stability of every plant (float roots; ``qft check`` decides it exactly)."""
