@@ -164,7 +164,7 @@ def fast_stabilizing_gains(num: np.ndarray, den: np.ndarray,
     edges = np.r_[0.0, ks, math.inf]
     tests = np.array([(1.0 if b == math.inf else b / 2) if a == 0 else (2 * a if b == math.inf else math.sqrt(a * b))
                       for a, b in zip(edges[:-1], edges[1:])])
-    stable: np.ndarray = np.asarray(max_pole_real(chars, tests) < -1e-9).all(axis=1)
+    stable = np.asarray((max_pole_real(chars, tests) < -1e-9).all(axis=1), dtype=bool)
     ok = [bool(stable[i]) for i in range(stable.size)]
     out: list[tuple[float, float]] = []
     for good, a, b in zip(ok, edges[:-1], edges[1:]):
