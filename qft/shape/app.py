@@ -57,9 +57,11 @@ __all__ = ["ShapePage", "build_document", "CONTROLLER_ROWS", "PREFILTER_ROWS"]
 CONTROLLER_ROWS, PREFILTER_ROWS = 12, 8
 #: Most fields of one element (pidd2: k2, k1, k0, ki).
 MAX_FIELDS = 4
+#: How far (dB) above and below each design-frequency point the admissible gain band is drawn.
+BAND_DRAWN_DB = 12.0
 
 _CSS_TABLE = ("<style>table.qft{border-collapse:collapse;font:12px monospace}"
-              "table.qft td,table.qft th{border-bottom:1px solid #ddd;padding:2px 6px;text-align:right}"
+              "table.qft td,table.qft th{border-bottom:1px solid #ddd;padding:2px 4px;text-align:right;font-size:11px}"
               "td.bad{color:#c00;font-weight:bold}td.ok{color:#070}</style>")
 
 
@@ -199,7 +201,7 @@ class ShapePage:
         self.rolloff_wf.on_change("value", lambda a, o, n: self.edit("roll-off wf", lambda: m.set_realization(
             self.rolloff.value if self.rolloff.value != "none" else "double_pole", n)))
         self.summary = Div(text="", css_classes=["qft-summary"], width=420)
-        self.margins = Div(text="", css_classes=["qft-margins"], width=560)
+        self.margins = Div(text="", css_classes=["qft-margins"], width=540)
 
         # Nichols chart
         self.freq_select = Select(title="bounds at", value="all",
@@ -209,7 +211,7 @@ class ShapePage:
                                   + list(m.bounds.labels[:-1]), width=150, css_classes=["qft-spec"])
         self.freq_select.on_change("value", lambda a, o, n: self._safe_draw_bounds())
         self.spec_select.on_change("value", lambda a, o, n: self._safe_draw_bounds())
-        self.nichols = figure(width=780, height=600, x_range=Range1d(-360, 0), y_range=Range1d(-60, 80),
+        self.nichols = figure(width=680, height=600, x_range=Range1d(-360, 0), y_range=Range1d(-60, 80),
                               x_axis_label="open-loop phase (deg)", y_axis_label="open-loop gain (dB)",
                               tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll="wheel_zoom",
                               title="Nichols chart: bounds (solid: stay above, dashed: stay below), nominal loop",
@@ -237,7 +239,7 @@ class ShapePage:
         r2 = self.nichols.multi_line("xs", "ys", source=self.bounds_below, color="colour", line_width=2,
                                      line_dash="dashed")
         self.nichols.text("x", "y", text="text", source=self.bound_labels, text_color="colour", text_font_size="8pt",
-                          x_offset=3, y_offset=-3)
+                          text_align="right", x_offset=-3, y_offset=-3)
         items = [LegendItem(label="bound: stay above", renderers=[r1]),
                  LegendItem(label="bound: stay below", renderers=[r2]),
                  LegendItem(label="|T| contours", renderers=[rm])]
@@ -274,7 +276,7 @@ class ShapePage:
         self.handles.on_change("data", self._on_drag)
 
         # Bode and step panes
-        self.bode = figure(width=560, height=300, x_axis_type="log", x_axis_label="omega (rad/s)",
+        self.bode = figure(width=540, height=300, x_axis_type="log", x_axis_label="omega (rad/s)",
                            y_axis_label="|L0| (dB)", title="Bode magnitude of the nominal loop",
                            tools="pan,wheel_zoom,box_zoom,reset", css_classes=["qft-bode"])
         self.bode_src = ColumnDataSource(dict(w=[], mag=[]))
@@ -283,7 +285,7 @@ class ShapePage:
         self.bode.scatter("w", "mag", source=self.bode_pts, size=6, color="#1f77b4")
         self.bode.line([float(self.model.omega_dense[0]), float(self.model.omega_dense[-1])], [0, 0], color="#999",
                        line_dash="dashed")
-        self.step = figure(width=560, height=300, x_axis_label="t (s)", y_axis_label="y",
+        self.step = figure(width=540, height=300, x_axis_label="t (s)", y_axis_label="y",
                            title="step responses F T of every plant against TL, TU",
                            tools="pan,wheel_zoom,box_zoom,reset", css_classes=["qft-step"])
         self.step_src = ColumnDataSource(dict(xs=[], ys=[]))
@@ -292,7 +294,7 @@ class ShapePage:
         self.step.line("t", "lo", source=self.step_env, color="#d62728", line_width=2, line_dash="dashed")
         self.step.line("t", "up", source=self.step_env, color="#d62728", line_width=2, line_dash="dashed")
         self.step_note = Div(text="", width=560, css_classes=["qft-step-note"])
-        self.pref = figure(width=560, height=300, x_axis_type="log", x_axis_label="omega (rad/s)",
+        self.pref = figure(width=540, height=300, x_axis_type="log", x_axis_label="omega (rad/s)",
                            y_axis_label="dB", title="|F T| of the plant family (band) against TL, TU",
                            tools="pan,wheel_zoom,box_zoom,reset", css_classes=["qft-prefilter-plot"])
         self.pref_src = ColumnDataSource(dict(w=[], lo=[], hi=[], tl=[], tu=[]))
@@ -317,7 +319,7 @@ class ShapePage:
                                "markers on the chart)", width=420),
                       self.lists[CONTROLLER], self.overflow[CONTROLLER],
                       row(self.add_kind[CONTROLLER], self.add_btn[CONTROLLER]),
-                      self.expr_input[CONTROLLER], row(self.rolloff, self.rolloff_wf), self.summary, width=440)
+                      self.expr_input[CONTROLLER], row(self.rolloff, self.rolloff_wf), self.summary, width=420)
         centre = column(row(self.freq_select, self.spec_select), self.nichols)
         self.root = column(title, toolbar, self.status, self.verdict, row(left, centre, self.tabs))
         self._draw_bounds()
@@ -434,7 +436,7 @@ class ShapePage:
                                 colour=colours,
                                 needed=[_fmt_needed(r.needed_db) for r in v.rows])
         # the admissible gain band: at each design frequency the magnitudes the gain may move |L0| to (within
-        # +-30 dB of the point), and the loop at the edges of the band piece nearest the current gain
+        # BAND_DRAWN_DB of the point), and the loop at the edges of the band piece nearest the current gain
         piece = _nearest_piece(v.gain_band)
         bx0, by0, by1, exs, eys = [], [], [], [], []
         if piece is not None:
@@ -442,7 +444,7 @@ class ShapePage:
             dlo = 20 * math.log10(lo) if lo > 0 else -math.inf
             dhi = 20 * math.log10(hi) if math.isfinite(hi) else math.inf
             for r in v.rows:
-                a, b = max(r.mag_db + dlo, r.mag_db - 30), min(r.mag_db + dhi, r.mag_db + 30)
+                a, b = max(r.mag_db + dlo, r.mag_db - BAND_DRAWN_DB), min(r.mag_db + dhi, r.mag_db + BAND_DRAWN_DB)
                 if b > a:
                     bx0.append(r.phase_deg)
                     by0.append(a)
