@@ -345,7 +345,7 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
         data["certify"] = cert.to_dict()
         lines += cert.lines()
         passed = passed and cert.proved
-        parts.append(("parameter box proved" if cert.proved else "parameter box not proved", cert.proved))
+        parts.append(("parameter box certificate", cert.proved))
     data["overall_passed"] = passed
     lines.append(overall_line(parts))
     if tv is not None:
