@@ -409,6 +409,18 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
                             textcoords="offset points", va="center", ha="left", fontsize=LABEL_FONTSIZE,
                             color="k", gid="loop-omega", zorder=7,
                             bbox=dict(boxstyle="square,pad=0.05", fc="white", ec="none", alpha=0.7))
+        off = [(k, j) for k, j in enumerate(at) if not (ylim[0] <= mag[j] <= ylim[1])]
+        for edge in ("top", "bottom"):
+            ks = [(k, j) for k, j in off if (mag[j] > ylim[1]) == (edge == "top")]
+            if ks:
+                # the design-frequency points of the loop beyond the view, in one marker at the edge
+                x = float(np.clip(np.mean([ph[j] for _, j in ks]), xlim[0] + 15, xlim[1] - 15))
+                text = ", ".join(_omega_text(problem.frequencies[k]) for k, _ in ks)
+                ax.annotate(f"L0 at {text} rad/s {'↑' if edge == 'top' else '↓'}", (x, ylim[1] if edge == "top"
+                            else ylim[0]), xytext=(0, -14 if edge == "top" else 3), textcoords="offset points",
+                            ha="center", va="top" if edge == "top" else "bottom", fontsize=LABEL_FONTSIZE,
+                            color="k", gid="loop-clipped", zorder=7, annotation_clip=False,
+                            bbox=dict(boxstyle="square,pad=0.1", fc="white", ec="none", alpha=0.8))
         for k, need in fails:
             j = at[k]
             ax.plot(ph[j], mag[j], "o", ms=17, mfc="none", mec="red", mew=2.0, zorder=6, gid="fail-ring")
