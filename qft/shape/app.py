@@ -42,12 +42,12 @@ from bokeh.models import (
     Tabs,
     TextInput,
 )
-from bokeh.palettes import Category10_10
 from bokeh.plotting import figure
 
+from ..chartgeom import bound_polylines, colour, label_anchors, m_circles
 from ..errors import QFTError
 from ..realize import ROLLOFFS
-from .chart import bound_polylines, forbidden_quads, m_circles
+from .chart import forbidden_quads
 from .elements import KINDS, POSITIVE_FIELDS, ShapeEditError, fields
 from .model import CONTROLLER, PREFILTER, ShapeModel
 
@@ -218,15 +218,13 @@ class ShapePage:
                               css_classes=["qft-nichols"], output_backend="canvas")
         # few renderers: every model of the document is walked when a row of widgets is added
         mx, my, mlx, mly, mlt = [], [], [], [], []
-        for lvl, xs, ys in m_circles():
-            mx.append(xs)
-            my.append(ys)
-            # label at the rightmost point of a closed contour, near -20 deg on an open one
-            xa = np.asarray(xs)
-            k = int(np.nanargmax(xa)) if lvl > 0 else int(np.nanargmin(np.abs(xa + 20)))
-            mlx.append(xs[k])
-            mly.append(ys[k])
-            mlt.append(f"|T| {lvl:+g} dB")
+        for mc in m_circles():
+            for ph, mag in mc.branches:
+                mx.append(list(map(float, ph)))
+                my.append(list(map(float, mag)))
+            mlx.append(mc.label_at[0])
+            mly.append(mc.label_at[1])
+            mlt.append(f"|T| {mc.text}")
         rm = self.nichols.multi_line(mx, my, color="#bbbbbb", line_dash="dotted", line_width=1)
         self.nichols.text(mlx, mly, text=mlt, text_font_size="7pt", text_color="#999999", x_offset=2)
         self.quads = ColumnDataSource(dict(left=[], right=[], bottom=[], top=[]))
@@ -239,7 +237,7 @@ class ShapePage:
         r2 = self.nichols.multi_line("xs", "ys", source=self.bounds_below, color="colour", line_width=2,
                                      line_dash="dashed")
         self.nichols.text("x", "y", text="text", source=self.bound_labels, text_color="colour", text_font_size="8pt",
-                          text_align="right", x_offset=-3, y_offset=-3)
+                          text_align="left", text_baseline="middle")
         items = [LegendItem(label="bound: stay above", renderers=[r1]),
                  LegendItem(label="bound: stay below", renderers=[r2]),
                  LegendItem(label="|T| contours", renderers=[rm])]
@@ -548,21 +546,21 @@ class ShapePage:
         one = None if sel == "all" else [f"{w:g}" for w in b.omega].index(sel)
         data: dict[str, dict[str, list]] = {k: dict(xs=[], ys=[], colour=[]) for k in ("above", "below")}
         lab: dict[str, list] = dict(x=[], y=[], text=[], colour=[])
-        for j, w in enumerate(b.omega):
-            if one is not None and j != one:
-                continue
-            colour = Category10_10[j % 10]
-            xs, ys, kinds = bound_polylines(b, label, j)
-            for x, y, k in zip(xs, ys, kinds):
-                data[k]["xs"].append(x)
-                data[k]["ys"].append(y)
-                data[k]["colour"].append(colour)
-            if xs:
-                longest = max(range(len(xs)), key=lambda i: len(xs[i]))
-                lab["x"].append(xs[longest][-1])
-                lab["y"].append(ys[longest][-1])
-                lab["text"].append(f"{w:g}")
-                lab["colour"].append(colour)
+        lines = []
+        for j in range(b.omega.size):
+            if one is None or j == one:
+                lines += bound_polylines(*b.select(label, j), omega_index=j)
+        for pl in lines:
+            data[pl.side]["xs"].append(list(map(float, pl.phase_deg)))
+            data[pl.side]["ys"].append(list(map(float, pl.mag_db)))
+            data[pl.side]["colour"].append(colour(pl.omega_index))
+        xr, yr = self.nichols.x_range, self.nichols.y_range
+        texts = [f"{w:g}" for w in b.omega]
+        for an in label_anchors(lines, texts, (xr.start, xr.end), (yr.start, yr.end)):
+            lab["x"].append(an.phase_deg)
+            lab["y"].append(an.mag_db)
+            lab["text"].append(an.text)
+            lab["colour"].append(colour(an.omega_index))
         self.bounds_above.data = data["above"]
         self.bounds_below.data = data["below"]
         self.bound_labels.data = lab
