@@ -1,6 +1,7 @@
 """Export: discretization, SOS, C header (compiled with gcc), flight-stack parameters."""
 
 import json
+import math
 import os
 import shutil
 import subprocess
@@ -15,7 +16,7 @@ from scipy.signal import sosfilt, tf2sos
 
 import qft
 from qft.check import check_design
-from qft.export import CascadeLoop, Discrete, ExportError, SampledDataLoop, discretize, pidd2_cascade
+from qft.export import Discrete, ExportError, SampledDataLoop, discretize, pidd2_cascade, stack_parameters
 from qft.export.discretize import _sos
 from qft.expr import Expression
 from qft_cli.main import cli
@@ -71,15 +72,27 @@ def test_pidd2_factorizations_reproduce_the_controller():
         pidd2_cascade(Expression.parse("(s + 1)/(s + 2)"))
 
 
-def test_firmware_cascade_equals_design_at_low_frequency():
+def test_firmware_loop_equals_design_at_low_frequency():
+    # the factorized cascade with the filters pushed out of the way (8 kHz gyro, no gyro filter, 100 Hz D and
+    # target filters) is the design's controller at low frequency: the factorization and the mixer scale agree
     p, design = qft.load(GATE)
     w = np.array([0.1, 1.0, 3.0])
     want = design.controller.freqresp(w)
-    for stack, d_on in (("ardupilot", "error"), ("px4", "measurement")):
-        cas = pidd2_cascade(design.controller, d_on)[0]
-        fw = CascadeLoop(cas, stack, 1 / 4000, p.vehicle.torque_full_scale_nm, 500.0,
-                         target_filter_hz=500.0 if stack == "ardupilot" else None)
+    for stack, fast in (("ardupilot", {"INS_GYRO_FILTER": 0.0, "INS_GYRO_RATE": 3.0, "ATC_RAT_PIT_FLTT": 100.0,
+                                       "ATC_RAT_PIT_FLTD": 100.0}),
+                        ("px4", {"IMU_GYRO_CUTOFF": 0.0, "IMU_DGYRO_CUTOFF": 0.0})):
+        _, spec, _ = stack_parameters(p, design, stack, 400.0)
+        fw = spec.with_values(fast).loop()
         np.testing.assert_allclose(fw.controller_response(w), want, rtol=2e-2)
+
+
+def test_firmware_loop_of_the_handshaped_design_fails_with_the_stack_defaults():
+    # the shipped gyro and D filters cost the hand-shaped design its stability margin on both stacks
+    p, design = qft.load(GATE)
+    for stack in ("ardupilot", "px4"):
+        _, spec, _ = stack_parameters(p, design, stack, 400.0)
+        r = check_design(p, spec.loop(), points=300)
+        assert not r.passed and r.spec("stability").worst.margin_db < -2, stack
 
 
 def test_sampled_loop_fails_at_a_low_rate():
@@ -95,8 +108,10 @@ def export(tmp_path, *args, spec=GATE):
 
 
 def test_export_matches_golden_files(tmp_path):
+    # the firmware loops fail (the stacks' default filters): exit 1, the files written with the figures
     res = export(tmp_path, "--target", "yaml,c,ardupilot,px4")
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 1, res.output
+    assert "ardupilot firmware loop" in res.output and "FAIL" in res.output
     for name in ("pitch_handshaped.param", "pitch_handshaped.params", "pitch_handshaped_qft.h"):
         with open(os.path.join(GOLDEN, name)) as g, open(tmp_path / name) as f:
             assert f.read() == g.read(), name
@@ -124,22 +139,31 @@ def assert_close(got, want, path="$"):
 
 
 def test_param_file_formats(tmp_path):
-    assert export(tmp_path, "--target", "ardupilot,px4").exit_code == 0
+    assert export(tmp_path, "--target", "ardupilot,px4", "--vehicle-id", "3").exit_code == 1
     ap = [l for l in (tmp_path / "pitch_handshaped.param").read_text().splitlines() if not l.startswith("#")]
     names = [l.split(",")[0] for l in ap]
-    assert names == ["ATC_ANG_PIT_P", "ATC_RAT_PIT_P", "ATC_RAT_PIT_I", "ATC_RAT_PIT_D", "ATC_RAT_PIT_FLTD",
-                     "ATC_RAT_PIT_FLTT", "ATC_RAT_PIT_FF", "ATC_RAT_PIT_IMAX"]
+    from qft.stack import ardupilot, px4
+
+    # every parameter of the model, roll and pitch
+    want = {p.named(a) for a in ("roll", "pitch") for p in ardupilot.PARAMS}
+    assert set(names) == want and len(names) == len(want)
     assert all(len(l.split(",")) == 2 for l in ap)
     px = [l for l in (tmp_path / "pitch_handshaped.params").read_text().splitlines() if not l.startswith("#")]
     for line in px:
         cols = line.split("\t")
-        assert len(cols) == 5 and cols[:2] == ["1", "1"] and cols[4] == "9"
+        assert len(cols) == 5 and cols[:2] == ["3", "1"]
+        assert cols[4] == ("6" if cols[2] == "IMU_GYRO_RATEMAX" else "9")
     vals = {l.split("\t")[2]: float(l.split("\t")[3]) for l in px}
-    # normalized torque gains: design gains / full-scale torque
+    assert set(vals) == {p.named(a) for a in ("roll", "pitch") for p in px4.PARAMS}
+    # normalized torque gains: design gains / PX4's torque per unit command (2 T_max l, either quad frame)
     p, design = qft.load(GATE)
     cas = pidd2_cascade(design.controller, "measurement")[0]
-    assert vals["MC_PITCHRATE_P"] == pytest.approx(cas.Kp / p.vehicle.torque_full_scale_nm, rel=1e-8)
+    unit = px4.torque_per_unit_nm(p.vehicle.frame, p.vehicle.max_thrust_n, p.vehicle.arm_length_m)
+    assert unit == pytest.approx(2 * p.vehicle.max_thrust_n * p.vehicle.arm_length_m)
+    assert vals["MC_PITCHRATE_P"] == pytest.approx(cas.Kp / unit, rel=1e-8)
     assert vals["MC_PITCH_P"] == pytest.approx(cas.Ka, rel=1e-8)
+    assert vals["IMU_DGYRO_CUTOFF"] == pytest.approx(300 / (2 * math.pi), rel=1e-8)      # the roll-off
+    assert vals["IMU_GYRO_CUTOFF"] == 40.0                                             # the shipped default
 
 
 def test_export_round_trip(tmp_path):
@@ -221,7 +245,7 @@ def test_header_test_vector_is_sosfilt_of_the_exported_sos(tmp_path):
     (lambda d: d.pop("vehicle"), "ardupilot", "no vehicle block"),
     (lambda d: d.update(controller="2*(s^2 + 2*s + 5)*(s - 1)/s"), "ardupilot", "no real negative root"),
     (lambda d: d["vehicle"].update(max_motor_speed_rad_s=600), "ardupilot", "outside its documented range"),
-    (lambda d: d["vehicle"].update(max_motor_speed_rad_s=600), "px4", "outside its documented range"),
+    (lambda d: d["vehicle"].update(max_motor_speed_rad_s=300), "px4", "outside its documented range"),
     (lambda d: d.pop("realization"), "c", "improper"),
     (lambda d: d, "betaflight", "--target"),
 ])

@@ -1,4 +1,4 @@
-"""The sampled-data and firmware-cascade loops of an exported design (:class:`qft.loop.Loop` forms)."""
+"""The sampled-data loop of an exported design (a :class:`qft.loop.Loop` form); firmware loops: :mod:`qft.stack`."""
 
 from __future__ import annotations
 
@@ -14,12 +14,10 @@ from ..report import PlantStability, Stability, UnstablePlant
 if TYPE_CHECKING:
     from numpy.typing import ArrayLike
 
-    from ..cascade import Cascade
-    from ..expr import Expression
     from ..plant import Plant
     from .discretize import Discrete
 
-__all__ = ["SampledDataLoop", "CascadeLoop", "zoh", "SAMPLED_STABILITY_TOL"]
+__all__ = ["SampledDataLoop", "zoh", "SAMPLED_STABILITY_TOL"]
 
 #: A sampled-data closed-loop pole counts as stable when |z| < 1 - this
 #: (eigenvalue noise of the state-space loop is ~1e-12).
@@ -98,19 +96,6 @@ def _sampled_stability(plant, dt, K, with_rate=False, label=""):
                      math.log(max(worst, 1e-300)) / dt,
                      f"eigenvalues of the sampled-data loop {label}(plant by zero-order hold, |z| < 1)", worst,
                      plants=tuple(records))
-
-
-def _lpf(fc_hz, dt):
-    """Discrete first-order low-pass of the firmware, alpha = dt/(dt + 1/(2 pi fc))."""
-    import control
-
-    alpha = dt / (dt + 1.0 / (2.0 * math.pi * fc_hz))
-    return control.tf([alpha, 0.0], [1.0, alpha - 1.0], dt)
-
-
-def _eval(tf, z):
-    num, den = np.asarray(tf.num[0][0], float), np.asarray(tf.den[0][0], float)
-    return np.polyval(num, z) / np.polyval(den, z)
 
 
 class SampledDataLoop(Loop):
@@ -205,136 +190,3 @@ class SampledDataLoop(Loop):
 
         d = self.controller
         return _sampled_stability(plant, self.dt, control.ss(control.tf(d.num, d.den, d.dt)))
-
-
-class CascadeLoop(Loop):
-    """The loop the firmware runs: angle P x rate PID with its discrete I, filtered D and loop rate.
-
-    ArduPilot (AC_PID): rate error ``e = LPF_T(Ka e_angle) - q``, output
-    ``Kp e + Ki T/(1 - z^-1) e + Kd LPF_D (1 - z^-1)/T e`` (D on the rate error).
-    PX4 (mc_rate_control): ``e = Ka e_angle - q``, output
-    ``Kp e + Ki T z^-1/(1 - z^-1) e - Kd LPF_D (1 - z^-1)/T q`` (D on the measured rate).
-    The gyro rate ``q`` is the measured ``s theta``; the output is torque
-    ``torque_full_scale_nm`` times the normalized command, held by a ZOH.
-    The reference path is taken to be the feedback path's (a 1-DOF view of
-    the cascade with the prefilter in front), as the factorization assumes;
-    ``prefilter`` is the continuous prefilter expression (the stacks have no
-    prefilter parameter: it is applied to the setpoint as exported).
-
-    Parameters
-    ----------
-    cascade : qft.cascade.Cascade
-        Angle gain ``Ka`` (1/s) and rate PID gains in torque units.
-    stack : str
-        ``"ardupilot"`` or ``"px4"`` (anything else raises ValueError).
-    dt : float
-        Loop period in s (``1 / fs_hz``).
-    torque_full_scale_nm : float
-        Torque in N m of a full-scale normalized command.
-    d_filter_hz : float
-        Cutoff in Hz of the D-term low-pass.
-    target_filter_hz : float, optional
-        ArduPilot only: cutoff in Hz of the rate-target low-pass (FLTT);
-        None or 0 for no filter.
-    prefilter : qft.expr.Expression, optional
-        The continuous prefilter.
-
-    Example
-    -------
-    >>> import qft
-    >>> from qft.export.stacks import stack_parameters
-    >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
-    >>> cas, params, fd_hz = stack_parameters(problem, design, "px4", 400.0)
-    >>> loop = CascadeLoop(cas, "px4", 1 / 400, problem.vehicle.torque_full_scale_nm, fd_hz)
-    >>> loop.kind, loop.stability(problem.plant).passed
-    ('px4 cascade', True)
-    """
-
-    kind = "firmware cascade"
-
-    def __init__(self, cascade: Cascade, stack: str, dt: float, torque_full_scale_nm: float, d_filter_hz: float,
-                 target_filter_hz: float | None = None, prefilter: Expression | None = None) -> None:
-        import control
-
-        n = cascade.normalized(torque_full_scale_nm)
-        zinv = control.tf([1.0], [1.0, 0.0], dt)
-        integ = control.tf([n["Ki"] * dt, 0.0], [1.0, -1.0], dt)             # Ki T/(1 - z^-1)
-        diff = control.tf([1.0, -1.0], [dt, 0.0], dt) * _lpf(d_filter_hz, dt)  # (1 - z^-1)/T LPF
-        tau = torque_full_scale_nm
-        total = control.ss([], [], [], [[1.0, 1.0]], dt)
-        if stack == "ardupilot":
-            pid = n["Kp"] + integ + n["Kd"] * diff
-            target = _lpf(target_filter_hz, dt) if target_filter_hz else control.tf([1.0], [1.0], dt)
-            theta_part = tau * n["Ka"] * target * pid
-            rate_part = tau * pid
-            # one integrator acting on the rate error: u = tau PID (Ka T theta + q)
-            rate_error = total * control.append(control.ss(n["Ka"] * target), control.ss(control.tf([1.0], [1.0], dt)))
-            K = tau * control.ss(pid) * rate_error
-        elif stack == "px4":
-            pi = n["Kp"] + integ * zinv
-            theta_part = tau * n["Ka"] * pi
-            rate_part = tau * (pi + n["Kd"] * diff)
-            rate_error = control.ss([], [], [], [[n["Ka"], 1.0]], dt)
-            only_rate = control.ss([], [], [], [[0.0, 1.0]], dt)
-            K = tau * (control.ss(pi) * rate_error + control.ss(n["Kd"] * diff) * only_rate)
-        else:
-            raise ValueError(stack)
-
-        self.stack, self.dt, self.K = stack, dt, K
-        self.theta_part, self.rate_part = theta_part, rate_part
-        self.prefilter = prefilter
-        self.prefilter_text = None if prefilter is None else str(prefilter)
-        self.kind = f"{stack} cascade"
-        self.description = (f"{stack} cascade at {1 / dt:g} Hz (Ka={n['Ka']:.6g}, Kp={n['Kp']:.6g}, "
-                            f"Ki={n['Ki']:.6g}, Kd={n['Kd']:.6g}, D filter {d_filter_hz:g} Hz)")
-
-    def controller_response(self, omega: np.ndarray) -> np.ndarray:
-        """The cascade's effective feedback controller on the angle, with the hold.
-
-        ``(theta_part(z) + rate_part(z) j omega) H_zoh(j omega)``, ``z = e^{j omega T}``:
-        the gyro rate is ``j omega`` times the angle.
-
-        Parameters
-        ----------
-        omega : np.ndarray
-            Frequencies in rad/s.
-
-        Returns
-        -------
-        np.ndarray
-            Complex response in N m per rad, the shape of ``omega``.
-        """
-        omega = np.asarray(omega, dtype=float)
-        z = np.exp(1j * omega * self.dt)
-        return (_eval(self.theta_part, z) + _eval(self.rate_part, z) * 1j * omega) * zoh(omega, self.dt)
-
-    def prefilter_response(self, omega: np.ndarray) -> np.ndarray | None:
-        """``F(j omega)`` of the continuous prefilter, or None without one.
-
-        Parameters
-        ----------
-        omega : np.ndarray
-            Frequencies in rad/s.
-
-        Returns
-        -------
-        np.ndarray or None
-            Complex response.
-        """
-        return None if self.prefilter is None else self.prefilter.freqresp(omega)
-
-    def stability(self, plant: Plant) -> Stability:
-        """Closed-loop poles of the firmware loop (angle and rate inputs) of every plant.
-
-        Parameters
-        ----------
-        plant : qft.plant.Plant
-            The plant set; each plant's outputs are the angle and its rate
-            (a plant with direct feedthrough raises ExportError).
-
-        Returns
-        -------
-        qft.report.Stability
-            The verdict; ``max_pole_abs`` the largest ``|z|``.
-        """
-        return _sampled_stability(plant, self.dt, self.K, with_rate=True, label=f"with the {self.stack} cascade ")

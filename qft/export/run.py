@@ -14,7 +14,7 @@ from ..errors import ExportError
 from ..loop import Design, Loop
 from ..report import Report, json_clean
 from .discretize import METHODS, discretize, verification
-from .loops import CascadeLoop, SampledDataLoop
+from .loops import SampledDataLoop
 from .render import ardupilot_param_text, c_header, export_date, px4_params_text, slug
 from .stacks import stack_parameters
 
@@ -251,40 +251,40 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
     torque_limit = v.torque_full_scale_nm if v is not None else None
     files = {}
     fw = {}
-    wf_rad_s = design.realization.wf_rad_s if design.realization is not None else math.nan
-    # a stack target exists only when stack_parameters found the vehicle block: v is not None in this loop
-    for t, (cas, params, fd_hz) in stack.items():
+    from ..stack.export import _axis_rows, feedback_noise_rms
+
+    for t, (cas, sspec, fd_hz) in stack.items():
         tick(f"check {t}")
-        ctrl = CascadeLoop(cas, t, 1.0 / fs_hz, v.torque_full_scale_nm, fd_hz,  # type: ignore[union-attr]
-                           target_filter_hz=fd_hz if t == "ardupilot" else None, prefilter=design.prefilter)
-        rep = check_design(problem, ctrl, points)
-        loops[t], reports[t] = ctrl, rep
-        fw[t] = {"parameters": dict(params), "cascade_torque_units": cas.__dict__, "check": summarize(rep)}
+        fw_loop = sspec.loop()
+        rep = check_design(problem, fw_loop, points)
+        loops[t], reports[t] = fw_loop, rep
+        rows = _axis_rows(sspec)
+        rms = feedback_noise_rms(problem, fw_loop)
+        fw[t] = {"parameters": dict(rows), "release": sspec.release, "assumptions": list(fw_loop.assumptions),
+                 "cascade_torque_units": cas.__dict__, "check": summarize(rep), "command_rms_from_gyro_noise": rms}
         failures[t] = regressions(cont, rep)
-        lines.append(f"{t} cascade (firmware-equivalent, {fs_hz:g} Hz): {'PASS' if rep.passed else 'FAIL'}"
+        lines.append(f"{t} firmware loop ({sspec.release}, {fs_hz:g} Hz): {'PASS' if rep.passed else 'FAIL'}"
                      + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB" for s in rep.specs))
         form = ("(s + Ka)(Kd s^2 + Kp s + Ki)/s" if t == "ardupilot" else "(s + Ka)(Kp + Ki/s) + Kd s^2")
-        notes = [f"Design: C(s) = {design.controller}  (torque N m per rad of {v.axis} error)",  # type: ignore[union-attr]
+        notes = [f"Firmware: {sspec.release}.",
+                 f"Design: C(s) = {design.controller}  (torque N m per rad of {v.axis} error)",  # type: ignore[union-attr]
                  f"Exact factorization C(s) = {form} with Ka = {cas.Ka:.9g} 1/s,",
-                 f"  Kp = {cas.Kp:.9g}, Ki = {cas.Ki:.9g}, Kd = {cas.Kd:.9g} (N m per rad/s, per rad, per rad/s^2)",
-                 f"Normalization: full-scale rate-controller output = {v.torque_full_scale_nm:.6g} N m "  # type: ignore[union-attr]
-                 f"({v.frame} frame, arm {v.arm_length_m:g} m, max thrust {v.max_thrust_n:.6g} N per motor,",  # type: ignore[union-attr]
-                 "  thrust linear in the motor command; the mixer's largest pitch/roll command drives one side",
-                 "  to +T_max/2 and the other to -T_max/2 about hover). Gains below are torque gains / full scale.",
-                 "Continuous gains in the stack's units: the firmware discretizes P, I and D itself.",
-                 f"D-term filter {fd_hz:.6g} Hz from the realization roll-off at {wf_rad_s:g} rad/s.",
-                 f"Loop rate assumed {fs_hz:g} Hz. The prefilter F(s) = {design.prefilter} is not a parameter of",
-                 "  this stack: apply it to the attitude setpoint (it is in the C header and the export YAML).",
-                 f"Firmware-equivalent check of this cascade: {'PASS' if rep.passed else 'FAIL'}."]
+                 f"  Kp = {cas.Kp:.9g}, Ki = {cas.Ki:.9g}, Kd = {cas.Kd:.9g} (N m per rad/s, per rad, per rad/s^2),",
+                 f"  divided by the torque of a unit command, {fw_loop.torque_per_unit_nm:.6g} N m for this stack's "
+                 f"mixer ({v.frame} frame).",  # type: ignore[union-attr]
+                 f"D-term filter {fd_hz:.6g} Hz from the realization roll-off; every other parameter is the stack's "
+                 "shipped default, and the file writes every parameter the loop model depends on (pitch and roll "
+                 "alike; yaw at the defaults).",
+                 *[f"Assumption: {a}." for a in fw_loop.assumptions[1:]],
+                 f"The prefilter F(s) = {design.prefilter} is not a parameter of this stack: apply it to the attitude "
+                 "setpoint (it is in the C header); the check below includes the stack's own setpoint path.",
+                 f"Firmware-loop check (gyro and D filters, loop rate, D path, setpoint path, mixer): "
+                 f"{'PASS' if rep.passed else 'FAIL'}" + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB"
+                                                                 for s in rep.specs) + "."]
         if t == "ardupilot":
-            notes.insert(7, "AC_PID: D acts on the rate error, so the feedback loop equals the factorized design;"
-                            " FLTT filters the rate target (set to the D filter frequency).")
-            files[f"{name}.param"] = ardupilot_param_text(problem.name, params, notes)
+            files[f"{name}.param"] = ardupilot_param_text(problem.name, rows, notes)
         else:
-            notes.insert(7, "mc_rate_control: D acts on the measured rate (angular acceleration), hence the"
-                            " factorization above, which equals the design's feedback loop exactly."
-                            f" D filter: IMU_DGYRO_CUTOFF = {fd_hz:.6g} Hz is assumed (not written).")
-            files[f"{name}.params"] = px4_params_text(problem.name, params, notes)
+            files[f"{name}.params"] = px4_params_text(problem.name, rows, notes, vehicle_id, ("IMU_GYRO_RATEMAX",))
 
     data = {
         "qft_export": 1,

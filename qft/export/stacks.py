@@ -1,4 +1,4 @@
-"""Flight-stack parameter mapping: the PIDD^2 factorized into angle P x rate PID, documented ranges."""
+"""Flight-stack parameter mapping of a continuous design: the PIDD^2 factorized into angle P x rate PID."""
 
 from __future__ import annotations
 
@@ -15,16 +15,7 @@ if TYPE_CHECKING:
     from ..loop import Design
     from ..spec import Problem
 
-__all__ = ["Cascade", "pidd2_cascade", "stack_parameters", "ARDUPILOT_RANGES", "PX4_RANGES"]
-
-#: Documented parameter ranges (ArduPilot AC_AttitudeControl_Multi, PX4
-#: mc_rate_control / mc_att_control parameter definitions).
-ARDUPILOT_RANGES = {"ANG_P": (3.0, 12.0), "RAT_P": (0.01, 0.5), "RAT_I": (0.01, 2.0), "RAT_D": (0.0, 0.05),
-                    "RAT_FLTD": (5.0, 100.0), "RAT_FLTT": (5.0, 100.0), "RAT_IMAX": (0.0, 1.0),
-                    "RAT_FF": (0.0, 0.5)}
-PX4_RANGES = {"ANG_P": (0.0, 12.0), "RATE_P_PITCH": (0.01, 0.6), "RATE_P_ROLL": (0.01, 0.5),
-              "RATE_I": (0.0, math.inf), "RATE_D": (0.0, math.inf), "RATE_K": (0.01, 5.0),
-              "RATE_FF": (0.0, math.inf)}
+__all__ = ["Cascade", "pidd2_cascade", "stack_parameters"]
 
 
 def _pidd2_coefficients(expr):
@@ -107,55 +98,39 @@ def pidd2_cascade(expr: Expression, d_on: str = "error") -> list[Cascade]:
     return out
 
 
-def _in_range(name, value, lo, hi):
-    if not lo <= value <= hi:
-        return f"{name} = {value:.6g} outside its documented range [{lo:g}, {hi:g}]"
-    return None
+def stack_parameters(problem: Problem, design: Design, stack: str, fs_hz: float):
+    """The stack cascade (:class:`qft.stack.spec.StackSpec`) that realizes a PIDD^2 design, or :class:`ExportError`.
 
-
-def stack_parameters(problem: Problem, design: Design, stack: str,
-                     fs_hz: float) -> tuple[Cascade, list[tuple[str, float]], float]:
-    """Parameter values for ``stack`` (``ardupilot`` or ``px4``) or :class:`ExportError`.
-
-    Tries every exact factorization and keeps the first whose values all lie
-    in the documented ranges.
-
-    Parameters
-    ----------
-    problem : qft.spec.Problem
-        Must have a vehicle block (its full-scale torque normalizes the gains).
-    design : qft.loop.Design
-        Its controller (a PIDD^2) and realization roll-off (whose frequency
-        sets the D-term filter).
-    stack : str
-        ``"ardupilot"`` (D on the error) or ``"px4"`` (D on the measurement).
-    fs_hz : float
-        Loop rate in Hz (not used by the mapping itself).
+    Tries every exact factorization (:func:`pidd2_cascade`) and keeps the
+    first whose gains lie in the documented ranges.  Every other parameter is
+    the stack's shipped default, except: the loop rate (``SCHED_LOOP_RATE`` /
+    ``IMU_GYRO_RATEMAX`` = ``fs_hz``) and the D-term filter, set to the
+    realization roll-off's frequency (ArduPilot ATC_RAT_*_FLTD and FLTT; PX4
+    IMU_DGYRO_CUTOFF); the gyro filter stays at its default.  The loop the
+    firmware then runs is :class:`qft.stack.firmware.FirmwareLoop`, which is
+    what the export checks.
 
     Returns
     -------
     cascade : qft.cascade.Cascade
         The chosen factorization, gains in torque units.
-    params : list of (str, float)
-        Parameter names and values as the stack stores them (gains divided
-        by the full-scale torque; filter frequencies in Hz).
+    spec : qft.stack.spec.StackSpec
+        Every parameter of the stack's loop model.
     fd_hz : float
-        D-term filter cutoff in Hz: ``wf_rad_s / (2 pi)`` of the roll-off.
-
-    Raises
-    ------
-    qft.errors.ExportError
-        Without a vehicle block or a roll-off, or when no factorization fits
-        the documented ranges.
+        The D-term filter cutoff in Hz: ``wf_rad_s / (2 pi)`` of the roll-off.
 
     Example
     -------
     >>> import qft
     >>> problem, design = qft.load("specs/pitch_handshaped.yaml")
-    >>> cas, params, fd_hz = stack_parameters(problem, design, "ardupilot", 400.0)
-    >>> params[0][0], round(params[0][1], 6), round(fd_hz, 3)      # 300 rad/s roll-off
-    ('ATC_ANG_PIT_P', 6.0, 47.746)
+    >>> cas, spec, fd_hz = stack_parameters(problem, design, "ardupilot", 400.0)
+    >>> round(spec.values["ATC_ANG_PIT_P"], 6), round(fd_hz, 3), spec.values["INS_GYRO_FILTER"]
+    (6.0, 47.746, 20.0)
     """
+    from ..errors import SpecError
+    from ..stack.params import validate
+    from ..stack.spec import STACKS, StackSpec
+
     if problem.vehicle is None:
         raise ExportError(f"target {stack}: the spec has no vehicle block (frame, arm_length_m, kT, "
                           "max_motor_speed_rad_s or max_thrust_n) to normalize the torque command")
@@ -165,31 +140,28 @@ def stack_parameters(problem: Problem, design: Design, stack: str,
                           "firmware's D-term filter")
     # a roll-off other than "none" always has its frequency (the spec parser requires wf_rad_s)
     fd_hz = design.realization.wf_rad_s / (2 * math.pi)  # type: ignore[operator]
-    ax = "PIT" if v.axis == "pitch" else "RLL"
-    px = "PITCH" if v.axis == "pitch" else "ROLL"
+    module = STACKS[stack]
+    from ..stack.params import resolve
+
+    scale = module.torque_per_unit_nm(v.frame, v.max_thrust_n, v.arm_length_m)
     reasons = []
     # run_export has refused a design without a controller before calling this
     for cas in pidd2_cascade(design.controller, "error" if stack == "ardupilot" else "measurement"):  # type: ignore[arg-type]
-        n = cas.normalized(v.torque_full_scale_nm)
+        n = cas.normalized(scale)
         if stack == "ardupilot":
-            params = [(f"ATC_ANG_{ax}_P", n["Ka"], ARDUPILOT_RANGES["ANG_P"]),
-                      (f"ATC_RAT_{ax}_P", n["Kp"], ARDUPILOT_RANGES["RAT_P"]),
-                      (f"ATC_RAT_{ax}_I", n["Ki"], ARDUPILOT_RANGES["RAT_I"]),
-                      (f"ATC_RAT_{ax}_D", n["Kd"], ARDUPILOT_RANGES["RAT_D"]),
-                      (f"ATC_RAT_{ax}_FLTD", fd_hz, ARDUPILOT_RANGES["RAT_FLTD"]),
-                      (f"ATC_RAT_{ax}_FLTT", fd_hz, ARDUPILOT_RANGES["RAT_FLTT"]),
-                      (f"ATC_RAT_{ax}_FF", 0.0, ARDUPILOT_RANGES["RAT_FF"]),
-                      (f"ATC_RAT_{ax}_IMAX", v.imax, ARDUPILOT_RANGES["RAT_IMAX"])]
+            over = {"ATC_ANG_{A}_P": n["Ka"], "ATC_RAT_{A}_P": n["Kp"], "ATC_RAT_{A}_I": n["Ki"],
+                    "ATC_RAT_{A}_D": n["Kd"], "ATC_RAT_{A}_FLTD": fd_hz, "ATC_RAT_{A}_FLTT": fd_hz,
+                    "SCHED_LOOP_RATE": fs_hz}
         else:
-            params = [(f"MC_{px}_P", n["Ka"], PX4_RANGES["ANG_P"]),
-                      (f"MC_{px}RATE_P", n["Kp"], PX4_RANGES["RATE_P_" + px]),
-                      (f"MC_{px}RATE_I", n["Ki"], PX4_RANGES["RATE_I"]),
-                      (f"MC_{px}RATE_D", n["Kd"], PX4_RANGES["RATE_D"]),
-                      (f"MC_{px}RATE_K", 1.0, PX4_RANGES["RATE_K"]),
-                      (f"MC_{px}RATE_FF", 0.0, PX4_RANGES["RATE_FF"])]
-        bad = [m for m in (_in_range(name, val, *rng) for name, val, rng in params) if m]
-        if not bad:
-            return cas, [(name, val) for name, val, _ in params], fd_hz
-        reasons.append(f"Ka = {cas.Ka:.6g}: " + "; ".join(bad))
+            over = {"MC_{P}_P": n["Ka"], "MC_{P}RATE_P": n["Kp"], "MC_{P}RATE_I": n["Ki"], "MC_{P}RATE_D": n["Kd"],
+                    "IMU_DGYRO_CUTOFF": fd_hz, "IMU_GYRO_RATEMAX": fs_hz}
+        try:
+            values = validate(module.PARAMS, v.axis, {resolve(k, v.axis): x for k, x in over.items()},
+                              f"target {stack}")
+        except SpecError as exc:
+            reasons.append(f"Ka = {cas.Ka:.6g}: " + "; ".join(exc.problems))
+            continue
+        return cas, StackSpec(stack, v.axis, v.frame, v.max_thrust_n, v.arm_length_m, values,
+                              setpoint_prefilter=design.prefilter), fd_hz
     raise ExportError(f"target {stack}: no factorization of {design.controller} fits the documented "
                       "parameter ranges (" + " | ".join(reasons) + ")")

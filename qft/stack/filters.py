@@ -46,7 +46,8 @@ class Filter:
         zi = np.exp(-1j * np.asarray(omega, dtype=float) * self.dt)
         num = np.polyval(np.asarray(self.b, float)[::-1], zi)
         den = np.polyval(np.asarray(self.a, float)[::-1], zi)
-        return num / den
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return num / den          # inf at a pole on the unit circle (an integrator at w = 0)
 
     @property
     def dc_gain(self) -> float:

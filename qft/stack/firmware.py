@@ -252,6 +252,10 @@ class FirmwareLoop(Loop):
 
     def _feedback(self, omega):
         w = np.asarray(omega, dtype=float)
+        with np.errstate(all="ignore"):
+            return self._feedback_at(w)
+
+    def _feedback_at(self, w):
         kr, kt, kq, ka = self.controller.channels(w)
         gq, ga = self.gyro.responses(w)
         _, _, stale = self.schedule()
@@ -283,6 +287,13 @@ class FirmwareLoop(Loop):
         if self.prefilter is not None:
             eff = eff * self.prefilter.freqresp(np.asarray(omega, dtype=float))
         return eff
+
+    def prefilter_dc_gain(self) -> float | None:
+        """The setpoint path's DC gain, as its limit ``w -> 0`` (both paths hold the integrator)."""
+        w = np.array([1e-9 / self.dt])
+        with np.errstate(all="ignore"):
+            v = complex(self.prefilter_response(w)[0])
+        return float(abs(v)) if np.isfinite(v) else None
 
     def stability(self, plant: Plant) -> Stability:
         """Closed-loop poles of the multirate loop (lifted to the loop period) for every plant."""

@@ -123,68 +123,107 @@ verification:
   firmware:
     ardupilot:
       check:
-        passed: true
-        controller: ardupilot cascade at 400 Hz (Ka=6, Kp=0.171102, Ki=0.146658, Kd=0.0244431, D filter
-          47.7465 Hz)
+        passed: false
+        controller: ardupilot firmware loop at 400 Hz (ATC_ANG_PIT_P=6, ATC_RAT_PIT_P=0.171102, ATC_RAT_PIT_I=0.146658,
+          ATC_RAT_PIT_D=0.0244431, ATC_RAT_PIT_FF=0, ATC_RAT_PIT_IMAX=0.5, ATC_RAT_PIT_FLTT=47.7465, ATC_RAT_PIT_FLTE=0,
+          ATC_RAT_PIT_FLTD=47.7465, ATC_RAT_PIT_SMAX=0, ATC_RATE_FF_ENAB=1, ATC_INPUT_TC=0.15, INS_GYRO_FILTER=20,
+          INS_GYRO_RATE=0, INS_HNTCH_ENABLE=0, SCHED_LOOP_RATE=400, MOT_BAT_VOLT_MAX=0)
         specs:
           stability:
-            passed: true
-            margin_db: 0.36386093373977274
-            design_margin_db: 4.312882266389676
+            passed: false
+            margin_db: -15.01363287726904
+            design_margin_db: -6.443386319251424
           tracking:
-            passed: true
-            margin_db: 3.2047755070293585e-09
-            design_margin_db: 9.082715048380406
+            passed: false
+            margin_db: -37.47906167721483
+            design_margin_db: 8.98762519548185
           input_disturbance:
             passed: true
-            margin_db: 9.258259543407636
-            design_margin_db: 9.499211040694153
+            margin_db: 9.313793253968376
+            design_margin_db: 9.60423163790028
         stability:
           passed: true
           unstable: 0
-        design_frequencies_passed: true
+        design_frequencies_passed: false
       parameters:
+        ATC_ANG_RLL_P: 6.000000175545604
+        ATC_RAT_RLL_P: 0.17110151041523325
+        ATC_RAT_RLL_I: 0.14665843688579006
+        ATC_RAT_RLL_D: 0.024443073529443908
+        ATC_RAT_RLL_FF: 0.0
+        ATC_RAT_RLL_IMAX: 0.5
+        ATC_RAT_RLL_FLTT: 47.7464829275686
+        ATC_RAT_RLL_FLTE: 0.0
+        ATC_RAT_RLL_FLTD: 47.7464829275686
+        ATC_RAT_RLL_SMAX: 0.0
+        ATC_RATE_FF_ENAB: 1.0
+        ATC_INPUT_TC: 0.15
+        INS_GYRO_FILTER: 20.0
+        INS_GYRO_RATE: 0.0
+        INS_HNTCH_ENABLE: 0.0
+        SCHED_LOOP_RATE: 400.0
+        MOT_BAT_VOLT_MAX: 0.0
         ATC_ANG_PIT_P: 6.000000175545604
         ATC_RAT_PIT_P: 0.17110151041523325
         ATC_RAT_PIT_I: 0.14665843688579006
         ATC_RAT_PIT_D: 0.024443073529443908
-        ATC_RAT_PIT_FLTD: 47.7464829275686
-        ATC_RAT_PIT_FLTT: 47.7464829275686
         ATC_RAT_PIT_FF: 0.0
         ATC_RAT_PIT_IMAX: 0.5
+        ATC_RAT_PIT_FLTT: 47.7464829275686
+        ATC_RAT_PIT_FLTE: 0.0
+        ATC_RAT_PIT_FLTD: 47.7464829275686
+        ATC_RAT_PIT_SMAX: 0.0
     px4:
       check:
-        passed: true
-        controller: px4 cascade at 400 Hz (Ka=2.64556, Kp=0.31776, Ki=0.332614, Kd=0.0244431, D filter
-          47.7465 Hz)
+        passed: false
+        controller: px4 firmware loop at 400 Hz (MC_PITCH_P=2.64556, MC_PITCHRATE_P=0.22469, MC_PITCHRATE_I=0.235194,
+          MC_PITCHRATE_D=0.0172839, MC_PITCHRATE_FF=0, MC_PITCHRATE_K=1, MC_PR_INT_LIM=0.3, IMU_GYRO_CUTOFF=40,
+          IMU_DGYRO_CUTOFF=47.7465, IMU_GYRO_RATEMAX=400, IMU_GYRO_NF0_FRQ=0, THR_MDL_FAC=0, imu_raw_rate_hz=1000)
         specs:
           stability:
-            passed: true
-            margin_db: 0.44104182294685734
-            design_margin_db: 4.506200325240487
+            passed: false
+            margin_db: -2.7106517131786747
+            design_margin_db: -1.7636822633034135
           tracking:
-            passed: true
-            margin_db: 3.205111092987843e-09
-            design_margin_db: 9.314069102748054
+            passed: false
+            margin_db: -63.51130504489141
+            design_margin_db: 9.096797415000532
           input_disturbance:
             passed: true
-            margin_db: 9.234317651051635
-            design_margin_db: 9.57810001356253
+            margin_db: 9.270206764415168
+            design_margin_db: 9.564904388974632
         stability:
           passed: true
           unstable: 0
-        design_frequencies_passed: true
+        design_frequencies_passed: false
       parameters:
+        MC_ROLL_P: 2.6455619111856357
+        MC_ROLLRATE_P: 0.2246902195942454
+        MC_ROLLRATE_I: 0.23519353941966484
+        MC_ROLLRATE_D: 0.017283863045711185
+        MC_ROLLRATE_FF: 0.0
+        MC_ROLLRATE_K: 1.0
+        MC_RR_INT_LIM: 0.3
+        IMU_GYRO_CUTOFF: 40.0
+        IMU_DGYRO_CUTOFF: 47.7464829275686
+        IMU_GYRO_RATEMAX: 400.0
+        IMU_GYRO_NF0_FRQ: 0.0
+        THR_MDL_FAC: 0.0
         MC_PITCH_P: 2.6455619111856357
-        MC_PITCHRATE_P: 0.3177599558827708
-        MC_PITCHRATE_I: 0.33261389322982116
-        MC_PITCHRATE_D: 0.024443073529443908
-        MC_PITCHRATE_K: 1.0
+        MC_PITCHRATE_P: 0.2246902195942454
+        MC_PITCHRATE_I: 0.23519353941966484
+        MC_PITCHRATE_D: 0.017283863045711185
         MC_PITCHRATE_FF: 0.0
+        MC_PITCHRATE_K: 1.0
+        MC_PR_INT_LIM: 0.3
   regressions:
     sampled_data: []
-    ardupilot: []
-    px4: []
+    ardupilot:
+    - stability (margin +0.32 -> -15.01 dB)
+    - tracking (margin +0.00 -> -37.48 dB)
+    px4:
+    - stability (margin +0.32 -> -2.71 dB)
+    - tracking (margin +0.00 -> -63.51 dB)
 limits:
   torque_max_nm: 2.272854740981482
   note: full-scale torque of the vehicle block
