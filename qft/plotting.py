@@ -118,16 +118,26 @@ def plot_templates(templates: TemplateSet, ax: Axes | None = None) -> Axes:
     ax = ax if ax is not None else new_axes(margins=dict(CHART_MARGINS, right=0.83, top=0.94))
     mag, ph = templates.mag_db, templates.phase_deg
     k = templates.nominal_index
+    x_span = max(float(np.ptp(ph)), 1.0)
+    y_span = max(float(np.ptp(mag)), 1.0)
+    placed: list[tuple[float, float]] = []
     for j, w in enumerate(templates.omega):
         c = colour(j)
         ax.scatter(ph[:, j], mag[:, j], s=9, color=c, label=f"ω = {_omega_text(w)} rad/s", zorder=2)
-        x, y = convex_outline(ph[:, j], mag[:, j])
-        ax.plot(x, y, "-", color=c, lw=0.9, alpha=0.8, gid="template-outline")
+        if np.ptp(ph[:, j]) <= 45.0:
+            # the outline of a compact template (a resonance can split one into far-apart clusters,
+            # whose hull would only mislead)
+            x, y = convex_outline(ph[:, j], mag[:, j])
+            ax.plot(x, y, "-", color=c, lw=0.9, alpha=0.8, gid="template-outline")
         ax.plot(ph[k, j], mag[k, j], "o", ms=8, mfc="none", mec="k", mew=1.3, zorder=3, gid="nominal")
         top = int(np.argmax(mag[:, j]))
-        ax.annotate(f"{_omega_text(w)}", (ph[top, j], mag[top, j]), xytext=(0, 5), textcoords="offset points",
-                    ha="center", va="bottom", color=c, fontsize=LABEL_FONTSIZE, fontweight="bold",
-                    gid="omega-label")
+        # labels of neighbouring templates step to the right instead of overprinting
+        near = sum(abs(ph[top, j] - px) < 0.03 * x_span and abs(mag[top, j] - py) < 0.04 * y_span
+                   for px, py in placed)
+        placed.append((float(ph[top, j]), float(mag[top, j])))
+        ax.annotate(f"{_omega_text(w)}", (ph[top, j], mag[top, j]), xytext=(18 * near, 5),
+                    textcoords="offset points", ha="center", va="bottom", color=c, fontsize=LABEL_FONTSIZE,
+                    fontweight="bold", gid="omega-label")
     ax.plot([], [], "o", ms=8, mfc="none", mec="k", mew=1.3, label="nominal plant")
     ax.set_xlabel("phase (deg)")
     ax.set_ylabel("magnitude (dB)")
