@@ -246,3 +246,19 @@ def test_import_qft_does_not_import_bokeh():
     code = "import qft, qft_cli.main, qft.shape, sys; print('bokeh' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_application_and_cli_refusals(tmp_path, capsys):
+    """Each session's document is built by the application; a bad spec, port or --out is exit 2."""
+    pytest.importorskip("bokeh")
+    from qft.shape.server import make_application
+    from qft_cli.main import run
+
+    pages: list = []
+    doc = make_application("specs/pitch.yaml", pages=pages).create_document()   # what each browser session gets
+    assert doc.roots and pages and pages[0].model.problem.plant.n_plants == 37
+    assert run(["shape", str(tmp_path / "missing.yaml"), "--no-browser"]) == 2
+    assert run(["shape", "specs/pitch.yaml", "--no-browser", "--port", "70000"]) == 2
+    assert run(["shape", "specs/pitch_search.yaml", "--no-browser", "--out", "/dev/null"]) == 2
+    err = capsys.readouterr().err
+    assert "missing.yaml" in err and "/dev/null" in err
