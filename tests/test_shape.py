@@ -262,3 +262,36 @@ def test_application_and_cli_refusals(tmp_path, capsys):
     assert run(["shape", "specs/pitch_search.yaml", "--no-browser", "--out", "/dev/null"]) == 2
     err = capsys.readouterr().err
     assert "missing.yaml" in err and "/dev/null" in err
+
+
+def _auto_page(pitch, budget_s):
+    pytest.importorskip("bokeh")
+    from bokeh.document import Document
+
+    from qft.shape.app import build_document
+
+    page = build_document(Document(), lambda: ShapeModel.from_spec("specs/pitch_search.yaml"))
+    page.doc = None
+    page.auto_budget_s = budget_s
+    return page
+
+
+def test_auto_is_cancellable(pitch):
+    page = _auto_page(pitch, 30.0)
+    s0 = page.model.state
+    page.run_auto()
+    page._cancel.set()                     # Cancel pressed: the search stops at its next progress report
+    page._worker.join(60)
+    assert not page._worker.is_alive()
+    assert "cancelled" in page.status.text and page.model.state == s0
+
+
+@pytest.mark.slow
+def test_auto_loads_a_design_as_an_undoable_edit(pitch):
+    page = _auto_page(pitch, 8.0)
+    s0 = page.model.state
+    page.run_auto()
+    page._worker.join(120)
+    assert "auto: loaded" in page.status.text, page.status.text
+    assert page.model.view().design_frequencies_passed
+    assert page.model.undo() and page.model.state == s0

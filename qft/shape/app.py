@@ -109,6 +109,7 @@ class ShapePage:
         self._cancel = threading.Event()
         self.doc: Any = None
         self._pool: dict[str, list] = {}
+        self.auto_budget_s = 20.0          # the Auto button's search budget (s)
         self.last_verdict: str | None = None
         self.timings_ms: dict[str, float] = {}
         self._build()
@@ -751,7 +752,7 @@ class ShapePage:
                     doc.add_next_tick_callback(lambda: self.message(f"auto: {100 * frac:.0f} % of the time budget"))
 
             def work():
-                return auto_design(m.problem, design, time_budget_s=20.0, seed=0, progress=progress)
+                return auto_design(m.problem, design, time_budget_s=self.auto_budget_s, seed=0, progress=progress)
 
             def done(res):
                 m.load_design(res.design)
