@@ -128,6 +128,12 @@ def test_edits_undo_redo(pitch):
     m.undo()
     m.remove_element(CONTROLLER, 4)
     assert not m.can_redo                                     # a new edit drops the redo branch
+    # the steps of one slider gesture are one undo step
+    before = m.state
+    for w in (5.0, 5.5, 6.0):
+        m.set_field(CONTROLLER, 3, "w", w, gesture=True)
+    assert m.state.controller[3].values == (6.0,)
+    assert m.undo() and m.state == before
     m.set_expression(CONTROLLER, "2*(s/6 + 1)^2*(s + 1)/s")
     assert [e.kind for e in m.state.controller] == ["gain", "integrator", "real_zero", "real_zero", "real_zero"]
     assert [e.values[0] for e in m.state.controller] == [2.0, 1, 1.0, 6.0, 6.0]     # the double zero stays clean

@@ -364,7 +364,7 @@ class ShapePage:
             return
         j = self._slider_field(elems[i])
         if j is not None:
-            self.edit(f"{target}[{i}] slider", lambda: self.model.set_field(target, i, j, 10 ** x))
+            self.edit(f"{target}[{i}] slider", lambda: self.model.set_field(target, i, j, 10 ** x, gesture=True))
 
     @staticmethod
     def _slider_field(e: Any) -> int | None:

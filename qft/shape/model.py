@@ -315,6 +315,7 @@ class ShapeModel:
                              for r in self._plant_rationals]
         self._has_delay = any(d for _, _, d in self._plant_polys)
         self.history: list[ShapeState] = [self._initial_state(design)]
+        self._coalesce: Any = None
         self.position = 0
         self._views: dict[ShapeState, LoopView] = {}
         self._stab_cache: dict[tuple, list[tuple[float, float]]] = {}
@@ -366,11 +367,20 @@ class ShapeModel:
                 raise ShapeEditError(f"{target}: infinite or zero at the design frequency omega = "
                                      f"{', '.join(f'{x:g}' for x in bad)} rad/s")
 
-    def push(self, st: ShapeState) -> ShapeState:
-        """Make ``st`` the current state (validated; the redo branch is dropped)."""
+    def push(self, st: ShapeState, coalesce: Any = None) -> ShapeState:
+        """Make ``st`` the current state (validated; the redo branch is dropped).
+
+        Consecutive pushes with the same non-None ``coalesce`` key (the steps of
+        one slider or drag gesture) replace each other: one undo step in all.
+        """
         if st == self.state:
             return st
         self._validate(st)
+        if coalesce is not None and coalesce == self._coalesce and self.position == len(self.history) - 1 \
+                and self.position > 0:
+            self.history[-1] = st
+            return st
+        self._coalesce = coalesce
         del self.history[self.position + 1:]
         self.history.append(st)
         if len(self.history) > MAX_HISTORY:
@@ -379,12 +389,14 @@ class ShapeModel:
         return st
 
     def undo(self) -> bool:
+        self._coalesce = None
         if self.position == 0:
             return False
         self.position -= 1
         return True
 
     def redo(self) -> bool:
+        self._coalesce = None
         if self.position >= len(self.history) - 1:
             return False
         self.position += 1
@@ -408,8 +420,12 @@ class ShapeModel:
         if not 0 <= index < len(elems):
             raise ShapeEditError(f"{target}[{index}]: no such element ({len(elems)} elements)")
 
-    def set_field(self, target: str, index: int, field: str | int, text: str | float) -> ShapeState:
-        """Set one field of one element from typed text (whitelist parser) or a number."""
+    def set_field(self, target: str, index: int, field: str | int, text: str | float,
+                  gesture: bool = False) -> ShapeState:
+        """Set one field of one element from typed text (whitelist parser) or a number.
+
+        ``gesture``: a step of a slider (consecutive steps on one field are one undo step).
+        """
         elems = self._elements(target)
         self._index(elems, index, target)
         e = elems[index]
@@ -421,7 +437,8 @@ class ShapeModel:
         vals = list(e.values)
         vals[j] = value
         elems[index] = Element(e.kind, tuple(vals))
-        return self.push(self.state.with_elements(target, tuple(elems)))
+        return self.push(self.state.with_elements(target, tuple(elems)),
+                         coalesce=("slide", target, index, j) if gesture else None)
 
     def add_element(self, target: str, kind: str, omega_rad_s: float | None = None) -> ShapeState:
         """Append a new element of ``kind`` (corner at ``omega_rad_s``, default the crossover region)."""
