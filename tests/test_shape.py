@@ -301,3 +301,18 @@ def test_auto_loads_a_design_as_an_undoable_edit(pitch):
     assert "auto: loaded" in page.status.text, page.status.text
     assert page.model.view().design_frequencies_passed
     assert page.model.undo() and page.model.state == s0
+
+
+@pytest.mark.slow
+def test_certify_button_runs_qft_check_and_the_box_certificate():
+    pytest.importorskip("bokeh")
+    from bokeh.document import Document
+
+    from qft.shape.app import build_document
+
+    page = build_document(Document(), lambda: ShapeModel.from_spec("specs/pitch_handshaped.yaml"))
+    page.doc = None
+    page.run_certify()
+    page._worker.join(120)
+    assert "qft check (dense grid and whole axis)" in page.verdict.text and page.last_verdict == "PASS"
+    assert "<span id='certificate'>PROVED</span>" in page.verdict.text, page.status.text
