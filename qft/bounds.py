@@ -469,7 +469,7 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     n_groups = P.shape[1]
     P0 = np.broadcast_to(np.asarray(P0, dtype=complex), P.shape[1:])
     W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
-    if prune and not own_phase:
+    if prune and not own_phase and psi.size >= PRUNE_MIN_PHASES:
         return _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours)
     m = 1 if own_phase else psi.size
     low, high = np.zeros(n_groups * m), np.full(n_groups * m, np.inf)
@@ -790,7 +790,8 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
                                               zip(pieces[2], (g_ph[fill], g_lo[fill], g_hi[fill]))))
         store(g, pieces)
     if pending:
-        lo_, hi_, h = evaluate(*(np.concatenate(x) for x in zip(*pending)), n_seg)
+        a_, c_, K_, s_ = (np.concatenate(x) for x in zip(*pending))
+        lo_, hi_, h = evaluate(a_, c_, K_, s_, n_seg)
         np.maximum(low, lo_, out=low)
         np.minimum(high, hi_, out=high)
         holes.append(h)
@@ -800,6 +801,9 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
         holes_out = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
     return low, high, holes_out
 
+
+#: Phase grids shorter than this skip the pruning (a diagram per frequency costs more than it saves there).
+PRUNE_MIN_PHASES = 16
 
 #: Templates with at least this many distinct points drop their deep sites
 #: (:func:`_pruned_pieces`); smaller ones skip that test (it costs more than it saves).

@@ -102,17 +102,177 @@ def _spread_violation(problem, loop, spec, omega):
     return _db(ratio / limit)[None, :], ratio[None, :], limit[None, :]
 
 
+#: Plants x frequencies of one block of the dense evaluation: the grid is
+#: evaluated in frequency blocks of about this many values and reduced over the
+#: plants at once, so memory stays ~50 MB whatever the plant count.
+DENSE_BLOCK_VALUES = 262_144
+
+
+def _columns(problem, loop, spec, omega, spread=False, rows=None, top=False):
+    """Per frequency of ``omega``: worst violation (dB) over the plants, its plant, value and limit.
+
+    The same quantities as :func:`_violation_db` (or :func:`_spread_violation`
+    with ``spread``), reduced over the plants block by block: ``(viol_db,
+    plant, value, limit)``, each ``(n_omega,)``.  The maximum is taken on the
+    ratio value/limit (dB is monotone in it), NaN counting as infinite, the
+    first plant winning a tie as in a row-major ``argmax``.  Large rational
+    families (:data:`FAST_DENSE_MIN_PLANTS`) also return, per frequency, the
+    :data:`REFINE_PLANTS` worst plants (with ``top``; True without it, None
+    for the generic path), and evaluate only the plants ``rows`` when given
+    (the refinement).
+    """
+    omega = np.asarray(omega, dtype=float)
+    n = problem.plant.n_plants
+    step = max(1, DENSE_BLOCK_VALUES // max(n, 1))
+    out = np.empty(omega.size), np.zeros(omega.size, dtype=np.intp), np.empty(omega.size), np.empty(omega.size)
+    br = problem.plant.batch_rational() if n >= FAST_DENSE_MIN_PLANTS else None
+    if br is not None and not np.any(br.delay) and (spec.type in _SQUARED or spec.type == TRACKING):
+        if rows is not None:
+            from .batchrational import BatchRational
+
+            br = BatchRational(br.num[rows], br.den[rows], br.delay[rows])
+            step = max(1, DENSE_BLOCK_VALUES // max(rows.size, 1))
+        res = _columns_rational(br, loop, spec, omega, spread, step, out, top)
+        if rows is not None:
+            res = (res[0], rows[res[1]], res[2], res[3], rows[res[4]] if top else res[4])
+        return res
+    for j0 in range(0, omega.size, step):
+        w = omega[j0:j0 + step]
+        P = problem.plant.freqresp(w)
+        C = loop.controller_response(w)[None, :]
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            if spread or (spec.type == TRACKING and not loop.has_prefilter):
+                T = closed_loop_values("stability", P, C)
+                value = (T.max(axis=0) / T.min(axis=0))[None, :]
+                limit = spec.limit(w)[None, :]
+                ratio = value / limit
+            elif spec.type != TRACKING:
+                value = closed_loop_values(spec.type, P, C)
+                limit = np.abs(spec.weight.freqresp(w))[None, :]
+                ratio = value / limit
+            else:
+                T = closed_loop_values("stability", P, C)
+                tl = np.abs(spec.lower.freqresp(w))[None, :]
+                tu = np.abs(spec.upper.freqresp(w))[None, :]
+                value = np.abs(loop.prefilter_response(w))[None, :] * T
+                over, under = value / tu, tl / value
+                ratio = np.maximum(over, under)
+                limit = np.where(over >= under, tu, tl)
+        ratio = np.nan_to_num(ratio, nan=np.inf, posinf=np.inf)
+        i = np.argmax(ratio, axis=0)
+        col = np.arange(w.size)
+        sl = slice(j0, j0 + w.size)
+        out[0][sl] = _db(ratio[i, col])
+        out[1][sl] = i
+        out[2][sl] = np.broadcast_to(value, ratio.shape)[i, col]
+        out[3][sl] = np.broadcast_to(limit, ratio.shape)[i, col]
+    return (*out, None)
+
+
+#: Plant sets from this size on evaluate the dense grid from the batched rational form
+#: (:func:`_columns_rational`); smaller ones through the expression evaluator.
+FAST_DENSE_MIN_PLANTS = 256
+
+#: ``|quantity|^2`` of the weight specs as ``|a|^2 / |D + C N|^2`` with ``P = N/D``: what ``a`` is.
+_SQUARED = {"stability": "CN", "output_disturbance": "D", "input_disturbance": "N", "control_effort": "CD"}
+
+
+def _columns_rational(br, loop, spec, omega, spread, step, out, want_top=False):
+    """:func:`_columns` from the plants' rational form ``P = N/D`` in real arithmetic.
+
+    ``1 + C P = (D + C N)/D``, so ``|T| = |C N|/|D + C N|``, ``|S| = |D|/|D + C N|``,
+    ``|P S| = |N|/|D + C N|``, ``|C S| = |C D|/|D + C N|``: the real and
+    imaginary parts of ``N(jw)`` and ``D(jw)`` come from two real matrix
+    products each (even and odd powers of ``w``), and the reduction over the
+    plants is on squared ratios (monotone in dB).  The same quantities as the
+    expression evaluator to rounding.
+    """
+    kk = min(REFINE_PLANTS, br.num.shape[0])
+    top = np.zeros((omega.size, kk), dtype=np.intp)
+
+    def parts(c, w):
+        deg = c.shape[1] - 1
+        k = np.arange(deg, -1, -1)                                  # power of s of each column
+        with np.errstate(over="ignore", invalid="ignore"):
+            pw = w[None, :] ** k[:, None] * np.where(k % 4 < 2, 1.0, -1.0)[:, None]   # Re/Im of (jw)^k
+        ev, od = k % 2 == 0, k % 2 == 1
+        re = np.ascontiguousarray(c[:, ev]) @ np.ascontiguousarray(pw[ev]) if ev.any() else 0.0
+        im = np.ascontiguousarray(c[:, od]) @ np.ascontiguousarray(pw[od]) if od.any() else 0.0
+        return re + np.zeros((c.shape[0], w.size)), im + np.zeros((c.shape[0], w.size))
+
+    for j0 in range(0, omega.size, step):
+        w = omega[j0:j0 + step]
+        C = loop.controller_response(w)
+        cr, ci = C.real[None, :], C.imag[None, :]
+        with np.errstate(all="ignore"):
+            Nr, Ni = parts(br.num, w)
+            Dr, Di = parts(br.den, w)
+            CNr, CNi = cr * Nr - ci * Ni, cr * Ni + ci * Nr
+            den2 = (Dr + CNr) ** 2 + (Di + CNi) ** 2                # |D + C N|^2
+            if spread or spec.type == TRACKING:
+                T2 = (CNr ** 2 + CNi ** 2) / den2
+                if spread or not loop.has_prefilter:
+                    value = np.sqrt(T2.max(axis=0) / T2.min(axis=0))[None, :]
+                    limit = spec.limit(w)[None, :]
+                    r2 = (value / limit) ** 2
+                else:
+                    F2 = (np.abs(loop.prefilter_response(w)) ** 2)[None, :]
+                    tl2 = (np.abs(spec.lower.freqresp(w)) ** 2)[None, :]
+                    tu2 = (np.abs(spec.upper.freqresp(w)) ** 2)[None, :]
+                    over, under = F2 * T2 / tu2, tl2 / (F2 * T2)
+                    r2 = np.maximum(over, under)
+            else:
+                kind = _SQUARED[spec.type]
+                if kind == "CN":
+                    a2 = CNr ** 2 + CNi ** 2
+                elif kind == "D":
+                    a2 = Dr ** 2 + Di ** 2
+                elif kind == "N":
+                    a2 = Nr ** 2 + Ni ** 2
+                else:
+                    a2 = (np.abs(C) ** 2)[None, :] * (Dr ** 2 + Di ** 2)
+                lim = np.abs(spec.weight.freqresp(w))[None, :]
+                r2 = a2 / den2 / lim ** 2
+            r2 = np.nan_to_num(r2, nan=np.inf, posinf=np.inf)
+            i = np.argmax(r2, axis=0)
+            col = np.arange(w.size)
+            sl = slice(j0, j0 + w.size)
+            if want_top:
+                top[sl] = (np.argpartition(-r2, kk - 1, axis=0)[:kk] if kk < r2.shape[0]
+                           else np.broadcast_to(np.arange(r2.shape[0])[:, None], r2.shape)).T
+            out[0][sl] = 0.5 * _db(r2[i, col])
+            out[1][sl] = i
+            if spread or spec.type == TRACKING:
+                if spread or not loop.has_prefilter:
+                    out[2][sl], out[3][sl] = value[0], limit[0]
+                else:
+                    ft2 = (F2 * T2)[i, col]
+                    out[2][sl] = np.sqrt(ft2)
+                    o, u = ft2 / tu2[0], tl2[0] / ft2
+                    out[3][sl] = np.sqrt(np.where(o >= u, tu2[0], tl2[0]))
+            else:
+                out[2][sl] = np.sqrt(a2[i, col] / den2[i, col])
+                out[3][sl] = lim[0]
+    if spread or (spec.type == TRACKING and not loop.has_prefilter):
+        return (*out, None)          # the spread is over every plant: refined over every plant
+    return (*out, top if want_top else True)
+
+
+#: The refinement of a large rational family evaluates, around each peak, only
+#: the plants among the worst this many at the peak's grid neighbours.
+REFINE_PLANTS = 16
+
+
 def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48):
-    """Worst entry of ``fn(omega)[0]`` over plants and a refined grid.
+    """Worst entry over plants and a refined grid; ``fn(grid)`` gives :func:`_columns` of a grid.
 
     The grid is refined ``rounds`` times around the ``peaks`` highest local
-    maxima (over plants) of the violation curve.
+    maxima (over plants) of the violation curve.  Only the per-frequency
+    worst plant is kept, so memory does not grow with the plant count.
     """
     grid = np.asarray(omega, dtype=float)
-    viol, value, limit = fn(grid)
-    viol = np.nan_to_num(viol, nan=np.inf)
+    curve, plant, value, limit, top = fn(grid)
     for _ in range(rounds):
-        curve = viol.max(axis=0)
         if curve.size < 3:
             break
         interior = np.flatnonzero((curve[1:-1] >= curve[:-2]) & (curve[1:-1] >= curve[2:])) + 1
@@ -123,16 +283,23 @@ def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48):
         extra = np.setdiff1d(np.concatenate(new), grid)
         if extra.size == 0:
             break
-        v2, val2, lim2 = fn(extra)
+        if top is None:
+            c2, p2, v2, l2, _ = fn(extra)
+        else:
+            # only near the worst: the plants among the worst at the peaks' grid neighbours
+            near = np.unique(np.clip(np.r_[cand - 1, cand, cand + 1], 0, grid.size - 1))
+            rows = np.unique(fn(grid[near], None, True)[4].ravel())
+            c2, p2, v2, l2, _ = fn(extra, rows)
         grid = np.r_[grid, extra]
         order = np.argsort(grid)
         grid = grid[order]
-        viol = np.c_[viol, np.nan_to_num(v2, nan=np.inf)][:, order]
-        value = np.c_[value, val2][:, order]
-        limit = np.c_[limit, lim2][:, order]
-    i, j = np.unravel_index(np.argmax(viol), viol.shape)
-    return dict(violation_db=float(viol[i, j]), plant=int(i), omega=float(grid[j]),
-                value=float(value[i, j]), limit=float(limit[i, j]), n_points=int(grid.size))
+        curve, plant = np.r_[curve, c2][order], np.r_[plant, p2][order]
+        value, limit = np.r_[value, v2][order], np.r_[limit, l2][order]
+    # the row-major argmax of the full (plants, grid) array: the largest value, then the first plant, then omega
+    top = np.flatnonzero(curve == curve.max())
+    j = int(top[np.lexsort((top, plant[top]))[0]])
+    return dict(violation_db=float(curve[j]), plant=int(plant[j]), omega=float(grid[j]),
+                value=float(value[j]), limit=float(limit[j]), n_points=int(grid.size))
 
 
 def _margin_at(l, lo, hi):
@@ -326,14 +493,16 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             # realizable design meets TL far above the band it is designed for
             f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
             grid = np.union1d(np.geomspace(f.min(), f.max(), int(points)), f) if f.size > 1 else f
-        w = _worst_on_grid(lambda g, spec=spec: _violation_db(problem, loop, spec, g), grid)
+        w = _worst_on_grid(lambda g, rows=None, top=False, spec=spec:
+                           _columns(problem, loop, spec, g, False, rows, top), grid)
         kind = spec.type
         spread, used = None, None
         if spec.type == TRACKING:
             used = loop.has_prefilter
             kind = "prefilter envelope TL <= |F T| <= TU" if used \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
-            sp = _worst_on_grid(lambda g, spec=spec: _spread_violation(problem, loop, spec, g), grid)
+            sp = _worst_on_grid(lambda g, rows=None, top=False, spec=spec: _columns(problem, loop, spec, g, True, rows,
+                                                                                    top), grid)
             spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
                             sp["violation_db"] <= EQUALITY_TOL_DB)
         needed, hint = (None, None) if w["violation_db"] <= EQUALITY_TOL_DB else \

@@ -69,10 +69,21 @@ def continuous_stability(plant: Plant, controller: Expression) -> Stability:
     - A dead time: the Nyquist criterion on the exact frequency response with
       a proven tail (:mod:`qft.certify.nyquist`); a Pade approximant never
       decides (it only seeds the root search for ``max_pole_real``).
+    - Large rational families (from :data:`qft.routh.BATCH_STABILITY_MIN`
+      plants, one degree, proper): the same two tests batched
+      (:func:`qft.routh.family_stability`): companion eigenvalues for the roots,
+      the exact count by the Routh array in rigorous interval arithmetic, and
+      the exact rational count above for any plant the intervals leave open.
     """
     from .certify.nyquist import family_delay_stability
+    from .routh import BATCH_STABILITY_MIN, family_stability
 
     C = controller.rational()
+    if plant.n_plants >= BATCH_STABILITY_MIN:
+        # one batch of one degree, no dead time, proper: the same verdicts and records, batched
+        fast = family_stability(plant, C, STABILITY_REL_TOL)
+        if fast is not None:
+            return fast
     rationals = [plant.rational(i) for i in range(plant.n_plants)]
     improper = any((C * r).relative_degree < 0 for r in rationals)
     if C.delay > 0 or any(r.delay > 0 for r in rationals):

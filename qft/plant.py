@@ -20,7 +20,12 @@ if TYPE_CHECKING:
 
     from .expr import Rational
 
-__all__ = ["Parameter", "Plant"]
+__all__ = ["Parameter", "Plant", "FAST_FREQRESP_MIN"]
+
+#: Plant sets evaluated at this many (plant, frequency) values or more use the
+#: batched rational form (:meth:`Plant.freqresp`); smaller ones the expression
+#: evaluator (the two agree to rounding).
+FAST_FREQRESP_MIN = 200_000
 
 
 @dataclass(frozen=True)
@@ -206,8 +211,60 @@ class Plant:
         -1j
         """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        if self.n_plants * omega.size >= FAST_FREQRESP_MIN:
+            fast = self._freqresp_rational(omega)
+            if fast is not None:
+                return fast
         out = self.expression.freqresp(omega[None, :], self.env())
         return np.broadcast_to(out, (self.n_plants, omega.size)).copy()
+
+    def _freqresp_rational(self, omega: np.ndarray) -> np.ndarray | None:
+        """``N(jw)/D(jw) e^{-jw tau}`` from the batched rational form (two real matrix products).
+
+        Used for large sets (:data:`FAST_FREQRESP_MIN` values and more): the
+        coefficients are those of :meth:`rational`, the powers ``(jw)^k`` are
+        formed once for all plants.  None (the expression evaluator is used)
+        when there is no batched rational form or a power overflows.
+        """
+        br = self.batch_rational()
+        if br is None:
+            return None
+        s = 1j * omega
+        deg = max(br.num.shape[1], br.den.shape[1]) - 1
+        with np.errstate(all="ignore"):
+            powers = s[None, :] ** np.arange(deg, -1, -1)[:, None]          # (deg + 1, m)
+            if not np.all(np.isfinite(powers)):
+                return None
+
+            def poly(c):
+                v = powers[deg + 1 - c.shape[1]:]
+                return (c @ v.real) + 1j * (c @ v.imag)
+
+            out = poly(br.num) / poly(br.den)
+            if np.any(br.delay):
+                out *= np.exp(-br.delay[:, None] * s[None, :])
+        return out
+
+    def batch_rational(self):
+        """Every plant's rational form at once (:func:`qft.batchrational.batch_rational`), or None.
+
+        Returns
+        -------
+        qft.batchrational.BatchRational or None
+            Coefficient arrays ``(n_plants, degree + 1)`` and dead times (s);
+            None when the expression needs the per-plant :meth:`rational`.
+            Computed once per plant set.
+        """
+        cache = self.__dict__.get("_batch_rational", False)
+        if cache is False:
+            from .batchrational import BatchUnsupportedError, batch_rational
+
+            try:
+                cache = batch_rational(self.expression, self.values, self.names)
+            except BatchUnsupportedError:
+                cache = None
+            object.__setattr__(self, "_batch_rational", cache)
+        return cache
 
     def parameters_of(self, index: int) -> dict[str, float]:
         """Parameter values of plant ``index`` as a dict.
