@@ -273,3 +273,59 @@ def test_sos_of_higher_order_with_delays():
     d = Discrete(num, den, sos, 0.01)
     w = np.geomspace(0.1, 300, 40)
     np.testing.assert_allclose(d.sos_freqresp(w), d.freqresp(w), rtol=1e-9)
+
+
+def test_float32_sections_keep_the_dc_gain_and_the_verdict(tmp_path):
+    # plain float32 rounding moves the prefilter's DC gain off 1 (the corridor closes at DC); the header's
+    # sections keep it, and the sampled-data loop with exactly those coefficients passes
+    from qft.export.run import float32_sections
+
+    p, design = qft.load(GATE)
+    df = discretize(design.prefilter, 400.0, "tustin")
+    plain = df.sos.astype(np.float32).astype(float)
+    kept = float32_sections(df.sos)
+    assert np.all(kept.astype(np.float32).astype(float) == kept)              # representable in float32
+    dc = lambda sos: float(np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)))  # noqa: E731
+    assert abs(dc(plain) - 1) > 1e-5 and abs(dc(kept) - 1) < 1e-7
+    assert export(tmp_path, "--target", "yaml,c").exit_code == 0
+    data = yaml.safe_load((tmp_path / "pitch_handshaped.qftexport.yaml").read_text())
+    assert data["verification"]["float32"]["check"]["passed"] is True
+    text = (tmp_path / "pitch_handshaped_qft.h").read_text()
+    body = text.split("qft_pitch_handshaped_f_sos[", 1)[1].split("{", 1)[1].split("};", 1)[0]
+    rows = np.array([float(v.strip().rstrip("f")) for v in body.replace("{", " ").replace("}", " ").split(",")
+                     if v.strip()]).reshape(-1, 5)
+    np.testing.assert_allclose(rows[:, :3], kept[:, :3], rtol=1e-8)
+
+
+@pytest.mark.skipif(shutil.which("gcc") is None, reason="gcc is not installed")
+def test_header_control_step_saturates_without_windup(tmp_path):
+    assert export(tmp_path, "--target", "c").exit_code == 0
+    prog = tmp_path / "aw.c"
+    prog.write_text(r'''
+#include <math.h>
+#include <stdio.h>
+#include "pitch_handshaped_qft.h"
+int main(void) {
+    float s[QFT_PITCH_HANDSHAPED_C_STATE_LEN] = {0}, w[QFT_PITCH_HANDSHAPED_C_STATE_LEN] = {0};
+    float umax = 0, smax = 0, wmax = 0;
+    for (int k = 0; k < 4000; ++k) {      /* 10 s of a large error */
+        float u = qft_pitch_handshaped_control_step(s, 1.0f);
+        qft_pitch_handshaped_sos_step(qft_pitch_handshaped_c_sos, w, QFT_PITCH_HANDSHAPED_C_STAGES, 1.0f);
+        if (fabsf(u) > umax) umax = fabsf(u);
+    }
+    for (int i = 0; i < QFT_PITCH_HANDSHAPED_C_STATE_LEN; ++i) {
+        if (fabsf(s[i]) > smax) smax = fabsf(s[i]);
+        if (fabsf(w[i]) > wmax) wmax = fabsf(w[i]);
+    }
+    printf("%.9g %.9g %.9g %.9g\n", umax, (double)QFT_PITCH_HANDSHAPED_U_MAX, smax, wmax);
+    return 0;
+}
+''')
+    exe = tmp_path / "aw"
+    subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-I", str(tmp_path), str(prog), "-o", str(exe)],
+                   check=True, capture_output=True)
+    umax, limit, smax, wmax = map(float, subprocess.run([str(exe)], capture_output=True, text=True,
+                                                         check=True).stdout.split())
+    # the limited controller never leaves [U_MIN, U_MAX] and its states stay where saturation began;
+    # the unlimited cascade's integrator state grew for 10 s
+    assert umax <= limit * (1 + 1e-6) and smax * 50 < wmax

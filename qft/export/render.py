@@ -170,8 +170,20 @@ def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilte
               "{", "    for (int i = 0; i < stages; ++i) {",
               "        const float *c = sos[i];", "        float *s = state + 2 * i;",
               "        float y = c[0] * x + s[0];", "        s[0] = c[1] * x - c[3] * y + s[1];",
-              "        s[1] = c[2] * x - c[4] * y;", "        x = y;", "    }", "    return x;", "}", "",
-              f"#endif /* QFT_{up}_H */", ""]
+              "        s[1] = c[2] * x - c[4] * y;", "        x = y;", "    }", "    return x;", "}", ""]
+    if torque_limit_nm is not None:
+        lines += ["/* One controller step, the torque limited to [U_MIN, U_MAX], with anti-windup by conditional",
+                  " * integration: while the computed torque is beyond a limit, the states keep their previous",
+                  " * values, so the integrator cannot wind up past the limit. */",
+                  f"static inline float qft_{low}_control_step(float *state, float e)",
+                  "{", f"    float saved[QFT_{up}_C_STATE_LEN];",
+                  f"    for (int i = 0; i < QFT_{up}_C_STATE_LEN; ++i) saved[i] = state[i];",
+                  f"    float u = qft_{low}_sos_step(qft_{low}_c_sos, state, QFT_{up}_C_STAGES, e);",
+                  f"    if (u > QFT_{up}_U_MAX || u < QFT_{up}_U_MIN) {{",
+                  f"        for (int i = 0; i < QFT_{up}_C_STATE_LEN; ++i) state[i] = saved[i];",
+                  f"        u = u > QFT_{up}_U_MAX ? QFT_{up}_U_MAX : QFT_{up}_U_MIN;", "    }",
+                  "    return u;", "}", ""]
+    lines += [f"#endif /* QFT_{up}_H */", ""]
     return "\n".join(lines)
 
 

@@ -23,7 +23,8 @@ if TYPE_CHECKING:
 
     from ..spec import Problem
 
-__all__ = ["ExportResult", "run_export", "summarize", "regressions", "TARGETS", "MAX_RATE_HZ"]
+__all__ = ["ExportResult", "run_export", "summarize", "regressions", "float32_check", "float32_sections", "TARGETS",
+           "MAX_RATE_HZ"]
 
 TARGETS = ("yaml", "c", "ardupilot", "px4")
 #: Highest loop rate accepted (Hz): far above any flight stack's 8 kHz; above
@@ -100,6 +101,87 @@ def regressions(reference: Report, other: Report) -> list[str]:
     if reference.stability.passed and not other.stability.passed:
         out.append("closed-loop stability")
     return out
+
+
+def float32_sections(sos: np.ndarray) -> np.ndarray:
+    """The sections rounded to float32 with the cascade's DC gain kept (when it is finite and not 0).
+
+    Rounding shifts the DC gain of sections with poles or zeros near ``z = 1``
+    (a prefilter with ``F(0) = 1`` loses the corridor that closes at DC).  The
+    numerator of the best-conditioned section (largest ``|sum b| / sum |b|``)
+    is rescaled by the ratio of the float64 DC gain to the rounded one and
+    rounded again; the values returned are exactly representable in float32.
+    """
+    out = sos.astype(np.float32).astype(float)
+    with np.errstate(all="ignore"):
+        dens = out[:, 3:].sum(axis=1)
+        nums = out[:, :3].sum(axis=1)
+        if np.any(dens == 0) or np.any(nums == 0):
+            return out                               # an integrator or a zero at DC: nothing to keep
+        want = float(np.prod(sos[:, :3].sum(axis=1) / sos[:, 3:].sum(axis=1)))
+        if not np.isfinite(want) or want == 0:
+            return out
+        cond = np.abs(out[:, :3].sum(axis=1)) / np.abs(out[:, :3]).sum(axis=1)
+        k = int(np.argmax(cond))
+        for _ in range(3):
+            got = float(np.prod(out[:, :3].sum(axis=1) / out[:, 3:].sum(axis=1)))
+            if not np.isfinite(got) or got == 0 or got == want:
+                break
+            out[k, :3] = (out[k, :3] * (want / got)).astype(np.float32).astype(float)
+        # then the float32 neighbours (+-4 ulps) of that numerator nearest the float64 DC gain
+        rest = float(np.prod(np.delete(out[:, :3].sum(axis=1) / out[:, 3:].sum(axis=1), k)))
+        grids = []
+        for v in out[k, :3].astype(np.float32):
+            seq = [v]
+            for _ in range(4):
+                seq.insert(0, np.nextafter(seq[0], np.float32(-np.inf)))
+                seq.append(np.nextafter(seq[-1], np.float32(np.inf)))
+            grids.append(np.array(seq, dtype=float))
+        g0, g1, g2 = np.meshgrid(*grids, indexing="ij")
+        dcs = (g0 + g1 + g2) / out[k, 3:].sum() * rest
+        j = np.unravel_index(int(np.argmin(np.abs(dcs - want))), dcs.shape)
+        out[k, :3] = [grids[0][j[0]], grids[1][j[1]], grids[2][j[2]]]
+    return out
+
+
+def float32_check(problem: Problem, reference: Report, dc, df, points: int) -> dict:
+    """The C header's float32 sections re-checked: DC gains and the sampled-data loop with them.
+
+    Returns ``{"record": dict, "lines": [str], "regressions": [str]}``; a
+    regression (a spec the float64 sections' loop met and the float32 one
+    fails) makes the export fail: the filter is too ill-conditioned for
+    float32 in direct form (poles or zeros near ``z = 1``).
+    """
+    from scipy.signal import sos2tf
+
+    from .discretize import Discrete
+
+    def quantized(d):
+        sos = float32_sections(d.sos)
+        num, den = sos2tf(sos)
+        while num.size > 1 and den.size > 1 and num[-1] == 0 and den[-1] == 0:
+            num, den = num[:-1], den[:-1]            # the padding sos2tf adds to both (a common z factor)
+        return Discrete(num, den, sos, d.dt)
+
+    def dc_gain(sos):
+        with np.errstate(all="ignore"):
+            return float(np.prod([row[:3].sum() / row[3:].sum() for row in sos]))
+
+    dq = quantized(dc)
+    dfq = quantized(df) if df is not None else None
+    rep = check_design(problem, SampledDataLoop(dq, dfq), points)
+    reg = regressions(reference, rep)
+    record = {"check": summarize(rep), "regressions": reg}
+    lines = [f"float32 header coefficients: sampled-data loop {'PASS' if rep.passed else 'FAIL'}"
+             + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB" for s in rep.specs)]
+    if df is not None:
+        f64, f32 = dc_gain(df.sos), dc_gain(dfq.sos)  # type: ignore[union-attr]
+        record["prefilter_dc_gain"] = {"float64": f64, "float32": f32}
+        lines.append(f"  prefilter DC gain {f32:.9g} in float32 ({f64:.9g} in float64)")
+    if reg:
+        lines.append("  the float32 sections fail what the float64 ones met: ill-conditioned in float32 direct form "
+                     "(run the filter in double precision, or at a lower rate)")
+    return {"record": json_clean(record), "lines": lines, "regressions": reg}
 
 
 @dataclass(frozen=True)
@@ -308,6 +390,13 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         "limits": {"torque_max_nm": torque_limit,
                    "note": "full-scale torque of the vehicle block" if torque_limit else "no vehicle block"},
     }
+    if "c" in targets:
+        # the header's float32 coefficients: the sampled-data verdict and the DC gains recomputed with them
+        q = float32_check(problem, cont, dc, df, points)
+        data["verification"]["float32"] = q["record"]
+        lines.extend(q["lines"])
+        if q["regressions"]:
+            failures["c_float32"] = q["regressions"]
     if "yaml" in targets:
         import json
 
@@ -320,7 +409,11 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
 
         rng = np.random.default_rng(20161)
         x = np.round(rng.uniform(-0.1, 0.1, 240), 6)
-        files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dc, df, torque_limit, x, sosfilt(dc.sos, x),
+        from dataclasses import replace as _replace
+
+        dc32 = _replace(dc, sos=float32_sections(dc.sos))
+        df32 = None if df is None else _replace(df, sos=float32_sections(df.sos))
+        files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dc32, df32, torque_limit, x, sosfilt(dc.sos, x),
                                           None if df is None else sosfilt(df.sos, x))
     passed = cont.passed and not any(failures.values())
     if any(failures.values()):

@@ -224,6 +224,31 @@ verification:
     px4:
     - stability (margin +0.32 -> -2.71 dB)
     - tracking (margin +0.00 -> -63.51 dB)
+  float32:
+    check:
+      passed: true
+      controller: discrete controller at 400 Hz (with zero-order hold)
+      specs:
+        stability:
+          passed: true
+          margin_db: 0.2972702654572312
+          design_margin_db: 1.8540882003442123
+        tracking:
+          passed: true
+          margin_db: 6.785724552627201e-09
+          design_margin_db: 8.885538420680955
+        input_disturbance:
+          passed: true
+          margin_db: 9.241026200898844
+          design_margin_db: 9.409609993068736
+      stability:
+        passed: true
+        unstable: 0
+      design_frequencies_passed: true
+    regressions: []
+    prefilter_dc_gain:
+      float64: 1.0
+      float32: 1.0
 limits:
   torque_max_nm: 2.272854740981482
   note: full-scale torque of the vehicle block

@@ -12,13 +12,13 @@
 /* c: 2 sections, direct form II transposed; rows b0 b1 b2 a1 a2 with
  * y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y  (scipy sign convention) */
 static const float qft_pitch_handshaped_c_sos[2][5] = {
-    {2687.80184f, -5295.56988f, 2608.36382f, -0.909090909f, 0.20661157f},
-    {1.0f, -0.997503121f, 0.0f, -1.0f, 0.0f},
+    {2687.80176f, -5295.56982f, 2608.36377f, -0.909090936f, 0.206611574f},
+    {1.0f, -0.997503102f, 0.0f, -1.0f, 0.0f},
 };
 /* c for CMSIS-DSP arm_biquad_cascade_df2T_f32: {b0, b1, b2, -a1, -a2} per stage */
 static const float qft_pitch_handshaped_c_cmsis[10] = {
-    2687.80184f, -5295.56988f, 2608.36382f, 0.909090909f, -0.20661157f,
-    1.0f, -0.997503121f, 0.0f, 1.0f, -0.0f,
+    2687.80176f, -5295.56982f, 2608.36377f, 0.909090936f, -0.206611574f,
+    1.0f, -0.997503102f, 0.0f, 1.0f, -0.0f,
 };
 
 /* Prefilter F: applied to the reference r before the error is formed. */
@@ -26,11 +26,11 @@ static const float qft_pitch_handshaped_c_cmsis[10] = {
 /* f: 1 sections, direct form II transposed; rows b0 b1 b2 a1 a2 with
  * y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y  (scipy sign convention) */
 static const float qft_pitch_handshaped_f_sos[1][5] = {
-    {0.00248138958f, -0.00275709953f, 0.000643323224f, -1.9604203f, 0.960787918f},
+    {0.00248157978f, -0.00275731133f, 0.000643373001f, -1.96042025f, 0.960787892f},
 };
 /* f for CMSIS-DSP arm_biquad_cascade_df2T_f32: {b0, b1, b2, -a1, -a2} per stage */
 static const float qft_pitch_handshaped_f_cmsis[5] = {
-    0.00248138958f, -0.00275709953f, 0.000643323224f, 1.9604203f, -0.960787918f,
+    0.00248157978f, -0.00275731133f, 0.000643373001f, 1.96042025f, -0.960787892f,
 };
 
 /* Test vector: input and expected controller output (scipy sosfilt, zero initial state). */
@@ -174,6 +174,21 @@ static inline float qft_pitch_handshaped_sos_step(const float (*sos)[5], float *
         x = y;
     }
     return x;
+}
+
+/* One controller step, the torque limited to [U_MIN, U_MAX], with anti-windup by conditional
+ * integration: while the computed torque is beyond a limit, the states keep their previous
+ * values, so the integrator cannot wind up past the limit. */
+static inline float qft_pitch_handshaped_control_step(float *state, float e)
+{
+    float saved[QFT_PITCH_HANDSHAPED_C_STATE_LEN];
+    for (int i = 0; i < QFT_PITCH_HANDSHAPED_C_STATE_LEN; ++i) saved[i] = state[i];
+    float u = qft_pitch_handshaped_sos_step(qft_pitch_handshaped_c_sos, state, QFT_PITCH_HANDSHAPED_C_STAGES, e);
+    if (u > QFT_PITCH_HANDSHAPED_U_MAX || u < QFT_PITCH_HANDSHAPED_U_MIN) {
+        for (int i = 0; i < QFT_PITCH_HANDSHAPED_C_STATE_LEN; ++i) state[i] = saved[i];
+        u = u > QFT_PITCH_HANDSHAPED_U_MAX ? QFT_PITCH_HANDSHAPED_U_MAX : QFT_PITCH_HANDSHAPED_U_MIN;
+    }
+    return u;
 }
 
 #endif /* QFT_PITCH_HANDSHAPED_H */
