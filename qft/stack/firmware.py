@@ -45,6 +45,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ..errors import ExportError
+from ..export.loops import zoh
 from ..loop import Loop
 from ..report import PlantStability, Stability, UnstablePlant
 from .filters import Filter, gain, series
@@ -171,11 +172,6 @@ def _stack_outputs(systems):
     return A, B, C, D
 
 
-def _zoh(omega, dt):
-    x = np.asarray(omega, dtype=float) * dt
-    return np.exp(-0.5j * x) * np.sinc(x / (2 * math.pi))
-
-
 @dataclass(frozen=True)
 class FirmwareLoop(Loop):
     """A stack's attitude loop: gyro path, rate controller, delay, hold and torque scale.
@@ -267,7 +263,7 @@ class FirmwareLoop(Loop):
 
     def _output(self, omega):
         w = np.asarray(omega, dtype=float)
-        return self.torque_per_unit_nm * _zoh(w, self.dt) * np.exp(-1j * w * self.delay_samples * self.dt)
+        return self.torque_per_unit_nm * zoh(w, self.dt) * np.exp(-1j * w * self.delay_samples * self.dt)
 
     def controller_response(self, omega) -> np.ndarray:
         """``C_y(j w)``, N m per rad of angle, with the hold, delay and torque scale."""
