@@ -72,7 +72,7 @@ def main(repeats=30):
     rows = [
         ("edit the gain (page: model, guidance, widgets, plots)", t_gain, TARGET_EDIT_MS),
         ("edit a zero's corner (page)", t_zero, TARGET_EDIT_MS),
-        ("add a real zero, then undo it (page, two edits, rows rebuilt)", t_add, 2 * TARGET_EDIT_MS),
+        ("add a real zero, then undo it (page, two edits, rows relabelled)", t_add, 2 * TARGET_EDIT_MS),
         ("edit a zero + view, model only (no Bokeh)", t_model, TARGET_EDIT_MS),
         ("dense check button", t_dense, TARGET_DENSE_MS),
         ("prefilter pane |F T| envelopes (next tick)", t_pref, None),

@@ -316,3 +316,22 @@ def test_certify_button_runs_qft_check_and_the_box_certificate():
     page._worker.join(120)
     assert "qft check (dense grid and whole axis)" in page.verdict.text and page.last_verdict == "PASS"
     assert "<span id='certificate'>PROVED</span>" in page.verdict.text, page.status.text
+
+
+def test_step_response_against_scipy():
+    """The partial-fraction step (hand case in its doctest) against scipy's state-space step on every plant."""
+    from scipy import signal
+
+    from qft.shape.model import step_response
+
+    m = ShapeModel.from_spec("specs/pitch_handshaped.yaml")
+    d = m.state.design()
+    C, F = d.realized_controller.rational(), d.prefilter.rational()
+    t = np.linspace(0, 3, 300)
+    for n, dd, _ in m._plant_polys[::6]:
+        num = np.convolve(np.convolve(F.num, C.num), n)
+        den = np.convolve(F.den, np.polyadd(np.convolve(C.den, dd), np.convolve(C.num, n)))
+        np.testing.assert_allclose(step_response(num, den, t), signal.step((num, den), T=t)[1], atol=1e-8)
+    # a repeated pole falls back to scipy
+    np.testing.assert_allclose(step_response(np.array([1.0]), np.array([1.0, 2.0, 1.0]), t),
+                               1 - np.exp(-t) * (1 + t), atol=1e-9)

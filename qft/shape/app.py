@@ -49,7 +49,7 @@ from ..errors import QFTError
 from ..realize import ROLLOFFS
 from .chart import forbidden_quads
 from .elements import KINDS, POSITIVE_FIELDS, ShapeEditError, fields
-from .model import CONTROLLER, PREFILTER, ShapeModel
+from .model import CONTROLLER, PREFILTER, ShapeModel, step_response
 
 __all__ = ["ShapePage", "build_document", "CONTROLLER_ROWS", "PREFILTER_ROWS"]
 
@@ -605,8 +605,6 @@ class ShapePage:
                                   if over[k] > 1e-6 else f"inside, closest {-over[k]:.2f} dB at {w[k]:.4g} rad/s"))
 
     def _draw_step(self) -> None:
-        from scipy import signal
-
         m = self.model
         tracking = [s for s in m.problem.specs if s.type == "tracking"]
         if not tracking or m.state.prefilter is None:
@@ -625,14 +623,13 @@ class ShapePage:
         poles = np.r_[np.roots(tl.den), np.roots(tu.den)]
         slow = np.abs(poles.real[poles.real < 0]).min() if np.any(poles.real < 0) else 1.0
         t = np.linspace(0, 8.0 / slow, 400)
-        lo = signal.step((tl.num, tl.den), T=t)[1]
-        up = signal.step((tu.num, tu.den), T=t)[1]
+        lo, up = step_response(tl.num, tl.den, t), step_response(tu.num, tu.den, t)
         xs, ys, worst = [], [], -math.inf
         for n, dd, _ in m._plant_polys:
             num = np.convolve(np.convolve(Fr.num, Cr.num), n)
             den = np.convolve(Fr.den, np.polyadd(np.convolve(Cr.den, dd), np.convolve(Cr.num, n)))
             try:
-                y = signal.step((num, den), T=t)[1]
+                y = step_response(num, den, t)
             except (ValueError, np.linalg.LinAlgError):
                 continue
             xs.append(t)

@@ -50,8 +50,8 @@ if TYPE_CHECKING:
     from ..report import Report
     from ..spec import Problem
 
-__all__ = ["ShapeState", "DesignRow", "LoopView", "ShapeModel", "margin_db", "max_pole_real", "CONTROLLER",
-           "PREFILTER"]
+__all__ = ["ShapeState", "DesignRow", "LoopView", "ShapeModel", "margin_db", "max_pole_real", "step_response",
+           "CONTROLLER", "PREFILTER"]
 
 CONTROLLER, PREFILTER = "controller", "prefilter"
 #: Longest undo history kept (states).
@@ -174,6 +174,35 @@ def fast_stabilizing_gains(num: np.ndarray, den: np.ndarray,
             else:
                 out.append((float(a), float(b)))
     return out
+
+
+def step_response(num: np.ndarray, den: np.ndarray, t_s: np.ndarray) -> np.ndarray:
+    """Unit-step response of a proper ``num/den`` at the times ``t_s`` (s), by partial fractions.
+
+    ``y(t) = H(0) + sum_k R_k exp(p_k t) / p_k`` over the simple poles ``p_k``
+    (``R_k = num(p_k) / den'(p_k)``); with a repeated pole, or a pole at the
+    origin, scipy's state-space step is used instead.
+
+    Example
+    -------
+    A first-order lag ``1/(s + 1)`` reaches ``1 - 1/e`` at t = 1 s:
+
+    >>> round(float(step_response(np.array([1.0]), np.array([1.0, 1.0]), np.array([1.0]))[0]), 6)
+    0.632121
+    """
+    num, den = np.trim_zeros(np.asarray(num, float), "f"), np.trim_zeros(np.asarray(den, float), "f")
+    p = np.roots(den)
+    scale = max(1.0, float(np.abs(p).max())) if p.size else 1.0
+    gaps = np.abs(p[:, None] - p[None, :]) + np.eye(p.size) * scale if p.size else np.zeros((0, 0))
+    if p.size and (np.abs(p).min() < 1e-9 * scale or gaps.min() < 1e-6 * scale):
+        from scipy import signal
+
+        return np.asarray(signal.step((num, den), T=t_s)[1])
+    h0 = num[-1] / den[-1]
+    R = np.polyval(num, p) / np.polyval(np.polyder(den), p)
+    with np.errstate(over="ignore", invalid="ignore"):
+        y = h0 + (np.exp(np.outer(t_s, p)) @ (R / p)).real
+    return np.asarray(y, float)
 
 
 @dataclass(frozen=True)
