@@ -23,7 +23,8 @@ if TYPE_CHECKING:
     from .templates import TemplateSet
     from .timedomain import TimeValidation
 
-__all__ = ["new_axes", "plot_templates", "plot_bounds", "plot_nichols"]
+__all__ = ["new_axes", "plot_templates", "plot_bounds", "plot_nichols", "nichols_figures", "time_figures",
+           "plot_step_envelope", "plot_trajectories", "plot_time_series", "plot_all_cases", "mark_worst_excursion"]
 
 
 #: Fixed margins of the charts with a legend on the right (figure fractions): a constrained layout
@@ -534,9 +535,10 @@ def plot_trajectories(hist: dict[str, np.ndarray], ax: Axes | None = None, title
     # waypoints: where the desired path turns
     xd, yd = np.asarray(hist["xd"][0]), np.asarray(hist["yd"][0])
     d = np.c_[np.diff(xd), np.diff(yd)]
-    heading = np.arctan2(d[:, 1], d[:, 0])
-    moving = np.hypot(d[:, 0], d[:, 1]) > 1e-9
-    turn = np.flatnonzero(moving[1:] & moving[:-1] & (np.abs(np.angle(np.exp(1j * np.diff(heading)))) > 0.5)) + 1
+    moving = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) > 1e-9)
+    heading = np.arctan2(d[moving, 1], d[moving, 0])
+    # a turn between consecutive moving steps (the set point may pause at a corner)
+    turn = moving[1:][np.abs(np.angle(np.exp(1j * np.diff(heading)))) > 0.5] if moving.size > 1 else moving[:0]
     wp = np.r_[0, turn, xd.size - 1]
     ax.plot(xd[wp], yd[wp], "s", ms=7, mfc="white", mec="k", zorder=4, label="waypoints")
     ax.plot([], [], color=cmap(0.5), label=f"actual, all {n} flown configurations")
@@ -650,8 +652,11 @@ def plot_all_cases(hist: dict[str, np.ndarray], key: str, ax: Axes | None = None
     return _finish(ax, "time (s)", ylabel, title, legend=False)
 
 
-def _mark_worst(ax: Axes, t: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
-    """Ring the largest excursion outside the envelope and write its size (fraction of the step)."""
+def mark_worst_excursion(ax: Axes, t: np.ndarray, y: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> None:
+    """Ring the largest excursion of ``y`` (cases x times) outside ``[lower, upper]`` on ``ax`` and write its size.
+
+    The size is a fraction of the step; nothing is drawn when every case stays inside.
+    """
     exc = np.maximum(y - upper[None, :], lower[None, :] - y)
     i, j = np.unravel_index(np.argmax(exc), exc.shape)
     if exc[i, j] <= 0:
@@ -702,7 +707,7 @@ def time_figures(tv: TimeValidation) -> dict[str, Figure | SubFigure]:
     t, y, lo, up = tv.t[:cut], tv.responses[:, :cut], tv.lower[:cut], tv.upper[:cut]
     plot_step_envelope(t, y, lo, up, ax=ax,
                        title=f"step responses of F T, {tv.n_plants} plants, against the TL/TU steps: {verdict}")
-    _mark_worst(ax, t, y, lo, up)
+    mark_worst_excursion(ax, t, y, lo, up)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("output / reference step (-)")
     if long:
