@@ -24,6 +24,7 @@ webdriver = pytest.importorskip("selenium.webdriver")
 
 from selenium.common.exceptions import WebDriverException  # noqa: E402
 from selenium.webdriver.chrome.service import Service  # noqa: E402
+from selenium.webdriver.common.actions.action_builder import ActionBuilder  # noqa: E402
 from selenium.webdriver.common.keys import Keys  # noqa: E402
 from selenium.webdriver.support.ui import WebDriverWait  # noqa: E402
 
@@ -42,6 +43,16 @@ walk(document); return out;"""
 #: Text of a Bokeh Div (its markup lives in the host's shadow root).
 TEXT = """const h = arguments[0]; const r = h.shadowRoot || h;
 return Array.from(r.children).filter(c => !['STYLE', 'LINK'].includes(c.tagName)).map(c => c.textContent).join('');"""
+#: A named ColumnDataSource's x, y, label columns as the page holds them.
+SOURCE = """for (const m of Bokeh.documents[0].all_models) {
+  if (m.name === arguments[0])
+    return {x: Array.from(m.data.x), y: Array.from(m.data.y), label: Array.from(m.data.label)}; }
+return null;"""
+#: Viewport pixel of a Nichols-chart point (phase deg, dB).
+SCREEN = """const [x, y] = [arguments[0], arguments[1]]; let pv = null;
+for (const v of Bokeh.index.all_views()) { if (v.model.name === 'nichols' && v.frame) { pv = v; } }
+const r = pv.canvas_view.el.getBoundingClientRect();
+return [pv.frame.x_scale.compute(x) + r.left, pv.frame.y_scale.compute(y) + r.top];"""
 #: The nominal loop's magnitudes as the page holds them.
 LOOP_Y = """
 const doc = Bokeh.documents[0];
@@ -165,6 +176,27 @@ def test_shape_page_end_to_end(browser, tmp_path):
         click(d, ".qft-undo")
         WebDriverWait(d, WAIT_S).until(lambda d: len(visible_rows(d)) == n_rows)
         assert text(d, ".qft-summary").count("(s/") == 3 and margins(d) == after
+
+        # drag the zero at 4.25 rad/s along the loop onto the loop's 10 rad/s point, then undo
+        h, p = d.execute_script(SOURCE, "handles"), d.execute_script(SOURCE, "points")
+        k = h["label"].index("3:real_zero")
+        j = [lab.split()[0] for lab in p["label"]].index("10")
+        x0, y0 = d.execute_script(SCREEN, h["x"][k], h["y"][k])
+        x1, y1 = d.execute_script(SCREEN, p["x"][j], p["y"][j])
+        ab = ActionBuilder(d)
+        ab.pointer_action.move_to_location(int(x0), int(y0))
+        ab.pointer_action.pointer_down()
+        for f in (0.25, 0.5, 0.75, 1.0):
+            ab.pointer_action.move_to_location(int(x0 + f * (x1 - x0)), int(y0 + f * (y1 - y0)))
+        ab.pointer_action.pointer_up()
+        ab.perform()
+        WebDriverWait(d, WAIT_S).until(lambda d: "drag controller[3]: ok" in text(d, ".qft-status"))
+        w = float(inner(d, ".qft-controller-3-f0", "input").get_attribute("value"))
+        assert 9.0 < w < 11.0, w                  # within the pixel rounding of the 10 rad/s point
+        click(d, ".qft-undo")
+        WebDriverWait(d, WAIT_S).until(
+            lambda d: inner(d, ".qft-controller-3-f0", "input").get_attribute("value") == "4.25348")
+        assert margins(d) == after
 
         # the dense check: a verdict and the worst points marked
         click(d, ".qft-dense")

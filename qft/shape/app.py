@@ -216,7 +216,7 @@ class ShapePage:
                               x_axis_label="open-loop phase (deg)", y_axis_label="open-loop gain (dB)",
                               tools="pan,wheel_zoom,box_zoom,reset,save", active_scroll="wheel_zoom",
                               title="Nichols chart: bounds (solid: stay above, dashed: stay below), nominal loop",
-                              css_classes=["qft-nichols"], output_backend="canvas")
+                              css_classes=["qft-nichols"], output_backend="canvas", name="nichols")
         # few renderers: every model of the document is walked when a row of widgets is added
         mx, my, mlx, mly, mlt = [], [], [], [], []
         for mc in m_circles():
@@ -255,7 +255,7 @@ class ShapePage:
         legend = Legend(items=items, click_policy="hide", label_text_font_size="8pt", spacing=0, padding=4,
                         location="bottom_left")
         self.nichols.add_layout(legend)
-        self.points = ColumnDataSource(dict(x=[], y=[], label=[], colour=[], needed=[]))
+        self.points = ColumnDataSource(dict(x=[], y=[], label=[], colour=[], needed=[]), name="points")
         pts = self.nichols.scatter("x", "y", source=self.points, size=8, color="colour", line_color="black")
         self.nichols.add_layout(LabelSet(x="x", y="y", text="label", source=self.points, x_offset=6, y_offset=2,
                                          text_font_size="8pt"))
@@ -264,7 +264,7 @@ class ShapePage:
         self.nichols.scatter("x", "y", source=self.worst, marker="x", size=16, line_width=3, color="#d62728")
         self.nichols.add_layout(LabelSet(x="x", y="y", text="label", source=self.worst, x_offset=8, y_offset=-14,
                                          text_font_size="8pt", text_color="#d62728"))
-        self.handles = ColumnDataSource(dict(x=[], y=[], label=[], index=[]))
+        self.handles = ColumnDataSource(dict(x=[], y=[], label=[], index=[]), name="handles")
         hr = self.nichols.scatter("x", "y", source=self.handles, marker="square", size=11, fill_color="#ff7f0e",
                                   line_color="black", fill_alpha=0.8)
         self.nichols.add_layout(LabelSet(x="x", y="y", text="label", source=self.handles, x_offset=-6, y_offset=8,
@@ -272,6 +272,7 @@ class ShapePage:
         drag = PointDrawTool(renderers=[hr], add=False, drag=True, description="drag an element's marker")
         self.nichols.add_tools(drag)
         self.nichols.toolbar.active_tap = drag
+        self.nichols.toolbar.active_drag = drag        # dragging moves markers; pan from the toolbar or zoom
         self.handles.on_change("data", self._on_drag)
 
         # Bode and step panes
