@@ -436,7 +436,15 @@ def admissible_gain(problem, loop) -> GainSet:
     if controller is None or not hasattr(controller, "rational") or getattr(loop, "kind", "") != "continuous":
         return GainSet(None, f"not computed for a {getattr(loop, 'kind', 'non-continuous')} loop")
     C = controller.rational()
-    rationals = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+    batch = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
+    if batch is not None:
+        # every plant's coefficients at once (cached on the plant set; the checker's stability uses them too)
+        from .expr import Rational
+
+        rationals = [Rational(np.trim_zeros(n, "f"), np.trim_zeros(d, "f"), float(t))
+                     for n, d, t in zip(batch.num, batch.den, batch.delay)]
+    else:
+        rationals = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
     if C.delay > 0 or any(r.delay > 0 for r in rationals):
         return GainSet(None, "a dead time in the loop: the stabilizing gain set is not computed exactly")
     df = design_frequency_gains(problem, loop)
