@@ -217,6 +217,24 @@ def _upper_envelope_mask(q, psi):
     return ~never & (np.maximum(lower, 0.0) <= upper + slack * (1.0 + np.abs(upper))) & (upper > -slack)
 
 
+def _upper_envelope_rows(q, psi):
+    """:func:`_upper_envelope_mask` of one phase per row: ``q`` ``(G, H)``, ``psi`` ``(G,)`` -> ``(G, H)``.
+
+    The same formulas, the phase of row ``g`` for the lines of row ``g``.
+    """
+    A = 2.0 * (q.real * np.cos(psi)[:, None] + q.imag * np.sin(psi)[:, None])   # (G, H)
+    B = np.abs(q) ** 2
+    dA = A[:, :, None] - A[:, None, :]                     # A_k - A_j
+    dB = B[:, None, :] - B[:, :, None]                     # B_j - B_k
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t = dB / dA
+    slack = (1e-9 * (np.abs(B).max(axis=1) + 1.0))[:, None]
+    lower = np.where(dA > 0, t, -np.inf).max(axis=2)
+    upper = np.where(dA < 0, t, np.inf).min(axis=2)
+    never = ((dA == 0) & (dB > slack[:, :, None])).any(axis=2)
+    return ~never & (np.maximum(lower, 0.0) <= upper + slack * (1.0 + np.abs(upper))) & (upper > -slack)
+
+
 def _lexi(real, imag):
     """Complex keys ``real + j imag`` (numpy orders complex numbers lexicographically)."""
     z = np.empty(np.shape(real), dtype=complex)
@@ -471,6 +489,9 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
     if prune and not own_phase and psi.size >= PRUNE_MIN_PHASES:
         return _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours)
+    if own_phase and P.shape[0] * n_groups * max(len(hulls[0]) if hulls is not None and len(hulls) else 1, 1) \
+            <= BLOCK_VALUES:
+        return _own_phase_pieces(spec_type, P, P0, W, psi, hulls)
     m = 1 if own_phase else psi.size
     low, high = np.zeros(n_groups * m), np.full(n_groups * m, np.inf)
     holes: list = []
@@ -529,6 +550,46 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     else:
         holes_out = (np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))
     return low, high, holes_out
+
+
+def _own_phase_pieces(spec_type, P, P0, W, psi, hulls):
+    """:func:`spec_pieces` with ``own_phase`` in one pass (every frequency's rows at once).
+
+    The same rows in the same order as the per-frequency loop of
+    :func:`spec_pieces` (so the same endpoints, bit for bit), evaluated by
+    one call of :func:`_pieces` instead of one per frequency: the loop
+    shaping evaluates this thousands of times on a few hundred frequencies.
+    """
+    n, G = P.shape
+    if spec_type == TRACKING:
+        R = P / P0[None, :]
+        Q = 1.0 / R
+        ks = [hull_vertices(Q[:, g]) if hulls is None else np.asarray(hulls[g]) for g in range(G)]
+        H = max(k.size for k in ks)
+        # hull vertices of every frequency, padded with copies of the first (a copy changes no envelope)
+        kpad = np.array([np.r_[k, np.full(H - k.size, k[0])] for k in ks])          # (G, H)
+        valid = np.arange(H)[None, :] < np.array([k.size for k in ks])[:, None]
+        env = _upper_envelope_rows(Q[kpad, np.arange(G)[:, None]], psi) & valid    # (G, H)
+        gg, hh = np.nonzero(env)                         # group major, then hull order: the loop's order
+        kk = kpad[gg, hh]
+        cnt = np.bincount(gg, minlength=G)
+        # rows (i, k) of group g: i major, k minor
+        group = np.repeat(np.arange(G), n * cnt)
+        start = np.r_[0, np.cumsum(cnt)[:-1]]
+        off = np.arange(group.size) - np.repeat(np.r_[0, np.cumsum(n * cnt)[:-1]], n * cnt)
+        i = off // np.maximum(cnt[group], 1)
+        kr = kk[start[group] + off % np.maximum(cnt[group], 1)]
+        ri, rk = R[i, group], R[kr, group]
+        A, B, C, D = ri, ri * rk, rk, ri * rk
+    else:
+        kind = SPEC_TABLE.get(spec_type)
+        if kind is None or kind.coefficients is None:
+            raise ValueError(f"unknown spec type {spec_type!r}")
+        r = P / P0[None, :]
+        A, B, C, D = (np.broadcast_to(x, P.shape).T.ravel() for x in kind.coefficients(P, P0[None, :], r))
+        group = np.repeat(np.arange(G), n)
+    low, high, holes = _pieces(A, B, C, D, W[group], psi, group, G, None, row_phase=True)
+    return low, high, holes
 
 
 def _sparse_pieces(a, c, K, psi, seg, n_seg):

@@ -71,6 +71,7 @@ class _Problem:
                  dense_tracking=True, spec_margin_db=0.0, realization=None):
         self.problem = problem
         self.realization = realization
+        self.memo: dict = {}            # shape text -> [realized shape, its rational form]: each computed once
         w = problem.frequencies
         self.groups = []
         if dense:
@@ -194,7 +195,7 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     [(2.0, inf)]
     """
     pre = _pre or _Problem(problem, dense, realization=realization)
-    shape = _realize(pre.realization, shape_expr)
+    shape = _realized(pre, shape_expr)[0]
     los, his = [], []
     for spec, omega, P, W, hulls in pre.groups:
         g = shape.freqresp(omega) * P[0]
@@ -295,9 +296,26 @@ class ControllerDesign:
         return self.structure.instantiate(self.free_values, self.gain).to_yaml()
 
 
+def _realized(pre, shape_expr):
+    """``[realized shape, its rational form or None]`` of ``shape_expr``, built once per shape and search."""
+    hit = pre.memo.get(shape_expr.text)
+    if hit is None:
+        if len(pre.memo) > 20_000:
+            pre.memo.clear()
+        hit = pre.memo[shape_expr.text] = [_realize(pre.realization, shape_expr), None]
+    return hit
+
+
+def _realized_rational(pre, shape_expr):
+    hit = _realized(pre, shape_expr)
+    if hit[1] is None:
+        hit[1] = hit[0].rational()
+    return hit[1]
+
+
 def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage)
-    real = _realize(pre.realization, shape_expr).rational()
+    real = _realized_rational(pre, shape_expr)
     for a, b in pieces[:6]:
         k = a if a > 0 else None
         if k is None:
@@ -431,8 +449,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         if k is None:
             val = 1e3 + (cov[0] if cov else 0.0)
         else:
-            hf, _ = high_frequency_gain(_realize(design.realization, shape))
-            val = math.log10(k * abs(hf))
+            real = _realized_rational(pre, shape)           # lim s^r C(s) of the realized shape
+            val = math.log10(k * abs(float(real.num[0] / real.den[0])))
         cache[key] = val
         return val
 
