@@ -111,7 +111,7 @@ def test_stability_flags_agree_with_the_exact_test():
         [(round(a, 6), round(b, 6)) for a, b in admissible_gain(prob, m.loop()).intervals]
     m.set_field(CONTROLLER, 0, "k", "7")
     v = m.view()
-    assert not v.stable and v.n_unstable == 1
+    assert not v.stable and v.n_unstable == 1 and v.unstable_plants == ({},)
     assert not m.loop().stability(prob.plant).passed          # the exact test agrees
 
 

@@ -522,8 +522,10 @@ class ShapePage:
                                 for lo, hi in v.gain_band)
         else:
             band, band_db = "none", v.gain_band_note or ""
+        which = "; ".join(", ".join(f"{k}={x:.4g}" for k, x in p.items()) for p in v.unstable_plants)
         stab = (f"<span style='color:#070'>all {v.n_plants} plants stable</span>" if v.stable else
-                f"<span style='color:#c00'>{v.n_unstable} of {v.n_plants} plants unstable</span>")
+                f"<span style='color:#c00'>{v.n_unstable} of {v.n_plants} plants unstable</span> "
+                f"({html.escape(which)}{' ...' if v.n_unstable > len(v.unstable_plants) else ''})")
         hf = "-" if v.hf_gain is None else f"{v.hf_gain:.6g} ({20 * math.log10(abs(v.hf_gain)):.2f} dB), " \
                                            f"relative degree {v.relative_degree}"
         df = ("<span style='color:#070'>every design frequency passes</span>" if v.design_frequencies_passed

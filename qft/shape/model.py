@@ -272,6 +272,7 @@ class LoopView:
     relative_degree: int | None
     controller_text: str
     realized_text: str
+    unstable_plants: tuple = ()    # parameters of (up to 5 of) the unstable plants
 
     @property
     def design_frequencies_passed(self) -> bool:
@@ -345,6 +346,7 @@ class ShapeModel:
         self._has_delay = any(d for _, _, d in self._plant_polys)
         self.history: list[ShapeState] = [self._initial_state(design)]
         self._coalesce: Any = None
+        self._unstable: tuple = ()
         self.position = 0
         self._views: dict[ShapeState, LoopView] = {}
         self._stab_cache: dict[tuple, list[tuple[float, float]]] = {}
@@ -647,7 +649,8 @@ class ShapeModel:
         hf, rd = float(rat.num[0] / rat.den[0]), int(rat.relative_degree)
         ph, mg = _loop_curve(self._loop_dense(st))
         v = LoopView(self.omega_dense, ph, mg, tuple(rows), tuple(band), note, stab[0], stab[1],
-                     self.problem.plant.n_plants, stab[2], hf, rd, st.controller_text, realized.text)
+                     self.problem.plant.n_plants, stab[2], hf, rd, st.controller_text, realized.text,
+                     self._unstable if not stab[0] else ())
         if len(self._views) > 64:
             self._views.clear()
         self._views[st] = v
@@ -695,10 +698,12 @@ class ShapeModel:
         """Closed-loop stability of every plant (float roots; ``qft check`` decides it exactly)."""
         if r.delay or self._has_delay:
             st = ContinuousLoop(self._realized(self.state)).stability(self.problem.plant)
+            self._unstable = tuple(u.parameters for u in st.unstable_plants[:5])
             return st.passed, len(st.unstable_plants), float(st.max_pole_real)
         re = max_pole_real(_char_polys(np.asarray(r.num, float), np.asarray(r.den, float),
                                        [(n, d) for n, d, _ in self._plant_polys]), np.ones(1))[0]
         bad = ~(re < -1e-9)
+        self._unstable = tuple(self.problem.plant.parameters_of(int(i)) for i in np.flatnonzero(bad)[:5])
         return not bad.any(), int(bad.sum()), float(re.max())
 
     # ---------------------------------------------------------------- checks
