@@ -149,12 +149,13 @@ def _auto_stack(problem, design: Design, time_budget_s, seed, dense, points, pro
     return AutoDesign(designed, info, header + yaml.safe_dump(data, sort_keys=False, width=100), tuple(lines))
 
 
-#: A free parameter within this factor (log scale) of an end of its range counts as on the limit.
-RANGE_LIMIT_REL = 1e-3
+#: A free parameter within this share of its range's width (on the log scale the search uses) of an end
+#: counts as on the limit: 1 % of [0.1, 10] rad/s is a factor 1.047.
+RANGE_LIMIT_REL = 0.01
 
 
 def range_limits(structure, free_values) -> list[dict]:
-    """The free parameters that ended on (within 0.1 % of) an end of their search range.
+    """The free parameters that ended on an end of their search range (within 1 % of its log width).
 
     Parameters
     ----------
@@ -182,8 +183,9 @@ def range_limits(structure, free_values) -> list[dict]:
         e = structure.elements[i]
         fields = ELEMENTS.get(e.kind, ())
         name = f"{e.kind}.{fields[j]}" if len(fields) > 1 and j < len(fields) else e.kind
-        end = "lower" if v <= free.lo * (1 + RANGE_LIMIT_REL) else "upper" if v >= free.hi * (1 - RANGE_LIMIT_REL) \
-            else None
+        width = math.log(free.hi / free.lo)
+        end = "lower" if math.log(v / free.lo) <= RANGE_LIMIT_REL * width else \
+            "upper" if math.log(free.hi / v) <= RANGE_LIMIT_REL * width else None
         if end is not None:
             out.append({"key": f"controller[{i}].{name}", "value": float(v), "lo": free.lo, "hi": free.hi,
                         "end": end})
