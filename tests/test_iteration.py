@@ -110,3 +110,6 @@ def test_range_limit_flag():
     assert len(flags) == len(lows) and all(f["end"] == "lower" for f in flags)
     mid = [(f.lo * f.hi) ** 0.5 for _, _, f in st.free]
     assert range_limits(st, mid) == []
+    # the shipped automatic design's zeros (specs/pitch_auto.yaml): the lowest sits on 0.1 rad/s
+    flags = range_limits(st, [2.7926413763707973, 0.10000014475822155, 10.900630996319444])
+    assert [(f["key"], f["end"]) for f in flags] == [("controller[3].real_zero", "lower")]
