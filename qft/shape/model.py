@@ -33,6 +33,7 @@ from ..errors import ExpressionError, QFTError, SpecError
 from ..expr import Expression
 from ..guidance import allowed_db, guidance_from_intervals, intersect_intervals, stabilizing_gains
 from ..loop import ContinuousLoop, Design, Loop
+from ..plant import Plant
 from ..realize import ROLLOFFS, Realization
 from .elements import (
     EXPRESSION,
@@ -205,6 +206,30 @@ def step_response(num: np.ndarray, den: np.ndarray, t_s: np.ndarray) -> np.ndarr
     return np.asarray(y, float)
 
 
+class SessionPlant(Plant):
+    """The plant set of one shaping session: each plant's rational form is derived once.
+
+    The same plants (:class:`qft.plant.Plant`, same values); only
+    :meth:`rational` remembers its results, since the plant set never changes
+    while the page is open and the checker asks for every plant's rational
+    form several times per check.
+    """
+
+    @classmethod
+    def of(cls, plant: Plant) -> SessionPlant:
+        return cls(plant.expression, plant.parameters, plant.values)
+
+    def rational(self, index: int):
+        cache = self.__dict__.get("_rationals")
+        if cache is None:
+            cache = {}
+            object.__setattr__(self, "_rationals", cache)
+        r = cache.get(index)
+        if r is None:
+            r = cache[index] = super().rational(index)
+        return r
+
+
 @dataclass(frozen=True)
 class ShapeState:
     """One state of the page: controller and prefilter elements, the roll-off."""
@@ -322,6 +347,8 @@ class ShapeModel:
 
     def __init__(self, problem: Problem, design: Design, source: str | None = None,
                  phase_step_deg: float = 1.0, dense_points: int = 500, bounds: Bounds | None = None):
+        if not isinstance(problem.plant, SessionPlant):
+            problem = replace(problem, plant=SessionPlant.of(problem.plant))
         self.problem = problem
         self.source = source
         self.base_design = design
