@@ -27,7 +27,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["PALETTE", "DASHES", "colour", "Polyline", "bound_polylines", "LabelAnchor", "label_anchors",
+__all__ = ["PALETTE", "DASHES", "colour", "line_width", "Polyline", "bound_polylines", "LabelAnchor", "label_anchors",
            "MCircle", "m_circles", "default_view", "ClippedBound", "clipped_bounds", "convex_outline"]
 
 #: A qualitative palette of ten colours that stay distinguishable side by side
@@ -35,8 +35,18 @@ __all__ = ["PALETTE", "DASHES", "colour", "Polyline", "bound_polylines", "LabelA
 PALETTE: tuple[str, ...] = ("#1f77b4", "#d62728", "#2ca02c", "#ff7f0e", "#9467bd",
                             "#17becf", "#8c564b", "#e377c2", "#bcbd22", "#7f7f7f")
 
-#: Line widths cycled on top of the palette beyond ten frequencies.
-DASHES: tuple[float, ...] = (1.6, 2.4, 1.0)
+#: Line widths (points) cycled on top of the palette beyond ten frequencies: frequencies 0-9 draw at
+#: 1.6, 10-19 at 2.8, 20-29 at 0.9 (:func:`line_width`).
+DASHES: tuple[float, ...] = (1.6, 2.8, 0.9)
+
+
+def line_width(index: int) -> float:
+    """The bound line width (points) of the ``index``-th design frequency.
+
+    >>> line_width(3), line_width(13)
+    (1.6, 2.8)
+    """
+    return DASHES[(index // len(PALETTE)) % len(DASHES)]
 
 
 def colour(index: int) -> str:

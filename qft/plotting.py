@@ -215,7 +215,7 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
     """
     from matplotlib.collections import PolyCollection
 
-    from .chartgeom import clipped_bounds, colour, default_view, label_anchors
+    from .chartgeom import clipped_bounds, colour, default_view, label_anchors, line_width
 
     ax = ax if ax is not None else new_axes(margins=CHART_MARGINS)
     idx = list(range(bounds.omega.size) if omega_indices is None else omega_indices)
@@ -237,8 +237,9 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
             ax.add_collection(PolyCollection(list(rects), facecolors=[colour(j)], edgecolors="none", alpha=0.15,
                                              gid="forbidden-shade"))
     for p in lines:
+        lw = line_width(p.omega_index)
         ax.plot(p.phase_deg, p.mag_db, "-" if p.side == "above" else "--", color=colour(p.omega_index),
-                lw=1.6 if p.side == "above" else 1.3, gid=f"bound-{p.side}", zorder=2)
+                lw=lw if p.side == "above" else 0.8 * lw, gid=f"bound-{p.side}", zorder=2)
     texts = [_omega_text(w) for w in bounds.omega]
     cw, ch = _char_size(ax, xlim, ylim)
     for a in label_anchors(lines, texts, xlim, ylim, cw, ch, avoid):
@@ -261,7 +262,7 @@ def plot_bounds(bounds: Bounds, label: str = "all", ax: Axes | None = None, ylim
                     color=colour(c.omega_index), fontsize=LABEL_FONTSIZE, fontweight="bold", gid="bound-clipped",
                     zorder=6, annotation_clip=False)
     for j in idx:
-        ax.plot([], [], "-", color=colour(j), lw=2.2, label=f"{texts[j]} rad/s")
+        ax.plot([], [], "-", color=colour(j), lw=line_width(j) + 0.6, label=f"{texts[j]} rad/s")
     ax.plot([], [], "k-", lw=1.4, label="stay above (solid)")
     ax.plot([], [], "k--", lw=1.2, label="stay below (dashed)")
     ax.set_xlim(*xlim)
