@@ -8,7 +8,9 @@ Prints, in one run (median and worst of repeats), the server time of
   gain) and every widget and plot source updated (``ShapePage.edit`` on a Bokeh
   document, the websocket excluded): target <= 50 ms;
 - the same without Bokeh (``ShapeModel`` edit + ``view``);
-- the dense check button (``check_design(..., whole_axis=False)``): target <= 150 ms;
+- the dense check button (``check_design(..., whole_axis=False)``): target <= 150 ms; the page counts
+  the closed loops' stability exactly once the user pauses after an edit (``ShapeModel.exact_stability``),
+  so the button usually finds it done; the figure right after an edit includes it;
 - the secondary panes drawn on the next tick (prefilter |F T| envelopes, step responses);
 - opening the page (model, bounds once, the document built);
 with the baseline of the same run: what ``qft check`` computes (``check_problem``, dense grid and
@@ -63,7 +65,8 @@ def main(repeats=30):
                            page.edit("undo", m.undo, True)), repeats // 3)
     bare = ShapeModel(model.problem, model.base_design, source=SPEC, bounds=model.bounds)
     t_model = times(lambda: (bare.set_field(CONTROLLER, 3, "w", repr(next(zeros))), bare.view()), repeats)
-    t_dense = times(page.run_dense_check, 10)
+    t_dense = times(page.run_dense_check, 10)      # the same state: its exact stability count known (as after a pause)
+    t_cold = times(lambda: (m.set_field(CONTROLLER, 3, "w", repr(next(zeros))), page.run_dense_check()), 10)
     page.tabs.active = 3
     t_pref = times(page._draw_prefilter, 5)
     t_step = times(page._draw_step, 5)
@@ -74,7 +77,8 @@ def main(repeats=30):
         ("edit a zero's corner (page)", t_zero, TARGET_EDIT_MS),
         ("add a real zero, then undo it (page, two edits, rows relabelled)", t_add, 2 * TARGET_EDIT_MS),
         ("edit a zero + view, model only (no Bokeh)", t_model, TARGET_EDIT_MS),
-        ("dense check button", t_dense, TARGET_DENSE_MS),
+        ("dense check button (stability counted while idle)", t_dense, TARGET_DENSE_MS),
+        ("an edit, then at once the dense check (stability counted in it)", t_cold, TARGET_DENSE_MS + TARGET_EDIT_MS),
         ("prefilter pane |F T| envelopes (next tick)", t_pref, None),
         ("step pane, 37 step responses (next tick)", t_step, None),
         ("open the page (model, bounds, document)", (t_open, t_open), None),

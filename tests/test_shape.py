@@ -335,3 +335,14 @@ def test_step_response_against_scipy():
     # a repeated pole falls back to scipy
     np.testing.assert_allclose(step_response(np.array([1.0]), np.array([1.0, 2.0, 1.0]), t),
                                1 - np.exp(-t) * (1 + t), atol=1e-9)
+
+
+def test_dense_check_is_the_checkers_report(pitch):
+    """The button's report (stability count computed ahead, once per state) equals check_design's own."""
+    m = fresh(pitch)
+    m.set_field(CONTROLLER, 0, "k", "4.4")
+    m.exact_stability()
+    assert m.dense_check().to_dict() == check_design(m.problem, m.loop(), whole_axis=False).to_dict()
+    m.set_field(CONTROLLER, 0, "k", "0.0001")          # unstable plants: the known verdict is the new state's
+    rep = m.dense_check()
+    assert rep.to_dict() == check_design(m.problem, m.loop(), whole_axis=False).to_dict()

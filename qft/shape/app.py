@@ -57,6 +57,8 @@ __all__ = ["ShapePage", "build_document", "CONTROLLER_ROWS", "PREFILTER_ROWS"]
 CONTROLLER_ROWS, PREFILTER_ROWS = 12, 8
 #: Most fields of one element (pidd2: k2, k1, k0, ki).
 MAX_FIELDS = 4
+#: Pause (ms) after an edit before the dense check's exact stability count is computed ahead.
+IDLE_MS = 400
 #: How far (dB) above and below each design-frequency point the admissible gain band is drawn.
 BAND_DRAWN_DB = 12.0
 
@@ -110,6 +112,7 @@ class ShapePage:
         self.doc: Any = None
         self._pool: dict[str, list] = {}
         self.auto_budget_s = 20.0          # the Auto button's search budget (s)
+        self._idle_token: object = None
         self.last_verdict: str | None = None
         self.timings_ms: dict[str, float] = {}
         self._build()
@@ -464,8 +467,16 @@ class ShapePage:
         self.timings_ms["refresh"] = 1e3 * (time.perf_counter() - t0)
         if self.doc is not None:
             self.doc.add_next_tick_callback(self._safe_secondary)
+            # the exact stability count of the dense check, computed once the user pauses
+            self._idle_token = token = object()
+            self.doc.add_timeout_callback(lambda: self._when_idle(token), IDLE_MS)
         else:
             self._safe_secondary()
+
+    def _when_idle(self, token: object) -> None:
+        if token is self._idle_token:
+            with self.guard("stability"):
+                self.model.exact_stability()
 
     def _update_handles(self, v) -> None:
         xs, ys, labels, idx = [], [], [], []

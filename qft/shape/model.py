@@ -230,6 +230,17 @@ class SessionPlant(Plant):
         return r
 
 
+class _KnownStability(ContinuousLoop):
+    """A continuous loop whose stability verdict (the checker's own, for this loop) is known already."""
+
+    def __init__(self, loop: ContinuousLoop, stability: Any):
+        super().__init__(loop.controller, loop.prefilter, loop.description)
+        self._stability = stability
+
+    def stability(self, plant: Plant):
+        return self._stability
+
+
 @dataclass(frozen=True)
 class ShapeState:
     """One state of the page: controller and prefilter elements, the roll-off."""
@@ -374,6 +385,7 @@ class ShapeModel:
         self.history: list[ShapeState] = [self._initial_state(design)]
         self._coalesce: Any = None
         self._unstable: tuple = ()
+        self._exact_stability: dict[ShapeState, Any] = {}
         self.position = 0
         self._views: dict[ShapeState, LoopView] = {}
         self._stab_cache: dict[tuple, list[tuple[float, float]]] = {}
@@ -737,11 +749,32 @@ class ShapeModel:
     def loop(self, st: ShapeState | None = None) -> Loop:
         return (st or self.state).design().loop()
 
+    def exact_stability(self, st: ShapeState | None = None):
+        """The checker's closed-loop stability of every plant for ``st`` (the exact count), kept per state.
+
+        The page computes it while the user is idle, so that the dense check
+        finds it ready; the result is the one the checker would compute.
+        """
+        st = st or self.state
+        hit = self._exact_stability.get(st)
+        if hit is None:
+            hit = self.loop(st).stability(self.problem.plant)
+            if len(self._exact_stability) > 32:
+                self._exact_stability.clear()
+            self._exact_stability[st] = hit
+        return hit
+
     def dense_check(self, points: int = 1000) -> Report:
-        """The dense-grid check (``qft check`` without the whole-axis certificate): fast, for the button."""
+        """The dense-grid check (``qft check`` without the whole-axis certificate): fast, for the button.
+
+        The same :func:`qft.check.check_design` on the same loop; its exact
+        stability count comes from :meth:`exact_stability` (computed once per state).
+        """
         from ..check import check_design
 
-        return check_design(self.problem, self.loop(), points, whole_axis=False)
+        loop = self.loop()
+        assert isinstance(loop, ContinuousLoop)
+        return check_design(self.problem, _KnownStability(loop, self.exact_stability()), points, whole_axis=False)
 
     def qft_check(self, points: int = 1000) -> Report:
         """Exactly what ``qft check`` computes for the current state (dense grid and whole-axis certificate)."""
