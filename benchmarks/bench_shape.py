@@ -57,7 +57,7 @@ def main(repeats=30):
     page.doc = Document()            # secondary panes go to the next tick, as on the server: not timed here
     m = page.model
     gains = iter([2.6 * (1 + 0.001 * k) for k in range(1, 2 * repeats + 2)])
-    zeros = iter([4.0 + 0.01 * k for k in range(1, 2 * repeats + 2)])
+    zeros = iter([4.0 + 0.01 * k for k in range(1, 10 * repeats)])
 
     t_gain = times(lambda: page.edit("gain", lambda: m.set_field(CONTROLLER, 0, "k", repr(next(gains)))), repeats)
     t_zero = times(lambda: page.edit("zero", lambda: m.set_field(CONTROLLER, 3, "w", repr(next(zeros)))), repeats)
