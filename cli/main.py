@@ -36,9 +36,19 @@ MAX_POINTS = 20_000
 MIN_PHASE_STEP_DEG = 0.01
 
 
+def _caret(problem: str) -> str:
+    """An expression error without its spec line (e.g. from ``--controller``): the text, a caret under the position."""
+    import re
+
+    m = re.search(r"at position (\d+) in '((?:[^'\\]|\\.)*)'", problem)
+    if m is None or "\n" in problem or len(m.group(2)) > 200:
+        return problem
+    return f"{problem}\n      {m.group(2)}\n      {' ' * (int(m.group(1)) - 1)}^"
+
+
 def _echo_problems(exc) -> None:
-    """One line per problem (``_say`` escapes control characters)."""
-    problems = getattr(exc, "problems", None) or [str(exc)]
+    """One line per problem (``_say`` escapes control characters); expression errors get a caret."""
+    problems = [_caret(str(p)) for p in (getattr(exc, "problems", None) or [str(exc)])]
     if len(problems) > 1:
         click.echo(f"error: {len(problems)} problem(s) in the input:", err=True)
         for p in problems:

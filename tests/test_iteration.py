@@ -113,3 +113,18 @@ def test_range_limit_flag():
     # the shipped automatic design's zeros (specs/pitch_auto.yaml): the lowest sits on 0.1 rad/s
     flags = range_limits(st, [2.7926413763707973, 0.10000014475822155, 10.900630996319444])
     assert [(f["key"], f["end"]) for f in flags] == [("controller[3].real_zero", "lower")]
+
+
+def test_expression_errors_point_at_the_position(tmp_path):
+    res = _run("check", GATE, "--controller", "1/(s+*2)")
+    assert res.exit_code == 2
+    lines = res.output.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.strip() == "1/(s+*2)")
+    assert lines[k + 1].index("^") == lines[k].index("1/(s+*2)") + 5       # under the '*'
+    spec = tmp_path / "s.yaml"
+    spec.write_text(Path(GATE).read_text().replace('expression: "1/(', 'expression: "1/((', 1))
+    res = _run("check", spec)
+    assert res.exit_code == 2 and "Traceback" not in res.output
+    lines = res.output.splitlines()
+    k = next(i for i, ln in enumerate(lines) if ln.strip().startswith("line 20:"))
+    assert lines[k + 1].strip() == "^"
