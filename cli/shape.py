@@ -33,4 +33,9 @@ def shape(spec, port, no_browser, out):
     if out is not None:
         check_output_file(out, option="--out")
         out = os.path.abspath(out)
-    serve(spec, port=port, open_browser=not no_browser, out=out, echo=_say)
+    try:
+        serve(spec, port=port, open_browser=not no_browser, out=out, echo=_say)
+    except OSError as exc:          # the port is taken (or not ours to bind): a usage error, not a bug
+        if exc.errno is None or getattr(exc, "filename", None):
+            raise
+        raise click.BadParameter(f"cannot listen on 127.0.0.1:{port}: {exc.strerror}", param_hint="--port") from None

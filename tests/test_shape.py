@@ -266,8 +266,14 @@ def test_application_and_cli_refusals(tmp_path, capsys):
     assert run(["shape", str(tmp_path / "missing.yaml"), "--no-browser"]) == 2
     assert run(["shape", "specs/pitch.yaml", "--no-browser", "--port", "70000"]) == 2
     assert run(["shape", "specs/pitch_search.yaml", "--no-browser", "--out", "/dev/null"]) == 2
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        assert run(["shape", "specs/pitch.yaml", "--no-browser", "--port", str(taken.getsockname()[1])]) == 2
     err = capsys.readouterr().err
-    assert "missing.yaml" in err and "/dev/null" in err
+    assert "missing.yaml" in err and "/dev/null" in err and "cannot listen" in err
 
 
 def _auto_page(pitch, budget_s):
