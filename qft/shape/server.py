@@ -19,7 +19,7 @@ import threading
 from collections.abc import Callable
 from typing import Any
 
-__all__ = ["make_application", "serve", "show_in_notebook", "APP_PATH", "free_port"]
+__all__ = ["make_application", "serve", "show_in_notebook", "APP_PATH", "free_port", "check_port", "ShapeServer"]
 
 #: URL path of the page.
 APP_PATH = "/shape"
@@ -31,6 +31,14 @@ def free_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
         s.bind((HOST, 0))
         return int(s.getsockname()[1])
+
+
+def check_port(port: int) -> None:
+    """Raise :class:`OSError` when ``127.0.0.1:port`` cannot be bound (tested on a socket closed again,
+    so that a refusal leaves no socket behind)."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        s.bind((HOST, port))
 
 
 def make_application(spec: str, out: str | None = None, on_saved: Callable[[str], None] | None = None,
@@ -73,6 +81,8 @@ class ShapeServer:
     def __init__(self, spec: str, port: int = 0, out: str | None = None,
                  on_saved: Callable[[str], None] | None = None, pages: list | None = None):
         os.environ.pop("BOKEH_ALLOW_WS_ORIGIN", None)      # the allowlist below is the only one
+        if port:
+            check_port(port)
         self.app = make_application(spec, out=out, on_saved=on_saved, pages=pages)
         self.port = port or free_port()
         self.url = f"http://{HOST}:{self.port}{APP_PATH}"
