@@ -532,10 +532,11 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
 @spec_argument
 @click.option("--scenario", type=click.Choice(["step", "disturbance", "square"]), required=True)
 @out_option
-@click.option("--attitude", type=click.Choice(["qft", "ardupilot"]), default="qft", show_default=True,
-              help="Attitude controller: the exported QFT design or the ArduCopter-style baseline.")
+@click.option("--attitude", type=click.Choice(["qft", "ardupilot", "px4"]), default="qft", show_default=True,
+              help="Attitude controller: the design (its exported filters, or a stack design's firmware loop), or the "
+                   "ArduCopter (baseline gains) or PX4 (shipped defaults) firmware loop with its default filters.")
 @click.option("--position", type=click.Choice(["fuzzy", "ardupilot"]), default="fuzzy", show_default=True,
-              help="Position controller (square scenario).")
+              help="Position controller (every scenario; the square flight also flies the comparison set).")
 def simulate(spec, scenario, out, attitude, position):
     """Fly the nonlinear quadrotor for every case of the family (flight spec).
 

@@ -1,8 +1,8 @@
 """The attitude cascade of a flight stack: angle P times a rate PID (one gains object for every consumer).
 
 The export maps a PIDD^2 design onto it (:func:`qft.export.stacks.pidd2_cascade`),
-the firmware loop form evaluates it (:class:`qft.export.loops.CascadeLoop`) and
-the flight simulation steps it (:class:`qft.flight.controllers.CascadeController`).
+and the stack's parameters take it (:func:`qft.export.stacks.stack_parameters`,
+divided by the torque of a unit command of the stack's mixer).
 """
 
 from __future__ import annotations

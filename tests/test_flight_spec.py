@@ -326,14 +326,19 @@ def test_run_simulation_step_matches_fly_and_step_envelope(tmp_path):
 
 
 @pytest.mark.slow
-def test_run_simulation_square_flies_three_configurations(tmp_path):
+def test_run_simulation_square_flies_the_asked_configuration_first(tmp_path):
+    # --attitude / --position are honoured: the asked configuration is flown and reported first, then the
+    # comparison configurations
     data = _base()
     data["family"] = {"inertia_points": 1, "km_points": 1, "spread": 0.0}
     data["scenarios"]["square"]["duration_s"] = 2.0
-    result = run_simulation(_write(tmp_path, data), "square", attitude="ardupilot")
+    result = run_simulation(_write(tmp_path, data), "square", attitude="ardupilot", position="ardupilot")
     assert result.passed is None
-    assert list(result.histories) == [("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot")]
+    assert list(result.histories) == [("ardupilot", "ardupilot"), ("qft", "fuzzy"), ("qft", "ardupilot")]
     header, rows = result.tables["comparison.csv"]
-    assert len(rows) == 15 and rows[0][:2] == ("qft attitude + fuzzy position", "x_m")
-    assert result.texts["comparison.md"].splitlines()[2].startswith("| qft attitude + fuzzy position | x_m | ")
+    assert len(rows) == 15 and rows[0][:2] == ("ardupilot attitude + ardupilot position", "x_m")
+    assert result.texts["comparison.md"].splitlines()[2].startswith("| ardupilot attitude + ardupilot position | x_m")
+    assert "attitude ardupilot, position ardupilot" in result.lines[0]
+    result = run_simulation(_write(tmp_path, data), "square")
+    assert list(result.histories) == [("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot")]
     assert len(result.lines) == 16 and "attitude qft, position fuzzy" in result.lines[0]

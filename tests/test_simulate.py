@@ -224,3 +224,23 @@ def test_cli_simulate_writes_metrics_and_figures(tmp_path):
     m = json.loads((tmp_path / "s" / "metrics.json").read_text())
     assert res.exit_code == (0 if m["summary"]["passed"] else 1)
     assert (tmp_path / "s" / "step_envelope.png").exists()
+
+
+def test_stack_designs_fly_on_their_firmware_loops(tmp_path):
+    # the ardupilot stack design flown with its filters at the raw gyro rate; the px4 baseline alike
+    import yaml
+
+    from qft.flight.run import run_simulation
+
+    for spec, attitude in (("quadrotor_ardupilot.yaml", "qft"), ("quadrotor.yaml", "px4")):
+        with open(os.path.join(SPECS, spec), encoding="utf-8") as fh:
+            data = yaml.safe_load(fh)
+        data["design"] = os.path.join(SPECS, data["design"])
+        data["family"] = {"inertia_points": 1, "km_points": 1, "spread": 0.0}
+        data["scenarios"]["disturbance"]["duration_s"] = 3.0
+        path = tmp_path / spec
+        path.write_text(yaml.safe_dump(data))
+        r = run_simulation(str(path), "disturbance", attitude=attitude)
+        pitch = r.history["pitch"][0]
+        assert np.all(np.isfinite(pitch)) and np.abs(pitch).max() < np.radians(30), spec
+        assert r.metrics["summary"]["attenuation_s_max"] < 2.0, spec          # the loop settles: it is stable

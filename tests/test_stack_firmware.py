@@ -210,3 +210,43 @@ def test_hybrid_response_is_the_fundamental_of_the_held_command(fs_g):
         fund = 2 * np.sum(u[keep] * seg) / span
         expect = -loop.controller_response(np.array([w]))[0]
         assert abs(fund - expect) < 2e-3 * abs(expect), (w, fund, expect)
+
+
+@pytest.mark.parametrize("fs_g, delay", [(2000.0, 0), (1000.0, 1)])
+def test_time_stepper_follows_the_lifted_matrix(fs_g, delay):
+    # qft.stack.stepper (the flight simulation's firmware loop) against the lifted state-transition matrix
+    from qft.export.loops import _plant_ss
+    from qft.stack.stepper import FirmwareStepper
+
+    plant = _plant()
+    fs_r = 400.0
+    dt = 1 / fs_r
+    gyro = GyroPath(1 / fs_g, (lowpass2p(80.0, fs_g),), (lowpass2p(60.0, fs_g),))
+    loop = FirmwareLoop("test", gyro, _controller(dt, fs_r), 1.0, delay_samples=delay)
+    M = loop.lifted(plant, 0)
+    sys = _plant_ss(plant, 0, with_rate=True)
+    A, B, C = np.asarray(sys.A), np.asarray(sys.B), np.asarray(sys.C)
+    n = A.shape[0]
+    x = np.array([0.0, 0.0, 0.01])
+    X = np.zeros(M.shape[0])
+    X[:n] = x
+    stepper = FirmwareStepper(loop, 1)
+    p, q, _ = loop.schedule()
+    events = sorted([(k * gyro.dt, 0) for k in range(p)] + [(j * dt, 1) for j in range(q)])
+    torque, t = 0.0, 0.0
+    for period in range(30):
+        for time_, kind in events:
+            h = period * q * dt + time_ - t
+            E = expm(np.block([[A, B], [np.zeros((1, n + 1))]]) * h)
+            x = E[:n, :n] @ x + E[:n, n] * torque
+            t += h
+            if kind == 0:
+                stepper.sample_gyro(np.array([float(C[1] @ x)]))
+            else:
+                torque = float(stepper.tick(np.zeros(1), np.array([float(C[0] @ x)]))[0])
+        h = (period + 1) * q * dt - t
+        E = expm(np.block([[A, B], [np.zeros((1, n + 1))]]) * h)
+        x = E[:n, :n] @ x + E[:n, n] * torque
+        t += h
+        X = M @ X
+        assert np.allclose(x, X[:n], rtol=1e-9, atol=1e-13), period

@@ -23,7 +23,7 @@ Example
 (False, 0.0036...)
 """
 
-from .controllers import CascadeController, SOSBank, cascade_position, fuzzy_position
+from .controllers import FirmwareAttitude, SOSBank, cascade_position, fuzzy_position
 from .fuzzy import RULES, FuzzyPD, memberships
 from .metrics import STEP_TOLERANCE, StepEnvelope, error_average_deviation, mse, step_envelope
 from .model import Vehicle6DOF, derivatives, family, rotation
@@ -43,6 +43,6 @@ from .spec import load_flight_spec, parse_flight_spec
 __all__ = ["fly", "load_flight_spec", "parse_flight_spec", "step_envelope", "StepEnvelope", "SCENARIOS",
            "run_simulation", "render_simulation", "SimulationResult", "run_scenario", "RK4_STEP_S",
            "ATTITUDE_RATE_HZ", "POSITION_RATE_HZ", "STEP_TOLERANCE", "Vehicle6DOF", "family", "rotation",
-           "derivatives", "SOSBank", "CascadeController", "fuzzy_position", "cascade_position", "FuzzyPD", "RULES",
+           "derivatives", "SOSBank", "FirmwareAttitude", "fuzzy_position", "cascade_position", "FuzzyPD", "RULES",
            "memberships", "mse", "error_average_deviation", "pendulum_torque", "wind_force", "step_scenario",
            "disturbance_scenario", "square_scenario"]

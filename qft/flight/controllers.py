@@ -2,8 +2,9 @@
 
 - :class:`SOSBank`: the exported second-order sections run as the C header does (DF2T).
 - :func:`qft_attitude`: roll and pitch by the *exported discrete* QFT prefilter and controller.
-- :class:`Cascade` / :func:`cascade_attitude`: the ArduCopter-style attitude cascade (angle P,
-  rate PID with filtered D), the firmware's default gains scaled by the full-scale torque.
+- :class:`FirmwareAttitude`: a flight stack's attitude loop as its firmware runs it
+  (:mod:`qft.stack`: gyro and D-term filters at the raw gyro rate, the loop rate, the setpoint
+  path, the mixer), a stack design's or a stack's baseline (:func:`stack_baseline`).
 - :func:`fuzzy_position` (section 4.2) and :func:`cascade_position` (ArduCopter-style).
 
 An attitude step is a callable ``(ref_roll, ref_pitch, roll, pitch, p, q) -> [U2, U3]``
@@ -18,12 +19,11 @@ from collections.abc import Callable, Mapping
 
 import numpy as np
 
-from ..cascade import Cascade
 from ..vehicle import Vehicle
 from .fuzzy import FuzzyPD
 from .model import G
 
-__all__ = ["SOSBank", "CascadeController", "qft_attitude", "cascade_attitude", "ardupilot_gains", "fuzzy_position",
+__all__ = ["SOSBank", "qft_attitude", "FirmwareAttitude", "RatedAttitude", "stack_baseline", "fuzzy_position",
            "cascade_position"]
 
 AttitudeStep = Callable[..., list]
@@ -56,41 +56,6 @@ class SOSBank:
         return x
 
 
-class CascadeController:
-    """ArduCopter-style attitude cascade of one axis, stepped at the loop rate for ``n`` cases at once.
-
-    Angle P, rate PID with a first-order low-pass on the D term (D on the rate error), as
-    ``AC_PID`` runs it; the gains are one :class:`qft.cascade.Cascade` (torque units).
-
-    Parameters
-    ----------
-    gains : qft.cascade.Cascade
-        ``Ka`` (1/s), ``Kp, Ki, Kd`` (N m per rad/s, per rad, per rad/s^2).
-    d_filter_hz : float
-        First-order low-pass on the D term (Hz).
-    dt : float
-        Loop period (s).
-    n : int
-        Number of cases.
-    """
-
-    def __init__(self, gains: Cascade, d_filter_hz: float, dt: float, n: int):
-        self.gains, self.d_filter_hz, self.dt, self.n = gains, float(d_filter_hz), float(dt), int(n)
-        self.integ = np.zeros(self.n)
-        self.d_state = np.zeros(self.n)
-        self.last = np.zeros(self.n)
-
-    def step(self, angle_error: np.ndarray, rate: np.ndarray) -> np.ndarray:
-        """Torque (N m) for an angle error (rad) and a body rate (rad/s), one per case."""
-        g = self.gains
-        err = g.Ka * angle_error - rate
-        self.integ += g.Ki * err * self.dt
-        alpha = self.dt / (self.dt + 1.0 / (2 * math.pi * self.d_filter_hz))
-        self.d_state += alpha * ((err - self.last) / self.dt - self.d_state)
-        self.last = err
-        return g.Kp * err + self.integ + g.Kd * self.d_state
-
-
 def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
     """Roll and pitch by the exported discrete prefilter and controller (one bank per axis).
 
@@ -119,35 +84,6 @@ def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
             r = ref if F is None else F.step(ref)
             out.append(C.step(r - y))
         return out
-    return step
-
-
-def ardupilot_gains(vehicle: Vehicle, baseline: Mapping) -> tuple[Cascade, float]:
-    """ArduCopter's normalized attitude gains in torque units (times the full-scale torque).
-
-    Parameters
-    ----------
-    vehicle : Vehicle
-        Gives :attr:`~qft.vehicle.Vehicle.torque_full_scale_nm` (N m).
-    baseline : mapping
-        ``ATC_ANG_PIT_P`` (1/s), ``ATC_RAT_PIT_P``/``_I``/``_D`` (normalized), ``ATC_RAT_PIT_FLTD`` (Hz).
-
-    Returns
-    -------
-    (Cascade, float)
-        The gains in torque units and the D-filter frequency (Hz).
-    """
-    b = baseline
-    return (Cascade.from_normalized(b["ATC_ANG_PIT_P"], b["ATC_RAT_PIT_P"], b["ATC_RAT_PIT_I"], b["ATC_RAT_PIT_D"],
-                                    vehicle.torque_full_scale_nm), float(b["ATC_RAT_PIT_FLTD"]))
-
-
-def cascade_attitude(gains: tuple[Cascade, float], dt: float, n: int) -> AttitudeStep:
-    """Roll and pitch by one :class:`CascadeController` each (``gains`` from :func:`ardupilot_gains`, ``dt`` in s)."""
-    banks = {ax: CascadeController(gains[0], gains[1], dt, n) for ax in ("roll", "pitch")}
-
-    def step(ref_roll, ref_pitch, roll, pitch, p, q):
-        return [banks["roll"].step(ref_roll - roll, p), banks["pitch"].step(ref_pitch - pitch, q)]
     return step
 
 
@@ -215,3 +151,60 @@ def cascade_position(mass: float, pos_p: float = 1.0, vel_p: float = 2.0, z_pos_
         ax, ay = vel_p * (vx_t - x[:, 3]), vel_p * (vy_t - x[:, 4])
         return np.clip(-np.arctan(ay / G), -lim, lim), np.clip(np.arctan(ax / G), -lim, lim), U1
     return ctrl
+
+
+class FirmwareAttitude:
+    """Roll and pitch by a flight stack's firmware loop (:class:`qft.stack.stepper.FirmwareStepper` per axis).
+
+    Called like every attitude step at its :attr:`rate_hz`; :meth:`sample_gyro` is called by the
+    simulation at every raw gyro sample (:attr:`gyro_hz`), so the gyro and D-term filters run at
+    the rate the firmware runs them.
+    """
+
+    def __init__(self, stack, n: int):
+        from ..stack.stepper import FirmwareStepper
+
+        self.stack = stack
+        self.axes = {ax: FirmwareStepper(_axis(stack, ax).loop(), n) for ax in ("roll", "pitch")}
+        self.rate_hz = self.axes["pitch"].rate_hz
+        self.gyro_hz = self.axes["pitch"].gyro_hz
+
+    def sample_gyro(self, p, q) -> None:
+        self.axes["roll"].sample_gyro(p)
+        self.axes["pitch"].sample_gyro(q)
+
+    def __call__(self, ref_roll, ref_pitch, roll, pitch, p, q):
+        return [self.axes["roll"].tick(ref_roll, roll), self.axes["pitch"].tick(ref_pitch, pitch)]
+
+
+def _axis(stack, axis: str):
+    """The same stack parameters on another axis (a symmetric quad: the design's values for both)."""
+    from dataclasses import replace
+
+    if stack.axis == axis:
+        return stack
+    values = {}
+    for p in stack.table:
+        values[p.named(axis)] = stack.values[p.named(stack.axis)]
+    return replace(stack, axis=axis, values=values)
+
+
+class RatedAttitude:
+    """An attitude step function run at ``rate_hz`` (the exported filters' sample rate)."""
+
+    def __init__(self, step: AttitudeStep, rate_hz: float):
+        self.step, self.rate_hz = step, float(rate_hz)
+
+    def __call__(self, *args):
+        return self.step(*args)
+
+
+def stack_baseline(name: str, vehicle: Vehicle, gains: Mapping | None = None):
+    """The stack's firmware loop (shipped defaults; ArduPilot's pitch gains from ``gains``) on ``vehicle``."""
+    from ..stack.params import validate
+    from ..stack.spec import STACKS, StackSpec
+
+    module = STACKS[name]
+    over = {k: float(v) for k, v in (gains or {}).items()}
+    values = validate(module.PARAMS, "pitch", over, f"baseline.attitude ({name})")
+    return StackSpec(name, "pitch", vehicle.frame, vehicle.max_thrust_n, vehicle.arm_length_m, values)

@@ -16,7 +16,14 @@ from typing import Any
 import numpy as np
 
 from ..errors import SpecError
-from .controllers import ardupilot_gains, cascade_attitude, cascade_position, fuzzy_position, qft_attitude
+from .controllers import (
+    FirmwareAttitude,
+    RatedAttitude,
+    cascade_position,
+    fuzzy_position,
+    qft_attitude,
+    stack_baseline,
+)
 from .fuzzy import FuzzyPD
 from .metrics import StepEnvelope, scenario_metrics, step_envelope, step_verdict
 from .model import G, as_vehicle, family, rk4
@@ -42,7 +49,7 @@ YAW_KP, YAW_KD = 25.0, 10.0
 #: Progress is reported every this many RK4 steps (1 s of flight).
 _PROGRESS_EVERY = 2000
 
-ATTITUDE_CHOICES = ("qft", "ardupilot")
+ATTITUDE_CHOICES = ("qft", "ardupilot", "px4")
 POSITION_CHOICES = ("fuzzy", "ardupilot")
 #: The square scenario flies these (attitude, position) configurations, the first one reported.
 SQUARE_RUNS = (("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot"))
@@ -82,7 +89,13 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
     # each loop runs at the first plant step at or after each of its ticks (exact when the
     # step divides the loop period, as the default does)
     pos_every = int(round(1 / (POSITION_RATE_HZ * dt)))
-    last_tick = -1
+    att_rate = float(getattr(att_step, "rate_hz", ATTITUDE_RATE_HZ))
+    gyro_hz = getattr(att_step, "gyro_hz", None)
+    for what, hz in (("attitude loop", att_rate), ("gyro", gyro_hz)):
+        if hz is not None and abs(round(1 / (hz * dt)) * hz * dt - 1) > 1e-9:
+            raise SpecError(f"the {what} rate {hz:g} Hz is not a whole number of simulation steps of {dt:g} s "
+                            "(the loops run on the steps)")
+    last_tick = last_gyro = -1
     Minv = np.linalg.inv(v.mixer())
     x = np.zeros((n, 16))
     x[:, 2] = scenario.get("altitude_m", 5.0)
@@ -108,7 +121,12 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
                 roll_d, pitch_d = ref["roll_ref"], ref["pitch_ref"]
                 U1 = pos_ctrl(x, ref, altitude_only=True)[2]
             U[:, 0] = U1
-        tick = int(math.floor(t * ATTITUDE_RATE_HZ + 1e-9))
+        if gyro_hz is not None:
+            g = int(math.floor(t * gyro_hz + 1e-9))
+            if g > last_gyro:            # a raw gyro sample (before a loop tick at the same instant)
+                last_gyro = g
+                att_step.sample_gyro(x[:, 9], x[:, 10])  # type: ignore[attr-defined]
+        tick = int(math.floor(t * att_rate + 1e-9))
         if tick > last_tick:
             last_tick = tick
             u2, u3 = att_step(roll_d, pitch_d, x[:, 6], x[:, 7], x[:, 9], x[:, 10])
@@ -132,16 +150,25 @@ def _fuzzy(d, out_key):
     return FuzzyPD(float(d["error_step_m"]), float(d["rate_step_m_s"]), float(d[out_key]))
 
 
-def _controllers(flight, n, export_data, attitude, position):
+def _controllers(flight, n, export_data, attitude, position, stack=None):
     v = as_vehicle(flight["vehicle"])
     mass: Any = v.mass_kg          # given: as_vehicle checked the flight fields
     baseline = flight.get("baseline") or {}
-    if attitude == "qft":
-        att = qft_attitude(export_data, n)
-    else:
+    if attitude == "qft" and stack is not None:
+        # a stack design: its firmware loop on the vehicle flown (its mixer's torque), filters at the raw gyro rate
+        from dataclasses import replace
+
+        att: Any = FirmwareAttitude(replace(stack, frame=v.frame, max_thrust_n=v.max_thrust_n,
+                                            arm_length_m=v.arm_length_m), n)
+    elif attitude == "qft":
+        rate = float((flight.get("export") or {}).get("rate_hz", ATTITUDE_RATE_HZ))
+        att = RatedAttitude(qft_attitude(export_data, n), rate)
+    elif attitude == "ardupilot":
         if "attitude" not in baseline:
             raise SpecError("baseline.attitude: missing (the ardupilot attitude controller needs its gains)")
-        att = cascade_attitude(ardupilot_gains(v, baseline["attitude"]), 1 / ATTITUDE_RATE_HZ, n)
+        att = FirmwareAttitude(stack_baseline("ardupilot", v, baseline["attitude"]), n)
+    else:
+        att = FirmwareAttitude(stack_baseline("px4", v), n)
     f = flight["fuzzy"]
     if position == "fuzzy":
         pos = fuzzy_position(_fuzzy(f["x"], "output_step_deg"), _fuzzy(f["y"], "output_step_deg"),
@@ -152,7 +179,7 @@ def _controllers(flight, n, export_data, attitude, position):
 
 
 def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "qft", position: str = "fuzzy",
-        progress: Callable[[float], None] | None = None) -> tuple[dict[str, np.ndarray], dict]:
+        progress: Callable[[float], None] | None = None, stack=None) -> tuple[dict[str, np.ndarray], dict]:
     """Run ``scenario`` for the whole family with one controller configuration.
 
     Parameters
@@ -164,11 +191,15 @@ def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "q
     export_data : mapping
         The design's export data (discrete SOS at :data:`ATTITUDE_RATE_HZ`).
     attitude : str
-        ``'qft'`` (exported filters) or ``'ardupilot'`` (cascade with ArduCopter's default gains).
+        ``'qft'`` (the design: its exported filters at the export rate, or a stack design's firmware
+        loop), ``'ardupilot'`` (ArduCopter's firmware loop with the baseline gains and its default
+        filters) or ``'px4'`` (PX4's firmware loop with its shipped defaults).
     position : str
         ``'fuzzy'`` (section 4.2) or ``'ardupilot'`` (position/velocity P cascade).
     progress : callable, optional
         Called with the fraction done, in [0, 1].
+    stack : qft.stack.spec.StackSpec, optional
+        The design's stack cascade (``attitude='qft'`` then flies it).
 
     Returns
     -------
@@ -195,7 +226,7 @@ def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "q
         cases = [dict(c, amplitude_deg=a) for a in amps for c in cases]
         amplitudes = np.radians(np.repeat(amps, len(cases) // len(amps)))
     sc = scenario_from_spec(scenario, scenarios, amplitudes)
-    att, pos = _controllers(flight, veh.n, export_data, attitude, position)
+    att, pos = _controllers(flight, veh.n, export_data, attitude, position, stack)
     hist = run_scenario(scenario, veh, att, pos, sc, progress)
     return hist, scenario_metrics(scenario, hist, cases, sc)
 
@@ -263,8 +294,8 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
                    progress: Callable[[float], None] | None = None) -> SimulationResult:
     """Everything ``qft simulate`` computes: load, export, fly, measure, judge (no files, no figures).
 
-    The square scenario flies :data:`SQUARE_RUNS` (``attitude`` and ``position`` are then not used) and
-    compares them; the others fly ``(attitude, position)``.
+    Every scenario flies ``(attitude, position)``; the square scenario also flies the other
+    configurations of :data:`SQUARE_RUNS` and compares them (the asked one reported first).
 
     Parameters
     ----------
@@ -293,13 +324,18 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     exp = flight.get("export", {})
     design, export_data = _exported_filters(flight["_design_path"], exp.get("rate_hz", 400.0),
                                             exp.get("method", "tustin"))
-    runs = list(SQUARE_RUNS) if scenario == "square" else [(attitude, position)]
+    from ..spec import load
+
+    stack = load(flight["_design_path"])[1].stack
+    # the asked configuration first; the square flight also flies the comparison configurations
+    runs = [(attitude, position)] + ([r for r in SQUARE_RUNS if r != (attitude, position)] if scenario == "square"
+                                     else [])
     results = {}
     for i, (a, p) in enumerate(runs):
         def part(frac, i=i):
             if progress:
                 progress((i + frac) / len(runs))
-        results[(a, p)] = fly(flight, scenario, export_data, a, p, part)
+        results[(a, p)] = fly(flight, scenario, export_data, a, p, part, stack if a == "qft" else None)
     hist, metrics = results[runs[0]]
     lines = [f"{scenario}: {hist['x'].shape[0]} cases, attitude {runs[0][0]}, position {runs[0][1]}"]
     passed, envelope, tables, texts = None, None, {}, {}

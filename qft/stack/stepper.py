@@ -1,0 +1,107 @@
+"""A :class:`qft.stack.firmware.FirmwareLoop` stepped in time, for ``n`` cases at once (the flight simulation).
+
+The same blocks and update order as the loop's lifted model
+(:meth:`FirmwareLoop.lifted`): :meth:`FirmwareStepper.sample_gyro` at every
+raw gyro sample (filters, and the latched ``q_f``, ``a_f``);
+:meth:`FirmwareStepper.tick` at every loop tick (the rate command from the
+setpoint and the angle, the target path, the error path, the feed-forwards,
+the delay line), returning the torque (N m) held until the next tick.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .filters import Filter, gain, series
+from .firmware import FirmwareLoop
+
+__all__ = ["FilterBank", "FirmwareStepper"]
+
+
+class FilterBank:
+    """One :class:`~qft.stack.filters.Filter` for ``n`` signals, transposed direct form II."""
+
+    def __init__(self, f: Filter, n: int):
+        m = max(len(f.a), len(f.b))
+        self.b = np.zeros(m)
+        self.a = np.zeros(m)
+        self.b[: len(f.b)] = f.b
+        self.a[: len(f.a)] = f.a
+        self.b, self.a = self.b / self.a[0], self.a / self.a[0]
+        self.z = np.zeros((max(m - 1, 0), n))
+
+    def step(self, x: np.ndarray) -> np.ndarray:
+        b, a, z = self.b, self.a, self.z
+        y = b[0] * x + (z[0] if z.shape[0] else 0.0)
+        for i in range(z.shape[0]):
+            nxt = z[i + 1] if i + 1 < z.shape[0] else 0.0
+            z[i] = b[i + 1] * x - a[i + 1] * y + nxt
+        return y
+
+
+class FirmwareStepper:
+    """The firmware loop of one axis for ``n`` cases: gyro samples and loop ticks, torque out.
+
+    Example
+    -------
+    A pure angle-P loop (no error path, FF 1): the torque is ``-ka theta`` times the torque per unit:
+
+    >>> from qft.stack.firmware import GyroPath, RateController
+    >>> dt = 0.0025
+    >>> loop = FirmwareLoop("test", GyroPath(dt), RateController(dt, 2.0, gain(0.0, dt), gain(1.0, dt),
+    ...                     gain(0.0, dt), ff=1.0), 3.0)
+    >>> s = FirmwareStepper(loop, 1)
+    >>> s.sample_gyro(np.zeros(1)); float(s.tick(np.zeros(1), np.array([0.1]))[0])
+    -0.6000000000000001
+    """
+
+    def __init__(self, loop: FirmwareLoop, n: int):
+        self.loop = loop
+        g = loop.gyro
+        self.rate = FilterBank(series(*(g.rate_filters or (gain(1.0, g.dt),))), n)
+        acc = g._accel()
+        self.accel = None if acc is None else FilterBank(acc, n)
+        c = loop.controller
+        self.setpoint = None
+        if loop.prefilter is not None:
+            # the extra setpoint prefilter at the loop rate (Tustin), as the exported header runs it
+            from ..export.discretize import discretize
+
+            d = discretize(loop.prefilter, 1.0 / loop.dt, "tustin")
+            num = np.r_[np.zeros(len(d.den) - len(d.num)), d.num]
+            self.setpoint = FilterBank(Filter(tuple(num), tuple(d.den), loop.dt), n)
+        self.shaper = FilterBank(c.shaper, n)
+        self.target = FilterBank(c.target, n)
+        self.error = FilterBank(c.error_path, n)
+        self.q_f = np.zeros(n)
+        self.a_f = np.zeros(n)
+        self.delayed = [np.zeros(n) for _ in range(loop.delay_samples)]
+
+    @property
+    def rate_hz(self) -> float:
+        return 1.0 / self.loop.dt
+
+    @property
+    def gyro_hz(self) -> float:
+        return 1.0 / self.loop.gyro.dt
+
+    def sample_gyro(self, q: np.ndarray) -> None:
+        """One raw gyro sample of the body rate ``q`` (rad/s): filters run, the outputs are latched."""
+        q = np.asarray(q, dtype=float)
+        self.q_f = self.rate.step(q)
+        if self.accel is not None:
+            self.a_f = self.accel.step(q)
+
+    def tick(self, theta_ref: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """One loop tick: torque (N m) from the setpoint and the angle (rad) and the latched gyro outputs."""
+        c = self.loop.controller
+        ref = np.asarray(theta_ref, dtype=float)
+        if self.setpoint is not None:
+            ref = self.setpoint.step(ref)
+        r = self.shaper.step(ref) - c.ka * np.asarray(theta, dtype=float)
+        t_f = self.target.step(r)
+        u = self.error.step(t_f - self.q_f) + c.ff * t_f + c.accel * self.a_f
+        if self.delayed:
+            self.delayed.append(u)
+            u = self.delayed.pop(0)
+        return self.loop.torque_per_unit_nm * u
