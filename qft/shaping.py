@@ -60,6 +60,13 @@ class ShapingError(QFTError):
     """
 
 
+def _pad_same(num, den):
+    """Two coefficient arrays ``(n, p)``, ``(n, q)`` left-padded with zeros to a common width."""
+    ln = max(num.shape[1], den.shape[1])
+    pad = (lambda a: np.c_[np.zeros((a.shape[0], ln - a.shape[1])), a] if a.shape[1] < ln else a)
+    return pad(num), pad(den)
+
+
 def _realize(realization, expr):
     return realization.apply(expr) if realization is not None else expr
 
@@ -99,6 +106,10 @@ class _Problem:
             self.groups.append((spec, omega, P, W, hulls))
         self.omega_all = np.unique(np.concatenate([g[1] for g in self.groups]))
         # plant polynomials for the stability test, padded to common lengths
+        br = problem.plant.batch_rational()
+        if br is not None and not np.any(br.delay):
+            self.Np, self.Dp = _pad_same(br.num, br.den)      # every plant at once (same coefficients)
+            return
         polys = []
         for i in range(problem.plant.n_plants):
             r = problem.plant.rational(i)

@@ -1,0 +1,145 @@
+"""Benchmark: templates, bounds and the check at 37 ... 10^4 plants, against the naive paths.
+
+Run from the repository root:  python benchmarks/bench_scale.py [--quick]
+
+The pitch problem (specs/pitch_handshaped.yaml: its plant, specs and design)
+with the parameter grid refined to n x n points (+ the nominal): 37, 401,
+2501 and 10001 plants; then specs/pitch_5param.yaml (7777 plants, five
+parameters).  Each size runs in a fresh subprocess, which reports its peak
+resident memory.  Columns (s):
+
+- templates: ``compute_templates``;
+- bounds: ``compute_bounds`` (all specs, 1 deg), pruned (the default);
+- bounds naive: ``compute_bounds(prune=False)``, every plant at every phase,
+  the baseline measured in the same run (checked identical);
+- dense: the checker's own work without the whole-axis certificate -- the
+  dense grid of every spec with its refinement, stability of every plant and
+  the design-frequency rows (``check_design(whole_axis=False)`` with the
+  report's ``admissible_gain`` guidance field timed apart, see ``guidance``);
+- dense naive: the same with the per-plant paths (expression evaluation of
+  every plant on the whole grid and its refinement, per-plant rational forms
+  and roots with the exact Fraction count), up to 2501 plants;
+- guidance: ``qft.guidance.admissible_gain`` (the report's exact admissible
+  gain set; another module's work, part of every ``check_design``), up to 401 plants;
+- axis: the certified whole-axis check (``qft.certify.axis.certify_whole_axis``), up to 401 plants.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+CHILD = r'''
+import dataclasses, json, resource, sys, time
+import numpy as np
+sys.path.insert(0, ROOT)
+import qft
+import qft.check as qc
+import qft.routh as rt
+from qft.plant import Plant
+
+path, points, naive_check, axis = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "1", sys.argv[4] == "1"
+problem, design = qft.load(path)
+if points:
+    params = tuple(dataclasses.replace(q, points=points) for q in problem.plant.parameters)
+    problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params))
+out = {"plants": problem.plant.n_plants}
+
+def clock(fn, repeat=1):
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter(); r = fn(); best = min(best, time.perf_counter() - t)
+    return best, r
+
+qft.compute_bounds(problem, 5.0)                                    # imports, warm-up
+small = problem.plant.n_plants < 100
+out["templates"], tpl = clock(lambda: qft.compute_templates(problem), 21 if small else 3)
+out["bounds"], b1 = clock(lambda: qft.compute_bounds(problem, 1.0, templates=tpl), 21 if small else 1)
+out["bounds_naive"], b0 = clock(lambda: qft.compute_bounds(problem, 1.0, templates=tpl, prune=False),
+                                11 if small else 1)
+same = b0.lo_db.size == b1.lo_db.size and all(np.array_equal(getattr(b0, f), getattr(b1, f))
+                                              for f in ("label_index", "omega_index", "phase_index"))
+for f in ("lo_db", "hi_db"):
+    x, y = getattr(b0, f), getattr(b1, f)
+    same = same and bool(np.all((x == y) | (np.abs(x - y) < 1e-9)))
+out["bounds_identical"] = bool(same)
+out["rss_after_bounds_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+if design.controller is not None:
+    loop = design.loop()
+    guidance = qc.admissible_gain
+    spent = []
+    def timed(*a):
+        t = time.perf_counter(); r = guidance(*a); spent.append(time.perf_counter() - t); return r
+    def dense_only(*a):
+        spent.append(0.0); return None
+    qc.admissible_gain = dense_only
+    qc.check_design(problem, loop, whole_axis=False)                 # warm-up
+    t, rep = clock(lambda: qc.check_design(problem, loop, whole_axis=False))
+    out["dense"], out["passed"] = t, bool(rep.passed)
+    if naive_check:
+        qc.FAST_DENSE_MIN_PLANTS, rt.BATCH_STABILITY_MIN = 10 ** 9, 10 ** 9
+        t, rep0 = clock(lambda: qc.check_design(problem, loop, whole_axis=False))
+        out["dense_naive"], out["same_verdict"] = t, bool(rep0.passed == rep.passed)
+        qc.FAST_DENSE_MIN_PLANTS, rt.BATCH_STABILITY_MIN = 256, 64
+    if problem.plant.n_plants <= 401:
+        t = time.perf_counter(); guidance(problem, loop); out["guidance"] = time.perf_counter() - t
+    qc.admissible_gain = guidance
+    if axis:
+        from qft.certify.axis import certify_whole_axis
+        t = time.perf_counter()
+        v = certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
+        out["axis"], out["axis_passed"] = time.perf_counter() - t, bool(all(x.passed for x in v))
+out["rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+print(json.dumps(out))
+'''
+
+
+def run(path, points, naive_check, axis):
+    code = "ROOT = " + repr(ROOT) + "\n" + CHILD
+    res = subprocess.run([sys.executable, "-c", code, path, str(points), str(int(naive_check)), str(int(axis))],
+                         capture_output=True, text=True, cwd=ROOT, check=False)
+    if res.returncode != 0:
+        return {"error": res.stderr.strip().splitlines()[-1] if res.stderr.strip() else f"exit {res.returncode}"}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def fmt(x):
+    if x is None:
+        return "-"
+    return f"{x * 1e3:.1f} ms" if x < 1 else f"{x:.2f} s"
+
+
+def main():
+    quick = "--quick" in sys.argv
+    gate = os.path.join(ROOT, "specs", "pitch_handshaped.yaml")
+    cases = [(gate, 6), (gate, 20), (gate, 50), (gate, 100)]
+    if quick:
+        cases = cases[:3]
+    rows = []
+    for path, pts in cases:
+        rows.append(("pitch", run(path, pts, naive_check=pts <= 50, axis=pts <= 20)))
+    rows.append(("pitch_5param", run(os.path.join(ROOT, "specs", "pitch_5param.yaml"), 0, False, False)))
+    head = ("| problem | plants | templates | bounds | bounds naive | ratio | identical | dense check | "
+            "dense naive | ratio | guidance | whole axis | peak RSS |")
+    print(head)
+    print("|" + "---|" * (head.count("|") - 1))
+    for name, r in rows:
+        if "error" in r:
+            print(f"| {name} | error: {r['error']} |")
+            continue
+        ratio_b = r["bounds_naive"] / r["bounds"]
+        ratio_c = (r["dense_naive"] / r["dense"]) if "dense_naive" in r else None
+        print(f"| {name} | {r['plants']} | {fmt(r['templates'])} | {fmt(r['bounds'])} | {fmt(r['bounds_naive'])} | "
+              f"{ratio_b:.1f} x | {r['bounds_identical']} | {fmt(r.get('dense'))} | {fmt(r.get('dense_naive'))} | "
+              f"{'-' if ratio_c is None else f'{ratio_c:.1f} x'} | {fmt(r.get('guidance'))} | {fmt(r.get('axis'))} | "
+              f"{r['rss_mb']:.0f} MB |")
+    print("targets: bounds 37 plants <= 10 ms, 2501 <= 0.3 s, 10001 <= 1 s; dense check 10^4 <= 1 s; "
+          "whole axis 10^4 <= 3 s; peak memory 10^4 <= 1 GB")
+
+
+if __name__ == "__main__":
+    main()

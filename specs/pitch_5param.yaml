@@ -1,0 +1,38 @@
+# Quadrotor pitch attitude with five uncertain parameters, each changing the
+# template (6 points each: 6^5 = 7776 grid plants + the nominal = 7777 plants):
+# - Iyy: pitch inertia (kg m^2), eq. 14a's 1/(Iyy s^2), +-25 %;
+# - km:  motor time constant (s), 1/(km s + 1), +-25 %;
+# - wg:  cutoff of the first-order gyro low-pass filter in the loop (rad/s),
+#        60 .. 250 rad/s (ArduCopter's INS_GYRO_FILTER default is 20 Hz = 126 rad/s);
+# - wb, zb: frequency (rad/s) and damping of a lightly damped arm-bending mode,
+#        700 .. 1400 rad/s (110 .. 220 Hz) and 0.02 .. 0.1.
+# Specs, design frequencies and the search structure are those of specs/pitch_search.yaml
+# (the thesis problem): `qft design specs/pitch_5param.yaml --auto --out DIR`.
+# A dead time is not among the parameters: with one the checker decides each
+# plant's stability by its own Nyquist count (no batched path), minutes at this size.
+qft: 1
+name: quadrotor pitch attitude, five uncertain parameters
+plant:
+  expression: "1/(Iyy*s^2*(km*s + 1)*(s/wg + 1)*(s^2/wb^2 + 2*zb*s/wb + 1))"
+  parameters:
+    Iyy: {nominal: 12.3e-3, range: ["-25%", "+25%"], points: 6}
+    km:  {nominal: 0.1,     range: ["-25%", "+25%"], points: 6}
+    wg:  {nominal: 126,     range: [60, 250],        points: 6, spacing: log}
+    wb:  {nominal: 1000,    range: [700, 1400],      points: 6, spacing: log}
+    zb:  {nominal: 0.05,    range: [0.02, 0.1],      points: 6, spacing: log}
+frequencies: [0.01, 0.06, 1, 5, 10, 20, 50, 100, 200, 400]
+specs:
+  - {type: stability, weight: 1.2}
+  - type: tracking
+    lower: "(7.5*s + 750)/((s + 7.5)*(s^2 + 20*s + 100))"
+    upper: "(100*s + 200)/((s + 2)*(s^2 + 20*s + 100))"
+  - {type: input_disturbance, weight: 1.2}
+controller:
+  - gain: auto
+  - integrator: 1
+  - real_zero: {free: [0.1, 100]}
+  - real_zero: {free: [0.1, 100]}
+  - real_zero: {free: [0.1, 100]}
+prefilter:
+  synthesize: {numerator_degree: 2, denominator_degree: 3}
+realization: {rolloff: double_pole, wf_rad_s: 300}
