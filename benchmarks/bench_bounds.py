@@ -4,7 +4,8 @@ Run from the repository root:  python benchmarks/bench_bounds.py
 
 Prints, in one run:
 - the time of ``compute_bounds`` on the pitch spec (all specs, 1 deg phase
-  step: 10 frequencies x 361 phases x 3 specs), median of repeats;
+  step: 10 frequencies x 361 phases x 3 specs), median of repeats, and of
+  the unpruned engine (``prune=False``) on the same work;
 - the time of the brute-force oracle (dense magnitude scan + bisection,
   tests/oracle.py) on the same work, measured on a sample of phases and
   scaled to all 361 (the full oracle run takes minutes), and the ratio;
@@ -28,7 +29,7 @@ from oracle import brute_force_intervals  # noqa: E402
 
 import qft  # noqa: E402
 
-TARGET_BOUNDS_S = 0.020
+TARGET_BOUNDS_S = 0.010
 TARGET_HELP_S = 0.3
 
 
@@ -47,6 +48,7 @@ def main():
     qft.compute_bounds(problem, 1.0, templates=tpl)  # warm-up
     t_bounds = median_time(lambda: qft.compute_bounds(problem, 1.0, templates=tpl), 21)
     t_with_templates = median_time(lambda: qft.compute_bounds(problem, 1.0), 11)
+    t_unpruned = median_time(lambda: qft.compute_bounds(problem, 1.0, templates=tpl, prune=False), 11)
 
     phases = np.linspace(-360, 0, 361)
     sample = phases[::36]          # 11 of 361 phases
@@ -70,6 +72,8 @@ def main():
     print("pitch spec: 37 plants x 10 frequencies x 361 phases x 3 specs (stability, tracking, input_disturbance)")
     print(f"compute_bounds (templates given)     : {t_bounds * 1e3:8.2f} ms   ({n} forbidden intervals)")
     print(f"compute_bounds (including templates) : {t_with_templates * 1e3:8.2f} ms")
+    print(f"compute_bounds(prune=False), same run: {t_unpruned * 1e3:8.2f} ms   (ratio pruned/unpruned "
+          f"{t_bounds / t_unpruned:.2f})")
     print(f"brute-force oracle, same work        : {t_oracle:8.2f} s    (measured on {sample.size} of 361 phases, scaled)")
     print(f"speed-up exact / oracle              : {t_oracle / t_bounds:8.0f} x")
     print(f"target <= {TARGET_BOUNDS_S * 1e3:.0f} ms                       : {'met' if t_bounds <= TARGET_BOUNDS_S else 'NOT met'}"
