@@ -83,7 +83,7 @@ def phase_grid(phase_step_deg: float = 1.0) -> np.ndarray:
 
 
 #: Above this many points :func:`hull_vertices` uses Qhull (scipy) instead of the Python monotone chain.
-HULL_QHULL_MIN = 64
+HULL_QHULL_MIN = 8
 
 
 def hull_vertices(points: ArrayLike) -> np.ndarray:
@@ -487,7 +487,9 @@ def spec_pieces(spec_type: str, P: ArrayLike, P0: ArrayLike, W: ArrayLike, psi: 
     n_groups = P.shape[1]
     P0 = np.broadcast_to(np.asarray(P0, dtype=complex), P.shape[1:])
     W = np.broadcast_to(np.asarray(W, dtype=float), P.shape[1:])
-    if prune and not own_phase and psi.size >= PRUNE_MIN_PHASES:
+    if prune and not own_phase and psi.size >= PRUNE_MIN_PHASES and \
+            (spec_type == TRACKING or P.shape[0] >= DEEP_MIN_SITES):
+        # (a few plants of a plant-wise spec: evaluating every one everywhere is cheaper than the diagrams)
         return _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours)
     if own_phase and P.shape[0] * n_groups * max(len(hulls[0]) if hulls is not None and len(hulls) else 1, 1) \
             <= BLOCK_VALUES:
