@@ -1,6 +1,7 @@
 """Benchmark: automatic loop shaping against published designs and certified optima.
 
-Run from the repository root:  python benchmarks/bench_auto.py  (about 4 minutes)
+Run from the repository root:  python benchmarks/bench_auto.py [--pitch]  (about 4 minutes; --pitch: the pitch
+problem only, with the 30 s and the 10 s budget)
 
 1. Thesis pitch problem, eq. 20's structure (PIDD^2 with the realization
    roll-off): high-frequency gain against eq. 20 with the same roll-off
@@ -58,6 +59,11 @@ def main():
     eq20 = EQ20_K2 * wf ** 2
     print(f"    eq. 20 with the same roll-off: K_hf = {eq20:.6g}; automatic / eq. 20 = {d.hf_gain / eq20:.3f} "
           f"({100 * (1 - d.hf_gain / eq20):.1f} % lower; target >= 40 %); time {el:.1f} s (target <= 30 s)")
+    d10, el10 = run("pitch, the same with a 10 s budget", pitch, time_budget_s=10.0, seed=1)
+    print(f"    10 s budget: K_hf {d10.hf_gain:.6g} / 30 s budget {d.hf_gain:.6g} = {d10.hf_gain / d.hf_gain:.5f}; "
+          f"wall time {el10:.1f} s (issue 12 target <= 10 s)")
+    if "--pitch" in sys.argv:
+        return
 
     ex2 = qft.load(os.path.join(ROOT, "specs", "toolbox_ex2.yaml"))
     a, el_a = run("toolbox ex. 2, design frequencies only", ex2, time_budget_s=60.0, seed=1, dense=False,

@@ -63,7 +63,9 @@ class ShapingError(QFTError):
 def _pad_same(num, den):
     """Two coefficient arrays ``(n, p)``, ``(n, q)`` left-padded with zeros to a common width."""
     ln = max(num.shape[1], den.shape[1])
-    pad = (lambda a: np.c_[np.zeros((a.shape[0], ln - a.shape[1])), a] if a.shape[1] < ln else a)
+
+    def pad(a):
+        return np.c_[np.zeros((a.shape[0], ln - a.shape[1])), a] if a.shape[1] < ln else a
     return pad(num), pad(den)
 
 

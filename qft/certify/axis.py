@@ -732,9 +732,15 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
     C = _rational(loop.controller, "the controller")
     Nc, Dc = _exact_pair(C.num, C.den, m, "s")
     plants = []
-    for i in range(problem.plant.n_plants):
-        P = _rational_plant(problem.plant.rational(i), i)
-        plants.append(_exact_pair(P.num, P.den, m, "s"))
+    br = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
+    if br is not None and not np.any(br.delay) and np.all(br.regular):
+        # every plant's rational form at once (the same coefficients as plant.rational(i))
+        for i in range(problem.plant.n_plants):
+            plants.append(_exact_pair(br.num[i], br.den[i], m, "s"))
+    else:
+        for i in range(problem.plant.n_plants):
+            P = _rational_plant(problem.plant.rational(i), i)
+            plants.append(_exact_pair(P.num, P.den, m, "s"))
     F = None
     if getattr(loop, "prefilter", None) is not None:
         Fr = _rational(loop.prefilter, "the prefilter")
