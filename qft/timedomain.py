@@ -27,7 +27,8 @@ import numpy as np
 from .errors import SpecError
 from .loop import Design
 
-__all__ = ["TimeValidation", "time_validation", "ENVELOPE_TOL", "simulate_delay_loop", "slow_dipoles",
+__all__ = ["TimeValidation", "time_validation", "ENVELOPE_TOL", "simulate_delay_loop", "simulate_delay_family",
+           "slow_dipoles",
            "closed_loop_poles", "Dipole"]
 
 #: A response counts as inside the step envelope up to this distance (of the
@@ -182,18 +183,14 @@ def simulate_delay_loop(controller_rational, plant_rational, t: np.ndarray, r: n
                         d: np.ndarray | float = 0.0) -> np.ndarray:
     """Output of the loop ``u = C (r - y)``, ``y = P_r(s) e^{-tau s} (u + d)``, with the dead time exact.
 
-    The plant input is held in a buffer of whole samples (``t`` must be uniform
-    with its step dividing ``tau``); plant and controller are discretized
-    exactly for a held input (zero-order hold); the controller samples the
-    error at the sample instants, an O(dt) approximation of the continuous
-    controller.
+    One plant of :func:`simulate_delay_family` (see there for the method).
 
     Parameters
     ----------
     controller_rational, plant_rational : qft.expr.Rational
-        ``C`` (no dead time) and ``P`` (its ``delay`` in s is kept exactly).
+        ``C`` (no dead time) and ``P`` (its ``delay`` in s, at least one step of ``t``).
     t : np.ndarray
-        Uniform times in s starting at 0.
+        Uniform times in s starting at 0 (the step should divide the dead time).
     r, d : float or np.ndarray
         Reference and plant-input disturbance (per sample).
 
@@ -202,44 +199,18 @@ def simulate_delay_loop(controller_rational, plant_rational, t: np.ndarray, r: n
     np.ndarray
         ``y`` at the times ``t``.
     """
-    if controller_rational.delay:
-        raise SpecError("controller: a dead time in the controller is not supported in the time domain")
-    dt = float(t[1] - t[0])
-    tau = float(plant_rational.delay)
-    m = int(round(tau / dt))
-    if tau > 0 and (m < 1 or abs(m * dt - tau) > 1e-9 * max(tau, 1.0)):
-        raise ValueError("the time step must divide the dead time")
-    Ac, Bc, Cc, Dc = _ss(controller_rational.num, controller_rational.den)
-    Ap, Bp, Cp, Dp = _ss(plant_rational.num, plant_rational.den)
-    if tau == 0 and Dc * Dp != 0:
-        raise ValueError("an algebraic loop: use the rational closed loop")
-    Adc, Bdc = _zoh(Ac, Bc, dt)
-    Adp, Bdp = _zoh(Ap, Bp, dt)
-    n = t.size
-    rr = np.broadcast_to(np.asarray(r, dtype=float), (n,))
-    dd = np.broadcast_to(np.asarray(d, dtype=float), (n,))
-    # 1-D states: x+ = Ad x + bd * input, y = c . x + D * input
-    xc, xp = np.zeros(Ac.shape[0]), np.zeros(Ap.shape[0])
-    bc, bp = Bdc[:, 0] if Bdc.size else np.zeros(0), Bdp[:, 0] if Bdp.size else np.zeros(0)
-    cc, cp = Cc[0] if Cc.size else np.zeros(0), Cp[0] if Cp.size else np.zeros(0)
-    buf = np.zeros(max(m, 1))                   # plant inputs u + d of the last m samples
-    y = np.zeros(n)
-    for k in range(n):
-        if m == 0:
-            # no delay: a strictly proper plant or controller (no algebraic loop), output first
-            yk = float(cp @ xp)
-            e = rr[k] - yk
-            v = float(cc @ xc) + Dc * e + dd[k]
-            yk += Dp * v
-        else:
-            v = buf[k % m]                      # the input that entered m samples ago
-            yk = float(cp @ xp) + Dp * v
-            e = rr[k] - yk
-            buf[k % m] = float(cc @ xc) + Dc * e + dd[k]
-        y[k] = yk
-        xc = Adc @ xc + bc * e
-        xp = Adp @ xp + bp * v
-    return y
+    return simulate_delay_family(controller_rational, [plant_rational], t, r, d)[0]
+
+
+def _foh(A, B, dt):
+    """``(Phi, G0, G1)``: ``x+ = Phi x + G0 w_k + G1 (w_{k+1} - w_k)`` for an input linear over the step."""
+    from scipy.linalg import expm
+
+    n, q = A.shape[0], B.shape[1]
+    M = np.zeros((n + 2 * q, n + 2 * q))
+    M[:n, :n], M[:n, n:n + q], M[n:n + q, n + q:] = A * dt, B * dt, np.eye(q)
+    E = expm(M)
+    return E[:n, :n], E[:n, n:n + q], E[:n, n + q:]
 
 
 def _window(problem, design, spec) -> tuple[float, float, str, list[Dipole]]:
@@ -360,31 +331,140 @@ def _simulate(problem, design, spec, t, delays):
     return np.array(ys), lo, up, np.array(ds)
 
 
+#: Most time steps of one dead-time simulation (the step is then coarser than the loop asks for).
+MAX_DELAY_STEPS = 400_000
+
+
+def simulate_delay_family(controller_rational, plants, t: np.ndarray, r: np.ndarray | float = 1.0,
+                          d: np.ndarray | float = 0.0) -> np.ndarray:
+    """The loop ``u = C (r - y)``, ``y = P_r(s) e^{-tau s} (u + d)`` of every plant, the dead time exact.
+
+    Controller and plant are one continuous linear system whose inputs are the reference and the
+    plant's delayed input ``v(t) = u(t - tau) + d(t - tau)``; ``v`` is the system's own output ``tau``
+    earlier, known from the stored history at the samples, and enters between samples by a
+    first-order hold (the system is discretized exactly for inputs linear over a step).  The
+    only approximation is that linear interpolation of ``v`` (and ``r``): O(dt^2), no Padé.
+    All plants run as array rows of one time loop.
+
+    Parameters
+    ----------
+    controller_rational : qft.expr.Rational
+        ``C`` (proper, no dead time).
+    plants : sequence of qft.expr.Rational
+        Proper plants of one degree, each with a dead time of at least one step (rounded to whole
+        steps: the step should divide them).
+    t : np.ndarray
+        Uniform times in s from 0.
+    r, d : float or np.ndarray
+        Reference and plant-input disturbance per sample.
+
+    Returns
+    -------
+    np.ndarray
+        ``(n_plants, n_times)`` outputs.
+    """
+    if controller_rational.delay:
+        raise SpecError("controller: a dead time in the controller is not supported in the time domain")
+    dt = float(t[1] - t[0])
+    n, n_p = t.size, len(plants)
+    Ac, Bc, Cc, Dc = _ss(controller_rational.num, controller_rational.den)
+    ss = [_ss(P.num, P.den) for P in plants]
+    if len({A.shape for A, *_ in ss}) != 1:
+        raise ValueError("plants of different degrees")
+    m = np.array([int(round(P.delay / dt)) for P in plants])
+    if np.any(m < 1):
+        raise ValueError("every plant needs a dead time of at least one step")
+    nc, npl = Ac.shape[0], ss[0][0].shape[0]
+    nz = nc + npl
+    cc = Cc[0] if Cc.size else np.zeros(nc)
+    Phi = np.zeros((n_p, nz, nz))
+    G0 = np.zeros((n_p, nz, 2))
+    G1 = np.zeros((n_p, nz, 2))
+    Hy = np.zeros((n_p, nz))      # y = Hy z + Dp v
+    Hu = np.zeros((n_p, nz))      # u = Hu z + Dc r - Dc Dp v (u_hist stores u + d)
+    Dp = np.zeros(n_p)
+    for i, (Ap, Bp, Cp, Dpi) in enumerate(ss):
+        cp = Cp[0] if Cp.size else np.zeros(npl)
+        A = np.zeros((nz, nz))
+        B = np.zeros((nz, 2))                    # inputs (r, v)
+        A[:nc, :nc] = Ac
+        A[:nc, nc:] = -Bc @ cp[None, :]
+        A[nc:, nc:] = Ap
+        B[:nc, 0] = Bc[:, 0] if nc else 0.0
+        B[:nc, 1] = -Bc[:, 0] * Dpi if nc else 0.0
+        B[nc:, 1] = Bp[:, 0] if npl else 0.0
+        Phi[i], G0[i], G1[i] = _foh(A, B, dt)
+        Hy[i, nc:] = cp
+        Hu[i, :nc] = cc
+        Hu[i, nc:] = -Dc * cp
+        Dp[i] = Dpi
+    rr = np.broadcast_to(np.asarray(r, dtype=float), (n,))
+    dd = np.broadcast_to(np.asarray(d, dtype=float), (n,))
+    z = np.zeros((n_p, nz))
+    u_hist = np.zeros((n_p, n))
+    y = np.zeros((n_p, n))
+    rows = np.arange(n_p)
+
+    def v_at(k):
+        # the plant's input u + d, delayed by its dead time (0 before it arrives)
+        back = k - m
+        return np.where(back >= 0, u_hist[rows, np.maximum(back, 0)], 0.0)
+
+    v = v_at(0)
+    for k in range(n):
+        y[:, k] = np.einsum("pi,pi->p", Hy, z) + Dp * v
+        u_hist[:, k] = np.einsum("pi,pi->p", Hu, z) + Dc * rr[k] - Dc * Dp * v + dd[k]
+        if k == n - 1:
+            break
+        v_next = v_at(k + 1)                     # m >= 1: already in the history
+        w0 = np.stack([np.full(n_p, rr[k]), v], axis=1)
+        # v jumps where the delayed input starts (u jumps at t = 0 for a step through a biproper C):
+        # hold it over the step before the jump instead of ramping into it
+        dv = np.where(k + 1 - m == 0, 0.0, v_next - v)
+        dw = np.stack([np.full(n_p, rr[k + 1] - rr[k]), dv], axis=1)
+        z = np.einsum("pij,pj->pi", Phi, z) + np.einsum("pij,pj->pi", G0, w0) + np.einsum("pij,pj->pi", G1, dw)
+        v = v_next
+    return y
+
+
 def _simulate_delay(problem, Cr, Fr, spec, t):
-    """The same with the plant's dead time kept exact (:func:`simulate_delay_loop`)."""
+    """The same with the plant's dead time kept exact (:func:`simulate_delay_family`).
+
+    The step is at most a thirtieth of the time constant of the highest design frequency (the
+    first-order hold's error is O(dt^2): 2.6e-3 of the step at dt = 1e-4 s on a loop with a
+    closed-loop peak of 12 dB) and divides the smallest dead time; the other dead times are
+    rounded to it (by at most half a step).
+    """
     from scipy.signal import lti, step
 
-    taus = {problem.plant.rational(i).delay for i in range(problem.plant.n_plants)}
-    # a uniform step dividing every dead time (and fine enough for the loop)
-    dt0 = float(t[1] - t[0])
-    g = min(taus - {0.0}) if taus - {0.0} else dt0
-    m = max(1, math.ceil(g / dt0))
-    dt = g / m
-    if any(abs(round(tau / dt) * dt - tau) > 1e-9 * max(tau, 1.0) for tau in taus):
-        dt = min(dt, dt0) / 4          # dead times without a common step: finer, and rounded below
+    plants = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+    dt0 = min(float(t[1] - t[0]), 1.0 / (30.0 * float(problem.frequencies.max())))
+    dt0 = max(dt0, float(t[-1]) / MAX_DELAY_STEPS)
+    taus = [P.delay for P in plants if P.delay > 0]
+    g = min(taus) if taus else dt0
+    dt = g / max(1, math.ceil(g / dt0))
     tt = np.arange(0.0, t[-1] + dt / 2, dt)
     _, lo = step(lti(spec.lower.rational().num, spec.lower.rational().den), T=tt)
     _, up = step(lti(spec.upper.rational().num, spec.upper.rational().den), T=tt)
     # the prefilter's step response is the reference of the loop
     _, rF = step(lti(Fr.num, Fr.den), T=tt)
-    ys, ds = [], []
-    for i in range(problem.plant.n_plants):
-        P = problem.plant.rational(i)
-        if P.delay and abs(round(P.delay / dt) * dt - P.delay) > 1e-9:
-            from .expr import Rational
+    delayed = [i for i, P in enumerate(plants) if P.delay > 0]
+    Y, D = np.zeros((len(plants), tt.size)), np.zeros((len(plants), tt.size))
+    groups: dict[tuple[int, int], list[int]] = {}
+    for i in delayed:                             # one time loop per plant degree
+        groups.setdefault((plants[i].num.size, plants[i].den.size), []).append(i)
+    for rows in groups.values():
+        fam = [plants[i] for i in rows]
+        Y[rows] = simulate_delay_family(Cr, fam, tt, r=rF)
+        D[rows] = simulate_delay_family(Cr, fam, tt, r=0.0, d=1.0)
+    rest = [i for i, P in enumerate(plants) if P.delay == 0]
+    if rest:
+        import control
 
-            P = Rational(P.num, P.den, round(P.delay / dt) * dt)
-        ys.append(simulate_delay_loop(Cr, P, tt, r=rF))
-        ds.append(simulate_delay_loop(Cr, P, tt, r=0.0, d=1.0))
+        C, F = control.tf(Cr.num, Cr.den), control.tf(Fr.num, Fr.den)
+        for i in rest:
+            P = control.tf(plants[i].num, plants[i].den)
+            Y[i] = control.step_response(F * control.feedback(C * P, 1), tt).outputs
+            D[i] = control.step_response(control.feedback(P, C), tt).outputs
     idx = np.clip(np.searchsorted(tt, t), 0, tt.size - 1)
-    return np.array(ys)[:, idx], lo[idx], up[idx], np.array(ds)[:, idx]
+    return Y[:, idx], lo[idx], up[idx], D[:, idx]

@@ -27,11 +27,27 @@ def test_delay_loop_against_a_high_order_pade_and_the_hand_case():
     num, den = control.pade(0.2, 12)
     Pp = control.tf(P.num, P.den) * control.tf(num, den)
     yo = control.step_response(control.feedback(control.tf(C.num, C.den) * Pp, 1), t).outputs
-    assert np.max(np.abs(y - yo)) < 5e-3          # the controller's sampling of the error: O(dt)
+    assert np.max(np.abs(y - yo)) < 2e-4          # first-order hold of the delayed input: O(dt^2)
     # the disturbance path: y = P/(1 + C P) d
     yd = simulate_delay_loop(C, P, t, r=0.0, d=1.0)
     yo = control.step_response(control.feedback(Pp, control.tf(C.num, C.den)), t).outputs
-    assert np.max(np.abs(yd - yo)) < 5e-3
+    assert np.max(np.abs(yd - yo)) < 2e-4
+
+
+def test_delay_loop_with_a_biproper_controller_converges_at_second_order():
+    # a reference step makes u jump through a biproper C (high-frequency gain 5000): the jump is held
+    import control
+
+    C = _r("2*(s/6 + 1)^2*(s + 1)/s/(s/300 + 1)^2")
+    P = _r("exp(-0.01*s)/(0.0123*s^2*(0.1*s + 1))")
+    num, den = control.pade(0.01, 6)
+    L = control.tf(C.num, C.den) * control.tf(P.num, P.den) * control.tf(num, den)
+    errs = []
+    for dt in (2e-4, 1e-4):
+        t = np.arange(0.0, 1.0, dt)
+        yo = control.step_response(control.feedback(L, 1), t).outputs
+        errs.append(np.max(np.abs(simulate_delay_loop(C, P, t) - yo)))
+    assert errs[1] < 5e-3 and errs[0] / errs[1] > 3.0         # O(dt^2): halving dt quarters the error
 
 
 def test_delay_plant_family_is_simulated_with_its_dead_time(tmp_path):
