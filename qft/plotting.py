@@ -736,7 +736,7 @@ def time_figures(tv: TimeValidation) -> dict[str, Figure | SubFigure]:
     i, j = np.unravel_index(np.argmax(np.abs(tv.disturbance)), tv.disturbance.shape)
     ax.plot(tv.t[j], tv.disturbance[i, j], "o", ms=11, mfc="none", mec="k", mew=1.5, gid="disturbance-peak")
     ax.annotate(f"peak {tv.disturbance[i, j]:.3g} at t = {tv.t[j]:.3g} s", (tv.t[j], tv.disturbance[i, j]),
-                xytext=(12, 8), textcoords="offset points", fontsize=9)
+                xytext=(12, -14), textcoords="offset points", fontsize=9)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("plant output per unit input step (output units / input units)")
     ax.set_title(f"plant-input disturbance step, every plant ({tv.n_plants})"
