@@ -178,17 +178,28 @@ _SQUARED = {"stability": "CN", "output_disturbance": "D", "input_disturbance": "
 
 
 def _columns_rational(br, loop, spec, omega, spread, step, out, want_top=False):
-    """:func:`_columns` from the plants' rational form ``P = N/D`` in real arithmetic.
+    """:func:`_columns` from the plants' rational form ``P = N/D`` (one job of :func:`_columns_jobs`)."""
+    res = _columns_jobs(br, loop, [(spec, spread, want_top)], omega, step)[0]
+    for k in range(4):
+        out[k][:] = res[k]
+    return (*out, res[4])
+
+
+def _columns_jobs(br, loop, jobs, omega, step):
+    """:func:`_columns` of several ``(spec, spread, want_top)`` jobs on one grid, in one pass over it.
 
     ``1 + C P = (D + C N)/D``, so ``|T| = |C N|/|D + C N|``, ``|S| = |D|/|D + C N|``,
     ``|P S| = |N|/|D + C N|``, ``|C S| = |C D|/|D + C N|``: the real and
     imaginary parts of ``N(jw)`` and ``D(jw)`` come from two real matrix
-    products each (even and odd powers of ``w``), and the reduction over the
-    plants is on squared ratios (monotone in dB).  The same quantities as the
-    expression evaluator to rounding.
+    products each (even and odd powers of ``w``), are formed once per block
+    for every job, and the reduction over the plants is on squared ratios
+    (monotone in dB).  The same quantities as the expression evaluator to
+    rounding.
     """
-    kk = min(REFINE_PLANTS, br.num.shape[0])
-    top = np.zeros((omega.size, kk), dtype=np.intp)
+    n = br.num.shape[0]
+    kk = min(REFINE_PLANTS, n)
+    outs = [(np.empty(omega.size), np.zeros(omega.size, dtype=np.intp), np.empty(omega.size),
+             np.empty(omega.size), np.zeros((omega.size, kk), dtype=np.intp)) for _ in jobs]
 
     def parts(c, w):
         deg = c.shape[1] - 1
@@ -196,66 +207,114 @@ def _columns_rational(br, loop, spec, omega, spread, step, out, want_top=False):
         with np.errstate(over="ignore", invalid="ignore"):
             pw = w[None, :] ** k[:, None] * np.where(k % 4 < 2, 1.0, -1.0)[:, None]   # Re/Im of (jw)^k
         ev, od = k % 2 == 0, k % 2 == 1
-        re = np.ascontiguousarray(c[:, ev]) @ np.ascontiguousarray(pw[ev]) if ev.any() else 0.0
-        im = np.ascontiguousarray(c[:, od]) @ np.ascontiguousarray(pw[od]) if od.any() else 0.0
-        return re + np.zeros((c.shape[0], w.size)), im + np.zeros((c.shape[0], w.size))
+        zero = np.zeros((c.shape[0], w.size))
+        re = np.ascontiguousarray(c[:, ev]) @ np.ascontiguousarray(pw[ev]) if ev.any() else zero
+        im = np.ascontiguousarray(c[:, od]) @ np.ascontiguousarray(pw[od]) if od.any() else zero
+        return re, im
 
     for j0 in range(0, omega.size, step):
         w = omega[j0:j0 + step]
         C = loop.controller_response(w)
         cr, ci = C.real[None, :], C.imag[None, :]
+        col = np.arange(w.size)
+        sl = slice(j0, j0 + w.size)
         with np.errstate(all="ignore"):
             Nr, Ni = parts(br.num, w)
             Dr, Di = parts(br.den, w)
             CNr, CNi = cr * Nr - ci * Ni, cr * Ni + ci * Nr
             den2 = (Dr + CNr) ** 2 + (Di + CNi) ** 2                # |D + C N|^2
-            if spread or spec.type == TRACKING:
-                T2 = (CNr ** 2 + CNi ** 2) / den2
-                if spread or not loop.has_prefilter:
-                    value = np.sqrt(T2.max(axis=0) / T2.min(axis=0))[None, :]
-                    limit = spec.limit(w)[None, :]
-                    r2 = (value / limit) ** 2
+            T2 = None
+            for (spec, spread, want_top), out in zip(jobs, outs):
+                if spread or spec.type == TRACKING:
+                    if T2 is None:
+                        T2 = (CNr ** 2 + CNi ** 2) / den2
+                    if spread or not loop.has_prefilter:
+                        value = np.sqrt(T2.max(axis=0) / T2.min(axis=0))[None, :]
+                        limit = spec.limit(w)[None, :]
+                        r2 = (value / limit) ** 2
+                    else:
+                        F2 = (np.abs(loop.prefilter_response(w)) ** 2)[None, :]
+                        tl2 = (np.abs(spec.lower.freqresp(w)) ** 2)[None, :]
+                        tu2 = (np.abs(spec.upper.freqresp(w)) ** 2)[None, :]
+                        over, under = F2 * T2 / tu2, tl2 / (F2 * T2)
+                        r2 = np.maximum(over, under)
                 else:
-                    F2 = (np.abs(loop.prefilter_response(w)) ** 2)[None, :]
-                    tl2 = (np.abs(spec.lower.freqresp(w)) ** 2)[None, :]
-                    tu2 = (np.abs(spec.upper.freqresp(w)) ** 2)[None, :]
-                    over, under = F2 * T2 / tu2, tl2 / (F2 * T2)
-                    r2 = np.maximum(over, under)
-            else:
-                kind = _SQUARED[spec.type]
-                if kind == "CN":
-                    a2 = CNr ** 2 + CNi ** 2
-                elif kind == "D":
-                    a2 = Dr ** 2 + Di ** 2
-                elif kind == "N":
-                    a2 = Nr ** 2 + Ni ** 2
+                    kind = _SQUARED[spec.type]
+                    if kind == "CN":
+                        a2 = CNr ** 2 + CNi ** 2
+                    elif kind == "D":
+                        a2 = Dr ** 2 + Di ** 2
+                    elif kind == "N":
+                        a2 = Nr ** 2 + Ni ** 2
+                    else:
+                        a2 = (np.abs(C) ** 2)[None, :] * (Dr ** 2 + Di ** 2)
+                    lim = np.abs(spec.weight.freqresp(w))[None, :]
+                    r2 = a2 / den2 / lim ** 2
+                r2 = np.nan_to_num(r2, nan=np.inf, posinf=np.inf)
+                i = np.argmax(r2, axis=0)
+                if want_top:
+                    out[4][sl] = (np.argpartition(-r2, kk - 1, axis=0)[:kk] if kk < r2.shape[0]
+                                  else np.broadcast_to(np.arange(r2.shape[0])[:, None], r2.shape)).T
+                out[0][sl] = 0.5 * _db(r2[i, col])
+                out[1][sl] = i
+                if spread or spec.type == TRACKING:
+                    if spread or not loop.has_prefilter:
+                        out[2][sl], out[3][sl] = value[0], limit[0]
+                    else:
+                        ft2 = (F2 * T2)[i, col]
+                        out[2][sl] = np.sqrt(ft2)
+                        o, u = ft2 / tu2[0], tl2[0] / ft2
+                        out[3][sl] = np.sqrt(np.where(o >= u, tu2[0], tl2[0]))
                 else:
-                    a2 = (np.abs(C) ** 2)[None, :] * (Dr ** 2 + Di ** 2)
-                lim = np.abs(spec.weight.freqresp(w))[None, :]
-                r2 = a2 / den2 / lim ** 2
-            r2 = np.nan_to_num(r2, nan=np.inf, posinf=np.inf)
-            i = np.argmax(r2, axis=0)
-            col = np.arange(w.size)
-            sl = slice(j0, j0 + w.size)
-            if want_top:
-                top[sl] = (np.argpartition(-r2, kk - 1, axis=0)[:kk] if kk < r2.shape[0]
-                           else np.broadcast_to(np.arange(r2.shape[0])[:, None], r2.shape)).T
-            out[0][sl] = 0.5 * _db(r2[i, col])
-            out[1][sl] = i
-            if spread or spec.type == TRACKING:
-                if spread or not loop.has_prefilter:
-                    out[2][sl], out[3][sl] = value[0], limit[0]
-                else:
-                    ft2 = (F2 * T2)[i, col]
-                    out[2][sl] = np.sqrt(ft2)
-                    o, u = ft2 / tu2[0], tl2[0] / ft2
-                    out[3][sl] = np.sqrt(np.where(o >= u, tu2[0], tl2[0]))
-            else:
-                out[2][sl] = np.sqrt(a2[i, col] / den2[i, col])
-                out[3][sl] = lim[0]
-    if spread or (spec.type == TRACKING and not loop.has_prefilter):
-        return (*out, None)          # the spread is over every plant: refined over every plant
-    return (*out, top if want_top else True)
+                    out[2][sl] = np.sqrt(a2[i, col] / den2[i, col])
+                    out[3][sl] = lim[0]
+    res = []
+    for (spec, spread, want_top), out in zip(jobs, outs):
+        if spread or (spec.type == TRACKING and not loop.has_prefilter):
+            res.append((*out[:4], None))       # the spread is over every plant: refined over every plant
+        else:
+            res.append((*out[:4], out[4] if want_top else True))
+    return res
+
+
+def _spec_grid(problem, spec, points, decades):
+    """The dense grid of one spec (rad/s): a decade beyond the design frequencies, or its band."""
+    if spec.frequencies is None and spec.type != TRACKING:
+        return dense_grid(problem, points, decades)
+    # a spec restricted to some design frequencies, and tracking, hold
+    # over the span of their frequencies: TL has relative degree 2
+    # (eq. 18a) while any proper loop's |F T| falls faster, so no
+    # realizable design meets TL far above the band it is designed for
+    f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
+    return np.union1d(np.geomspace(f.min(), f.max(), int(points)), f) if f.size > 1 else f
+
+
+def _shared_bases(problem, loop, points, decades):
+    """``{(label, spread): columns}`` of every spec on its grid, specs sharing a grid in one pass.
+
+    Only for large rational families (:data:`FAST_DENSE_MIN_PLANTS`); else empty
+    (each spec evaluates its own grid).  The same numbers as :func:`_columns`.
+    """
+    n = problem.plant.n_plants
+    br = problem.plant.batch_rational() if n >= FAST_DENSE_MIN_PLANTS else None
+    if br is None or np.any(br.delay):
+        return {}
+    groups: dict = {}
+    for spec in problem.specs:
+        if spec.type not in _SQUARED and spec.type != TRACKING:
+            continue
+        grid = _spec_grid(problem, spec, points, decades)
+        key = grid.tobytes()
+        groups.setdefault(key, (grid, []))[1].append((spec, False))
+        if spec.type == TRACKING:
+            groups[key][1].append((spec, True))
+    step = max(1, DENSE_BLOCK_VALUES // max(n, 1))
+    out = {}
+    for grid, jobs in groups.values():
+        res = _columns_jobs(br, loop, [(s, sp, False) for s, sp in jobs], grid, step)
+        for (s, sp), r in zip(jobs, res):
+            out[(s.label, sp)] = r
+    return out
 
 
 #: The refinement of a large rational family evaluates, around each peak, only
@@ -263,7 +322,7 @@ def _columns_rational(br, loop, spec, omega, spread, step, out, want_top=False):
 REFINE_PLANTS = 16
 
 
-def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48):
+def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48, first=None):
     """Worst entry over plants and a refined grid; ``fn(grid)`` gives :func:`_columns` of a grid.
 
     The grid is refined ``rounds`` times around the ``peaks`` highest local
@@ -271,7 +330,7 @@ def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48):
     worst plant is kept, so memory does not grow with the plant count.
     """
     grid = np.asarray(omega, dtype=float)
-    curve, plant, value, limit, top = fn(grid)
+    curve, plant, value, limit, top = fn(grid) if first is None else first     # first: fn(grid) computed already
     for _ in range(rounds):
         if curve.size < 3:
             break
@@ -470,6 +529,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     certs, how, tail = _whole_axis(problem, loop) if whole_axis else ({}, "dense grid only (not asked)", None)
     specs = []
     per_freq_intervals: list[list] = [[] for _ in omega]
+    bases = _shared_bases(problem, loop, points, decades)     # large families: specs sharing a grid, one pass
     for spec in problem.specs:
         rows = []
         applies = spec.applies(omega)
@@ -484,17 +544,10 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             g = guidance_from_intervals(float(_db(mag[j])), lo, hi)
             rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db,
                                         g.allowed_db))
-        if spec.frequencies is None and spec.type != TRACKING:
-            grid = dense_grid(problem, points, decades)
-        else:
-            # a spec restricted to some design frequencies, and tracking, hold
-            # over the span of their frequencies: TL has relative degree 2
-            # (eq. 18a) while any proper loop's |F T| falls faster, so no
-            # realizable design meets TL far above the band it is designed for
-            f = np.asarray(spec.frequencies if spec.frequencies is not None else problem.frequencies)
-            grid = np.union1d(np.geomspace(f.min(), f.max(), int(points)), f) if f.size > 1 else f
+        grid = _spec_grid(problem, spec, points, decades)
         w = _worst_on_grid(lambda g, rows=None, top=False, spec=spec:
-                           _columns(problem, loop, spec, g, False, rows, top), grid)
+                           _columns(problem, loop, spec, g, False, rows, top), grid,
+                           first=bases.get((spec.label, False)))
         kind = spec.type
         spread, used = None, None
         if spec.type == TRACKING:
@@ -502,7 +555,8 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             kind = "prefilter envelope TL <= |F T| <= TU" if used \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
             sp = _worst_on_grid(lambda g, rows=None, top=False, spec=spec: _columns(problem, loop, spec, g, True, rows,
-                                                                                    top), grid)
+                                                                                    top), grid,
+                                first=bases.get((spec.label, True)))
             spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
                             sp["violation_db"] <= EQUALITY_TOL_DB)
         needed, hint = (None, None) if w["violation_db"] <= EQUALITY_TOL_DB else \
