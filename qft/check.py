@@ -268,7 +268,7 @@ def _columns_jobs(br, loop, jobs, omega, step):
                 else:
                     out[2][sl] = np.sqrt(a2[i, col] / den2[i, col])
                     out[3][sl] = lim[0]
-    res = []
+    res: list[tuple] = []
     for (spec, spread, want_top), out in zip(jobs, outs):
         if spread or (spec.type == TRACKING and not loop.has_prefilter):
             res.append((*out[:4], None))       # the spread is over every plant: refined over every plant
