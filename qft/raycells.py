@@ -111,8 +111,8 @@ def _cell_arcs(groups):
         nears.append(rows[2])
         # the cell holding the origin (smallest power there; ties kept): every direction
         p0 = np.abs(z) ** 2 - r2
-        full[offset[gi]:offset[gi + 1]] |= p0 <= p0.min() + 1e-12 * (np.abs(z).max() ** 2 + np.abs(r2).max()
-                                                                    + 1e-300)     # ~1e4 roundings
+        full[offset[gi]:offset[gi + 1]] |= p0 <= p0.min() + 2e-14 * (np.abs(z).max() ** 2 + np.abs(r2).max()
+                                                                    + 1e-300)     # ~100 roundings
     if sites:
         site, ang, near = np.concatenate(sites), np.concatenate(angs), np.concatenate(nears)
         order = np.argsort(site, kind="stable")
