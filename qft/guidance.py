@@ -434,7 +434,8 @@ def admissible_gain(problem, loop) -> GainSet:
     """
     controller = getattr(loop, "controller", None)
     if controller is None or not hasattr(controller, "rational") or getattr(loop, "kind", "") != "continuous":
-        return GainSet(None, f"not computed for a {getattr(loop, 'kind', 'non-continuous')} loop")
+        kind = getattr(loop, "kind", "non-continuous")
+        return GainSet(None, f"not computed for the {kind} loop (a continuous controller expression only)")
     C = controller.rational()
     batch = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
     if batch is not None:
