@@ -87,6 +87,7 @@ def scenario_metrics(scenario: str, h: Mapping, cases: Sequence[dict], sc: Mappi
         for c, p, a in zip(cases, peak, times):
             out["cases"].append({**c, "peak_deg": float(p), "attenuation_s": a})
         out["summary"] = {"peak_deg_max": float(peak.max()), "attenuation_s_max": float(max(times)),
+                          "release_s": float(sc["t_release"]), "hang_s": float(_HANG_S),
                           "attenuation_definition": "time after release until |pitch| stays below 10 % of its "
                                                     "peak while the mass hangs"}
         return out

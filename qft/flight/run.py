@@ -394,8 +394,12 @@ def render_simulation(result: SimulationResult) -> dict:
                                 title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
         return {"step_envelope": ax.figure}
     if result.scenario == "disturbance":
+        sm = result.metrics.get("summary", {})
+        t0, hang = sm.get("release_s"), sm.get("hang_s")
+        events = [] if t0 is None else [(t0, "release"), (t0 + hang, "removal starts")]
+        att = None if t0 is None else (t0, t0 + sm["attenuation_s_max"])
         ax = plot_all_cases(hist, "pitch", title="pitch under the 100 g pendulum disturbance", scale=deg,
-                            ylabel="pitch (deg)")
+                            ylabel="pitch (deg)", events=events, attenuation=att)
         return {"disturbance_pitch": ax.figure}
     mid = hist["x"].shape[0] // 2
     return {
