@@ -5,7 +5,7 @@ Run from the repository root:  python benchmarks/bench_scale.py [--quick]
 The pitch problem (specs/pitch_handshaped.yaml: its plant, specs and design)
 with the parameter grid refined to n x n points (+ the nominal): 37, 401,
 2501 and 10001 plants; then specs/pitch_5param.yaml (7777 plants, five
-parameters).  Each size runs in a fresh subprocess, which reports its peak
+parameters; a search spec, checked with the hand-shaped design's loop).  Each size runs in a fresh subprocess, which reports its peak
 resident memory.  Columns (s):
 
 - templates: ``compute_templates``;
@@ -44,6 +44,9 @@ from qft.plant import Plant
 
 path, points, naive_check, axis = sys.argv[1], int(sys.argv[2]), sys.argv[3] == "1", sys.argv[4] == "1"
 problem, design = qft.load(path)
+if design.controller is None:
+    # a search spec (gain: auto): check it with the hand-shaped pitch design's loop instead
+    design = qft.load(ROOT + "/specs/pitch_handshaped.yaml")[1]
 if points:
     params = tuple(dataclasses.replace(q, points=points) for q in problem.plant.parameters)
     problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params))

@@ -238,7 +238,8 @@ class Plant:
 
             def poly(c):
                 v = powers[deg + 1 - c.shape[1]:]
-                return (c @ v.real) + 1j * (c @ v.imag)
+                c = np.ascontiguousarray(c)              # BLAS products need contiguous operands
+                return (c @ np.ascontiguousarray(v.real)) + 1j * (c @ np.ascontiguousarray(v.imag))
 
             out = poly(br.num) / poly(br.den)
             if np.any(br.delay):

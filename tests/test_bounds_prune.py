@@ -155,3 +155,11 @@ def test_covered_beyond_is_sound():
                 pw = np.abs(x[:, None] - z[None, :]) ** 2 - r2[None, :]
                 assert np.all(pw[:, i] > np.delete(pw, i, axis=1).min(axis=1))
     assert proved > 50
+
+
+@pytest.mark.slow
+def test_pitch_5param_pruned_equals_unpruned():
+    # five parameters, 7777 plants: clusters of nearly coincident template points at low frequency
+    problem = load_spec("specs/pitch_5param.yaml")
+    assert problem.plant.n_plants == 7777
+    assert_same_bounds(compute_bounds(problem, 5.0, prune=True), compute_bounds(problem, 5.0, prune=False))

@@ -105,3 +105,26 @@ def test_large_family_check_same_verdicts(monkeypatch, path, points):
     for a, b in zip(fast.specs, slow.specs):
         assert a.passed == b.passed and a.dense_passed == b.dense_passed
         assert abs(a.worst.margin_db - b.worst.margin_db) < 1e-3
+
+
+@pytest.mark.parametrize("path", ["specs/pitch.yaml", "specs/flexible_mode.yaml", "specs/toolbox_ex2.yaml"])
+def test_batch_rational_equals_per_plant_rational(path):
+    plant = qft.load(path)[0].plant
+    br = plant.batch_rational()
+    assert br is not None and br.regular.all()
+    for i in range(0, plant.n_plants, max(1, plant.n_plants // 40)):
+        r = plant.rational(i)
+        np.testing.assert_array_equal(np.trim_zeros(br.num[i], "f"), r.num)
+        np.testing.assert_array_equal(np.trim_zeros(br.den[i], "f"), r.den)
+        assert br.delay[i] == r.delay
+
+
+def test_fast_freqresp_equals_the_expression_evaluator(monkeypatch):
+    import qft.plant as qp
+
+    problem, _ = scaled("specs/pitch_handshaped.yaml", 30)
+    w = np.geomspace(1e-3, 4e3, 300)
+    fast = problem.plant.freqresp(w)                       # 901 x 300 values: the rational path
+    monkeypatch.setattr(qp, "FAST_FREQRESP_MIN", 10 ** 12)
+    slow = problem.plant.freqresp(w)
+    np.testing.assert_allclose(fast, slow, rtol=1e-12, atol=0)
