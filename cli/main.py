@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 import os
 import sys
+import time
 import traceback
 
 import click
@@ -265,13 +266,16 @@ def _write_json_option(path, data):
 @click.option("--certify-budget", "certify_budget", type=float, default=30.0, show_default=True, metavar="S",
               callback=_finite("--certify-budget", 0.0, MAX_TIME_BUDGET_S, lo_open=True),
               help="Time budget of --certify in seconds.")
+@click.option("--junit", "junit_path", type=str, default=None, metavar="FILE",
+              help="Also write the verdict as JUnit XML (one test case per spec and check section).")
 @click.option("--watch", is_flag=True,
               help="Re-check every time the spec file is saved (Ctrl-C to stop; the exit code is the last verdict's).")
 @click.option("--watch-runs", "watch_runs", type=click.IntRange(min=1), default=None, hidden=True,
               help="With --watch: stop after this many checks (for tests).")
-def check(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, watch, watch_runs):
+def check(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, junit_path, watch,
+          watch_runs):
     """Check a controller (and prefilter): exit 0 if every spec holds, 1 if not."""
-    args = (spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget)
+    args = (spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, junit_path)
     if not watch:
         sys.exit(_check_once(*args))
     sys.exit(_watch(spec, lambda: _check_once(*args, committed=False), watch_runs))
@@ -319,14 +323,18 @@ def _watch(spec, run_once, max_runs=None, poll_s=0.1):
         return code
 
 
-def _check_once(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, committed=True):
-    """One ``qft check``: print the report (and write --json, --time), return the exit code."""
+def _check_once(spec, controller, prefilter, json_path, points, time_dir, certify, certify_budget, junit_path=None,
+                committed=True):
+    """One ``qft check``: print the report (and write --json, --time, --junit), return the exit code."""
     from qft.check import check_problem
     from qft.outdir import OutputDir, check_output_file
     from qft.pipeline import overall_line
 
     if json_path not in (None, "-"):
         check_output_file(json_path, option="--json")
+    if junit_path is not None:
+        check_output_file(junit_path, option="--junit")
+    t_start = time.perf_counter()
     problem, design = _load(spec, controller, prefilter)
     report, cost = check_problem(problem, design, points=points)
     cert = None
@@ -367,6 +375,13 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
         lines.insert(len(lines) - 1, f"wrote {', '.join(od.written)} to {time_dir}")
     if json_path:
         _write_json_option(json_path, data)
+    if junit_path is not None:
+        from qft.junit import junit_xml
+        from qft.outdir import write_file_atomic
+
+        write_file_atomic(junit_path, junit_xml(report, os.path.basename(spec), time_validation=tv,
+                                                certificate=cert, elapsed_s=time.perf_counter() - t_start),
+                          option="--junit")
     if committed:
         _committed()
     _say("\n".join(lines), err=json_path == "-")
