@@ -1,0 +1,173 @@
+"""python-control objects in and out: controllers, prefilters, plants and loops as ``control`` systems.
+
+- :func:`expression_of`: a ``control.TransferFunction`` (continuous, SISO) as a
+  :class:`qft.expr.Expression` (its coefficients written with 17 significant
+  digits: the round trip is exact in float64), so a controller or prefilter
+  held as a python-control object enters a :class:`qft.loop.Design`
+  (:func:`design_from_control`);
+- :func:`to_control`: an expression (a controller, prefilter, plant member)
+  as a ``control.TransferFunction``; a dead time only through an explicit
+  Pade order (``pade_order``), with a :class:`UserWarning`;
+- :func:`loop_to_control`: a design's loop: the realized (or ideal)
+  controller, the prefilter, the discrete controller at a rate (python-control
+  ``sample_system``), or the 2-DOF controller as a 2-input ``StateSpace`` from
+  ``(r, y)`` to ``u`` (``u = C (F r - y)``);
+- :func:`plant_to_control`: one plant of the set (e.g. a report's worst plant,
+  by its parameters).
+
+python-control is imported here only (not on ``import qft``).
+"""
+
+from __future__ import annotations
+
+import warnings
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from .errors import SpecError
+from .expr import Expression
+
+if TYPE_CHECKING:
+    from .loop import Design
+    from .plant import Plant
+
+__all__ = ["expression_of", "to_control", "design_from_control", "loop_to_control", "plant_to_control"]
+
+
+def _poly_text(c: np.ndarray) -> str:
+    c = np.trim_zeros(np.asarray(c, dtype=float), "f")
+    if c.size == 0:
+        return "0"
+    n = c.size - 1
+    terms = []
+    for k, a in enumerate(c):
+        p = n - k
+        if a == 0:
+            continue
+        coef = f"{a:.17g}"
+        terms.append(coef if p == 0 else f"{coef}*s" if p == 1 else f"{coef}*s^{p}")
+    return " + ".join(terms).replace("+ -", "- ") or "0"
+
+
+def expression_of(sys: Any, name: str = "controller") -> Expression:
+    """A continuous SISO ``control.TransferFunction`` (or ``StateSpace``) as an :class:`Expression`.
+
+    Example
+    -------
+    >>> import control
+    >>> e = expression_of(control.tf([2.0, 1.0], [1.0, 0.0]))
+    >>> str(e), complex(e.freqresp(1.0)) == complex(control.tf([2.0, 1.0], [1.0, 0.0])(1j))
+    ('(2*s + 1)/(1*s)', True)
+    """
+    import control
+
+    if isinstance(sys, control.StateSpace):
+        sys = control.ss2tf(sys)
+    if not isinstance(sys, control.TransferFunction):
+        raise SpecError(f"{name}: expected a python-control TransferFunction or StateSpace, got "
+                        f"{type(sys).__name__}")
+    if sys.ninputs != 1 or sys.noutputs != 1:
+        raise SpecError(f"{name}: expected a SISO system, got {sys.noutputs} x {sys.ninputs}")
+    if sys.dt not in (0, None):
+        raise SpecError(f"{name}: expected a continuous system (dt = 0), got dt = {sys.dt}")
+    num, den = np.asarray(sys.num[0][0], float), np.asarray(sys.den[0][0], float)
+    if not np.all(np.isfinite(num)) or not np.all(np.isfinite(den)) or not np.any(den):
+        raise SpecError(f"{name}: coefficients must be finite with a non-zero denominator")
+    return Expression.parse(f"({_poly_text(num)})/({_poly_text(den)})", allowed_names=())
+
+
+def design_from_control(controller: Any = None, prefilter: Any = None, design: Design | None = None) -> Design:
+    """A :class:`qft.loop.Design` whose controller and/or prefilter are python-control systems."""
+    from dataclasses import replace
+
+    from .loop import Design
+
+    base = design if design is not None else Design()
+    changes: dict = {}
+    if controller is not None:
+        changes.update(controller=expression_of(controller, "controller"), controller_structure=None)
+    if prefilter is not None:
+        changes.update(prefilter=expression_of(prefilter, "prefilter"), prefilter_structure=None,
+                       prefilter_synthesis=None)
+    return replace(base, **changes)
+
+
+def to_control(expr: Expression, pade_order: int | None = None):
+    """An expression as a ``control.TransferFunction``; a dead time needs ``pade_order`` (and warns)."""
+    import control
+
+    r = expr.rational()
+    sys = control.tf(r.num, r.den)
+    if r.delay:
+        if pade_order is None:
+            raise SpecError(f"{expr}: a dead time of {r.delay:g} s has no rational form: give pade_order")
+        warnings.warn(f"dead time {r.delay:g} s replaced by a Pade approximant of order {pade_order}",
+                      UserWarning, stacklevel=2)
+        pn, pd = control.pade(r.delay, pade_order)
+        sys = sys * control.tf(pn, pd)
+    return sys
+
+
+def loop_to_control(design: Design, form: str = "realized", fs_hz: float | None = None, method: str = "tustin",
+                    pade_order: int | None = None):
+    """The design's controller as a python-control system.
+
+    ``form``: ``realized`` (with the roll-off), ``ideal``, ``prefilter``,
+    ``discrete`` (the realized controller at ``fs_hz``), or ``two_dof``: a
+    ``StateSpace`` with inputs ``(r, y)`` and output ``u = C (F r - y)``.
+    """
+    import control
+
+    if design.stack is not None:
+        raise SpecError("a stack design has no controller transfer function (its loop is the firmware's)")
+    if form == "prefilter":
+        if design.prefilter is None:
+            raise SpecError("prefilter: the design has none")
+        return to_control(design.prefilter, pade_order)
+    ctrl = design.require_controller() if form == "ideal" else design.realized_controller
+    if ctrl is None:
+        design.require_controller()
+    assert ctrl is not None
+    C = to_control(ctrl, pade_order)
+    if form in ("realized", "ideal"):
+        return C
+    if form == "discrete":
+        if fs_hz is None or not fs_hz > 0:
+            raise SpecError("fs_hz: give the loop rate (Hz) of the discrete controller")
+        return control.sample_system(C, 1.0 / fs_hz, method)
+    if form == "two_dof":
+        F = to_control(design.prefilter, pade_order) if design.prefilter is not None else control.tf([1.0], [1.0])
+        # u = C F r - C y: the two SISO realizations side by side (inputs r, y; one output)
+        from scipy.linalg import block_diag
+
+        a, b = control.ss(C * F), control.ss(-C)
+        return control.ss(block_diag(a.A, b.A), block_diag(a.B, b.B), np.hstack([a.C, b.C]),
+                          np.hstack([a.D, b.D]))
+    raise SpecError(f"form: expected realized, ideal, prefilter, discrete or two_dof, got {form!r}")
+
+
+def plant_to_control(plant: Plant, parameters: dict | int = 0, pade_order: int | None = None):
+    """One plant of the set as a ``control.TransferFunction``: by index, or by its parameters (a report's worst)."""
+    if isinstance(parameters, int):
+        i = parameters
+    else:
+        names = plant.names
+        row = np.array([float(parameters[n]) for n in names])
+        hits = np.flatnonzero(np.all(np.isclose(plant.values, row[None, :], rtol=1e-12, atol=0), axis=1))
+        if hits.size == 0:
+            from .plant import Plant as PlantSet
+
+            one = PlantSet(plant.expression, plant.parameters, row[None, :])
+            return to_control(_expression_at(one, 0), pade_order)
+        i = int(hits[0])
+    return to_control(_expression_at(plant, i), pade_order)
+
+
+def _expression_at(plant, i: int) -> Expression:
+    """Plant ``i``'s rational form (with its dead time) as a parameter-free expression."""
+    r = plant.rational(i)
+    text = f"({_poly_text(r.num)})/({_poly_text(r.den)})"
+    if r.delay:
+        text += f"*exp(-{r.delay:.17g}*s)"
+    return Expression.parse(text, allowed_names=())
