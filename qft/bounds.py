@@ -1041,6 +1041,22 @@ class Bounds:
                                            self.lo_db, self.hi_db)]
 
 
+def _parameter_neighbours(values, k=10):
+    """The ``k`` nearest other plants of each plant in standardized parameter space, or None."""
+    from scipy.spatial import cKDTree
+
+    v = np.asarray(values, dtype=float)
+    if v.ndim != 2 or v.shape[1] == 0 or v.shape[0] <= k:
+        return None
+    sd = v.std(axis=0)
+    keep = sd > 0
+    if not keep.any():
+        return None
+    u = (v[:, keep] - v[:, keep].mean(axis=0)) / sd[keep]
+    _, nb = cKDTree(u).query(u, k=k + 1)
+    return np.asarray(nb, dtype=np.intp)[:, 1:]
+
+
 def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: TemplateSet | None = None,
                    prune: bool = True) -> Bounds:
     """Exact bounds of every spec of ``problem`` and their intersection ``"all"``.
@@ -1088,18 +1104,22 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
     n_freqs = tpl.omega.size
     labels = tuple(s.label for s in problem.specs) + ("all",)
     parts, merged = [], []
-    nbs: dict[int, np.ndarray] = {}
+    nbs: dict[str, np.ndarray | None] = {}
 
     def shared_neighbours(at):
-        # one neighbour graph of P0/P per frequency, shared by the specs (only large templates use it)
+        # one neighbour graph for every frequency and spec: the nearest plants in (standardized) parameter
+        # space, which surround each plant in the template wherever the parameter-to-template map is not
+        # degenerate (only large templates use it; any choice of neighbours is sound)
         if tpl.values.shape[0] < DEEP_MIN_SITES:
             return None
-        from .raycells import neighbours
+        if "param" not in nbs:
+            nbs["param"] = _parameter_neighbours(tpl.parameter_values)
+        nb = nbs["param"]
+        if nb is None:
+            from .raycells import neighbours
 
-        for j in at:
-            if j not in nbs:
-                nbs[j] = neighbours(tpl.nominal[j] / tpl.values[:, j])
-        return [nbs[j] for j in at]
+            return [neighbours(tpl.nominal[j] / tpl.values[:, j]) for j in at]
+        return [nb] * at.size
 
     for s_idx, spec in enumerate(problem.specs):
         at = np.flatnonzero(spec.applies(tpl.omega))
