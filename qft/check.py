@@ -475,6 +475,24 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
         "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
 
 
+def _unstable_prefilter(loop) -> str | None:
+    """A failure text when the loop's prefilter expression has a pole with ``Re >= 0`` (its output diverges).
+
+    The tracking check judges ``|F|`` only, blind to an unstable ``F``; the
+    reference path must be stable for the tracked output to exist.
+    """
+    expr = getattr(loop, "prefilter", None)
+    if expr is None or not hasattr(expr, "rational"):
+        return None
+    r = expr.rational()
+    poles = np.roots(r.den) if r.den.size > 1 else np.zeros(0)
+    bad = poles[poles.real >= -1e-12 * np.maximum(1.0, np.abs(poles))]
+    if bad.size:
+        return (f"FAIL: the prefilter {expr} is unstable (poles {', '.join(f'{p:.4g}' for p in bad)}): "
+                "the reference response diverges whatever its gain")
+    return None
+
+
 def check_design(problem, design, points: int = 1000, decades: float = 1.0, whole_axis: bool = True) -> Report:
     """Check a design (or one loop form of it) against every spec of ``problem``.
 
@@ -587,9 +605,13 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
                             f"settles at {dc:.6g} times the reference")
     if any(s.type == TRACKING for s in problem.specs) and not loop.has_prefilter:
         warnings.append("no prefilter: tracking is judged on the closed-loop spread only")
+    unstable_prefilter = _unstable_prefilter(loop)
+    if unstable_prefilter:
+        warnings.append(unstable_prefilter)
     grid = dense_grid(problem, points, decades)
     dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
-    passed = all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
+    passed = (all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
+              and not unstable_prefilter)
     hf, rd = loop.hf_gain()
     all_axis = bool(certs) and all(c.certified for c in certs.values()) and len(certs) == len(specs)
     if all_axis:

@@ -456,4 +456,5 @@ class Report:
                              f"{s.whole_axis.omega:.4g} rad/s")
         if not self.stability.passed:
             fails.append(f"{len(self.stability.unstable_plants)} unstable plants")
+        fails += [w[len("FAIL: "):] for w in self.warnings if w.startswith("FAIL: ")]
         return fails

@@ -152,3 +152,12 @@ def test_chart_draws_the_checked_realized_loop():
     ideal = 20 * np.log10(abs(design.controller.freqresp(w[j]) * p.plant.freqresp(w[j])[0, 0]))
     assert line.get_ydata()[j] == pytest.approx(want, abs=1e-9)
     assert abs(want - ideal) > 1.0        # the roll-off matters here: drawing the ideal loop would be wrong
+
+
+def test_an_unstable_prefilter_fails_the_check():
+    # the tracking corridor judges |F| only: an unstable F (a right-half-plane pole) must fail on its own
+    p, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    bad = design.with_filters(prefilter="(s + 1)/(s - 1)*(s/100 + 1)*(s/400 + 1)/((s/6 + 1)*(s/10 + 1))")
+    r = check_design(p, bad.loop(), points=300)
+    assert not r.passed and any("unstable" in f for f in r.failures())
+    assert check_design(p, design.loop(), points=300).passed

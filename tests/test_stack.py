@@ -43,6 +43,11 @@ def _spec_with(tmp_path, stack_block, drop=()):
     ({"name": "ardupilot", "parameters": {"ATC_RAT_PIT_FLTD": "auto"}}, "'auto' is allowed for"),
     ({"name": "betaflight"}, "stack.name"),
     ({"name": "ardupilot", "imu_raw_rate_hz": 2000}, "px4 only"),
+    ({"name": "ardupilot", "parameters": {"ATC_RAT_PIT_P": 10 ** 400}}, "expected a finite number"),
+    ({"name": "px4", "imu_raw_rate_hz": 300}, "below IMU_GYRO_RATEMAX"),
+    ({"name": "ardupilot", "setpoint_prefilter": "1/(s - 1)"}, "unstable"),
+    ({"name": "ardupilot", "setpoint_prefilter": "s"}, "improper"),
+    ({"name": "ardupilot", "setpoint_prefilter": "exp(-s)/(s + 1)"}, "dead time"),
 ])
 def test_bad_stack_blocks_exit_2_naming_the_parameter(tmp_path, block, message):
     res = CliRunner().invoke(cli, ["check", _spec_with(tmp_path, block)])
@@ -176,7 +181,8 @@ def test_setpoint_header_compiles_and_runs(tmp_path):
     prog = tmp_path / "main.c"
     prog.write_text('#include <stdio.h>\n#include "pitch_ardupilot_setpoint.h"\nint main(void) {\n'
                     '    qft_pitch_ardupilot_setpoint_state s = {0};\n    double y = 0;\n'
-                    '    for (int k = 0; k < 400 * 600; ++k) y = qft_pitch_ardupilot_setpoint_step(&s, 1.0);\n'
+                    '    for (int k = 0; k < (int)QFT_PITCH_ARDUPILOT_SETPOINT_RATE_HZ * 600; ++k)\n'
+                    '        y = qft_pitch_ardupilot_setpoint_step(&s, 1.0);\n'
                     '    printf("%.9f\\n", y);\n    return 0;\n}\n')
     exe = tmp_path / "main"
     subprocess.run(["gcc", "-std=c99", "-Wall", "-Werror", "-O2", "-I", str(out), str(prog), "-o", str(exe)],

@@ -259,8 +259,9 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
         for k in ks:
             queue.append((unit_noise * k, ka, ri, rd, k))
     queue.sort()
+    check_s = 0.0                              # the last verification's duration: one more must fit the budget
     for _cost, ka, ri, rd, k in queue:
-        if time.perf_counter() > deadline or tried >= 12:
+        if time.perf_counter() + check_s > deadline or tried >= 12:
             break
         vals = {angle: ka, pn: k, i_n: k * ri, dn: k * rd}
         if not rate <= free:
@@ -273,7 +274,9 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
             continue
         tried += 1
         cand = _shape_setpoint(problem, stack.with_values(vals), shaping, deadline)
+        t_check = time.perf_counter()
         report = check_design(problem, cand.loop(), points)
+        check_s = time.perf_counter() - t_check
         last = report
         tick(0.7 + 0.3 * tried / 12)
         if report.passed:
@@ -287,14 +290,14 @@ def design_stack(problem: Problem, stack: StackSpec, time_budget_s: float = 30.0
     elapsed = time.perf_counter() - t0
     if last is not None:
         worst = min(last.specs, key=lambda s: s.worst.margin_db)
-        why = (f"the best shape misses {worst.label} by {-worst.worst.margin_db:.2f} dB at "
+        why = (f"the best shape misses {worst.label} by {-worst.worst.margin_db:.3g} dB at "
                f"{worst.worst.omega:.4g} rad/s" if worst.worst.margin_db < 0 else
                "the best shape leaves a plant unstable")
     elif screened:
         why = f"all {screened} admissible gains tried leave the nominal plant unstable"
     elif cands:
         c = min(cands, key=lambda c: c[1])
-        why = f"no shape has an admissible rate gain within the ranges (closest {c[1]:.2f} dB away)"
+        why = f"no shape has an admissible rate gain within the ranges (closest {c[1]:.3g} dB away)"
     else:
         why = "the budget ended before any shape was evaluated"
     raise DesignNotFoundError(f"the search found no design in {elapsed:.1f} s ({evaluations} shapes, {screened} "

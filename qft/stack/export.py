@@ -90,7 +90,7 @@ def _setpoint_header(name: str, title: str, fs_hz: float, sos: np.ndarray, dc: f
  * DC gain with these coefficients: {dc:.12g}. */
 #ifndef QFT_{ident}_SETPOINT_H
 #define QFT_{ident}_SETPOINT_H
-#define QFT_{ident}_SETPOINT_RATE_HZ {fs_hz:g}f
+#define QFT_{ident}_SETPOINT_RATE_HZ {float(fs_hz)!r}f
 #define QFT_{ident}_SETPOINT_NSEC {sos.shape[0]}
 static const {ctype} qft_{name}_setpoint_sos[{sos.shape[0]}][6] = {{
 {rows}

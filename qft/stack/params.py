@@ -37,8 +37,12 @@ class Param:
 
     def check(self, name: str, value) -> str | None:
         """None when ``value`` is allowed, else the reason (naming the parameter and its range)."""
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            return f"{name}: expected a finite number, got {value!r}"
+        try:
+            finite = not isinstance(value, bool) and isinstance(value, (int, float)) and math.isfinite(value)
+        except OverflowError:           # an integer too large for a float
+            finite = False
+        if not finite:
+            return f"{name}: expected a finite number, got {str(value)[:40]}"
         if self.values is not None:
             if not any(abs(value - v) <= 1e-12 * max(1.0, abs(v)) for v in self.values):
                 return (f"{name} = {value:g} is not one of its documented values "

@@ -139,14 +139,27 @@ def parse_stack(body, vehicle: Vehicle | None, has_controller: bool) -> StackSpe
     elif body.get("setpoint_prefilter") is not None:
         try:
             prefilter = Expression.parse(body["setpoint_prefilter"], allowed_names=())
-            prefilter.rational()
+            r = prefilter.rational()
+            # it runs on the setpoint at the loop rate: proper, delay-free and stable
+            import numpy as np
+
+            poles = np.roots(r.den) if r.den.size > 1 else np.zeros(0)
+            if r.delay:
+                problems.append("stack.setpoint_prefilter: a dead time cannot run on the setpoint filter")
+            elif r.relative_degree < 0:
+                problems.append(f"stack.setpoint_prefilter: improper (relative degree {r.relative_degree}): the "
+                                "setpoint filter needs at least as many poles as zeros")
+            elif np.any(poles.real >= 0):
+                problems.append("stack.setpoint_prefilter: unstable (poles "
+                                + ", ".join(f"{p:.4g}" for p in poles[poles.real >= 0]) + "): the setpoint response "
+                                "would diverge")
         except ExpressionError as exc:
             problems.append(f"stack.setpoint_prefilter: {exc}")
     raw_rate = body.get("imu_raw_rate_hz", 1000.0)
     if "imu_raw_rate_hz" in body and name != "px4":
         problems.append("stack.imu_raw_rate_hz: px4 only (ArduPilot's raw rate is INS_GYRO_RATE)")
     if isinstance(raw_rate, bool) or not isinstance(raw_rate, (int, float)) or not 100 <= raw_rate <= 32000:
-        problems.append(f"stack.imu_raw_rate_hz: expected a rate in [100, 32000] Hz, got {raw_rate!r}")
+        problems.append(f"stack.imu_raw_rate_hz: expected a rate in [100, 32000] Hz, got {str(raw_rate)[:40]}")
     if problems:
         raise SpecError(problems)
     assert vehicle is not None and isinstance(name, str)
@@ -162,5 +175,8 @@ def parse_stack(body, vehicle: Vehicle | None, has_controller: bool) -> StackSpe
     if problems:
         raise SpecError(problems)
     values = validate(table, vehicle.axis, {k: v for k, v in params.items() if v != AUTO}, "stack.parameters")
+    if name == "px4" and float(raw_rate) < values["IMU_GYRO_RATEMAX"]:
+        raise SpecError(f"stack.imu_raw_rate_hz: {float(raw_rate):g} Hz is below IMU_GYRO_RATEMAX = "
+                        f"{values['IMU_GYRO_RATEMAX']:g} Hz: the gyro is published at most at its raw rate")
     return StackSpec(name, vehicle.axis, vehicle.frame, vehicle.max_thrust_n, vehicle.arm_length_m, values, free,
                      prefilter, float(raw_rate))
