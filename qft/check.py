@@ -475,6 +475,20 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
         "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
 
 
+#: above this many plants the report's admissible-gain guidance is not computed: it tests stability
+#: plant by plant for every candidate gain (1.3 s at 401 plants, minutes at 10^4)
+ADMISSIBLE_GAIN_MAX_PLANTS = 1000
+
+
+def _admissible_gain(problem, loop):
+    if problem.plant.n_plants > ADMISSIBLE_GAIN_MAX_PLANTS:
+        from .guidance import GainSet
+
+        return GainSet(None, f"not computed for {problem.plant.n_plants} plants (above "
+                             f"{ADMISSIBLE_GAIN_MAX_PLANTS}: its stability test per plant and gain is too slow)")
+    return admissible_gain(problem, loop)
+
+
 def _unstable_prefilter(loop) -> str | None:
     """A failure text when the loop's prefilter expression has a pole with ``Re >= 0`` (its output diverges).
 
@@ -623,7 +637,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
                             + (note if certs else f"; {how}"), dense.omega_min, dense.omega_max, False, tail,
                             st.method, _grid_text(problem), False)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
-                  loop.kind, tuple(warnings), hf, rd, evidence, admissible_gain(problem, loop))
+                  loop.kind, tuple(warnings), hf, rd, evidence, _admissible_gain(problem, loop))
 
 
 def _grid_text(problem) -> str:
