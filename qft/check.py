@@ -361,7 +361,7 @@ def _worst_on_grid(fn, omega, rounds=3, peaks=8, refine_points=48, first=None):
                 value=float(value[j]), limit=float(limit[j]), n_points=int(grid.size))
 
 
-def _margin_at(l, lo, hi):
+def margin_at(l, lo, hi):
     """Signed distance (dB) of ``l`` from the forbidden intervals; ``inf`` if none."""
     if lo.size == 0:
         return math.inf
@@ -572,7 +572,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             flat = forbidden_intervals(spec.type, P[:, j], P0[j], float(spec.limit(w)), [phase[j]])
             per_freq_intervals[j].append(flat)
             _, lo, hi = flat
-            m = _margin_at(mag[j], lo, hi)
+            m = margin_at(mag[j], lo, hi)
             g = guidance_from_intervals(float(_db(mag[j])), lo, hi)
             rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db,
                                         g.allowed_db))
@@ -602,7 +602,7 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     for j, w in enumerate(omega):
         if per_freq_intervals[j]:
             _, lo, hi = union(*per_freq_intervals[j])
-            m = _margin_at(mag[j], lo, hi)
+            m = margin_at(mag[j], lo, hi)
         else:
             lo = hi = np.zeros(0)
             m = math.inf

@@ -75,15 +75,9 @@ def margin_db(l: float, lo: np.ndarray, hi: np.ndarray) -> float:
     >>> round(margin_db(1.0, np.array([2.0]), np.array([4.0])), 2)
     6.02
     """
-    if lo.size == 0:
-        return math.inf
-    inside = (lo < l) & (l < hi)
-    with np.errstate(divide="ignore"):
-        if inside.any():
-            k = np.flatnonzero(inside)[0]
-            return -float(min(_db(l / lo[k]), _db(hi[k] / l)))
-        d = np.where(hi <= l, _db(l / hi), _db(lo / l))
-    return float(d.min())
+    from ..check import margin_at
+
+    return margin_at(l, lo, hi)
 
 
 def _char_polys(num: np.ndarray, den: np.ndarray,
