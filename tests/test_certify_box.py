@@ -254,31 +254,35 @@ def _random_regions(problem, rng, n, w_lo, w_hi):
 @pytest.mark.parametrize("spec_file", ["pitch_handshaped.yaml", "pitch_auto.yaml", "toolbox_ex2_auto.yaml"])
 def test_corridor_bound_is_above_every_sampled_point_of_its_region(spec_file):
     # oracle: direct floating evaluation of max(|F T|/|TU|, |TL|/|F T|) at random points of random regions
-    from qft.certify.box import _Model
-    from qft.certify.corridor import CorridorBound
 
     problem, design = qft.load(os.path.join(ROOT, "specs", spec_file))
     loop = design.loop()
+    f = problem.frequencies
+    _assert_corridor_bound_above_points(problem, loop, np.random.default_rng(7), 400, f.min() / 10, f.max())
+
+
+def _assert_corridor_bound_above_points(problem, loop, rng, n, w_lo, w_hi, min_degenerate=0):
+    """The oracle: direct evaluation at 20 random points of each of ``n`` random regions never exceeds
+    the corridor bound, and degenerate regions give the point value to rounding."""
+    from qft.certify.box import _Model
+    from qft.certify.corridor import CorridorBound
+
     spec = problem.spec("tracking")
     bound = CorridorBound(problem.plant, loop.controller, loop.prefilter, spec.upper, spec.lower)
     model = _Model(problem, loop, spec)
-    rng = np.random.default_rng(7)
-    f = problem.frequencies
-    plo, phi, wlo, whi = _random_regions(problem, rng, 400, f.min() / 10, f.max())
+    plo, phi, wlo, whi = _random_regions(problem, rng, n, w_lo, w_hi)
     ub = bound.upper_ratio(plo, phi, wlo, whi)
     assert np.isfinite(ub).sum() > 100                    # the bound is informative on many regions
     for _ in range(20):
-        t = rng.random(plo.shape)
-        p = plo + (phi - plo) * t
+        p = plo + (phi - plo) * rng.random(plo.shape)
         w = wlo * (whi / wlo) ** rng.random(wlo.size)
         ratio, _, _ = model.point(p, w)
         assert np.all(ratio <= ub * (1 + 1e-12)), float(np.max(ratio / ub))
-    # degenerate regions: the bound is the point value to rounding
     p = 0.5 * (plo + phi)
     ub0 = bound.upper_ratio(p, p, wlo, wlo)
     ratio, _, _ = model.point(p, wlo)
     ok = np.isfinite(ub0)
-    assert np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
+    assert ok.sum() > min_degenerate and np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
 
 
 def _pitch_with_delay(tmp_path, tau):
@@ -296,28 +300,9 @@ def _pitch_with_delay(tmp_path, tau):
 
 
 def test_corridor_bound_with_an_uncertain_dead_time_is_above_every_sampled_point(tmp_path):
-    from qft.certify.box import _Model
-    from qft.certify.corridor import CorridorBound
-
     problem, design = _pitch_with_delay(tmp_path, 0.01)
-    loop = design.loop()
-    spec = problem.spec("tracking")
-    bound = CorridorBound(problem.plant, loop.controller, loop.prefilter, spec.upper, spec.lower)
-    model = _Model(problem, loop, spec)
-    rng = np.random.default_rng(11)
-    plo, phi, wlo, whi = _random_regions(problem, rng, 600, 0.001, 400.0)
-    ub = bound.upper_ratio(plo, phi, wlo, whi)
-    assert np.isfinite(ub).sum() > 100
-    for _ in range(20):
-        p = plo + (phi - plo) * rng.random(plo.shape)
-        w = wlo * (whi / wlo) ** rng.random(wlo.size)
-        ratio, _, _ = model.point(p, w)
-        assert np.all(ratio <= ub * (1 + 1e-12)), float(np.max(ratio / ub))
-    p = 0.5 * (plo + phi)
-    ub0 = bound.upper_ratio(p, p, wlo, wlo)
-    ratio, _, _ = model.point(p, wlo)
-    ok = np.isfinite(ub0)
-    assert ok.sum() > 100 and np.allclose(ub0[ok], ratio[ok], rtol=1e-6)
+    _assert_corridor_bound_above_points(problem, design.loop(), np.random.default_rng(11), 600, 0.001, 400.0,
+                                        min_degenerate=100)
 
 
 def test_interval_cos_and_sin_contain_every_sampled_value():

@@ -165,7 +165,7 @@ class FirmwareAttitude:
         from ..stack.stepper import FirmwareStepper
 
         self.stack = stack
-        self.axes = {ax: FirmwareStepper(_axis(stack, ax).loop(), n) for ax in ("roll", "pitch")}
+        self.axes = {ax: FirmwareStepper(stack.on_axis(ax).loop(), n) for ax in ("roll", "pitch")}
         self.rate_hz = self.axes["pitch"].rate_hz
         self.gyro_hz = self.axes["pitch"].gyro_hz
 
@@ -175,18 +175,6 @@ class FirmwareAttitude:
 
     def __call__(self, ref_roll, ref_pitch, roll, pitch, p, q):
         return [self.axes["roll"].tick(ref_roll, roll), self.axes["pitch"].tick(ref_pitch, pitch)]
-
-
-def _axis(stack, axis: str):
-    """The same stack parameters on another axis (a symmetric quad: the design's values for both)."""
-    from dataclasses import replace
-
-    if stack.axis == axis:
-        return stack
-    values = {}
-    for p in stack.table:
-        values[p.named(axis)] = stack.values[p.named(stack.axis)]
-    return replace(stack, axis=axis, values=values)
 
 
 class RatedAttitude:

@@ -51,7 +51,7 @@ if TYPE_CHECKING:
     from ..spec import Problem
     from .spec import StackSpec
 
-__all__ = ["StackDesign", "design_stack"]
+__all__ = ["StackDesign", "design_stack", "corridor_margin_db"]
 
 #: weight margin (dB) of the search, the gain kept inside an admissible piece (dB)
 SEARCH_MARGIN_DB = 0.2
@@ -324,17 +324,27 @@ def _rate_hz(stack) -> float:
     return float(stack.values.get("SCHED_LOOP_RATE", stack.values.get("IMU_GYRO_RATEMAX", 400.0)))
 
 
-def _tracking_margin_db(problem, loop, w) -> float:
-    """The smallest margin (dB) of ``TL <= |F T| <= TU`` over the plants on ``w`` (every tracking spec)."""
-    L = loop.open_loop(problem.plant, w)
+def corridor_margin_db(problem, ft: np.ndarray, w: np.ndarray) -> float:
+    """The smallest margin (dB) of ``TL <= |F T| <= TU`` of every tracking spec, ``|F T|`` of shape (plants, w).
+
+    ``inf`` without a tracking spec; ``-inf`` when ``|F T|`` is not finite somewhere.
+    """
+    out = math.inf
     with np.errstate(all="ignore"):
-        ft = np.abs(loop.prefilter_response(w))[None, :] * np.abs(L / (1 + L))
-        out = math.inf
         for s in problem.specs:
             if s.type == TRACKING:
                 tu, tl = np.abs(s.upper.freqresp(w)), np.abs(s.lower.freqresp(w))
-                out = min(out, float(np.min(20 * np.log10(np.minimum(tu / ft, ft / tl)))))
-    return out if math.isfinite(out) else -math.inf
+                m = float(np.min(20 * np.log10(np.minimum(tu / ft, ft / tl))))
+                out = min(out, -math.inf if math.isnan(m) else m)
+    return out
+
+
+def _tracking_margin_db(problem, loop, w) -> float:
+    """:func:`corridor_margin_db` of a loop form: ``|F T|`` from its loop and its setpoint path."""
+    L = loop.open_loop(problem.plant, w)
+    with np.errstate(all="ignore"):
+        ft = np.abs(loop.prefilter_response(w))[None, :] * np.abs(L / (1 + L))
+    return corridor_margin_db(problem, ft, w)
 
 
 def _shape_setpoint(problem, cand, shaping, deadline):

@@ -30,6 +30,7 @@ import numpy as np
 from ..check import check_design
 from ..errors import ExportError
 from ..report import json_clean
+from .design import corridor_margin_db
 
 if TYPE_CHECKING:
     from ..spec import Problem
@@ -67,16 +68,12 @@ def feedback_noise_rms(problem: Problem, loop: FirmwareLoop, density: float = GY
 
 
 def _axis_rows(stack: StackSpec) -> list[tuple[str, float]]:
-    """Every parameter of the model for the design's axis and the other one (same values), globals once."""
-    rows, seen = [], set()
+    """Every parameter of the model for roll and for pitch (the design's values on both), globals once."""
+    rows: dict[str, float] = {}
     for axis in ("roll", "pitch"):
-        for p in stack.table:
-            name = p.named(axis)
-            if name in seen:
-                continue
-            seen.add(name)
-            rows.append((name, float(stack.values[p.named(stack.axis)])))
-    return rows
+        for name, value in stack.on_axis(axis).values.items():
+            rows.setdefault(name, float(value))
+    return list(rows.items())
 
 
 def _setpoint_header(name: str, title: str, fs_hz: float, sos: np.ndarray, dc: float, ctype: str) -> str:
@@ -173,13 +170,7 @@ def stack_export(problem: Problem, stack: StackSpec, fs_hz: float, targets, poin
             """DC gain, largest change from float64 (dB) and the tracking margin with these coefficients."""
             h = sosfreqz(sos, worN=w / loop_rate)[1]
             dc = float(np.real(sosfreqz(sos, worN=[0.0])[1][0]))
-            ft = (base * np.abs(h))[None, :] * t_abs
-            m = math.inf
-            for s_ in problem.specs:
-                if s_.type == "tracking":
-                    tu, tl = np.abs(s_.upper.freqresp(w)), np.abs(s_.lower.freqresp(w))
-                    m = min(m, float(np.min(20 * np.log10(np.minimum(tu / ft, ft / tl)))))
-            return dc, h, m
+            return dc, h, corridor_margin_db(problem, (base * np.abs(h))[None, :] * t_abs, w)
 
         dc64, h64, m64 = verdict(d.sos)
         sos32 = d.sos.astype(np.float32).astype(float)

@@ -87,6 +87,13 @@ class StackSpec:
         """The extra setpoint prefilter set (None: none), no longer free."""
         return replace(self, setpoint_prefilter=prefilter, free=tuple(n for n in self.free if n != SETPOINT))
 
+    def on_axis(self, axis: str) -> StackSpec:
+        """The same parameter values on ``axis`` (a symmetric quad: the design's values for roll and pitch)."""
+        if axis == self.axis:
+            return self
+        values = {p.named(axis): self.values[p.named(self.axis)] for p in self.table}
+        return replace(self, axis=axis, values=values)
+
     def loop(self) -> FirmwareLoop:
         """The firmware loop of these values (every parameter must be set)."""
         if self.free:
