@@ -218,9 +218,12 @@ class Disc:
         with np.errstate(invalid="ignore", over="ignore", divide="ignore"):
             a = np.abs(self.centre)
             c = self.centre ** n
-            # (a + r)^n - a^n = a^n expm1(n log1p(r/a)), accurate for small r/a
+            # (a + r)^n - a^n = a^n expm1(n log1p(r/a)), accurate for small r/a; for r >= a the plain
+            # (a + r)^n bounds it (no cancellation to avoid, and a^n may underflow while r/a overflows)
             ratio = np.where(a > 0, self.radius / np.where(a > 0, a, 1.0), 0.0)
-            grow = np.where(a > 0, a ** n * np.expm1(n * np.log1p(ratio)), self.radius ** n)
+            small = (a > 0) & (ratio < 1.0)
+            grow = np.where(small, a ** n * np.expm1(n * np.log1p(np.where(small, ratio, 0.0))),
+                            (a + self.radius) ** n)
             r = _up(_up(grow) * (1 + 8 * _EPS) + 4 * n * _EPS * a ** n)
         return self._norm(c, r)
 
