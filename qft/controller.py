@@ -3,7 +3,8 @@
 A controller (or prefilter) is written either as an expression in ``s`` or
 as a list of elements, each a one-key mapping::
 
-    - gain: 0.052                    # or gain: auto (solved exactly by qft design --auto)
+    - gain: 0.052                    # or gain: auto (solved exactly by qft design --auto),
+                                     # or gain: {auto: [lo, hi]} (solved within [lo, hi])
     - integrator: 1                  # s^-n
     - differentiator: 1              # s^n
     - real_zero: 4.25                # (s/w + 1), w in rad/s
@@ -36,7 +37,7 @@ if TYPE_CHECKING:
 
     from .spec import _Collector
 
-__all__ = ["Free", "Element", "Structure", "ELEMENTS", "parse_elements"]
+__all__ = ["Free", "AutoRange", "Element", "Structure", "ELEMENTS", "parse_elements", "is_auto"]
 
 #: element -> (field names; a scalar element has one field, given without a mapping)
 ELEMENTS = {
@@ -82,6 +83,40 @@ AUTO = "auto"
 
 
 @dataclass(frozen=True)
+class AutoRange:
+    """A gain solved by automatic design within ``[lo, hi]`` (``gain: {auto: [lo, hi]}``).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The allowed gain range, ``0 < lo < hi``, finite (controller units).
+
+    Example
+    -------
+    >>> is_auto(AutoRange(0.1, 10.0)), is_auto("auto"), is_auto(2.0)
+    (True, True, False)
+    """
+
+    lo: float
+    hi: float
+
+
+def is_auto(value: Any) -> bool:
+    """Whether a field value is a gain left to automatic design (``auto`` or ``{auto: [lo, hi]}``).
+
+    Parameters
+    ----------
+    value : object
+        A field value of an :class:`Element`.
+
+    Returns
+    -------
+    bool
+    """
+    return isinstance(value, AutoRange) or (isinstance(value, str) and value == AUTO)
+
+
+@dataclass(frozen=True)
 class Element:
     """One controller element: its kind and its field values.
 
@@ -92,7 +127,8 @@ class Element:
     values : tuple
         The field values in ``ELEMENTS[kind]`` order: numbers (frequencies
         ``w``, ``wn``, ``zero``, ``pole`` in rad/s, dampings ``zeta`` as
-        ratios, integer orders ``n``), :class:`Free` or ``"auto"``.
+        ratios, integer orders ``n``), :class:`Free`, ``"auto"`` or
+        :class:`AutoRange`.
 
     Example
     -------
@@ -107,7 +143,7 @@ class Element:
     """
 
     kind: str
-    values: tuple        # numbers, Free or AUTO, in ELEMENTS[kind] order
+    values: tuple        # numbers, Free, AUTO or AutoRange, in ELEMENTS[kind] order
 
     def text(self, values: Sequence[Any] | None = None) -> str:
         """The element as expression text in ``s``.
@@ -201,7 +237,29 @@ class Structure:
         -------
         bool
         """
-        return any(e.kind == "gain" and e.values[0] == AUTO for e in self.elements)
+        return any(e.kind == "gain" and is_auto(e.values[0]) for e in self.elements)
+
+    @property
+    def gain_range(self) -> tuple[float, float]:
+        """The range ``(lo, hi)`` allowed for the ``auto`` gain: the intersection of every ``{auto: [lo, hi]}``.
+
+        Returns
+        -------
+        tuple of float
+            ``(0, inf)`` for a plain ``auto`` gain (or none); controller units.
+
+        Example
+        -------
+        >>> Structure((Element("gain", (AutoRange(0.5, 20.0),)),)).gain_range
+        (0.5, 20.0)
+        >>> Structure((Element("gain", ("auto",)),)).gain_range
+        (0.0, inf)
+        """
+        lo, hi = 0.0, math.inf
+        for e in self.elements:
+            if e.kind == "gain" and isinstance(e.values[0], AutoRange):
+                lo, hi = max(lo, e.values[0].lo), min(hi, e.values[0].hi)
+        return lo, hi
 
     @property
     def is_fixed(self) -> bool:
@@ -240,7 +298,7 @@ class Structure:
         for e in self.elements:
             vals = []
             for v in e.values:
-                vals.append(next(it) if isinstance(v, Free) else (gain if v == AUTO else v))
+                vals.append(next(it) if isinstance(v, Free) else (gain if is_auto(v) else v))
             out.append(Element(e.kind, tuple(vals)))
         return Structure(tuple(out))
 
@@ -360,9 +418,12 @@ def _value(raw, field, kind, key, col):
             col.add(key, "'auto' is for the gain element only")
             return None
         return AUTO
+    if isinstance(raw, dict) and kind == "gain" and set(raw) == {AUTO}:
+        return _auto_range(raw[AUTO], f"{key}.{AUTO}", col)
     if isinstance(raw, dict):
         if set(raw) != {"free"} or not isinstance(raw["free"], list) or len(raw["free"]) != 2:
-            col.add(key, f"expected a number or {{free: [lo, hi]}}, got {short(raw)}")
+            col.add(key, f"expected a number{', auto: [lo, hi]' if kind == 'gain' else ''} or {{free: [lo, hi]}}, "
+                         f"got {short(raw)}")
             return None
         lo, hi = (_real(x) for x in raw["free"])
         if lo is None or hi is None or not 0 < lo < hi:
@@ -378,7 +439,8 @@ def _value(raw, field, kind, key, col):
         return Free(lo, hi)
     value = _real(raw)
     if value is None:
-        col.add(key, f"expected a finite number, 'auto' or {{free: [lo, hi]}}, got {short(raw)}")
+        col.add(key, f"expected a finite number, 'auto'{', {auto: [lo, hi]}' if kind == 'gain' else ''} or "
+                     f"{{free: [lo, hi]}}, got {short(raw)}")
         return None
     if field in _INTEGER:
         if value != int(value) or not 1 <= value <= MAX_EXPONENT:
@@ -392,3 +454,18 @@ def _value(raw, field, kind, key, col):
         col.add(key, f"must lie within [{MIN_ELEMENT_VALUE:g}, {MAX_ELEMENT_VALUE:g}] in magnitude, got {short(raw)}")
         return None
     return value
+
+
+def _auto_range(rng, key, col):
+    """``{auto: [lo, hi]}`` -> :class:`AutoRange` (``0 < lo < hi``, finite, within the free limits), else None."""
+    if not isinstance(rng, list) or len(rng) != 2:
+        col.add(key, f"expected [lo, hi] (the range of the solved gain), got {short(rng)}")
+        return None
+    lo, hi = (_real(x) for x in rng)
+    if lo is None or hi is None or not 0 < lo < hi:
+        col.add(key, f"gain range must be [lo, hi] of finite numbers with 0 < lo < hi, got {short(rng)}")
+        return None
+    if lo < MIN_FREE or hi > MAX_FREE:
+        col.add(key, f"gain range must lie within [{MIN_FREE:g}, {MAX_FREE:g}], got {short(rng)}")
+        return None
+    return AutoRange(lo, hi)

@@ -81,6 +81,7 @@ class _Problem:
         self.problem = problem
         self.realization = realization
         self.memo: dict = {}            # shape text -> [realized shape, its rational form]: each computed once
+        self.gain_range: tuple[float, float] | None = None    # a bounded auto gain's [lo, hi]
         w = problem.frequencies
         self.groups = []
         if dense:
@@ -155,7 +156,8 @@ class _Problem:
 
 def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float = 0.0, dense: bool = True,
                      realization: Realization | None = None, _pre: _Problem | None = None,
-                     coverage: list[float] | None = None) -> list[tuple[float, float]]:
+                     coverage: list[float] | None = None,
+                     gain_range: tuple[float, float] | None = None) -> list[tuple[float, float]]:
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
@@ -183,6 +185,9 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     coverage : list of float, optional
         When given, the fewest forbidding intervals at any gain (a graded
         infeasibility) is appended to it.
+    gain_range : (float, float), optional
+        The allowed gains ``[lo, hi]`` (a ``gain: {auto: [lo, hi]}``): the
+        pieces are intersected with it (after the margin shrink).
 
     Returns
     -------
@@ -206,6 +211,8 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     [(1.0, inf)]
     >>> admissible_gains(p, Expression.parse("1"), margin_db=20 * np.log10(2), dense=False)
     [(2.0, inf)]
+    >>> admissible_gains(p, Expression.parse("1"), dense=False, gain_range=(0.5, 3.0))
+    [(1.0, 3.0)]
     """
     pre = _pre or _Problem(problem, dense, realization=realization)
     shape = _realized(pre, shape_expr)[0]
@@ -225,6 +232,9 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     ends = np.r_[lo, np.inf]
     f = 10 ** (margin_db / 20)
     starts, ends = starts * f, ends / f
+    gain_range = gain_range if gain_range is not None else pre.gain_range
+    if gain_range is not None:
+        starts, ends = np.maximum(starts, gain_range[0]), np.minimum(ends, gain_range[1])
     keep = (ends > starts) & (ends > 0)
     return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
 
@@ -436,6 +446,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         tracking_share = 0.8 if designs_prefilter else 1.0
     pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
                    spec_margin_db=spec_margin_db, realization=design.realization)
+    if structure.gain_range != (0.0, math.inf):
+        pre.gain_range = structure.gain_range
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     count = [0]
     cache: dict[tuple, float] = {}
