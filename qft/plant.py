@@ -1,8 +1,13 @@
-"""Uncertain plant: an expression in ``s`` and a sampled parameter set.
+"""Uncertain plant: an expression in ``s`` and a sampled parameter set, plus explicit members.
 
 The plant set is the Cartesian grid of every parameter's sample points plus
 the nominal plant, which is always row 0 (and not repeated if the grid holds
-it already).
+it already).  A family may also hold explicit :class:`Member` rows after the
+grid: models (a python-control system, :meth:`Plant.from_systems`,
+:meth:`Plant.from_callable`) or measured frequency responses
+(:class:`qft.frd.MeasuredResponse`), which have no model: asking a measured
+member for its rational form raises :class:`MeasuredPlantError` (bad input,
+exit 2), so every consumer that needs a model refuses it by name.
 """
 
 from __future__ import annotations
@@ -13,14 +18,47 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from ._arrays import readonly
+from .errors import SpecError
 from .expr import Expression
 
 if TYPE_CHECKING:
-    from collections.abc import Iterable
+    from collections.abc import Callable, Iterable, Mapping, Sequence
 
     from .expr import Rational
+    from .frd import MeasuredResponse
 
-__all__ = ["Parameter", "Plant", "FAST_FREQRESP_MIN"]
+__all__ = ["Parameter", "Plant", "Member", "MeasuredPlantError", "FAST_FREQRESP_MIN"]
+
+#: The expression of a family without a parameter grid (every row an explicit member): never evaluated.
+NO_GRID = Expression.parse("1")
+
+
+class MeasuredPlantError(SpecError):
+    """A measured member (FRD) was asked for a model it does not have (its rational form, a time response)."""
+
+
+@dataclass(frozen=True)
+class Member:
+    """An explicit member of a plant family, after the parameter grid's rows.
+
+    Parameters
+    ----------
+    label : str
+        How reports name it (``system[2]``, a file name).
+    model : qft.expr.Expression or None
+        A parameter-free expression in ``s`` (a rational function, at most a
+        dead time), or None for a measured member.
+    data : qft.frd.MeasuredResponse or None
+        The measured response of a measured member (None for a model).
+    """
+
+    label: str
+    model: Expression | None = None
+    data: MeasuredResponse | None = None
+
+    @property
+    def measured(self) -> bool:
+        return self.data is not None
 
 #: Plant sets evaluated at this many (plant, frequency) values or more use the
 #: batched rational form (:meth:`Plant.freqresp`); smaller ones the expression
@@ -111,6 +149,14 @@ class Plant:
     expression: Expression
     parameters: tuple[Parameter, ...]
     values: np.ndarray
+    members: tuple[Member, ...] = ()
+
+    def __post_init__(self):
+        if len(self.members) > self.values.shape[0]:
+            raise ValueError(f"{len(self.members)} explicit members but only {self.values.shape[0]} rows of values")
+        for m in self.members:
+            if (m.model is None) == (m.data is None):
+                raise ValueError(f"member {m.label}: give exactly one of a model and measured data")
 
     @classmethod
     def from_parameters(cls, expression: Expression, parameters: Iterable[Parameter]) -> Plant:
@@ -146,6 +192,177 @@ class Plant:
         else:
             values = np.zeros((1, 0))
         return cls(expression, parameters, readonly(values))
+
+    @classmethod
+    def from_systems(cls, systems: Sequence, io_delay: float | Sequence[float] | None = None, nominal: int = 0,
+                     labels: Sequence[str] | None = None) -> Plant:
+        """A family from a list of python-control objects, one member each (no parameter grid).
+
+        Parameters
+        ----------
+        systems : sequence
+            Continuous SISO ``control.TransferFunction`` or ``StateSpace``
+            objects (models), ``control.FrequencyResponseData`` or
+            :class:`qft.frd.MeasuredResponse` objects (measured members).
+        io_delay : float or sequence of float, optional
+            A dead time in s for every model (one value) or per system; a dead
+            time enters only where given (python-control objects carry none).
+        nominal : int
+            The index of the nominal member (it becomes row 0).
+        labels : sequence of str, optional
+            Names of the members in reports (default ``system[i]``).
+
+        Returns
+        -------
+        Plant
+            Every member an explicit row; models are exact (coefficients
+            written with 17 digits), measured ones interpolated
+            (:mod:`qft.frd`).
+
+        Example
+        -------
+        >>> import control
+        >>> p = Plant.from_systems([control.tf([1.0], [1.0, 1.0]), control.tf([1.0], [2.0, 1.0])])
+        >>> p.n_plants, p.label_of(1)
+        (2, 'system[1]')
+        >>> complex(p.freqresp(1.0)[0, 0])          # 1/(j + 1)
+        (0.5-0.5j)
+        """
+        items = list(systems)
+        if not items:
+            raise SpecError("systems: expected at least one python-control system")
+        if labels is not None and len(labels) != len(items):
+            raise SpecError(f"labels: {len(labels)} labels for {len(items)} systems")
+        delays = _delays(io_delay, len(items))
+        if not 0 <= nominal < len(items):
+            raise SpecError(f"nominal: expected an index 0 .. {len(items) - 1}, got {nominal}")
+        members = [_member(sys, labels[i] if labels is not None else f"system[{i}]", delays[i], f"systems[{i}]")
+                   for i, sys in enumerate(items)]
+        members.insert(0, members.pop(nominal))
+        return cls(NO_GRID, (), readonly(np.zeros((len(members), 0))), tuple(members))
+
+    @classmethod
+    def from_callable(cls, f: Callable[..., object], parameters: Iterable[Parameter] | Mapping[str, Sequence[float]],
+                      io_delay: float | None = None) -> Plant:
+        """A family from a callable of the parameters returning a python-control system, over a parameter grid.
+
+        Parameters
+        ----------
+        f : callable
+            ``f(**values)`` (keyword arguments, one per parameter name, floats)
+            returns a continuous SISO ``control.TransferFunction`` or ``StateSpace``.
+        parameters : iterable of Parameter, or mapping of name to sample values
+            :class:`Parameter` objects give the grid of the YAML path (the
+            Cartesian grid of the samples, the nominal first); a mapping
+            ``{name: [v0, v1, ...]}`` gives the Cartesian grid of the listed
+            values with the nominal at each list's first value.
+        io_delay : float, optional
+            A dead time in s multiplying every member.
+
+        Returns
+        -------
+        Plant
+            The same rows (parameter values, nominal first) as
+            :meth:`from_parameters` with the same parameters; each member is
+            ``f``'s system at its row.
+
+        Example
+        -------
+        >>> import control
+        >>> p = Plant.from_callable(lambda k: control.tf([k], [1.0, 0.0]), [Parameter("k", 2.0, 1.0, 3.0, points=3)])
+        >>> p.values[:, 0].tolist(), complex(p.freqresp(2.0)[0, 0])
+        ([2.0, 1.0, 3.0], -1j)
+        """
+        from collections.abc import Mapping as _Mapping
+
+        if isinstance(parameters, _Mapping):
+            params = []
+            for name, vals in parameters.items():
+                v = np.asarray(vals, dtype=float).ravel()
+                if v.size == 0 or not np.all(np.isfinite(v)):
+                    raise SpecError(f"parameters.{name}: expected finite sample values")
+                params.append((name, v))
+            nominal = np.array([v[0] for _, v in params])
+            grids = np.meshgrid(*[v for _, v in params], indexing="ij") if params else []
+            grid = np.stack([g.ravel() for g in grids], axis=1) if params else np.zeros((1, 0))
+            keep = ~np.all(np.isclose(grid, nominal, rtol=1e-12, atol=0.0), axis=1)
+            values = np.vstack([nominal[None, :], grid[keep]])
+            plist = tuple(Parameter(n, float(v[0]), float(v.min()), float(v.max()), int(np.unique(v).size))
+                          for n, v in params)
+        else:
+            base = cls.from_parameters(NO_GRID, parameters)
+            values, plist = np.asarray(base.values), base.parameters
+        names = [p.name for p in plist]
+        members = []
+        for row in values:
+            kw = {n: float(x) for n, x in zip(names, row)}
+            try:
+                sys = f(**kw)
+            except Exception as exc:       # the user's function: say where it failed
+                raise SpecError(f"f({', '.join(f'{k}={v:.6g}' for k, v in kw.items())}) raised "
+                                f"{type(exc).__name__}: {exc}") from exc
+            label = "f(" + ", ".join(f"{k}={v:.6g}" for k, v in kw.items()) + ")"
+            members.append(_member(sys, label, io_delay, label, allow_measured=False))
+        return cls(NO_GRID, plist, readonly(np.asarray(values, dtype=float)), tuple(members))
+
+    def with_measured(self, measured: Sequence) -> Plant:
+        """This family plus measured members after its rows (NaN parameter values on their rows).
+
+        ``measured``: :class:`qft.frd.MeasuredResponse` or
+        ``control.FrequencyResponseData`` objects.  The nominal stays row 0.
+        """
+        extra = [_member(m, getattr(m, "name", f"frd[{i}]"), None, f"frd[{i}]") for i, m in enumerate(measured)]
+        if any(not m.measured for m in extra):
+            raise SpecError("measured: expected measured responses (FRD), not models")
+        nan_rows = np.full((len(extra), self.values.shape[1]), np.nan)
+        return Plant(self.expression, self.parameters, readonly(np.vstack([self.values, nan_rows])),
+                     self.members + tuple(extra))
+
+    @property
+    def n_grid(self) -> int:
+        """Rows evaluated from :attr:`expression` over the parameter grid (the rest are :attr:`members`)."""
+        return self.values.shape[0] - len(self.members)
+
+    def member_of(self, index: int) -> Member | None:
+        """The explicit member at row ``index``, or None for a grid row."""
+        k = index - self.n_grid
+        return self.members[k] if k >= 0 else None
+
+    @property
+    def measured_rows(self) -> tuple[int, ...]:
+        """Rows of the measured members (FRD)."""
+        n = self.n_grid
+        return tuple(n + k for k, m in enumerate(self.members) if m.measured)
+
+    @property
+    def has_measured(self) -> bool:
+        return any(m.measured for m in self.members)
+
+    def measured_members(self) -> list[tuple[int, MeasuredResponse]]:
+        """``(row, data)`` of every measured member."""
+        out = []
+        for i in self.measured_rows:
+            m = self.member_of(i)
+            assert m is not None and m.data is not None
+            out.append((i, m.data))
+        return out
+
+    def model_part(self) -> tuple[Plant, np.ndarray] | None:
+        """The family without its measured members and the rows it keeps (None when nothing is left)."""
+        if not self.has_measured:
+            return self, np.arange(self.n_plants)
+        keep = np.array([i for i in range(self.n_plants) if i not in set(self.measured_rows)], dtype=np.intp)
+        if keep.size == 0:
+            return None
+        members = tuple(m for m in self.members if not m.measured)
+        return Plant(self.expression, self.parameters, readonly(self.values[keep]), members), keep
+
+    def label_of(self, index: int) -> str:
+        """How reports name row ``index``: the member's label, or its parameter values."""
+        m = self.member_of(index)
+        if m is not None and (m.measured or not self.parameters):
+            return m.label
+        return ", ".join(f"{k}={v:.6g}" for k, v in self.parameters_of(index).items()) or "the plant"
 
     @property
     def names(self) -> tuple[str, ...]:
@@ -211,12 +428,29 @@ class Plant:
         -1j
         """
         omega = np.atleast_1d(np.asarray(omega, dtype=float))
+        if self.members:
+            return self._freqresp_members(omega)
         if self.n_plants * omega.size >= FAST_FREQRESP_MIN:
             fast = self._freqresp_rational(omega)
             if fast is not None:
                 return fast
         out = self.expression.freqresp(omega[None, :], self.env())
         return np.broadcast_to(out, (self.n_plants, omega.size)).copy()
+
+    def _freqresp_members(self, omega: np.ndarray) -> np.ndarray:
+        """Grid rows from the expression, then each member: its model, or its data by the FRD interpolation rule."""
+        out = np.empty((self.n_plants, omega.size), dtype=complex)
+        n = self.n_grid
+        if n:
+            g = self.expression.freqresp(omega[None, :], self.env(slice(0, n)))
+            out[:n] = np.broadcast_to(g, (n, omega.size))
+        for k, m in enumerate(self.members):
+            if m.data is not None:
+                out[n + k] = m.data.response(omega, f"plant member {m.label}")
+            else:
+                assert m.model is not None
+                out[n + k] = np.broadcast_to(np.asarray(m.model.freqresp(omega)), (omega.size,))
+        return out
 
     def _freqresp_rational(self, omega: np.ndarray) -> np.ndarray | None:
         """``N(jw)/D(jw) e^{-jw tau}`` from the batched rational form (two real matrix products).
@@ -256,6 +490,8 @@ class Plant:
             None when the expression needs the per-plant :meth:`rational`.
             Computed once per plant set.
         """
+        if self.members:
+            return None            # explicit members: each by its own rational form (measured ones have none)
         cache = self.__dict__.get("_batch_rational", False)
         if cache is False:
             from .batchrational import BatchUnsupportedError, batch_rational
@@ -286,7 +522,10 @@ class Plant:
         >>> p.parameters_of(2)
         {'k': 3.0}
         """
-        return {n: float(v) for n, v in zip(self.names, self.values[index])}
+        row = self.values[index]
+        if np.any(np.isnan(row)):
+            return {}              # a measured member of a parametric family: no parameter values
+        return {n: float(v) for n, v in zip(self.names, row)}
 
     def rational(self, index: int) -> Rational:
         """Plant ``index`` as a :class:`qft.expr.Rational`.
@@ -309,4 +548,50 @@ class Plant:
         >>> r.num.tolist(), r.den.tolist()
         ([2.0], [1.0, 0.0])
         """
-        return self.expression.rational(self.parameters_of(index))
+        m = self.member_of(index)
+        if m is None:
+            return self.expression.rational(self.parameters_of(index))
+        if m.model is None:
+            raise MeasuredPlantError(f"plant member {m.label} is a measured frequency response (FRD): it has no "
+                                     "model (rational form), which this needs; measured members support "
+                                     "templates, bounds and `qft check` (at their measured frequencies)")
+        return m.model.rational()
+
+
+def _delays(io_delay, n: int) -> list[float | None]:
+    if io_delay is None:
+        return [None] * n
+    if np.ndim(io_delay) == 0:
+        d = [float(io_delay)] * n
+    else:
+        d = [float(x) for x in io_delay]
+        if len(d) != n:
+            raise SpecError(f"io_delay: {len(d)} dead times for {n} systems")
+    for x in d:
+        if not (np.isfinite(x) and x >= 0):
+            raise SpecError(f"io_delay: expected finite dead times >= 0 s, got {x!r}")
+    return list(d)
+
+
+def _member(sys, label: str, delay: float | None, where: str, allow_measured: bool = True) -> Member:
+    """One python-control system (or measured response) as a :class:`Member`."""
+    from .frd import MeasuredResponse
+
+    if isinstance(sys, MeasuredResponse):
+        if not allow_measured:
+            raise SpecError(f"{where}: expected a model, got a measured response")
+        return Member(sys.name, data=sys)
+    import control
+
+    if isinstance(sys, control.FrequencyResponseData):
+        if not allow_measured:
+            raise SpecError(f"{where}: expected a model, got a control.FrequencyResponseData")
+        if delay:
+            raise SpecError(f"{where}: a measured response carries its dead time in its phase; give no io_delay")
+        return Member(label, data=MeasuredResponse.from_control(sys, label))
+    from .interop import expression_of
+
+    e = expression_of(sys, where)
+    if delay:
+        e = Expression.parse(f"({e})*exp(-{delay:.17g}*s)", allowed_names=())
+    return Member(label, model=e)

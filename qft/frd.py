@@ -1,0 +1,345 @@
+"""Measured frequency responses (FRD): one member of a plant family known only at its measured frequencies.
+
+A measured member is a table ``omega_rad_s, mag_db, phase_deg[, coherence]``
+(a CSV file, arrays, or a ``control.FrequencyResponseData``).  It has no model:
+
+- **Interpolation rule.**  Between two measured frequencies the response is
+  interpolated *linearly in log omega*, separately for the magnitude in dB and
+  the unwrapped phase (degrees); at a measured frequency it is the measured
+  value.  The phase is unwrapped along frequency (:func:`numpy.unwrap`), which
+  assumes the measured phase moves by less than 180 deg between neighbouring
+  samples.  Outside the measured band ``[omega[0], omega[-1]]`` nothing is
+  extrapolated: asking for it raises :class:`FrdBandError` (a
+  :class:`~qft.errors.SpecError`: bad input, exit 2).
+- **Coherence.**  Where the file gives a coherence, a design frequency whose
+  bracketing samples have a coherence below :data:`COHERENCE_WARN` is flagged
+  (the smaller of the two bracketing values is taken).
+- **Error bound of the rule.**  For a smooth response the error of linear
+  interpolation is ``h^2/8 max|f''|`` with ``h`` the log-frequency step and
+  ``f`` the dB or phase curve in ``ln omega``; a first-order lag has
+  ``|d^2 dB / d(ln omega)^2| <= 4.35 dB`` and ``|d^2 phase / d(ln omega)^2|
+  <= 29.6 deg``, so 50 samples per decade (``h = 0.046``) keep the error below
+  1.2e-3 dB and 7.9e-3 deg per lag (tested in ``tests/test_frd.py``).
+
+CSV format: UTF-8 text, a header line exactly ``omega_rad_s,mag_db,phase_deg``
+or ``omega_rad_s,mag_db,phase_deg,coherence``, then one row per frequency:
+omega in rad/s (positive, strictly increasing), the magnitude in dB, the phase
+in degrees (wrapped or not), the coherence in ``[0, 1]``.  Empty lines and
+lines starting with ``#`` are skipped.  Every problem is reported with the
+file, line and column.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ._arrays import readonly
+from .errors import SpecError
+
+__all__ = ["MeasuredResponse", "FrdBandError", "COHERENCE_WARN", "FRD_COLUMNS", "FRD_MAX_BYTES",
+           "FRD_MAX_ROWS", "read_frd_csv", "write_frd_csv"]
+
+#: A design frequency whose bracketing samples have a coherence below this is flagged (a warning).
+COHERENCE_WARN = 0.9
+#: The required columns of an FRD CSV file (``coherence`` may follow).
+FRD_COLUMNS = ("omega_rad_s", "mag_db", "phase_deg")
+#: Size limit of one FRD CSV file (a few thousand rows are ~100 kB).
+FRD_MAX_BYTES = 8 * 1024 * 1024
+#: Rows of one FRD file.
+FRD_MAX_ROWS = 100_000
+#: Problems reported per file before the rest are summarized.
+_MAX_PROBLEMS = 20
+
+
+class FrdBandError(SpecError):
+    """A frequency outside a measured member's band was asked for (nothing is extrapolated)."""
+
+
+@dataclass(frozen=True)
+class MeasuredResponse:
+    """One measured member: the response at ``omega`` (rad/s), its magnitude in dB and unwrapped phase in deg.
+
+    Parameters
+    ----------
+    name : str
+        How reports name the member (the file name as written in the spec).
+    omega : np.ndarray
+        Measured frequencies in rad/s, positive and strictly increasing, ``(n,)``.
+    mag_db : np.ndarray
+        Magnitude ``20 log10 |P|`` in dB at ``omega``, ``(n,)``.
+    phase_deg : np.ndarray
+        Phase in degrees, unwrapped along ``omega``, ``(n,)``.
+    coherence : np.ndarray or None
+        Coherence in ``[0, 1]`` at ``omega`` (None when not measured).
+    unstable_poles : int or None
+        The stated number of the member's open-loop poles with ``Re s > 0``
+        (an assumption: the data cannot show it); None = not stated, its
+        closed-loop stability is then assumed, not checked.
+
+    Example
+    -------
+    A first-order lag ``1/(s + 1)`` sampled at three frequencies, read back at ``omega = 1``:
+
+    >>> w = np.array([0.1, 1.0, 10.0])
+    >>> m = MeasuredResponse.from_response("lag", w, 1 / (1j * w + 1))
+    >>> h = m.response(1.0)[0]
+    >>> round(float(20 * np.log10(abs(h))), 2), round(float(np.degrees(np.angle(h))), 2)
+    (-3.01, -45.0)
+    """
+
+    name: str
+    omega: np.ndarray
+    mag_db: np.ndarray
+    phase_deg: np.ndarray
+    coherence: np.ndarray | None = None
+    unstable_poles: int | None = None
+
+    @classmethod
+    def from_arrays(cls, name: str, omega, mag_db, phase_deg, coherence=None,
+                    unstable_poles: int | None = None) -> MeasuredResponse:
+        """Validated arrays (omega rad/s increasing, dB, deg, optional coherence); the phase is unwrapped.
+
+        Raises
+        ------
+        SpecError
+            Naming ``name``: non-finite values, omega not positive and
+            strictly increasing, fewer than 2 samples, coherence outside [0, 1].
+        """
+        w = np.asarray(omega, dtype=float).ravel()
+        m = np.asarray(mag_db, dtype=float).ravel()
+        p = np.asarray(phase_deg, dtype=float).ravel()
+        c = None if coherence is None else np.asarray(coherence, dtype=float).ravel()
+        problems = []
+        if not (w.size == m.size == p.size) or (c is not None and c.size != w.size):
+            problems.append(f"{name}: omega, mag_db, phase_deg (and coherence) must have the same length")
+        elif w.size < 2:
+            problems.append(f"{name}: at least 2 measured frequencies are needed, got {w.size}")
+        else:
+            for label, a in (("omega_rad_s", w), ("mag_db", m), ("phase_deg", p)) + \
+                    ((("coherence", c),) if c is not None else ()):
+                if not np.all(np.isfinite(a)):
+                    k = int(np.flatnonzero(~np.isfinite(a))[0])
+                    problems.append(f"{name}: {label}[{k}] = {a[k]!r} is not a finite number")
+            if not problems:
+                if w[0] <= 0:
+                    problems.append(f"{name}: omega_rad_s must be positive, got {w[0]!r}")
+                d = np.flatnonzero(np.diff(w) <= 0)
+                if d.size:
+                    k = int(d[0]) + 1
+                    problems.append(f"{name}: omega_rad_s must be strictly increasing: omega[{k}] = {w[k]!r} "
+                                    f"after {w[k - 1]!r}")
+                if c is not None and (np.any(c < 0) or np.any(c > 1)):
+                    k = int(np.flatnonzero((c < 0) | (c > 1))[0])
+                    problems.append(f"{name}: coherence[{k}] = {c[k]!r} is outside [0, 1]")
+        if unstable_poles is not None and (isinstance(unstable_poles, bool) or not isinstance(unstable_poles, int)
+                                           or unstable_poles < 0):
+            problems.append(f"{name}: unstable_poles must be a non-negative integer, got {unstable_poles!r}")
+        if problems:
+            raise SpecError(problems)
+        p = np.degrees(np.unwrap(np.radians(p)))
+        return cls(name, readonly(w), readonly(m), readonly(p), None if c is None else readonly(c), unstable_poles)
+
+    @classmethod
+    def from_response(cls, name: str, omega, response, coherence=None,
+                      unstable_poles: int | None = None) -> MeasuredResponse:
+        """From complex responses ``P(j omega)`` (``omega`` in rad/s)."""
+        h = np.asarray(response, dtype=complex).ravel()
+        if np.any(h == 0) or not np.all(np.isfinite(h)):
+            raise SpecError(f"{name}: the response must be finite and non-zero at every measured frequency")
+        return cls.from_arrays(name, omega, 20 * np.log10(np.abs(h)), np.degrees(np.unwrap(np.angle(h))),
+                               coherence, unstable_poles)
+
+    @classmethod
+    def from_control(cls, frd: Any, name: str = "frd", unstable_poles: int | None = None) -> MeasuredResponse:
+        """From a SISO ``control.FrequencyResponseData`` (its ``omega`` in rad/s)."""
+        import control
+
+        if not isinstance(frd, control.FrequencyResponseData):
+            raise SpecError(f"{name}: expected a control.FrequencyResponseData, got {type(frd).__name__}")
+        if frd.ninputs != 1 or frd.noutputs != 1:
+            raise SpecError(f"{name}: expected a SISO response, got {frd.noutputs} x {frd.ninputs}")
+        w = np.asarray(frd.omega, dtype=float)
+        h = np.asarray(frd.fresp, dtype=complex).reshape(-1)[:w.size]
+        order = np.argsort(w)
+        return cls.from_response(name, w[order], h[order], unstable_poles=unstable_poles)
+
+    @classmethod
+    def from_csv(cls, path, name: str | None = None, unstable_poles: int | None = None) -> MeasuredResponse:
+        """Read an FRD CSV file (format in the module docstring); :class:`SpecError` with file, line, column."""
+        return read_frd_csv(path, name, unstable_poles)
+
+    @property
+    def band(self) -> tuple[float, float]:
+        """The measured band ``(omega_min, omega_max)`` in rad/s."""
+        return float(self.omega[0]), float(self.omega[-1])
+
+    @property
+    def n_points(self) -> int:
+        return int(self.omega.size)
+
+    def values(self) -> np.ndarray:
+        """The measured responses ``P(j omega)`` at :attr:`omega`, complex ``(n,)``."""
+        return 10 ** (self.mag_db / 20) * np.exp(1j * np.radians(self.phase_deg))
+
+    def outside(self, omega) -> np.ndarray:
+        """Mask of the frequencies (rad/s) outside the measured band (a relative tolerance of 1e-12)."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        lo, hi = self.band
+        return (w < lo * (1 - 1e-12)) | (w > hi * (1 + 1e-12)) | ~np.isfinite(w)
+
+    def response(self, omega, what: str = "") -> np.ndarray:
+        """``P(j omega)`` by the interpolation rule (linear in log omega of dB and unwrapped phase), ``(m,)``.
+
+        Raises
+        ------
+        FrdBandError
+            When a frequency lies outside the measured band (``what`` says who asked).
+        """
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        bad = self.outside(w)
+        if bad.any():
+            lo, hi = self.band
+            at = ", ".join(f"{x:g}" for x in w[bad][:5]) + (" ..." if bad.sum() > 5 else "")
+            raise FrdBandError(f"{what + ': ' if what else ''}omega = {at} rad/s is outside the measured band "
+                               f"{lo:g} to {hi:g} rad/s of the measured member {self.name} (measured "
+                               "responses are never extrapolated)")
+        x = np.log(np.clip(w, self.omega[0], self.omega[-1]))
+        lx = np.log(self.omega)
+        mag = np.interp(x, lx, self.mag_db)
+        ph = np.interp(x, lx, self.phase_deg)
+        return 10 ** (mag / 20) * np.exp(1j * np.radians(ph))
+
+    def coherence_at(self, omega) -> np.ndarray | None:
+        """The smaller coherence of the two samples bracketing each ``omega`` (None without coherence)."""
+        if self.coherence is None:
+            return None
+        w = np.clip(np.atleast_1d(np.asarray(omega, dtype=float)), self.omega[0], self.omega[-1])
+        k = np.clip(np.searchsorted(self.omega, w, side="left"), 0, self.omega.size - 1)
+        exact = np.isclose(self.omega[k], w, rtol=1e-12, atol=0)
+        below = np.clip(k - 1, 0, None)
+        return np.where(exact, self.coherence[k], np.minimum(self.coherence[k], self.coherence[below]))
+
+    def low_coherence(self, omega) -> list[tuple[float, float]]:
+        """``(omega, coherence)`` of each frequency where the coherence is below :data:`COHERENCE_WARN`."""
+        c = self.coherence_at(omega)
+        if c is None:
+            return []
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        return [(float(a), float(b)) for a, b in zip(w, c) if b < COHERENCE_WARN]
+
+
+def _float(text: str) -> float | None:
+    try:
+        v = float(text)
+    except ValueError:
+        return None
+    return v
+
+
+def read_frd_csv(path, name: str | None = None, unstable_poles: int | None = None) -> MeasuredResponse:
+    """Read and validate one FRD CSV file (header ``omega_rad_s,mag_db,phase_deg[,coherence]``).
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The file.
+    name : str, optional
+        How reports name the member (default: the path as given).
+    unstable_poles : int, optional
+        The stated open-loop right-half-plane pole count of the member.
+
+    Returns
+    -------
+    MeasuredResponse
+
+    Raises
+    ------
+    SpecError
+        Every problem at once, as ``FILE:LINE: column COL: message`` (a
+        wrong header, a field that is not a finite number, NaN, omega not
+        positive or not strictly increasing, a coherence outside [0, 1]).
+    """
+    from .yamlsafe import read_text_capped
+
+    label = name if name is not None else os.fspath(path)
+    text = read_text_capped(path, "FRD file", FRD_MAX_BYTES)
+    problems: list[str] = []
+    rows: list[list[float]] = []
+    header = None
+    last_omega, last_line = -math.inf, 0
+    for lineno, raw in enumerate(text.splitlines(), start=1):
+        line = raw.strip()
+        if not line or line.startswith("#"):
+            continue
+        fields = [f.strip() for f in line.split(",")]
+        if header is None:
+            header = tuple(fields)
+            if header not in (FRD_COLUMNS, FRD_COLUMNS + ("coherence",)):
+                problems.append(f"{label}:{lineno}: the header must be exactly {','.join(FRD_COLUMNS)} "
+                                f"(optionally ,coherence), got {line[:120]!r}")
+                break
+            continue
+        if len(rows) >= FRD_MAX_ROWS:
+            problems.append(f"{label}:{lineno}: more than {FRD_MAX_ROWS} rows (the limit)")
+            break
+        if len(fields) != len(header):
+            problems.append(f"{label}:{lineno}: expected {len(header)} fields ({','.join(header)}), got "
+                            f"{len(fields)}")
+            continue
+        vals = []
+        for col, (cname, f) in enumerate(zip(header, fields), start=1):
+            v = _float(f)
+            if v is None or not math.isfinite(v):
+                what = "NaN" if v is not None and v != v else "not a finite number" if v is not None else \
+                    "not a number"
+                problems.append(f"{label}:{lineno}: column {col} ({cname}): {f[:40]!r} is {what}")
+                vals.append(math.nan)
+                continue
+            if cname == "omega_rad_s" and v <= 0:
+                problems.append(f"{label}:{lineno}: column {col} (omega_rad_s): {f!r} is not positive")
+            if cname == "coherence" and not 0 <= v <= 1:
+                problems.append(f"{label}:{lineno}: column {col} (coherence): {f!r} is outside [0, 1]")
+            vals.append(v)
+        w = vals[0]
+        if math.isfinite(w):
+            if w <= last_omega:
+                problems.append(f"{label}:{lineno}: column 1 (omega_rad_s): {w:g} rad/s is not above "
+                                f"{last_omega:g} on line {last_line}: omega must be strictly increasing")
+            last_omega, last_line = w, lineno
+        rows.append(vals)
+        if len(problems) >= _MAX_PROBLEMS:
+            problems.append(f"{label}: more problems not listed")
+            break
+    if header is None:
+        problems.append(f"{label}:1: empty file: expected the header {','.join(FRD_COLUMNS)}")
+    elif not problems and len(rows) < 2:
+        problems.append(f"{label}: at least 2 data rows are needed, got {len(rows)}")
+    if problems:
+        raise SpecError(problems)
+    a = np.array(rows, dtype=float)
+    assert header is not None
+    coh = a[:, 3] if len(header) == 4 else None
+    return MeasuredResponse.from_arrays(label, a[:, 0], a[:, 1], a[:, 2], coh, unstable_poles)
+
+
+def write_frd_csv(path, omega, response, coherence=None) -> None:
+    """Write complex responses at ``omega`` (rad/s) as an FRD CSV file (17 significant digits, atomic)."""
+    from .io import write_text
+
+    h = np.asarray(response, dtype=complex).ravel()
+    w = np.asarray(omega, dtype=float).ravel()
+    mag = 20 * np.log10(np.abs(h))
+    ph = np.degrees(np.unwrap(np.angle(h)))
+    head = ",".join(FRD_COLUMNS) + (",coherence" if coherence is not None else "")
+    lines = [head]
+    for k in range(w.size):
+        row = f"{w[k]:.17g},{mag[k]:.17g},{ph[k]:.17g}"
+        if coherence is not None:
+            row += f",{float(np.asarray(coherence).ravel()[k]):.17g}"
+        lines.append(row)
+    write_text(path, "\n".join(lines) + "\n")
