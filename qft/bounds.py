@@ -82,8 +82,10 @@ def phase_grid(phase_step_deg: float = 1.0) -> np.ndarray:
     return np.linspace(-360.0, 0.0, int(round(n)) + 1)
 
 
-#: Above this many points :func:`hull_vertices` uses Qhull (scipy) instead of the Python monotone chain.
-HULL_QHULL_MIN = 8
+#: Above this many points :func:`hull_vertices` uses Qhull (scipy) instead of the Python monotone
+#: chain.  Below it the chain is faster than importing ``scipy.spatial`` (about 0.2 s cold, most of
+#: a small ``qft check``); above it Qhull's speed per call wins.
+HULL_QHULL_MIN = 512
 
 
 def hull_vertices(points: ArrayLike) -> np.ndarray:

@@ -305,10 +305,28 @@ def _fold(node, text):
 
 
 # --- rational functions -----------------------------------------------------
+#: Rational forms already built, by (expression text, parameter values): the checker asks for every
+#: plant's form in several tests (stability, each whole-axis spec, dead-time screening).  Oldest out first.
+_RATIONAL_CACHE: dict = {}
+_RATIONAL_CACHE_MAX = 20_000
 def _trim(p):
     p = np.atleast_1d(np.asarray(p, dtype=float))
     nz = np.flatnonzero(p)
     return p[nz[0]:] if nz.size else np.zeros(1)
+
+
+def _pmul(a, b):
+    """Product of two coefficient arrays (highest power first): ``np.polymul`` without its poly1d detour."""
+    return np.convolve(a, b)
+
+
+def _padd(a, b):
+    """Sum of two coefficient arrays (highest power first), aligned at the constant term."""
+    if a.size < b.size:
+        a, b = b, a
+    out = a.astype(float, copy=True)
+    out[a.size - b.size:] += b
+    return out
 
 
 @dataclass(frozen=True)
@@ -330,15 +348,15 @@ class Rational:
             return self
         if self.delay != other.delay:
             raise ExpressionError("a sum of terms with different dead times is not a rational function")
-        num = np.polyadd(np.polymul(self.num, other.den), np.polymul(other.num, self.den))
-        return Rational(_trim(num), _trim(np.polymul(self.den, other.den)), self.delay)
+        num = _padd(_pmul(self.num, other.den), _pmul(other.num, self.den))
+        return Rational(_trim(num), _trim(_pmul(self.den, other.den)), self.delay)
 
     def __neg__(self):
         return Rational(-self.num, self.den, self.delay)
 
     def __mul__(self, other):
-        return Rational(_trim(np.polymul(self.num, other.num)),
-                        _trim(np.polymul(self.den, other.den)), self.delay + other.delay)
+        return Rational(_trim(_pmul(self.num, other.num)),
+                        _trim(_pmul(self.den, other.den)), self.delay + other.delay)
 
     def inverse(self):
         if self.delay:
@@ -569,13 +587,26 @@ class Expression:
         :data:`~qft.limits.MAX_DEGREE` or :data:`~qft.limits.MAX_COEFFICIENT`;
         the coefficients are always finite.
         """
+        env = dict(env or {})
+        try:
+            key = (self.text, tuple(sorted((k, float(v)) for k, v in env.items())))
+        except (TypeError, ValueError):
+            key = None                             # a value float() refuses: the error comes from _rational
+        if key is not None and key in _RATIONAL_CACHE:
+            return _RATIONAL_CACHE[key]
         with np.errstate(all="ignore"):
-            out = _finite_rational(_rational(self.tree, dict(env or {}), self.text), "the expression", self.text)
+            out = _finite_rational(_rational(self.tree, env, self.text), "the expression", self.text)
         big = max(float(np.abs(out.num).max()), float(np.abs(out.den).max()))
         if big > MAX_COEFFICIENT:
             raise ExpressionError(f"a coefficient of the rational form is {big:.3g}, above {MAX_COEFFICIENT:g} "
                                   f"(products with it would overflow in the closed-loop pole test); rescale "
                                   f"the expression in {_quote(self.text)}")
+        if key is not None:
+            out.num.flags.writeable = False        # shared by every later caller: read-only
+            out.den.flags.writeable = False
+            if len(_RATIONAL_CACHE) >= _RATIONAL_CACHE_MAX:
+                _RATIONAL_CACHE.pop(next(iter(_RATIONAL_CACHE)))
+            _RATIONAL_CACHE[key] = out
         return out
 
     def __str__(self):

@@ -241,3 +241,19 @@ def test_blocked_bounds_equal_unblocked(monkeypatch, block):
     for name in ("label_index", "omega_index", "phase_index", "lo_db", "hi_db"):
         np.testing.assert_array_equal(getattr(got, name), getattr(want, name))
     assert want.lo_db.size > 100
+
+
+def test_hull_vertices_chain_equals_qhull():
+    """The Python monotone chain (small sets) and Qhull (large sets) give the same hull."""
+    from scipy.spatial import ConvexHull
+
+    import qft.bounds as qb
+
+    rng = np.random.default_rng(7)
+    for n in (9, 40, 300, 511):
+        pts = rng.normal(size=n) + 1j * rng.normal(size=n)
+        pts[:3] = [0, 1, 0.5]                      # three collinear points, one of them inside
+        chain = hull_vertices(pts)
+        qhull = np.unique(ConvexHull(np.c_[pts.real, pts.imag]).vertices)
+        assert chain.tolist() == qhull.tolist()
+    assert qb.HULL_QHULL_MIN <= 1024               # large families still take Qhull

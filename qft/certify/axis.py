@@ -460,7 +460,8 @@ class _Float:
         e = max(bits - 60, 0)
         self.exp2 = e
         self.coeffs = np.array([c / (1 << e) for c in reversed(p)], dtype=float)
-        c = np.trim_zeros(self.coeffs, "f")
+        nz = np.flatnonzero(self.coeffs)
+        c = self.coeffs[nz[0]:] if nz.size else self.coeffs[:0]
         self.roots = np.roots(c) if c.size > 1 and np.all(np.isfinite(c)) else np.zeros(0)
 
     def log2_abs(self, z: np.ndarray) -> np.ndarray:
@@ -487,26 +488,44 @@ def _q(t: _Test, abs2) -> list[int]:
 
 
 class _Evaluator:
-    """Float margins (dB) of one test at frequencies ``omega`` (rad/s)."""
+    """Float margins (dB) of one test at frequencies ``omega`` (rad/s).
+
+    Every factor's float twin is one row of a zero-padded coefficient matrix, evaluated by one
+    vectorized Horner recurrence; each row keeps its own power-of-two scale, so the product of the
+    factors never overflows (the sum of their ``log2 |.|`` is formed instead).
+    """
 
     def __init__(self, t: _Test, point, frequency_of):
         self.t = t
         self.point = point
         self.frequency_of = frequency_of
         self.f = {k: [_Float(p) for p in getattr(t, k)] for k in ("vn", "vd", "ln", "ld")}
-
-    def _log2(self, key, z):
-        out = np.zeros(z.shape)
-        for f in self.f[key]:
-            out = out + f.log2_abs(z)
-        return out
+        rows = [(f, key) for key in ("vn", "vd", "ln", "ld") for f in self.f[key]]
+        width = max((f.coeffs.size for f, _ in rows), default=1)
+        self._coeffs = np.zeros((len(rows), width))
+        for i, (f, _) in enumerate(rows):
+            self._coeffs[i, width - f.coeffs.size:] = f.coeffs
+        self._v_weight = np.array([{"vn": 1.0, "vd": -1.0}.get(key, 0.0) for _, key in rows])
+        self._l_weight = np.array([{"ln": 1.0, "ld": -1.0}.get(key, 0.0) for _, key in rows])
+        exp2 = np.array([float(f.exp2) for f, _ in rows])
+        self._v_exp2 = float(self._v_weight @ exp2) if rows else 0.0
+        self._l_exp2 = float(self._l_weight @ exp2) if rows else 0.0
 
     def values(self, omega):
         z = self.point(np.asarray(omega, dtype=float))
-        v = self._log2("vn", z) - self._log2("vd", z)
-        lim = self._log2("ln", z) - self._log2("ld", z)
-        with np.errstate(invalid="ignore"):
+        shape = z.shape
+        zf = z.ravel()
+        c = self._coeffs
+        y = np.zeros((c.shape[0], zf.size), dtype=np.result_type(zf, float))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for j in range(c.shape[1]):
+                y = y * zf + c[:, j:j + 1]
+            lg = np.log2(np.abs(y))
+            # 0 * log2(0) = nan for rows that do not enter v (or lim): weight them out exactly
+            v = np.where(self._v_weight[:, None] != 0, lg * self._v_weight[:, None], 0.0).sum(axis=0) + self._v_exp2
+            lim = np.where(self._l_weight[:, None] != 0, lg * self._l_weight[:, None], 0.0).sum(axis=0) + self._l_exp2
             margin = 20.0 * _LOG10_2 * ((lim - v) if self.t.upper else (v - lim))
+        v, lim, margin = v.reshape(shape), lim.reshape(shape), margin.reshape(shape)
         return np.nan_to_num(margin, nan=-np.inf, posinf=np.inf, neginf=-np.inf), v, lim
 
     def margin(self, omega):
