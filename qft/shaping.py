@@ -77,7 +77,7 @@ class _Problem:
     """Everything precomputed for fast gain solving."""
 
     def __init__(self, problem, dense=True, dense_points=300, tracking_points=40, tracking_share=1.0,
-                 dense_tracking=True, spec_margin_db=0.0, realization=None):
+                 dense_tracking=True, spec_margin_db=0.0, realization=None, dense_types=None):
         self.problem = problem
         self.realization = realization
         self.memo: dict = {}            # shape text -> [realized shape, its rational form]: each computed once
@@ -89,7 +89,8 @@ class _Problem:
             band = np.geomspace(w.min(), w.max(), tracking_points)
         for spec in problem.specs:
             omega = w[spec.applies(w)]
-            if dense and spec.frequencies is None and (dense_tracking or spec.type != "tracking"):
+            if dense and spec.frequencies is None and (dense_tracking or spec.type != "tracking") and \
+                    (dense_types is None or spec.type in dense_types):
                 # tracking holds over the design band (as in the checker), the others beyond it
                 omega = np.union1d(omega, band if spec.type == "tracking" else extra)
             if omega.size == 0:
@@ -293,6 +294,16 @@ class ControllerDesign:
         ``"dense"`` or ``"design frequencies only"``.
     margin_db : float
         The gain margin in dB kept inside the admissible piece.
+    posing : str
+        ``design-frequencies``, ``stability-dense`` or ``dense``: where the
+        bounds were enforced.
+    spec_margin_db : float
+        The weight margin (dB every weight but tracking was lowered by).
+    cut_by_budget : bool
+        The time budget stopped the search before it converged (the result
+        may then differ from run to run).
+    starts : int
+        Starting shapes evaluated (classical constructions and Sobol points).
     """
 
     structure: Structure
@@ -307,6 +318,10 @@ class ControllerDesign:
     elapsed_s: float
     mode: str
     margin_db: float
+    posing: str = "dense"
+    spec_margin_db: float = 0.2
+    cut_by_budget: bool = False
+    starts: int = 0
 
     def to_yaml(self) -> list[dict]:
         """The designed controller as a spec element list (the ``controller`` key).
@@ -353,11 +368,221 @@ def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
     return None
 
 
+#: The posings of ``qft design --auto``: where the bounds are enforced (QFTbx calls
+#: ``stability-dense`` its "extended" posing).
+POSINGS = ("design-frequencies", "stability-dense", "dense")
+
+
+class _BudgetSpentError(Exception):
+    """Raised inside an objective when the search's share of the time budget is spent."""
+
+
+def _posing_of(posing, dense, dense_tracking):
+    """``(posing name, dense, dense_tracking, dense_types)`` from the posing or the legacy flags."""
+    if posing is None:
+        if not dense:
+            return "design-frequencies", False, False, None
+        return ("dense", True, True, None) if dense_tracking else \
+            ("dense (tracking at the design frequencies)", True, False, None)
+    if posing not in POSINGS:
+        raise ShapingError(f"posing: expected one of {', '.join(POSINGS)}, got {posing!r}")
+    if posing == "design-frequencies":
+        return posing, False, False, None
+    if posing == "stability-dense":
+        return posing, True, False, {"stability"}
+    return posing, True, True, None
+
+
+def _violation_db(pre, shape_expr, ks):
+    """Worst bound violation in dB (``20 log10(value / W)``, > 0 = violated) for each gain of ``ks``.
+
+    Every enforced (spec, frequency) of the posing, the worst plant (for
+    tracking, the spread ``max|T| / min|T|`` against ``|TU|/|TL|``), at
+    ``k * shape``; returns ``(worst (n_k,), where)``, ``where[i]`` the
+    ``(spec label, omega)`` of the worst point of gain ``ks[i]``.
+    """
+    from .spectypes import SPEC_TABLE
+
+    shape = _realized(pre, shape_expr)[0]
+    ks = np.asarray(ks, dtype=float)
+    worst = np.full(ks.size, -np.inf)
+    where: list = [None] * ks.size
+    for spec, omega, P, W, _ in pre.groups:
+        g = shape.freqresp(omega)
+        step = max(1, int(2e6 // max(1, P.size)))          # memory: gains per chunk
+        for i0 in range(0, ks.size, step):
+            k = ks[i0:i0 + step]
+            C = k[:, None, None] * g[None, None, :]
+            with np.errstate(all="ignore"):
+                if spec.type == "tracking":
+                    L = C * P[None]
+                    T = np.abs(L / (1 + L))
+                    val = T.max(axis=1) / T.min(axis=1)
+                else:
+                    value = SPEC_TABLE[spec.type].value
+                    assert value is not None
+                    val = value(P[None], C).max(axis=1)
+                v = 20 * np.log10(val / W[None, :])
+            v = np.where(np.isfinite(v), v, 400.0)          # a singular closed loop: far from admissible
+            j = np.argmax(v, axis=1)
+            vm = v[np.arange(k.size), j]
+            better = vm > worst[i0:i0 + step]
+            for n in np.flatnonzero(better):
+                where[i0 + n] = (spec.label, float(omega[j[n]]))
+            worst[i0:i0 + step] = np.maximum(worst[i0:i0 + step], vm)
+    return worst, where
+
+
+def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
+    """Graded infeasibility of a shape: ``min over k`` of the worst bound violation, in dB.
+
+    The gain ``k`` is scanned on a log grid around the gains putting
+    ``|L0| = 1`` at the enforced frequencies (two decades beyond either
+    end), within ``gain_range``, then refined by golden-section search
+    around the best grid gain.  0 or less: some gain meets every enforced
+    bound (stability is not judged here).
+
+    Returns
+    -------
+    violation_db : float
+        The least worst violation over ``k`` (dB of the spec's quantity).
+    k : float
+        The gain reaching it.
+    where : tuple
+        ``(spec label, omega in rad/s)`` of that gain's worst point.
+    """
+    shape = _realized(pre, shape_expr)[0]
+    w = pre.omega_all
+    with np.errstate(all="ignore"):
+        unit = 1.0 / np.abs(shape.freqresp(w) * pre.problem.plant.freqresp(w)[0])
+    unit = unit[np.isfinite(unit) & (unit > 0)]
+    lo_k, hi_k = (float(unit.min()) / 100, float(unit.max()) * 100) if unit.size else (1e-6, 1e6)
+    lo_k, hi_k = max(lo_k, gain_range[0], 1e-300), min(hi_k, gain_range[1])
+    if not hi_k > lo_k:
+        lo_k = hi_k = max(gain_range[0], min(gain_range[1], lo_k))
+    n = 1 if hi_k == lo_k else int(min(80, max(24, 8 * math.log10(hi_k / lo_k))))
+    ks = np.geomspace(lo_k, hi_k, n)
+    v, where = _violation_db(pre, shape_expr, ks)
+    i = int(np.argmin(v))
+    best_v, best_k, best_w = float(v[i]), float(ks[i]), where[i]
+    if n > 2 and best_v > 0:
+        a, b = math.log(ks[max(i - 1, 0)]), math.log(ks[min(i + 1, n - 1)])
+        g = (math.sqrt(5) - 1) / 2
+        for _ in range(14):
+            c, d = b - g * (b - a), a + g * (b - a)
+            (vc, vd), wh = _violation_db(pre, shape_expr, [math.exp(c), math.exp(d)])
+            for val, x, loc in ((vc, c, wh[0]), (vd, d, wh[1])):
+                if val < best_v:
+                    best_v, best_k, best_w = float(val), math.exp(x), loc
+            if vc < vd:
+                b = d
+            else:
+                a = c
+    return best_v, best_k, best_w
+
+
+def _stabilizing_pieces(pre, real, pieces, margin_db):
+    """The least gain of ``pieces`` that stabilizes every plant, from the exact crossing gains."""
+    from .guidance import _crossing_gains
+
+    if pre.Np.shape[0] > 400:
+        return None                      # the per-plant crossing gains cost too much here
+    nums = [np.polymul(real.num, n) for n in pre.Np]
+    dens = [np.polymul(real.den, d) for d in pre.Dp]
+    cuts = np.unique(np.concatenate([_crossing_gains(n, d) for n, d in zip(nums, dens)] + [np.zeros(0)]))
+    cuts = cuts[np.isfinite(cuts) & (cuts > 0)]
+    edges = np.r_[0.0, cuts, math.inf]
+    f = 10 ** (max(margin_db, 0.01) / 20)
+    for a, b in pieces:
+        for s0, s1 in zip(edges[:-1], edges[1:]):
+            lo, hi = max(a, s0), min(b, s1)
+            if not hi > lo or lo <= 0:
+                continue
+            k = lo if s0 < a else lo * f
+            if not k < hi:
+                k = math.sqrt(lo * hi) if math.isfinite(hi) else 2 * lo
+            if pre.stable(k * real.num, real.den):
+                return k
+    return None
+
+
+def _corner_kind(kind, field):
+    """How a classical construction places a field: ``zero``, ``pole``, ``zeta``, or a PID term."""
+    if (kind, field) in {("real_zero", "w"), ("lead_lag", "zero"), ("complex_zero", "wn"), ("notch", "wn")}:
+        return "zero"
+    if (kind, field) in {("real_pole", "w"), ("lead_lag", "pole"), ("complex_pole", "wn")}:
+        return "pole"
+    if field.startswith("zeta"):
+        return field
+    return f"{kind}.{field}"
+
+
+def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.ndarray]:
+    """Starting points (log10 of the free values) from classical loop-shaping constructions.
+
+    For each candidate crossover ``wc`` (the design frequencies and their
+    geometric midpoints) and each ratio ``a``: a lead (zeros at
+    ``wc/sqrt(a)``, poles at ``wc sqrt(a)``), a lag (poles a further factor
+    ``a`` below the zeros), and PID/PIDD^2 terms from the crossover
+    (``ki = kp wc/5``, ``kd = kp/wc``); several zeros or poles are spread
+    by factors of 3 around their place; dampings at 0.7 (a notch's zero
+    damping 0.1); every value is clipped to its range.
+    """
+    free = structure.free
+    if not free:
+        return []
+    lo = np.array([math.log10(f.lo) for _, _, f in free])
+    hi = np.array([math.log10(f.hi) for _, _, f in free])
+    kinds = []
+    for i, j, _ in free:
+        e = structure.elements[i]
+        from .controller import ELEMENTS
+
+        kinds.append(_corner_kind(e.kind, ELEMENTS[e.kind][j]))
+    nz, npl = kinds.count("zero"), kinds.count("pole")
+    w = np.sort(np.asarray(omegas, dtype=float))
+    cands = np.unique(np.r_[w, np.sqrt(w[1:] * w[:-1])])
+    out = []
+    for wc in cands:
+        for a in ratios:
+            for variant in ("lead", "lag"):
+                x, iz, ip = [], 0, 0
+                for kd in kinds:
+                    if kd == "zero":
+                        v = wc / math.sqrt(a) * 3.0 ** (-(iz - (nz - 1) / 2))
+                        iz += 1
+                    elif kd == "pole":
+                        base = wc * math.sqrt(a) if variant == "lead" else wc / (a * math.sqrt(a))
+                        v = base * 3.0 ** (ip - (npl - 1) / 2)
+                        ip += 1
+                    elif kd == "zeta_zero":
+                        v = 0.1
+                    elif kd.startswith("zeta"):
+                        v = 0.7
+                    elif kd in ("pid.ki",):
+                        v = wc / 5
+                    elif kd in ("pid.kd", "pidd2.k2"):
+                        v = 1 / wc if kd == "pid.kd" else 1 / wc ** 2
+                    elif kd == "pidd2.k0":
+                        v = wc / 4
+                    elif kd == "pidd2.ki":
+                        v = wc ** 2 / 40
+                    else:
+                        v = 1.0
+                    x.append(math.log10(v))
+                out.append(np.clip(np.array(x), lo, hi))
+    uniq: dict = {}
+    for x in out:
+        uniq.setdefault(tuple(np.round(x, 9)), x)
+    return list(uniq.values())
+
+
 def design_controller(problem: Problem, design: Design, structure: Structure | None = None, time_budget_s: float = 30.0,
                       seed: int = 0, margin_db: float = 0.05, dense: bool = True,
                       dense_tracking: bool = True, spec_margin_db: float = 0.2,
                       maxiter: int = 60, popsize: int = 12, progress: Callable[[float], Any] | None = None,
-                      points: int = 1000, tracking_share: float | None = None) -> ControllerDesign:
+                      points: int = 1000, tracking_share: float | None = None,
+                      posing: str | None = None) -> ControllerDesign:
     """Search the structure's free parameters for the least high-frequency gain.
 
     ``margin_db`` keeps the gain that far (dB of |L0|) inside its admissible
@@ -365,10 +590,23 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     so that the closed loops keep a margin (for a sampled implementation's
     hold and delay, and between grid points).
 
+    The search: every shape gets its exact least admissible stabilizing gain
+    (:func:`admissible_gains`, the exact crossing gains when the quick
+    stability test fails); a shape with none is graded by
+    :func:`infeasibility_db` (the dB by which its best gain misses the
+    enforced bounds), never a flat penalty.  Starting shapes are classical
+    constructions (:func:`classical_starts`) and Sobol points; differential
+    evolution starts from the best of them; then Nelder-Mead on the
+    log-parameters refines the best distinct shapes, with continuation
+    (margins relaxed to 0 until the shape is feasible, then the asked
+    margins).  The time budget covers search and verification.
+
     Returns a :class:`ControllerDesign` whose controller passes
-    :func:`qft.check.check_design`, or raises :class:`qft.errors.DesignNotFoundError`
-    saying how long the search ran and what the best shape misses.  Deterministic for a given ``seed`` unless the time
-    budget cuts the search short.
+    :func:`qft.check.check_design` in the posing's sense, or raises
+    :class:`qft.errors.DesignNotFoundError` saying how long the search ran
+    and what the best shape misses (spec, omega, dB).  Deterministic for a
+    given ``seed`` unless the time budget cuts the search short (then
+    ``cut_by_budget`` is set).
 
     Parameters
     ----------
@@ -381,14 +619,15 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         Elements with an ``auto`` gain and free parameters; default
         ``design.controller_structure``.
     time_budget_s : float
-        Search time budget in s.
+        Time budget in s for search and verification.
     seed : int
-        Seed of the differential evolution.
+        Seed of the Sobol starts and the differential evolution.
     margin_db : float
         Gain margin in dB kept inside the admissible piece (raised by up to
         0.4 dB when the full check fails).
     dense : bool
-        Enforce the bounds on a dense grid as well as at the design frequencies.
+        Enforce the bounds on a dense grid as well as at the design
+        frequencies (ignored when ``posing`` is given).
     dense_tracking : bool
         In dense mode, enforce tracking over the design band as well.
     spec_margin_db : float
@@ -403,6 +642,12 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         Exponent applied to the tracking ratio ``|TU|/|TL|`` (its share in
         dB the loop's spread may use); default 0.8 when a prefilter will be
         designed, else 1.
+    posing : str, optional
+        One of :data:`POSINGS`: ``design-frequencies`` (every bound at the
+        design frequencies only), ``stability-dense`` (the stability bound
+        also on the dense grid, the others at the design frequencies: QFTbx's
+        "extended" posing), ``dense`` (every spec densely, tracking over the
+        design band).
 
     Returns
     -------
@@ -433,26 +678,52 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     (1.0, [{'gain': 1.0}], True)
     """
     from scipy.optimize import differential_evolution, minimize
+    from scipy.stats import qmc
 
     structure = structure or design.controller_structure
     if structure is None or not structure.auto_gain:
         raise ShapingError("controller: automatic design needs a controller given as elements with "
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
+    posing_name, dense, dense_tracking, dense_types = _posing_of(posing, dense, dense_tracking)
     free = structure.free
     t0 = time.perf_counter()
     if tracking_share is None:
         designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
                                                                 and not design.prefilter_structure.is_fixed))
         tracking_share = 0.8 if designs_prefilter else 1.0
-    pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
-                   spec_margin_db=spec_margin_db, realization=design.realization)
-    if structure.gain_range != (0.0, math.inf):
-        pre.gain_range = structure.gain_range
-    bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
-    count = [0]
-    cache: dict[tuple, float] = {}
 
+    def make_pre(m_spec):
+        pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
+                       spec_margin_db=m_spec, realization=design.realization, dense_types=dense_types)
+        if structure.gain_range != (0.0, math.inf):
+            pre.gain_range = structure.gain_range
+        return pre
+
+    pre = make_pre(spec_margin_db)
+    relax = margin_db > 0 or spec_margin_db > 0
+    pre_relaxed = make_pre(0.0) if relax and free else pre
+    if relax and free:
+        pre_relaxed.memo = pre.memo         # the same realized shapes
+    gain_range = structure.gain_range
+    bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+    count = [0]
+    cut = [False]
+    caches: dict[int, dict] = {id(pre): {}, id(pre_relaxed): {}}
+    best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
+
+    # the verification's share of the budget: one timed check of a representative shape
+    def timed_check_s():
+        mid = structure.expression(tuple(10 ** ((lo_b + hi_b) / 2)), 1.0) if free else structure.expression((), 1.0)
+        t = time.perf_counter()
+        try:
+            check_design(problem, ContinuousLoop(_realize(design.realization, mid)), points)
+        except QFTError:
+            pass
+        return time.perf_counter() - t
+    check_s = timed_check_s()
+    reserve_s = min(0.5 * time_budget_s, 2.5 * check_s + 0.05)
+    search_end = t0 + time_budget_s - reserve_s
 
     def clip(x):
         return np.clip(np.asarray(x, dtype=float), lo_b, hi_b)
@@ -460,58 +731,139 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     def shape_of(x):
         return structure.expression(tuple(10 ** clip(x)), 1.0)
 
-    def objective(x):
+    def hf_of(shape, k):
+        real = _realized_rational(pre, shape)           # lim s^r C(s) of the realized shape
+        return k * abs(float(real.num[0] / real.den[0]))
+
+    def evaluate(x, p=pre, strict=True):
+        """log10 of the least verified-admissible hf gain, or 1e3 + the graded infeasibility in dB."""
         x = clip(x)
         key = tuple(np.round(x, 12))
+        cache = caches[id(p)]
         if key in cache:
             return cache[key]
-        if budget_left() < 0:
-            return OVER_BUDGET          # the budget is spent: no more shapes are evaluated (not cached)
+        if time.perf_counter() > search_end:
+            cut[0] = True
+            raise _BudgetSpentError
         count[0] += 1
         shape = shape_of(x)
-        cov: list[float] = []
-        k = _solve_gain(pre, problem, shape, margin_db, coverage=cov)
+        m = margin_db if p is pre else 0.0
+        k = _solve_gain(p, problem, shape, m)
         if k is None:
-            val = 1e3 + (cov[0] if cov else 0.0)
+            pieces = admissible_gains(problem, shape, m, _pre=p)
+            if pieces:
+                k = _stabilizing_pieces(p, _realized_rational(p, shape), pieces, m)
+        if k is not None:
+            val = math.log10(hf_of(shape, k))
         else:
-            real = _realized_rational(pre, shape)           # lim s^r C(s) of the realized shape
-            val = math.log10(k * abs(float(real.num[0] / real.den[0])))
+            v, kv, _ = infeasibility_db(p, shape, gain_range)
+            # bounds met at some gain but no stabilizing one: a small graded term, the unstable share
+            val = 1e3 + (v if v > 0 else 0.01)
+            if p is pre and val < best_infeasible[0]:
+                best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
         return val
 
-    def budget_left():
-        return time_budget_s - (time.perf_counter() - t0)
+    def safe(fun):
+        def f(x):
+            try:
+                return fun(x)
+            except _BudgetSpentError:
+                return OVER_BUDGET
+        return f
 
+    def left():
+        return search_end - time.perf_counter()
+
+    def report_progress():
+        if progress:
+            progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
+
+    n_starts = 0
     if free:
-        def callback(xk, convergence=0.0):
-            if progress:
-                progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
-            return budget_left() < 0.35 * time_budget_s
+        d = len(free)
+        starts = classical_starts(structure, problem.frequencies)
+        n_sobol = max(16, 8 * d)
+        sob = qmc.Sobol(d, scramble=True, seed=seed).random(1 << max(4, math.ceil(math.log2(n_sobol))))
+        starts += [lo_b + u * (hi_b - lo_b) for u in sob]
+        scored = []
+        try:
+            for x in starts:
+                scored.append((evaluate(x), tuple(clip(x))))
+                n_starts += 1
+        except _BudgetSpentError:
+            pass
+        report_progress()
+        scored.sort()
+        # differential evolution from the best starts (its population: popsize * d shapes)
+        n_pop = max(5, popsize * d)
+        init = np.array([x for _, x in scored[:n_pop]] or [tuple((lo_b + hi_b) / 2)])
+        if init.shape[0] < 5:
+            init = np.r_[init, [lo_b + u * (hi_b - lo_b) for u in sob[:5 - init.shape[0]]]]
+        de_end = time.perf_counter() + 0.55 * max(0.0, left())
 
-        res = differential_evolution(objective, bounds, seed=seed, maxiter=maxiter, popsize=popsize,
-                                     init="sobol", polish=False, tol=1e-7, callback=callback, updating="deferred")
-        best = res.x
-        if budget_left() > 0.2 * time_budget_s and res.fun < 1e3:
-            loc = minimize(objective, best, method="Nelder-Mead", bounds=bounds,
-                           options={"maxfev": 400, "xatol": 1e-5, "fatol": 1e-7})
-            if loc.fun <= objective(best):
-                best = clip(loc.x)
-        ranked = sorted(cache.items(), key=lambda kv: kv[1])
+        def callback(xk, convergence=0.0):
+            report_progress()
+            if time.perf_counter() > de_end:
+                cut[0] = True
+                return True
+            return False
+
+        res_x, res_f = init[0], scored[0][0] if scored else OVER_BUDGET
+        if left() > 0:
+            res = differential_evolution(safe(evaluate), bounds, seed=seed, maxiter=maxiter, init=init,
+                                         polish=False, tol=1e-7, callback=callback, updating="deferred")
+            if res.fun < res_f:
+                res_x, res_f = res.x, res.fun
+        # local refinement from the best distinct shapes, with continuation on the margins
+        ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
+        seeds, seen = [np.array(res_x)], [tuple(np.round(clip(res_x), 3))]
+        for _, k in ranked:
+            key = tuple(np.round(np.array(k), 3))
+            if all(np.max(np.abs(np.array(key) - np.array(s))) > 0.15 for s in seen):
+                seeds.append(np.array(k))
+                seen.append(key)
+            if len(seeds) >= 4:
+                break
+        for x in seeds:
+            if left() <= 0:
+                cut[0] = True
+                break
+            try:
+                if evaluate(x) >= 1e3 and relax:
+                    x = minimize(lambda z: evaluate(z, pre_relaxed), x, method="Nelder-Mead", bounds=bounds,
+                                 options={"maxfev": 200, "xatol": 1e-4, "fatol": 1e-6}).x
+                loc = minimize(evaluate, x, method="Nelder-Mead", bounds=bounds,
+                               options={"maxfev": 300, "xatol": 1e-5, "fatol": 1e-7})
+                if loc.fun < res_f:
+                    res_x, res_f = clip(loc.x), loc.fun
+            except _BudgetSpentError:
+                break
+            report_progress()
+        ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
         # the best shape first, then the next best distinct ones (near the optimum the
         # admissible gain piece can be too narrow to survive a larger margin)
-        candidates = [np.array(best)] + [np.array(k) for k, v in ranked[:60:3] if v < 1e3]
+        candidates = [np.array(res_x)] + [np.array(k) for v, k in ranked[:60:3] if v < 1e3]
     else:
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
-    best_val = min(cache.values()) if cache else None
+    best_val = min(caches[id(pre)].values()) if caches[id(pre)] else None
+    deadline = t0 + time_budget_s
     for n_tried, x in enumerate(candidates):
-        if n_tried and budget_left() < 0:
+        if n_tried and time.perf_counter() + check_s > deadline:
+            cut[0] = True
             break                       # the best candidate is always verified; the others only within budget
         x = clip(x) if free else x
-        shape = shape_of(x)
+        shape = shape_of(x) if free else structure.expression((), 1.0)
         hf_unit = abs(high_frequency_gain(_realize(design.realization, shape))[0])
         for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
+            if (n_tried or m != margin_db) and time.perf_counter() + check_s > deadline:
+                cut[0] = True
+                break
             k = _solve_gain(pre, problem, shape, m)
+            if k is None:
+                pieces = admissible_gains(problem, shape, m, _pre=pre)
+                k = _stabilizing_pieces(pre, _realized_rational(pre, shape), pieces, m) if pieces else None
             if k is None or (best_val is not None and best_val < 1e3
                              and math.log10(k * hf_unit) > best_val + math.log10(1.5)):
                 break           # the cheap piece vanished: a far costlier gain is no answer
@@ -519,38 +871,59 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
             realized = _realize(design.realization, expr)
             # screen on the dense grid (fast), then verify the accepted candidate beyond the grid too
             report = check_design(problem, ContinuousLoop(realized), points, whole_axis=False)
-            ok = _acceptable(report, dense, dense_tracking)
+            ok = _acceptable(report, posing_name)
             if ok and dense:
                 report = check_design(problem, ContinuousLoop(realized), points)
-                ok = _acceptable(report, dense, dense_tracking)
+                ok = _acceptable(report, posing_name)
             if ok:
                 hf, rd = high_frequency_gain(realized)
                 if progress:
                     progress(1.0)
-                return ControllerDesign(structure, tuple(10 ** np.asarray(x)), k, expr, realized, hf, rd, report,
-                                        count[0], time.perf_counter() - t0, "dense" if dense else
-                                        "design frequencies only", m)
-    x_best = candidates[0] if candidates else None
-    raise DesignNotFoundError(_why(pre, problem, design, x_best, shape_of, points, count[0],
-                              time.perf_counter() - t0))
+                return ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr, realized, hf, rd, report,
+                                        count[0], time.perf_counter() - t0,
+                                        "dense" if posing_name == "dense" else
+                                        "design frequencies only" if posing_name == "design-frequencies"
+                                        else posing_name, m, posing_name, spec_margin_db, cut[0], n_starts)
+        else:
+            continue
+        if cut[0] and time.perf_counter() + check_s > deadline:
+            break
+    x_best = candidates[0] if candidates and (best_val is not None and best_val < 1e3) else \
+        (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
+    elapsed = time.perf_counter() - t0
+    msg = _why(pre, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
+               points, count[0], elapsed, gain_range)
+    if cut[0]:
+        msg += f"; the time budget of {time_budget_s:g} s cut the search short"
+    raise DesignNotFoundError(msg)
 
 
-def _acceptable(report, dense: bool, dense_tracking: bool) -> bool:
-    """Does a candidate's report meet what the search mode asks?
+def _acceptable(report, posing: str) -> bool:
+    """Does a candidate's report meet what the posing asks?
 
-    Dense mode: every spec but tracking passes (design frequencies, dense grid
-    and, when the report has it, the whole-axis certificate), tracking's
-    bounds and spread (before any prefilter); design-frequencies mode: the
-    bounds at the design frequencies and stability only.
+    ``dense``: every spec but tracking passes (design frequencies, dense
+    grid and, when the report has it, the whole-axis certificate), tracking's
+    bounds and spread (before any prefilter); ``dense (tracking at the design
+    frequencies)``: the same without the spread; ``stability-dense``: the
+    stability spec densely, the others at the design frequencies;
+    ``design-frequencies``: the bounds at the design frequencies and
+    closed-loop stability only.
     """
-    ok = report.stability.passed and all(
-        s.bounds_passed and ((s.dense_passed and s.whole_axis_passed) or not dense)
-        for s in report.specs if s.type != "tracking")
-    return ok and all(s.bounds_passed and (s.spread is None or s.spread.passed or not (dense and dense_tracking))
-                      for s in report.specs if s.type == "tracking")
+    if not report.stability.passed:
+        return False
+    for s in report.specs:
+        if not s.bounds_passed:
+            return False
+        if s.type == "tracking":
+            if posing == "dense" and s.spread is not None and not s.spread.passed:
+                return False
+        elif posing.startswith("dense") or (posing == "stability-dense" and s.type == "stability"):
+            if not (s.dense_passed and s.whole_axis_passed):
+                return False
+    return True
 
 
-def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s):
+def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain_range=(0.0, math.inf)):
     """What the search found: how long it ran, and what the best shape misses (never "infeasible").
 
     For the best shape: the specs and frequencies where no gain is admissible,
@@ -580,6 +953,10 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s):
     report = check_design(problem, ContinuousLoop(_realize(pre.realization, _scaled(ideal, k))), points)
     misses = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in report.specs if not s.passed)
     parts, issues = [head], []
+    v_db, k_v, loc = infeasibility_db(pre, ideal, gain_range)
+    if loc is not None and v_db > 0:
+        parts.append(f"the best shape's least worst bound violation (over its gain, at k = {k_v:.4g}) is "
+                     f"{loc[0]} by {v_db:.2f} dB at omega = {loc[1]:.4g} rad/s")
     if misses:
         m, label, w = misses[0]
         issues.append(f"misses {label} by {-m:.2f} dB at {w:.4g} rad/s")
