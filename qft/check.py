@@ -13,12 +13,13 @@ Three independent checks:
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from .bounds import forbidden_intervals, union
 from .errors import SpecError
+from .frd import COHERENCE_WARN
 from .guidance import admissible_gain, dense_hint, guidance_from_intervals
 from .limits import check_check_work
 from .loop import ContinuousLoop, Design, Loop, high_frequency_gain
@@ -27,9 +28,13 @@ from .report import (
     DesignFrequencyRow,
     Evidence,
     FrequencyMargin,
+    MeasuredNote,
+    PlantStability,
     Report,
     SpecResult,
     Spread,
+    Stability,
+    UnstablePlant,
     WholeAxis,
     WorstPoint,
     json_clean,
@@ -542,6 +547,11 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     """
     check_check_work(problem, points)     # refuse a problem too big for memory
     loop = as_loop(design)
+    measured = problem.plant.measured_members()
+    if measured and not isinstance(loop, ContinuousLoop):
+        raise SpecError(f"plant.frd: a family with measured members is checked in its continuous loop only; the "
+                        f"{loop.kind} loop form needs every plant's model (its stability and hybrid response)")
+    mprob, mrows = _model_problem(problem)
     omega = problem.frequencies
     P = problem.plant.freqresp(omega)
     P0 = P[0]
@@ -558,10 +568,17 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     phase_deg = np.degrees(phase)
     phase_deg = np.where(phase_deg > 0, phase_deg - 360.0, phase_deg)
 
-    certs, how, tail = _whole_axis(problem, loop) if whole_axis else ({}, "dense grid only (not asked)", None)
+    certs: dict
+    if mprob is None:
+        certs, how, tail = {}, "measured members only: each at its measured frequencies", None
+    else:
+        certs, how, tail = _whole_axis(mprob, loop) if whole_axis else ({}, "dense grid only (not asked)", None)
+    if measured:
+        certs = {k: replace(v, method=v.method + "; the measured members are judged at their measured "
+                                                 "frequencies only") for k, v in certs.items()}
     specs = []
     per_freq_intervals: list[list] = [[] for _ in omega]
-    bases = _shared_bases(problem, loop, points, decades)     # large families: specs sharing a grid, one pass
+    bases = _shared_bases(mprob, loop, points, decades) if mprob is not None else {}   # large families: one pass
     for spec in problem.specs:
         rows = []
         applies = spec.applies(omega)
@@ -577,24 +594,22 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             rows.append(FrequencyMargin(float(w), True, m, m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db,
                                         g.allowed_db))
         grid = _spec_grid(problem, spec, points, decades)
-        w = _worst_on_grid(lambda g, rows=None, top=False, spec=spec:
-                           _columns(problem, loop, spec, g, False, rows, top), grid,
-                           first=bases.get((spec.label, False)))
+        w = _dense_worst(problem, mprob, mrows, loop, spec, grid, False, bases)
         kind = spec.type
         spread, used = None, None
         if spec.type == TRACKING:
             used = loop.has_prefilter
             kind = "prefilter envelope TL <= |F T| <= TU" if used \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
-            sp = _worst_on_grid(lambda g, rows=None, top=False, spec=spec: _columns(problem, loop, spec, g, True, rows,
-                                                                                    top), grid,
-                                first=bases.get((spec.label, True)))
+            sp = _dense_worst(problem, mprob, mrows, loop, spec, grid, True, bases)
             spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
                             sp["violation_db"] <= EQUALITY_TOL_DB)
         needed, hint = (None, None) if w["violation_db"] <= EQUALITY_TOL_DB else \
-            dense_hint(problem, loop, spec, w["omega"])
+            dense_hint(problem if not measured else replace(problem, plant=problem.plant.covering([w["omega"]])),
+                       loop, spec, w["omega"])
         worst = WorstPoint(w["value"], w["limit"], -w["violation_db"], w["omega"],
-                           problem.plant.parameters_of(w["plant"]), kind, needed, hint)
+                           problem.plant.parameters_of(w["plant"]), kind, needed, hint, _member_label(problem,
+                                                                                                      w["plant"]))
         specs.append(SpecResult(spec.type, spec.label, tuple(rows), all(r.passed for r in rows), worst,
                                 w["violation_db"] <= EQUALITY_TOL_DB, spread, used, certs.get(spec.label)))
 
@@ -610,8 +625,16 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
         rows_all.append(DesignFrequencyRow(float(w), float(_db(mag[j])), float(phase_deg[j]), m,
                                            m >= -EQUALITY_TOL_DB, g.needed_db, g.other_db, g.allowed_db))
 
-    st = loop.stability(problem.plant)
-    warnings = []
+    notes: tuple[MeasuredNote, ...] = ()
+    if measured:
+        st, notes = _stability_with_measured(problem, mprob, loop)
+    else:
+        st = loop.stability(problem.plant)
+    warnings = [f"{m.name}: coherence {c:.3g} < {COHERENCE_WARN:g} at the design frequency {w:g} rad/s (the "
+                "measured response is unreliable there)" for m in notes for w, c in m.low_coherence]
+    warnings += [f"{m.name}: closed-loop stability assumed, not checked (give plant.frd_unstable_poles, or "
+                 "unstable_poles for the file, for a Nyquist count on the data)" for m in notes
+                 if m.stability == "assumed"]
     if loop.has_prefilter:
         dc = loop.prefilter_dc_gain()
         if dc is not None and abs(dc - 1.0) > 1e-6:
@@ -627,23 +650,176 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     passed = (all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
               and not unstable_prefilter)
     hf, rd = loop.hf_gain()
-    all_axis = bool(certs) and all(c.certified for c in certs.values()) and len(certs) == len(specs)
+    all_axis = bool(certs) and all(c.certified for c in certs.values()) and len(certs) == len(specs) \
+        and not measured
     if all_axis:
         evidence = Evidence(how, 0.0, math.inf, True, tail, st.method, _grid_text(problem), False)
     else:
         undecided = [label for label, c in certs.items() if not c.certified]
         note = f"; {how}" + (f" (not certified: {', '.join(undecided)})" if undecided else "")
-        evidence = Evidence(f"dense log grid of {dense.points} points refined at the peaks; tracking on its band"
-                            + (note if certs else f"; {how}"), dense.omega_min, dense.omega_max, False, tail,
+        frequency = (f"dense log grid of {dense.points} points refined at the peaks; tracking on its band"
+                     + (note if certs else f"; {how}"))
+        if measured:
+            frequency += ("; measured members (FRD) at their measured frequencies only: "
+                          + ", ".join(f"{m.name} {m.omega_min:g} to {m.omega_max:g} rad/s ({m.n_points} points)"
+                                      for m in notes))
+        evidence = Evidence(frequency, dense.omega_min, dense.omega_max, False, tail,
                             st.method, _grid_text(problem), False)
+    if measured:
+        from .guidance import GainSet
+
+        gain = GainSet(None, "not computed: measured members (FRD) have no model for the stabilizing gains")
+    else:
+        gain = _admissible_gain(problem, loop)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
-                  loop.kind, tuple(warnings), hf, rd, evidence, _admissible_gain(problem, loop))
+                  loop.kind, tuple(warnings), hf, rd, evidence, gain, notes)
 
 
 def _grid_text(problem) -> str:
     """The plant set covered, e.g. ``the grid of 37 plants (Iyy: 6 x km: 6 points + nominal)``."""
-    parts = " x ".join(f"{p.name}: {p.points}" for p in problem.plant.parameters)
-    return f"the grid of {problem.plant.n_plants} plants" + (f" ({parts} points + nominal)" if parts else "")
+    plant = problem.plant
+    parts = " x ".join(f"{p.name}: {p.points}" for p in plant.parameters)
+    n_meas = len(plant.measured_rows)
+    if plant.members and plant.n_grid == 0 and n_meas == len(plant.members):
+        return f"the {n_meas} measured members (FRD)"
+    text = f"the grid of {plant.n_plants - n_meas} plants" + (f" ({parts} points + nominal)" if parts else "")
+    if plant.members and plant.n_grid == 0:
+        text = f"the {plant.n_plants - n_meas} listed plants"
+    return text + (f" and {n_meas} measured members (FRD)" if n_meas else "")
+
+
+def _model_problem(problem):
+    """``(problem with the family's models only, their rows in the full family)``; ``(None, None)`` if none."""
+    plant = problem.plant
+    if not plant.has_measured:
+        return problem, None
+    part = plant.model_part()
+    if part is None:
+        return None, None
+    return replace(problem, plant=part[0]), part[1]
+
+
+def _member_label(problem, row: int) -> str | None:
+    m = problem.plant.member_of(row)
+    return m.label if m is not None and m.measured else None
+
+
+def _dense_worst(problem, mprob, mrows, loop, spec, grid, spread, bases):
+    """The dense-grid worst case of ``spec`` over the family: the models on ``grid`` (refined), each measured
+    member at its own measured frequencies within the grid's span (no refinement, no extrapolation).
+
+    The spread (tracking without a prefilter, or ``spread``) compares every plant at common frequencies: with
+    measured members, at the grid points and measured frequencies inside every measured band (the members
+    interpolated by the FRD rule there).  ``plant`` of the result is the row in the full family.
+    """
+    plant = problem.plant
+    spreadlike = spread or (spec.type == TRACKING and not loop.has_prefilter)
+    results = []
+    if mprob is not None and not (spreadlike and plant.has_measured):
+        w = _worst_on_grid(lambda g, rows=None, top=False: _columns(mprob, loop, spec, g, spread, rows, top), grid,
+                           first=bases.get((spec.label, spread)))
+        if mrows is not None:
+            w["plant"] = int(mrows[w["plant"]])
+        results.append(w)
+    lo, hi = float(grid.min()), float(grid.max())
+    if spreadlike and plant.has_measured:
+        bands = [d.band for _, d in plant.measured_members()]
+        blo, bhi = max(lo, max(b[0] for b in bands)), min(hi, min(b[1] for b in bands))
+        pts = np.union1d(grid, np.concatenate([d.omega for _, d in plant.measured_members()]))
+        pts = pts[(pts >= blo) & (pts <= bhi)]
+        if pts.size:
+            c, p, v, lim, _ = _columns(problem, loop, spec, pts, spread)
+            results.append(_pick(c, p, v, lim, pts))
+        elif mprob is not None:
+            w = _worst_on_grid(lambda g, rows=None, top=False: _columns(mprob, loop, spec, g, spread, rows, top), grid)
+            if mrows is not None:
+                w["plant"] = int(mrows[w["plant"]])
+            results.append(w)
+    else:
+        from .plant import Plant
+
+        for row, data in plant.measured_members():
+            pts = data.omega[(data.omega >= lo * (1 - 1e-12)) & (data.omega <= hi * (1 + 1e-12))]
+            if spec.frequencies is not None or spec.type == TRACKING:
+                # a spec on some design frequencies (or tracking's band): at least its design frequencies
+                pts = np.union1d(pts, grid[~data.outside(grid)] if grid.size <= 2 else np.zeros(0))
+            if pts.size == 0:
+                continue
+            one = replace(problem, plant=Plant.from_systems([data]))
+            c, _, v, lim, _ = _columns(one, loop, spec, pts, False)
+            w = _pick(c, np.zeros(pts.size, dtype=np.intp), v, lim, pts)
+            w["plant"] = row
+            results.append(w)
+    if not results:
+        raise SpecError(f"{spec.label}: no member of the family is defined on its frequencies {lo:g} to {hi:g} rad/s")
+    return max(results, key=lambda r: r["violation_db"])
+
+
+def _pick(curve, plant, value, limit, grid) -> dict:
+    j = int(np.argmax(curve))
+    return dict(violation_db=float(curve[j]), plant=int(plant[j]), omega=float(grid[j]), value=float(value[j]),
+                limit=float(limit[j]), n_points=int(grid.size))
+
+
+def _controller_poles(C) -> tuple[int, int, int]:
+    """``(right-half-plane poles, poles at s = 0, other imaginary-axis poles)`` of the controller's rational form."""
+    num, den = np.trim_zeros(np.asarray(C.num, float), "f"), np.trim_zeros(np.asarray(C.den, float), "f")
+    zn = len(num) - len(np.trim_zeros(num, "b"))
+    zd = len(den) - len(np.trim_zeros(den, "b"))
+    k = zd - min(zn, zd)
+    rest = np.roots(np.trim_zeros(den, "b")) if len(np.trim_zeros(den, "b")) > 1 else np.zeros(0)
+    tol = 1e-9 * max(1.0, float(np.abs(rest).max()) if rest.size else 1.0)
+    return int(np.sum(rest.real > tol)), k, int(np.sum(np.abs(rest.real) <= tol))
+
+
+def _stability_with_measured(problem, mprob, loop) -> tuple[Stability, tuple[MeasuredNote, ...]]:
+    """Stability of the models (as :meth:`Loop.stability`) and of each measured member by a Nyquist count on
+    its data under stated assumptions (:func:`qft.frd.nyquist_on_data`), or "assumed, not checked"."""
+    from .frd import nyquist_on_data
+
+    plant = problem.plant
+    base = loop.stability(mprob.plant) if mprob is not None else None
+    C = loop.controller.rational()
+    rhp, integ, axis = _controller_poles(C)
+    records = list(base.plants) if base is not None else []
+    unstable = list(base.unstable_plants) if base is not None else []
+    notes = []
+    m0 = plant.member_of(0)
+    nominal_stable = True if (m0 is not None and m0.measured) or base is None else base.nominal_stable
+    undecided = 0
+    assumptions: tuple[str, ...]
+    for row, data in plant.measured_members():
+        low = tuple(data.low_coherence(problem.frequencies))
+        if data.unstable_poles is None:
+            status, detail, assumptions, stable = "assumed", "assumed, not checked: no unstable-pole count given", \
+                (), True
+        elif axis:
+            status, detail, assumptions, stable = "not decided", ("the controller has poles on the imaginary axis "
+                                                                   "besides s = 0"), (), False
+        else:
+            r = nyquist_on_data(data, loop.controller_response(data.omega), rhp, integ)
+            status = "checked" if r.status in ("stable", "unstable") else "not decided"
+            stable = r.status == "stable"
+            detail = (f"Nyquist count on the data: {r.status}; {r.detail}" if status == "checked"
+                      else f"Nyquist count on the data not decided: {r.detail}")
+            assumptions = r.assumptions
+        undecided += status == "not decided"
+        records.append(PlantStability({}, stable, {"checked": "Nyquist count on measured data",
+                                                   "assumed": "assumed, not checked",
+                                                   "not decided": "not decided"}[status], detail, math.nan,
+                                      data.name))
+        if not stable:
+            unstable.append(UnstablePlant({}, math.nan, None, data.name))
+            if row == 0:
+                nominal_stable = False
+        lo, hi = data.band
+        notes.append(MeasuredNote(data.name, lo, hi, data.n_points, status, detail, assumptions, low))
+    methods = ([base.method] if base is not None else []) + [
+        "measured members: a Nyquist count on the data under stated assumptions, or assumed (see measured)"]
+    st = Stability(not unstable, nominal_stable, tuple(unstable), plant.n_plants,
+                   base.max_pole_real if base is not None else math.nan, "; ".join(methods),
+                   base.max_pole_abs if base is not None else None, tuple(records))
+    return st, tuple(notes)
 
 
 @dataclass(frozen=True)

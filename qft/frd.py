@@ -41,7 +41,8 @@ import numpy as np
 from ._arrays import readonly
 from .errors import SpecError
 
-__all__ = ["MeasuredResponse", "FrdBandError", "COHERENCE_WARN", "FRD_COLUMNS", "FRD_MAX_BYTES",
+__all__ = ["MeasuredResponse", "FrdBandError", "COHERENCE_WARN", "FRD_COLUMNS", "FRD_MAX_BYTES", "DataNyquist",
+           "nyquist_on_data",
            "FRD_MAX_ROWS", "read_frd_csv", "write_frd_csv"]
 
 #: A design frequency whose bracketing samples have a coherence below this is flagged (a warning).
@@ -343,3 +344,142 @@ def write_frd_csv(path, omega, response, coherence=None) -> None:
             row += f",{float(np.asarray(coherence).ravel()[k]):.17g}"
         lines.append(row)
     write_text(path, "\n".join(lines) + "\n")
+
+
+#: The plant's integrator count at the bottom of a measured band is read from the magnitude slope there; a
+#: slope farther than this (dB/decade) from a multiple of -20 leaves it undecided.
+SLOPE_TOL_DB_DEC = 6.0
+#: Between neighbouring samples the phase of ``1 + L`` may move at most this much (deg) for the polyline
+#: through the samples to stand for the measured curve in the encirclement count.
+MAX_STEP_DEG = 60.0
+
+
+@dataclass(frozen=True)
+class DataNyquist:
+    """The Nyquist count of one measured member's loop on its data (:func:`nyquist_on_data`).
+
+    ``status``: ``stable``, ``unstable`` or ``not decided`` (an assumption
+    fails on the data); ``detail`` the evidence (``Z = P + N_cw``);
+    ``assumptions`` what the count rests on, in words.
+    """
+
+    status: str
+    detail: str
+    assumptions: tuple[str, ...]
+    z: int | None = None
+
+
+def _winding(z: np.ndarray) -> float:
+    """Counter-clockwise turns of the closed polyline ``z`` (first point = last) around 0."""
+    return float(np.sum(np.angle(z[1:] / z[:-1])) / (2 * np.pi))
+
+
+def nyquist_on_data(data: MeasuredResponse, C: np.ndarray, controller_rhp: int, controller_integrators: int,
+                    ) -> DataNyquist:
+    """Closed-loop stability of ``L = C P`` from the measured ``P``: ``Z = P_ol + N_cw`` on the data.
+
+    Parameters
+    ----------
+    data : MeasuredResponse
+        The member; ``data.unstable_poles`` is the stated right-half-plane
+        pole count of the plant (required).
+    C : np.ndarray
+        The controller's response at ``data.omega``, complex ``(n,)``.
+    controller_rhp, controller_integrators : int
+        The controller's poles with ``Re s > 0`` and at ``s = 0`` (exact, from its model).
+
+    Returns
+    -------
+    DataNyquist
+
+    Notes
+    -----
+    The closed contour (``omega`` from ``-inf`` to ``inf``, indented right of
+    ``s = 0``) is built from the data and three stated assumptions: (1) *above
+    the band* ``|L(j omega)| < 1`` (checked at the top sample), so ``1 + L``
+    stays in the right half-plane there and the curve closes to the origin;
+    (2) *below the band* the loop is on its low-frequency asymptote
+    ``L(j omega) = L(j omega_lo) (omega_lo / omega)^k``, ``k`` = the
+    controller's integrators plus the plant's, the latter read from the
+    measured magnitude slope at the bottom of the band (``-20 k`` dB/decade,
+    within :data:`SLOPE_TOL_DB_DEC`); the indentation then maps to an arc at
+    infinity of about ``k pi`` clockwise; with ``k = 0`` the curve closes
+    through the real axis at ``|L(j omega_lo)|``; (3) *between samples* the
+    curve is the straight segment (the phase of ``1 + L`` moves at most
+    :data:`MAX_STEP_DEG` between samples, checked).  The winding of the
+    closed polyline about ``-1`` is then exact: ``N_cw`` = its clockwise turns.
+    """
+    if data.unstable_poles is None:
+        raise ValueError("nyquist_on_data: the member's unstable-pole count is not stated")
+    w = data.omega
+    L = np.asarray(C, dtype=complex) * data.values()
+    lo, hi = data.band
+    assumptions = [f"the plant has {data.unstable_poles} open-loop poles with Re s > 0 (stated in the spec)",
+                   f"above {hi:g} rad/s (the top of the band) |L| < 1 (measured there: |L| = {abs(L[-1]):.3g})"]
+    if not np.all(np.isfinite(L)):
+        return DataNyquist("not decided", "the loop is infinite at a measured frequency", tuple(assumptions))
+    if abs(L[-1]) >= 1:
+        return DataNyquist("not decided", f"|L| = {abs(L[-1]):.3g} >= 1 at the top of the band ({hi:g} rad/s): "
+                                          "the loop has not rolled off; measure higher", tuple(assumptions))
+    # the plant's integrators from the magnitude slope over the lowest 0.3 decade (at least two samples)
+    j = max(1, int(np.searchsorted(w, lo * 10 ** 0.3)))
+    j = min(j, w.size - 1)
+    slope = float((data.mag_db[j] - data.mag_db[0]) / np.log10(w[j] / w[0]))
+    kp = int(round(-slope / 20))
+    k = kp + controller_integrators
+    assumptions.append(f"below {lo:g} rad/s the loop follows its asymptote L(j w_lo) (w_lo/w)^{k} (the plant's "
+                       f"{kp} integrators from the slope {slope:.1f} dB/decade at the band's bottom, the "
+                       f"controller's {controller_integrators})")
+    assumptions.append("between neighbouring samples the loop moves along a straight segment")
+    if abs(slope + 20 * kp) > SLOPE_TOL_DB_DEC:
+        return DataNyquist("not decided", f"the magnitude slope {slope:.1f} dB/decade at the bottom of the band is "
+                                          "not near a multiple of -20: the low-frequency asymptote is unknown; "
+                                          "measure lower", tuple(assumptions))
+    one = 1 + L
+    steps = np.degrees(np.abs(np.angle(one[1:] / one[:-1])))
+    if steps.size and steps.max() > MAX_STEP_DEG:
+        at = float(w[int(np.argmax(steps)) + 1])
+        return DataNyquist("not decided", f"the phase of 1 + L moves {steps.max():.0f} deg between samples near "
+                                          f"{at:.4g} rad/s: the data are too sparse there", tuple(assumptions))
+    if np.min(np.abs(one) / (1 + np.abs(L))) < 1e-9:
+        return DataNyquist("not decided", "1 + L ~ 0 at a measured frequency (marginal)", tuple(assumptions))
+    Llo = L[0]
+    alpha = float(np.angle(Llo))
+    if k > 0:
+        R = 1e6 * max(1.0, float(np.abs(L).max()))
+        # the arc from the direction of conj(L_lo) clockwise by delta ~ k pi to the direction of L_lo
+        m = np.round((k * np.pi + 2 * alpha) / (2 * np.pi))
+        delta = -2 * alpha + 2 * np.pi * m
+        t = np.linspace(0.0, 1.0, 64 * k + 2)
+        arc = R * np.exp(1j * (-alpha - delta * t))
+        pos = np.r_[L, 0.0]
+    elif k == 0:
+        beta = 0.0 if np.cos(alpha) >= 0 else np.pi
+        a = float(np.angle(np.exp(1j * (alpha - beta))))
+        t = np.linspace(0.0, 1.0, 66)
+        arc = abs(Llo) * np.exp(1j * (beta - a + 2 * a * t))
+        if beta == np.pi and abs(abs(Llo) - 1) < 1e-9:
+            return DataNyquist("not decided", "the low-frequency closure passes through -1", tuple(assumptions))
+        pos = np.r_[L, 0.0]
+    else:
+        if abs(Llo) >= 1:
+            return DataNyquist("not decided", f"a loop with {-k} zeros at s = 0 but |L| = {abs(Llo):.3g} >= 1 at "
+                                              "the bottom of the band", tuple(assumptions))
+        arc = np.zeros(1, dtype=complex)
+        pos = np.r_[L, 0.0]
+    neg = np.conj(pos[::-1])                       # 0 -> conj(L_hi) -> ... -> conj(L_lo)
+    curve = np.r_[arc, pos, neg, arc[:1]]
+    turns = _winding(1 + curve)
+    n_ccw = int(round(turns))
+    if abs(turns - n_ccw) > 1e-6:
+        return DataNyquist("not decided", f"the closed curve winds {turns:.3f} times (not an integer)",
+                           tuple(assumptions))
+    n_cw = -n_ccw
+    p_ol = data.unstable_poles + controller_rhp
+    z = p_ol + n_cw
+    detail = (f"Z = P + N_cw = {p_ol} + {n_cw} = {z} (P: {data.unstable_poles} stated for the plant, "
+              f"{controller_rhp} of the controller)")
+    if z < 0:
+        return DataNyquist("not decided", detail + ": negative, so a stated count or an assumption is wrong",
+                           tuple(assumptions), z)
+    return DataNyquist("stable" if z == 0 else "unstable", detail, tuple(assumptions), z)

@@ -347,15 +347,30 @@ class Plant:
             out.append((i, m.data))
         return out
 
+    def select(self, rows) -> Plant:
+        """The family of rows ``rows`` (ascending row indices), grid rows and members alike."""
+        rows = np.asarray(rows, dtype=np.intp)
+        n = self.n_grid
+        members = tuple(self.members[i - n] for i in rows if i >= n)
+        return Plant(self.expression, self.parameters, readonly(self.values[rows]), members)
+
     def model_part(self) -> tuple[Plant, np.ndarray] | None:
         """The family without its measured members and the rows it keeps (None when nothing is left)."""
         if not self.has_measured:
             return self, np.arange(self.n_plants)
-        keep = np.array([i for i in range(self.n_plants) if i not in set(self.measured_rows)], dtype=np.intp)
+        gone = set(self.measured_rows)
+        keep = np.array([i for i in range(self.n_plants) if i not in gone], dtype=np.intp)
         if keep.size == 0:
             return None
-        members = tuple(m for m in self.members if not m.measured)
-        return Plant(self.expression, self.parameters, readonly(self.values[keep]), members), keep
+        return self.select(keep), keep
+
+    def covering(self, omega) -> Plant:
+        """The members whose response is defined at every frequency of ``omega`` (models, and measured
+        members whose band holds them): the family there."""
+        w = np.atleast_1d(np.asarray(omega, dtype=float))
+        rows = [i for i in range(self.n_plants)
+                if not ((m := self.member_of(i)) is not None and m.data is not None and m.data.outside(w).any())]
+        return self.select(rows)
 
     def label_of(self, index: int) -> str:
         """How reports name row ``index``: the member's label, or its parameter values."""

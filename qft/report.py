@@ -14,7 +14,7 @@ from typing import Any
 
 __all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stability", "FrequencyMargin",
            "WorstPoint", "Spread", "direction_text", "round_numbers", "SpecResult", "PlantStability",
-           "DesignFrequencyRow", "DenseGrid", "Report",
+           "DesignFrequencyRow", "DenseGrid", "Report", "MeasuredNote",
            "json_clean"]
 
 #: Version of the JSON rendering; 2 added ``report_version`` itself, the loop
@@ -23,7 +23,8 @@ __all__ = ["WholeAxis", "Evidence", "REPORT_VERSION", "UnstablePlant", "Stabilit
 REPORT_VERSION = 4
 #: 4 added the guidance: ``needed_db``, ``other_db``, ``allowed_db`` per design
 #: frequency (each spec's and the combined row), ``worst.needed_db`` and ``worst.hint``
-#: of the dense grid, and ``controller.admissible_gain``.
+#: of the dense grid, and ``controller.admissible_gain``.  Families with measured members
+#: (FRD) add, within version 4, ``measured[]`` and ``member`` on worst points and stability records.
 
 
 def json_clean(x: Any) -> Any:
@@ -44,11 +45,14 @@ class UnstablePlant:
     parameters: dict
     max_pole_real: float
     max_pole_abs: float | None = None   # sampled-data loops: largest |z|
+    member: str | None = None           # a measured member (FRD): its name (it has no parameters)
 
     def to_dict(self) -> dict:
         d: dict = {"parameters": dict(self.parameters), "max_pole_real": self.max_pole_real}
         if self.max_pole_abs is not None:
             d["max_pole_abs"] = self.max_pole_abs
+        if self.member is not None:
+            d["member"] = self.member
         return d
 
 
@@ -67,10 +71,14 @@ class PlantStability:
     how: str
     detail: str
     max_pole_real: float
+    member: str | None = None           # a measured member (FRD): its name
 
     def to_dict(self) -> dict:
-        return json_clean({"parameters": dict(self.parameters), "stable": self.stable, "how": self.how,
-                           "detail": self.detail, "max_pole_real": self.max_pole_real})
+        d = {"parameters": dict(self.parameters), "stable": self.stable, "how": self.how,
+             "detail": self.detail, "max_pole_real": self.max_pole_real}
+        if self.member is not None:
+            d["member"] = self.member
+        return json_clean(d)
 
 
 @dataclass(frozen=True)
@@ -126,11 +134,22 @@ class WorstPoint:
     kind: str
     needed_db: float | None = None     # change of |L0| (or |F|, see hint) at omega meeting the spec for every plant
     hint: str | None = None            # the same in words ("raise |L0| by 1.20 dB at 17.35 rad/s")
+    member: str | None = None          # the worst plant is this measured member (FRD), at a measured frequency
 
     def to_dict(self) -> dict:
-        return {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
-                "parameters": dict(self.parameters), "kind": self.kind, "needed_db": self.needed_db,
-                "hint": self.hint}
+        d = {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
+             "parameters": dict(self.parameters), "kind": self.kind, "needed_db": self.needed_db,
+             "hint": self.hint}
+        if self.member is not None:
+            d["member"] = self.member
+        return d
+
+    @property
+    def where(self) -> str:
+        """The worst plant in words: its parameter values, or the measured member's name."""
+        if self.member is not None:
+            return f"measured: {self.member}"
+        return ", ".join(f"{k}={v:.6g}" for k, v in self.parameters.items())
 
 
 @dataclass(frozen=True)
@@ -310,6 +329,40 @@ def direction_text(needed: float | None, other: float | None = None, what: str =
 
 
 @dataclass(frozen=True)
+class MeasuredNote:
+    """What a verdict says about one measured member (FRD): where it holds and on what stability basis.
+
+    ``stability`` is ``checked`` (a Nyquist count on the data under the stated
+    assumptions), ``assumed`` (no unstable-pole count given: assumed, not
+    checked) or ``not decided`` (the count's assumptions do not hold on the data).
+    """
+
+    name: str
+    omega_min: float
+    omega_max: float
+    n_points: int
+    stability: str
+    stability_detail: str
+    assumptions: tuple[str, ...] = ()
+    low_coherence: tuple[tuple[float, float], ...] = ()     # (design omega rad/s, coherence) below the threshold
+
+    def to_dict(self) -> dict:
+        return {"name": self.name, "omega_min": self.omega_min, "omega_max": self.omega_max,
+                "n_points": self.n_points,
+                "verdict_holds": f"at the {self.n_points} measured frequencies {self.omega_min:g} to "
+                                 f"{self.omega_max:g} rad/s only",
+                "stability": self.stability, "stability_detail": self.stability_detail,
+                "assumptions": list(self.assumptions), "low_coherence": [list(x) for x in self.low_coherence]}
+
+    def lines(self) -> list[str]:
+        out = [f"   {self.name}: the verdict holds at its {self.n_points} measured frequencies "
+               f"({self.omega_min:g} to {self.omega_max:g} rad/s) only; stability {self.stability} "
+               f"({self.stability_detail})"]
+        out += [f"      assumption: {a}" for a in self.assumptions]
+        return out
+
+
+@dataclass(frozen=True)
 class Report:
     """The checker's verdict on one loop; :meth:`to_dict` gives the JSON report."""
 
@@ -326,6 +379,7 @@ class Report:
     relative_degree: int | None = None
     evidence: Evidence | None = None
     admissible_gain: Any = None        # a qft.guidance.GainSet (kept untyped here: this module computes nothing)
+    measured: tuple[MeasuredNote, ...] = ()   # one note per measured member (FRD) of the family
 
     def spec(self, label: str) -> SpecResult:
         """The result of the spec labelled ``label`` (``tracking``, ``stability#2`` ...)."""
@@ -359,6 +413,7 @@ class Report:
             "dense_grid": self.dense.to_dict(),
             "warnings": list(self.warnings),
             "evidence": None if self.evidence is None else self.evidence.to_dict(),
+            **({"measured": [m.to_dict() for m in self.measured]} if self.measured else {}),
         })
 
     def to_text(self, final: bool = True) -> str:
@@ -388,7 +443,7 @@ class Report:
                    f"{d.omega_max:g} rad/s, refined at peaks)")
         for s in self.specs:
             w = s.worst
-            where = ", ".join(f"{k}={v:.6g}" for k, v in w.parameters.items())
+            where = w.where
             out.append(f"   {s.label:<20} {'ok  ' if s.dense_passed else 'FAIL'} worst {w.value:.4g}"
                        f" vs limit {w.limit:.4g} (margin {w.margin_db:+.2f} dB) at omega="
                        f"{w.omega:.4g} rad/s [{where}] ({w.kind})")
@@ -415,7 +470,12 @@ class Report:
                    + f"; nominal {'stable' if st.nominal_stable else 'UNSTABLE'}; "
                    f"largest pole real part {st.max_pole_real:.4g} ({st.method})")
         for u in st.unstable_plants[:10]:
-            out.append(f"   unstable: {u.parameters} max Re(pole) = {u.max_pole_real:.4g}")
+            out.append(f"   unstable: measured {u.member}" if u.member is not None else
+                       f"   unstable: {u.parameters} max Re(pole) = {u.max_pole_real:.4g}")
+        if self.measured:
+            out.append("measured members (FRD):")
+            for m in self.measured:
+                out += m.lines()
         for text in self.warnings:
             out.append(f"warning: {text}")
         if self.evidence is not None:

@@ -33,7 +33,8 @@ _TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "pref
              "realization", "vehicle", "stack"}
 _REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
 _VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax"}
-_PLANT_KEYS = {"expression", "parameters"}
+_PLANT_KEYS = {"expression", "parameters", "frd", "frd_unstable_poles", "nominal"}
+_FRD_ITEM_KEYS = {"file", "unstable_poles"}
 _PARAM_KEYS = {"nominal", "range", "points", "spacing"}
 _RESERVED = {"s", "exp"}
 _PERCENT = re.compile(r"^[ \t]*([+-]?[0-9]+(?:\.[0-9]*)?|[+-]?\.[0-9]+)[ \t]*%[ \t]*$", re.ASCII)
@@ -471,10 +472,27 @@ def parse(data, source=None, text=None):
 
     plant = None
     body = data.get("plant")
+    measured = None
     if not isinstance(body, dict):
         col.add("plant", "missing or not a mapping with expression and parameters")
-    else:
+    elif "frd" in body:
         col.unknown("plant", body, _PLANT_KEYS)
+        measured = _frd_members(body, source, col)
+        if "expression" not in body:
+            if "parameters" in body:
+                col.add("plant.parameters", "parameters need plant.expression (a measured family has none)")
+            if measured is not None:
+                plant = Plant.from_systems(measured, nominal=_frd_nominal(body, measured, col))
+            body = None
+        elif "nominal" in body:
+            col.add("plant.nominal", "with plant.expression the nominal is the parametric nominal; "
+                                     "plant.nominal names a measured file only for a measured family")
+    else:
+        col.unknown("plant", body, _PLANT_KEYS - {"frd_unstable_poles", "nominal"})
+        for key in ("frd_unstable_poles", "nominal"):
+            if key in body:
+                col.add(f"plant.{key}", "only with plant.frd (measured members)")
+    if isinstance(body, dict):
         params_body = body.get("parameters", {}) or {}
         params = []
         if not isinstance(params_body, dict):
@@ -507,6 +525,10 @@ def parse(data, source=None, text=None):
                                             f"nominal); the limit is {limits.MAX_PLANTS}: reduce points")
             else:
                 plant = Plant.from_parameters(expr, params)
+                if measured is not None:
+                    plant = plant.with_measured(measured)
+                elif "frd" in body:
+                    plant = None      # a measured file failed to load (its problems are listed)
 
     freqs = None
     if "frequencies" not in data:
@@ -557,6 +579,69 @@ def parse(data, source=None, text=None):
     return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth, stack)
 
 
+def _frd_members(body, source, col):
+    """The measured members of ``plant.frd`` (files relative to the spec file), or None after a problem."""
+    import os
+
+    from .frd import MeasuredResponse
+
+    items = body["frd"]
+    glob = body.get("frd_unstable_poles")
+    ok = True
+    if glob is not None and (type(glob) is not int or glob < 0):
+        col.add("plant.frd_unstable_poles", f"expected a non-negative integer (the open-loop right-half-plane "
+                                            f"pole count of every measured member), got {short(glob)}")
+        glob, ok = None, False
+    if not isinstance(items, list) or not items:
+        col.add("plant.frd", "expected a non-empty list of FRD CSV files (or {file: ..., unstable_poles: n})")
+        return None
+    if len(items) > limits.MAX_PLANTS:
+        col.add("plant.frd", f"{len(items)} files; the limit is {limits.MAX_PLANTS}")
+        return None
+    base = os.path.dirname(os.path.abspath(source)) if source else os.getcwd()
+    out = []
+    for k, item in enumerate(items):
+        path = f"plant.frd[{k}]"
+        poles = glob
+        if isinstance(item, dict):
+            col.unknown(path, item, _FRD_ITEM_KEYS)
+            if "unstable_poles" in item:
+                poles = item["unstable_poles"]
+                if type(poles) is not int or poles < 0:
+                    col.add(f"{path}.unstable_poles", f"expected a non-negative integer, got {short(poles)}")
+                    ok = False
+                    continue
+            item = item.get("file")
+        if not isinstance(item, str) or not item.strip():
+            col.add(path, f"expected a file name, got {short(item)}")
+            ok = False
+            continue
+        full = item if os.path.isabs(item) else os.path.join(base, item)
+        try:
+            out.append(MeasuredResponse.from_csv(full, name=item, unstable_poles=poles))
+        except SpecError as exc:
+            for msg in exc.problems:
+                col.add(path, msg)
+            ok = False
+    names = [m.name for m in out]
+    if len(set(names)) != len(names):
+        col.add("plant.frd", "a file is listed twice")
+        ok = False
+    return out if ok else None
+
+
+def _frd_nominal(body, measured, col) -> int:
+    """The index of the nominal measured member (``plant.nominal``: a listed file; default the first)."""
+    nominal = body.get("nominal")
+    if nominal is None:
+        return 0
+    names = [m.name for m in measured]
+    if nominal not in names:
+        col.add("plant.nominal", f"expected one of the listed files ({', '.join(names)}), got {short(nominal)}")
+        return 0
+    return names.index(nominal)
+
+
 def _distinct(p):
     return 1 if p.points == 1 or p.lo == p.hi else p.points
 
@@ -572,15 +657,29 @@ def _params_text(plant, row):
 
 def _check_plant(plant, freqs, col):
     """Every plant is a rational function (with at most a dead time) and finite, non-zero at the design frequencies."""
+    measured = set(plant.measured_rows)
     try:
         for i in range(plant.n_plants):
-            plant.rational(i)
+            if i not in measured:
+                plant.rational(i)
     except ExpressionError as exc:
         col.add("plant.expression", f"{exc} (at {_params_text(plant, i)})")
         return
     if freqs is None:
         return
     omega = np.asarray(freqs, dtype=float)
+    outside = False
+    for k, (_, data) in enumerate(plant.measured_members()):
+        bad = data.outside(omega)
+        if bad.any():
+            outside = True
+            lo, hi = data.band
+            col.add(f"plant.frd[{k}]", f"the design frequencies {', '.join(f'{w:g}' for w in omega[bad])} rad/s lie "
+                                       f"outside the measured band {lo:g} to {hi:g} rad/s of {data.name}: measured "
+                                       "responses are never extrapolated (measure a wider band, or drop those "
+                                       "frequencies)")
+    if outside:
+        return
     p = plant.freqresp(omega)
     bad = ~np.isfinite(p) | (p == 0)
     if bad.any():
