@@ -30,19 +30,36 @@ import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PITCH = os.path.join(ROOT, "specs", "pitch.yaml")
-QFT = [sys.executable, "-m", "qft_cli.main"]
+QFT = [sys.executable, "-m", "qft_cli.main"]           # the `qft` entry point, without the shim
 
 TARGET_CHECK_S = 0.4
 TARGET_DESIGN_S = 1.5
 TARGET_WATCH_S = 0.2
 
 
-def cold(argv, repeats, cwd=ROOT):
-    """Median wall time (s) of ``argv`` in a fresh process."""
+#: The environment of every timed process.  Python writes and reuses ``__pycache__`` bytecode by
+#: default (and ``pip install`` compiles it), so that is what an engineer's cold start pays; a
+#: sandbox that sets ``PYTHONDONTWRITEBYTECODE`` recompiles every qft module on every start
+#: (reported separately with ``--no-bytecode``).
+ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
+def cold(argv, repeats, cwd=ROOT, ok=(0, 1)):
+    """Median wall time (s) of ``argv`` in a fresh process (after one untimed run that fills the bytecode cache).
+
+    A run whose exit code is not in ``ok`` stops the benchmark: a command that fails at once
+    would otherwise be timed as a fast one.
+    """
+    def once():
+        r = subprocess.run(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, check=False, env=ENV)
+        if r.returncode not in ok:
+            raise SystemExit(f"{' '.join(argv)} exited {r.returncode}: {r.stderr.decode(errors='replace')[-500:]}")
+
+    once()
     times = []
     for _ in range(repeats):
         t = time.perf_counter()
-        subprocess.run(argv, cwd=cwd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=False)
+        once()
         times.append(time.perf_counter() - t)
     return statistics.median(times)
 
@@ -75,7 +92,7 @@ print(json.dumps(dict(imports=t1 - t0, compute=t2 - t1, draw=t3 - t2, save=t4 - 
 """
     import json
 
-    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True)
+    out = subprocess.run([sys.executable, "-c", code], cwd=ROOT, capture_output=True, text=True, check=True, env=ENV)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
@@ -87,7 +104,11 @@ def import_cost(repeats):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeats", type=int, default=5)
+    ap.add_argument("--no-bytecode", action="store_true",
+                    help="time with PYTHONDONTWRITEBYTECODE=1 (every qft module compiled at every start)")
     args = ap.parse_args()
+    if args.no_bytecode:
+        ENV["PYTHONDONTWRITEBYTECODE"] = "1"
     n = args.repeats
     tmp = tempfile.mkdtemp(prefix="qft-bench-")
     try:
@@ -109,7 +130,8 @@ def main():
                                         f"(x{t / target:.2f})"
         print(f"{name:<48} {t:7.3f} s   x{t / base_np:5.2f} of 'import numpy'{tgt}")
 
-    print(f"cold, median of {n} fresh processes (2-core machine figures in the README)")
+    cache = "no bytecode cache (every module compiled)" if args.no_bytecode else "bytecode cached, as after pip install"
+    print(f"cold, median of {n} fresh processes, {cache} (2-core machine figures in the README)")
     row("python -c pass", base)
     row("python -c 'import numpy'  (baseline)", base_np)
     row("qft --help", t_help)

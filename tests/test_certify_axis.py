@@ -382,3 +382,30 @@ def test_discrete_against_a_dense_evaluation():
         assert v.worst_margin_db == pytest.approx(worst, abs=0.01)
         assert v.passed == (worst > 0)
     assert not verdicts[2].certified and not verdicts[2].passed
+
+
+def test_batched_zoom_equals_one_test_at_a_time():
+    """The batched refinement of a spec's tests finds the same float worst points as refining each test alone."""
+    import qft
+    import qft.certify.axis as ax
+    from qft.check import _whole_axis
+
+    seen = []
+    batched = ax._zoom_many
+
+    def both(evs, cands, ms, **kw):
+        many = batched(evs, cands, ms, **kw)
+        one = [ax._zoom(e, c, m) for e, c, m in zip(evs, cands, ms)]
+        seen.append((many, one))
+        return many
+
+    problem, design = qft.load("specs/pitch.yaml")
+    ax._zoom_many = both
+    try:
+        _whole_axis(problem, design.loop())
+    finally:
+        ax._zoom_many = batched
+    assert seen, "no spec refined more than one test: the comparison did not run"
+    for many, one in seen:
+        for (m1, w1), (m2, w2) in zip(many, one):
+            assert abs(m1 - m2) <= 1e-6 and abs(w1 - w2) <= 1e-5 * w2

@@ -460,6 +460,7 @@ class _Float:
         e = max(bits - 60, 0)
         self.exp2 = e
         self.coeffs = np.array([c / (1 << e) for c in reversed(p)], dtype=float)
+        self.coeffs.flags.writeable = False        # shared between tests (see _float_twin)
         nz = np.flatnonzero(self.coeffs)
         c = self.coeffs[nz[0]:] if nz.size else self.coeffs[:0]
         self.roots = np.roots(c) if c.size > 1 and np.all(np.isfinite(c)) else np.zeros(0)
@@ -467,6 +468,20 @@ class _Float:
     def log2_abs(self, z: np.ndarray) -> np.ndarray:
         with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
             return np.log2(np.abs(np.polyval(self.coeffs, z))) + self.exp2
+
+
+def _float_twin(p: list[int]) -> _Float:
+    """The :class:`_Float` of ``p``, shared by every test holding the same factor (a plant's in each spec)."""
+    key = tuple(p)
+    f = _FLOAT_TWINS.get(key)
+    if f is None:
+        if len(_FLOAT_TWINS) >= 50_000:
+            _FLOAT_TWINS.clear()
+        f = _FLOAT_TWINS[key] = _Float(p)
+    return f
+
+
+_FLOAT_TWINS: dict[tuple[int, ...], _Float] = {}
 
 
 @dataclass
@@ -499,7 +514,7 @@ class _Evaluator:
         self.t = t
         self.point = point
         self.frequency_of = frequency_of
-        self.f = {k: [_Float(p) for p in getattr(t, k)] for k in ("vn", "vd", "ln", "ld")}
+        self.f = {k: [_float_twin(p) for p in getattr(t, k)] for k in ("vn", "vd", "ln", "ld")}
         rows = [(f, key) for key in ("vn", "vd", "ln", "ld") for f in self.f[key]]
         width = max((f.coeffs.size for f, _ in rows), default=1)
         self._coeffs = np.zeros((len(rows), width))
@@ -591,6 +606,84 @@ def _zoom(ev: _Evaluator, cand: np.ndarray, m: np.ndarray, peaks: int = 6, round
     return best
 
 
+def _zoom_many(evs, cands, ms, peaks: int = 6, rounds: int = 14,
+               points: int = 17) -> list[tuple[float, float] | None]:
+    """:func:`_zoom` of several tests at once: every round evaluates all their brackets in one Horner pass.
+
+    The tests must share their frequency map (``ev.point``); the result is the same as calling
+    :func:`_zoom` on each (the same brackets, the same points, the same arithmetic per row).
+    """
+    t = np.linspace(0.0, 1.0, points)
+    best: list = []
+    lefts, rights, owners = [], [], []
+    for i, (cand, m) in enumerate(zip(cands, ms)):
+        j = int(np.argmin(m))
+        best.append((float(m[j]), float(cand[j])))
+        if cand.size < 3:
+            continue
+        interior = np.flatnonzero((m[1:-1] <= m[:-2]) & (m[1:-1] <= m[2:])) + 1
+        idx = np.r_[interior, 0, cand.size - 1]
+        idx = np.unique(idx[np.argsort(m[idx], kind="stable")][:peaks])
+        lefts.append(np.log(cand[np.maximum(idx - 1, 0)]))
+        rights.append(np.log(cand[np.minimum(idx + 1, cand.size - 1)]))
+        owners.append(np.full(idx.size, i))
+    if not owners:
+        return best
+    left, right, owner = np.concatenate(lefts), np.concatenate(rights), np.concatenate(owners)
+    users = np.unique(owner)
+    # one coefficient matrix: the rows of every test, each row evaluated at its own test's brackets
+    width = max(evs[i]._coeffs.shape[1] for i in users)
+    row_test, coeffs, vw, lw, v0, l0, upper = [], [], [], [], [], [], []
+    for i in users:
+        c = evs[i]._coeffs
+        coeffs.append(np.pad(c, ((0, 0), (width - c.shape[1], 0))))
+        row_test.append(np.full(c.shape[0], i))
+        vw.append(evs[i]._v_weight)
+        lw.append(evs[i]._l_weight)
+        v0.append(evs[i]._v_exp2)
+        l0.append(evs[i]._l_exp2)
+        upper.append(evs[i].t.upper)
+    C = np.concatenate(coeffs)
+    rows_of = np.concatenate(row_test)
+    vw_all, lw_all = np.concatenate(vw)[:, None], np.concatenate(lw)[:, None]
+    v0a, l0a, up = np.array(v0), np.array(l0), np.array(upper)
+    point = evs[int(users[0])].point
+    n_br = np.bincount(owner, minlength=len(cands))
+    most = int(n_br.max())
+    # brackets laid out per test: (test, slot); tests with fewer brackets repeat their last one
+    slot = np.zeros((users.size, most), dtype=int)
+    for k, i in enumerate(users):
+        mine = np.flatnonzero(owner == i)
+        slot[k] = np.r_[mine, np.full(most - mine.size, mine[-1])]
+    starts = np.r_[0, np.cumsum([evs[i]._coeffs.shape[0] for i in users])[:-1]]
+    for _ in range(rounds):
+        u = left[:, None] + (right - left)[:, None] * t[None, :]          # (brackets, points)
+        per_test = u[slot].reshape(users.size, most * points)              # (tests, most*points)
+        z = point(np.exp(per_test))[np.searchsorted(users, rows_of)]       # (rows, most*points)
+        y = np.zeros(z.shape, dtype=np.result_type(z, float))
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+            for j in range(width):
+                y = y * z + C[:, j:j + 1]
+            lg = np.log2(np.abs(y))
+            v = np.add.reduceat(np.where(vw_all != 0, lg * vw_all, 0.0), starts, axis=0) + v0a[:, None]
+            lim = np.add.reduceat(np.where(lw_all != 0, lg * lw_all, 0.0), starts, axis=0) + l0a[:, None]
+            mm = 20.0 * _LOG10_2 * np.where(up[:, None], lim - v, v - lim)
+        mm = np.nan_to_num(mm, nan=-np.inf, posinf=np.inf, neginf=-np.inf).reshape(users.size, most, points)
+        mm_br = np.empty((left.size, points))
+        for k in range(users.size):
+            mm_br[slot[k]] = mm[k]
+        k_min = np.argmin(mm_br, axis=1)
+        r = np.arange(left.size)
+        vals = mm_br[r, k_min]
+        for b in range(left.size):
+            i = int(owner[b])
+            if vals[b] < best[i][0]:
+                best[i] = (float(vals[b]), float(math.exp(u[b, k_min[b]])))
+        left = u[r, np.maximum(k_min - 1, 0)]
+        right = u[r, np.minimum(k_min + 1, points - 1)]
+    return best
+
+
 def _end_margin(ev: _Evaluator, w_end: float) -> float:
     """The margin's limit for ``w -> 0`` or ``w -> inf`` from the extreme coefficients (dB)."""
     expo, logc = 0, 0.0
@@ -617,7 +710,8 @@ def _decide(t: _Test, ev: _Evaluator, abs2, lo_x: Fraction, hi_x: Fraction | Non
     sr = sign_on_interval(_q(t, abs2), lo_x, hi_x)
     extra = [to_omega(x) for br in sr.brackets for x in br if math.isfinite(x)]
     extra += [to_omega(x) for x in sr.touching]
-    cand, m, ends = _coarse(ev, span[0], span[1], np.r_[extra, ev.seeds()], linear=linear)
+    cand, m, ends = _coarse(ev, span[0], span[1], np.concatenate([np.asarray(extra, dtype=float), ev.seeds()]),
+                            linear=linear)
     viol = tuple(sorted(tuple(sorted((to_omega(a), to_omega(b)))) for a, b in sr.negative))
     touching = [to_omega(x) for x in sr.touching]
     return dict(passed=sr.nonnegative, touching=touching, zero=sr.zero, cand=cand, m=m, ends=ends,
@@ -625,9 +719,12 @@ def _decide(t: _Test, ev: _Evaluator, abs2, lo_x: Fraction, hi_x: Fraction | Non
                 n_roots=sr.n_roots, span=span)
 
 
-def _finish(r: dict) -> tuple[float, float]:
-    """The refined float worst ``(margin_db, omega)`` of one decided test, consistent with its exact sign."""
-    margin, omega = _zoom(r["ev"], r["cand"], r["m"])
+def _finish(r: dict, zoomed: tuple[float, float] | None = None) -> tuple[float, float]:
+    """The refined float worst ``(margin_db, omega)`` of one decided test, consistent with its exact sign.
+
+    ``zoomed``: the test's :func:`_zoom` result when already computed (by :func:`_zoom_many`).
+    """
+    margin, omega = zoomed if zoomed is not None else _zoom(r["ev"], r["cand"], r["m"])
     for w_end, m_end in r["ends"]:
         if m_end <= margin + 1e-9:
             margin, omega = m_end, w_end
@@ -836,12 +933,17 @@ def _verdict(spec, results, span, method, near_db: float = 1.0) -> AxisVerdict:
     passed = all(r["passed"] for r in results)
     pool = [r for r in results if r["passed"] == passed]
     floor = min(r["coarse"] for r in pool)
+    near = [r for r in pool if r["coarse"] <= floor + near_db]
+    zoomed: list[tuple[float, float] | None]
+    if len(near) > 1 and all(r["ev"].point is near[0]["ev"].point for r in near):
+        zoomed = _zoom_many([r["ev"] for r in near], [r["cand"] for r in near], [r["m"] for r in near])
+    else:
+        zoomed = [None] * len(near)
     best = None
-    for r in pool:
-        if r["coarse"] <= floor + near_db:
-            margin, omega = _finish(r)
-            if best is None or margin < best[0]:
-                best = (margin, omega, r)
+    for r, z in zip(near, zoomed):
+        margin, omega = _finish(r, z)
+        if best is None or margin < best[0]:
+            best = (margin, omega, r)
     assert best is not None
     margin, omega, worst = best
     equality = passed and margin <= EQUALITY_TOL_DB and any(r["touching"] or r["zero"] for r in results)
