@@ -701,7 +701,7 @@ def _model_problem(problem):
 
 def _member_label(problem, row: int) -> str | None:
     m = problem.plant.member_of(row)
-    return m.label if m is not None and m.measured else None
+    return m.label if m is not None and (m.measured or not problem.plant.parameters) else None
 
 
 def _dense_worst(problem, mprob, mrows, loop, spec, grid, spread, bases):

@@ -15,11 +15,15 @@ A measured member is a table ``omega_rad_s, mag_db, phase_deg[, coherence]``
   bracketing samples have a coherence below :data:`COHERENCE_WARN` is flagged
   (the smaller of the two bracketing values is taken).
 - **Error bound of the rule.**  For a smooth response the error of linear
-  interpolation is ``h^2/8 max|f''|`` with ``h`` the log-frequency step and
-  ``f`` the dB or phase curve in ``ln omega``; a first-order lag has
-  ``|d^2 dB / d(ln omega)^2| <= 4.35 dB`` and ``|d^2 phase / d(ln omega)^2|
-  <= 29.6 deg``, so 50 samples per decade (``h = 0.046``) keep the error below
-  1.2e-3 dB and 7.9e-3 deg per lag (tested in ``tests/test_frd.py``).
+  interpolation is at most ``h^2/8 max|f''|`` with ``h`` the log-frequency
+  step (natural log) and ``f`` the dB or phase curve as a function of
+  ``ln omega``.  A first-order lag has ``max|d^2 dB / d(ln omega)^2| = 4.34 dB``
+  and ``max|d^2 phase / d(ln omega)^2| = 14.3 deg``; integrators and dead-time-
+  free gains add nothing (their dB is linear, their phase constant in
+  ``ln omega``).  So 50 samples per decade (``h = 0.046``) keep the error of
+  each lag below 1.2e-3 dB and 3.8e-3 deg (asserted in ``tests/test_frd.py``).
+  A dead time ``e^{-s tau}`` has phase ``-omega tau``, exponential in
+  ``ln omega``: sample it densely (its error grows as ``(omega tau) h^2/8``).
 
 CSV format: UTF-8 text, a header line exactly ``omega_rad_s,mag_db,phase_deg``
 or ``omega_rad_s,mag_db,phase_deg,coherence``, then one row per frequency:
@@ -165,7 +169,8 @@ class MeasuredResponse:
         if frd.ninputs != 1 or frd.noutputs != 1:
             raise SpecError(f"{name}: expected a SISO response, got {frd.noutputs} x {frd.ninputs}")
         w = np.asarray(frd.omega, dtype=float)
-        h = np.asarray(frd.fresp, dtype=complex).reshape(-1)[:w.size]
+        resp = frd.frdata if hasattr(frd, "frdata") else frd.fresp
+        h = np.asarray(resp, dtype=complex).reshape(-1)[:w.size]
         order = np.argsort(w)
         return cls.from_response(name, w[order], h[order], unstable_poles=unstable_poles)
 

@@ -12,8 +12,14 @@
   controller, the prefilter, the discrete controller at a rate (python-control
   ``sample_system``), or the 2-DOF controller as a 2-input ``StateSpace`` from
   ``(r, y)`` to ``u`` (``u = C (F r - y)``);
-- :func:`plant_to_control`: one plant of the set (e.g. a report's worst plant,
-  by its parameters).
+- :func:`plant_to_control`: one plant of the set (e.g. a report's worst plant:
+  its :class:`~qft.report.WorstPoint`, its parameters, its row or a member's
+  label); a measured member (FRD) comes back as a
+  ``control.FrequencyResponseData`` on its measured frequencies;
+- plant families *from* python-control objects: :meth:`qft.plant.Plant.from_systems`
+  (a list of systems, ``FrequencyResponseData`` among them) and
+  :meth:`qft.plant.Plant.from_callable` (a callable over a parameter grid),
+  and :func:`problem_from_control` to put such a family into a problem.
 
 python-control is imported here only (not on ``import qft``).
 """
@@ -32,7 +38,8 @@ if TYPE_CHECKING:
     from .loop import Design
     from .plant import Plant
 
-__all__ = ["expression_of", "to_control", "design_from_control", "loop_to_control", "plant_to_control"]
+__all__ = ["expression_of", "to_control", "design_from_control", "loop_to_control", "plant_to_control",
+           "problem_from_control"]
 
 
 def _poly_text(c: np.ndarray) -> str:
@@ -147,21 +154,80 @@ def loop_to_control(design: Design, form: str = "realized", fs_hz: float | None 
     raise SpecError(f"form: expected realized, ideal, prefilter, discrete or two_dof, got {form!r}")
 
 
-def plant_to_control(plant: Plant, parameters: dict | int = 0, pade_order: int | None = None):
-    """One plant of the set as a ``control.TransferFunction``: by index, or by its parameters (a report's worst)."""
-    if isinstance(parameters, int):
-        i = parameters
+def plant_to_control(plant: Plant, parameters: Any = 0, pade_order: int | None = None):
+    """One plant of the set as a python-control object.
+
+    Parameters
+    ----------
+    plant : qft.plant.Plant
+        The family.
+    parameters : int, dict, str or qft.report.WorstPoint
+        The plant: its row, its parameter values (a plant off the grid is
+        built from the expression), a member's label (``system[2]``, an FRD
+        file name), or a report's worst point (``report.spec(...).worst``).
+    pade_order : int, optional
+        A dead time goes out only through a Pade approximant of this order (with a warning).
+
+    Returns
+    -------
+    control.TransferFunction or control.FrequencyResponseData
+        A model member as a transfer function; a measured member as its
+        measured response (on its measured frequencies, nothing more).
+    """
+    from .report import WorstPoint
+
+    if isinstance(parameters, WorstPoint):
+        parameters = parameters.member if parameters.member is not None else parameters.parameters
+    if isinstance(parameters, str):
+        hits = [i for i in range(plant.n_plants) if (m := plant.member_of(i)) is not None and m.label == parameters]
+        if not hits:
+            raise SpecError(f"plant: no member labelled {parameters!r}")
+        i = hits[0]
+    elif isinstance(parameters, (int, np.integer)):
+        i = int(parameters)
+        if not 0 <= i < plant.n_plants:
+            raise SpecError(f"plant: row {i} is not in 0 .. {plant.n_plants - 1}")
     else:
         names = plant.names
+        if not names and plant.n_plants > 1:
+            raise SpecError("plant: the family has no parameters: name the member by its row or label")
         row = np.array([float(parameters[n]) for n in names])
-        hits = np.flatnonzero(np.all(np.isclose(plant.values, row[None, :], rtol=1e-12, atol=0), axis=1))
-        if hits.size == 0:
+        hits_a = np.flatnonzero(np.all(np.isclose(plant.values, row[None, :], rtol=1e-12, atol=0), axis=1))
+        if hits_a.size == 0:
+            if plant.n_grid == 0:
+                raise SpecError(f"plant: no member has the parameters {dict(parameters)}")
             from .plant import Plant as PlantSet
 
             one = PlantSet(plant.expression, plant.parameters, row[None, :])
             return to_control(_expression_at(one, 0), pade_order)
-        i = int(hits[0])
+        i = int(hits_a[0])
+    m = plant.member_of(i)
+    if m is not None and m.data is not None:
+        import control
+
+        return control.FrequencyResponseData(m.data.values(), np.asarray(m.data.omega))
     return to_control(_expression_at(plant, i), pade_order)
+
+
+def problem_from_control(problem, plant: Plant):
+    """``problem`` with its plant family replaced by ``plant`` (e.g. :meth:`qft.plant.Plant.from_systems`).
+
+    The design frequencies are checked against the family as a spec's would
+    be (finite, non-zero responses; measured bands covering them).
+    """
+    from dataclasses import replace
+
+    from .plant import Plant as PlantSet
+
+    if not isinstance(plant, PlantSet):
+        raise SpecError(f"plant: expected a qft.plant.Plant, got {type(plant).__name__}")
+    from .spec import _check_plant, _Collector
+
+    col = _Collector()
+    _check_plant(plant, list(problem.frequencies), col)
+    if col.problems:
+        raise SpecError(col.problems)
+    return replace(problem, plant=plant)
 
 
 def _expression_at(plant, i: int) -> Expression:

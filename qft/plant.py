@@ -364,6 +364,15 @@ class Plant:
             return None
         return self.select(keep), keep
 
+    def nominal_only(self) -> Plant:
+        """The nominal plant (row 0) alone, e.g. to draw the nominal loop without evaluating the family."""
+        return self.select([0])
+
+    def band_of(self, index: int) -> tuple[float, float]:
+        """The frequencies (rad/s) where row ``index`` is defined: a measured member's band, else ``(0, inf)``."""
+        m = self.member_of(index)
+        return m.data.band if m is not None and m.data is not None else (0.0, float("inf"))
+
     def covering(self, omega) -> Plant:
         """The members whose response is defined at every frequency of ``omega`` (models, and measured
         members whose band holds them): the family there."""

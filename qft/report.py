@@ -134,7 +134,7 @@ class WorstPoint:
     kind: str
     needed_db: float | None = None     # change of |L0| (or |F|, see hint) at omega meeting the spec for every plant
     hint: str | None = None            # the same in words ("raise |L0| by 1.20 dB at 17.35 rad/s")
-    member: str | None = None          # the worst plant is this measured member (FRD), at a measured frequency
+    member: str | None = None          # the worst plant is this explicit member (an FRD file, ``system[2]``)
 
     def to_dict(self) -> dict:
         d = {"value": self.value, "limit": self.limit, "margin_db": self.margin_db, "omega": self.omega,
@@ -148,7 +148,7 @@ class WorstPoint:
     def where(self) -> str:
         """The worst plant in words: its parameter values, or the measured member's name."""
         if self.member is not None:
-            return f"measured: {self.member}"
+            return self.member
         return ", ".join(f"{k}={v:.6g}" for k, v in self.parameters.items())
 
 

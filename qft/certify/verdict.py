@@ -31,12 +31,17 @@ class BoxCertificate:
     stability: BoxVerdict | None
     stability_note: str | None
     elapsed_s: float
+    #: why the family is beyond a box certificate (measured members, an explicit list of plants): the status is
+    #: then never "proved" (at best "inconclusive"; "refuted" when the parametric part is refuted)
+    beyond_box: str | None = None
 
     @property
     def status(self) -> str:
         parts = [self.specs.status, self.stability.status if self.stability is not None else "inconclusive"]
         if "refuted" in parts:
             return "refuted"
+        if self.beyond_box is not None:
+            return "inconclusive"
         return "proved" if all(p == "proved" for p in parts) else "inconclusive"
 
     @property
@@ -65,12 +70,14 @@ class BoxCertificate:
             out.append(line)
         if self.stability_note:
             out.append(f"   closed-loop stability: {self.stability_note}")
+        if self.beyond_box:
+            out.append(f"   not certified: {self.beyond_box}")
         return out
 
     def to_dict(self) -> dict:
         return json_clean({"status": self.status, "elapsed_s": self.elapsed_s, "specs": self.specs.to_dict(),
                            "stability": None if self.stability is None else self.stability.to_dict(),
-                           "stability_note": self.stability_note})
+                           "stability_note": self.stability_note, "beyond_box": self.beyond_box})
 
 
 def certify_design(problem, loop, time_budget_s: float = 30.0) -> BoxCertificate:
@@ -90,6 +97,23 @@ def certify_design(problem, loop, time_budget_s: float = 30.0) -> BoxCertificate
     BoxCertificate
     """
     t0 = time.perf_counter()
+    plant = problem.plant
+    if plant.members:
+        # measured members have no model to bound; an explicit list of plants has no parameter box.  The
+        # parametric grid's box (when there is one) is still certified, for what it says about those plants
+        n_meas = len(plant.measured_rows)
+        why = (f"{n_meas} measured members (FRD): a measured response is known at its measured frequencies only, "
+               "so no certificate covers it" if n_meas else
+               "an explicit list of plants (python-control systems) has no parameter box")
+        if plant.n_grid > 0 and plant.parameters:
+            from dataclasses import replace
+
+            grid = plant.select(list(range(plant.n_grid)))
+            inner = certify_design(replace(problem, plant=grid), loop, time_budget_s)
+            return BoxCertificate(inner.specs, inner.stability, inner.stability_note, time.perf_counter() - t0,
+                                  why + "; the parameter box of the parametric members was certified alone")
+        empty = BoxVerdict("inconclusive", (), 0, 0.0, "not run", (why,))
+        return BoxCertificate(empty, None, None, time.perf_counter() - t0, why)
     specs = certify_box(problem, loop, time_budget_s=SPEC_SHARE * time_budget_s)
     left = max(time_budget_s - (time.perf_counter() - t0), 0.1 * time_budget_s)
     stability, note = None, None
