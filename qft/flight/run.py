@@ -26,11 +26,12 @@ from .controllers import (
 )
 from .fuzzy import FuzzyPD
 from .metrics import StepEnvelope, scenario_metrics, step_envelope, step_verdict
-from .model import G, as_vehicle, family, rk4
-from .scenarios import SCENARIOS, scenario_from_spec
+from .model import G, Vehicle6DOF, as_vehicle, family, rk4
+from .scenarios import CHIRP_COLUMNS, FLIGHTS, SCENARIOS, chirp_scenario, scenario_from_spec
 from .spec import load_flight_spec
 
-__all__ = ["fly", "run_scenario", "run_simulation", "render_simulation", "SimulationResult", "RK4_STEP_S",
+__all__ = ["fly", "fly_chirp", "chirp_true_plant", "run_scenario", "run_simulation", "render_simulation",
+           "SimulationResult", "RK4_STEP_S",
            "ATTITUDE_RATE_HZ", "POSITION_RATE_HZ", "ATTITUDE_CHOICES", "POSITION_CHOICES", "SQUARE_RUNS"]
 
 #: RK4 step (s).  The thesis's 1 ms step cannot hold a 400 Hz loop (2.5 ms is not a multiple of
@@ -56,6 +57,10 @@ SQUARE_RUNS = (("qft", "fuzzy"), ("ardupilot", "ardupilot"), ("qft", "ardupilot"
 
 _HISTORY_KEYS = ("t", "x", "y", "z", "xd", "yd", "zd", "roll", "pitch", "yaw", "roll_d", "pitch_d",
                  "U1", "U2", "U3", "U4")
+#: A chirp experiment's log at the attitude tick (``chirp_<key>`` in the histories; the CSV columns
+#: :data:`~qft.flight.scenarios.CHIRP_COLUMNS` in this order): the injected torque (N m), the actuator
+#: command with the injection (N m), the measured rate (rad/s) and angle (rad) the controller saw.
+_CHIRP_KEYS = ("time_s", "injection", "actuator", "rate_rad_s", "angle_rad")
 
 
 def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, scenario: Mapping,
@@ -81,7 +86,9 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
     -------
     dict of ndarray
         Histories ``(n_cases, n_samples)`` every :data:`RECORD_PERIOD_S`: time (s), position and set point
-        (m), Euler angles and their set points (rad), U1 (N), U2..U4 (N m).
+        (m), Euler angles and their set points (rad), U1 (N), U2..U4 (N m); with the scenario's
+        ``log_chirp``, also ``chirp_time_s``, ``chirp_injection``, ``chirp_actuator``, ``chirp_rate_rad_s``,
+        ``chirp_angle_rad`` at every attitude tick (see :data:`_CHIRP_KEYS`).
     """
     v = vehicle
     n = v.n
@@ -110,6 +117,10 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
     target = scenario["target"]
     disturbance = scenario.get("disturbance", lambda t, n: np.zeros((n, 3)))
     wind = scenario.get("wind")
+    # a chirp experiment: the injected torque, the measured signals, the log at the loop rate
+    injection, sensor = scenario.get("injection"), scenario.get("sensor")
+    inj_col = {"roll": 1, "pitch": 2}.get(scenario.get("injection_axis", "pitch"), 2)
+    chirp_log: dict[str, list] | None = {k: [] for k in _CHIRP_KEYS} if scenario.get("log_chirp") else None
     ref = target(0.0, x)
     for k in range(steps):
         t = k * dt
@@ -129,10 +140,20 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
         tick = int(math.floor(t * att_rate + 1e-9))
         if tick > last_tick:
             last_tick = tick
-            u2, u3 = att_step(roll_d, pitch_d, x[:, 6], x[:, 7], x[:, 9], x[:, 10])
+            angles, rates = x[:, 6:8], x[:, 9:11]
+            if sensor is not None:
+                angles, rates = sensor(angles, rates)
+            u2, u3 = att_step(roll_d, pitch_d, angles[:, 0], angles[:, 1], rates[:, 0], rates[:, 1])
             U[:, 1], U[:, 2] = u2, u3
+            if injection is not None:
+                r_inj = injection(t)
+                U[:, inj_col] = U[:, inj_col] + r_inj
             U[:, 3] = v.I[:, 2] * (YAW_KP * (0.0 - x[:, 8]) - YAW_KD * x[:, 11])
             om_d = np.sqrt(np.clip(np.einsum("nij,nj->ni", Minv, U), 0.0, v.omega_max ** 2))
+            if chirp_log is not None:
+                for key, val in zip(_CHIRP_KEYS, (np.full(n, t), np.full(n, r_inj if injection else 0.0),
+                                                  U[:, inj_col], rates[:, inj_col - 1], angles[:, inj_col - 1])):
+                    chirp_log[key].append(np.array(val, dtype=float))
         x = rk4(v, x, dt, om_d, disturbance(t, n), None if wind is None else wind(t, n))
         if k % rec_every == 0:
             vals = (np.full(n, t), x[:, 0], x[:, 1], x[:, 2], ref["xd"], ref["yd"], ref["zd"], x[:, 6], x[:, 7],
@@ -143,7 +164,10 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
             progress(k / steps)
     if progress:
         progress(1.0)
-    return {k: np.stack(vv, axis=1) for k, vv in hist.items()}
+    out = {k: np.stack(vv, axis=1) for k, vv in hist.items()}
+    if chirp_log is not None:
+        out.update({f"chirp_{k}": np.stack(vv, axis=1) for k, vv in chirp_log.items()})
+    return out
 
 
 def _fuzzy(d, out_key):
@@ -231,6 +255,98 @@ def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "q
     return hist, scenario_metrics(scenario, hist, cases, sc)
 
 
+# ---------------------------------------------------------------- the identification chirp
+
+def _scaled_vehicle(vehicle, inertia_scales) -> Vehicle6DOF:
+    """One case per inertia scale (Ixx, Iyy, Izz scaled together, as the family does), km nominal."""
+    v = as_vehicle(vehicle)
+    sc = np.asarray(inertia_scales, dtype=float)
+    n = sc.size
+    I = np.stack([float(v.Ixx) * sc, float(v.Iyy) * sc, float(v.Izz) * sc], -1)  # type: ignore[arg-type]
+    return Vehicle6DOF(np.full(n, v.mass_kg), np.full(n, v.arm_length_m), np.full(n, v.kT), np.full(n, v.kQ), I,
+                       np.full(n, v.km), float(v.max_motor_speed_rad_s))  # type: ignore[arg-type]
+
+
+def chirp_true_plant(vehicle, inertia_scale: float = 1.0, axis: str = "pitch"):
+    """The plant the simulator realizes from the torque command to the angle of ``axis``, linearized at hover.
+
+    The mixer's square root and the motors' lag on the rotor speed give, for opposite rotor
+    pairs, a torque that follows the command through ``1/(km s + 1)`` (the second-order terms
+    of the square roots cancel in the pair's difference; the rest is third order in the
+    command); the rigid body adds ``1/(I s^2)`` (no gyroscopic coupling with the other axes at
+    rest).  The command is held between attitude ticks: the *sampled-data* response from the
+    logged command to the logged angle is this plant times the hold
+    (:func:`qft.identify.estimate.zoh_response` at the loop period), which the identification
+    divides out by default.
+
+    Returns
+    -------
+    callable
+        ``P(omega) -> complex ndarray`` (rad per N m), and the parameters as a dict (second value).
+    """
+    v = as_vehicle(vehicle)
+    inertia = float(v.Iyy if axis == "pitch" else v.Ixx) * inertia_scale  # type: ignore[arg-type]
+    km = float(v.km)  # type: ignore[arg-type]
+
+    def P(omega):
+        s = 1j * np.asarray(omega, dtype=float)
+        return 1.0 / (inertia * s ** 2 * (km * s + 1))
+    return P, {"inertia_kg_m2": inertia, "km_s": km, "expression": f"1/({inertia:.6g}*s^2*({km:.6g}*s + 1))"}
+
+
+def fly_chirp(flight: Mapping, export_data: Mapping, inertia_scales=(1.0,), attitude: str = "qft",
+              position: str = "fuzzy", rng: np.random.Generator | None = None, stack=None,
+              progress: Callable[[float], None] | None = None, **chirp) -> tuple[dict[str, np.ndarray], dict]:
+    """Fly the closed-loop chirp experiment on one case per inertia scale (all at once).
+
+    Parameters
+    ----------
+    flight : mapping
+        From :func:`~qft.flight.spec.load_flight_spec`.
+    export_data : mapping
+        The design's export data (see :func:`fly`).
+    inertia_scales : sequence of float
+        One case per scale of the nominal inertias (payloads), km nominal.
+    attitude, position : str
+        Controllers (see :func:`fly`); the position controller only holds the altitude.
+    rng : numpy.random.Generator, optional
+        Noise source (one for all cases; default seed 0).
+    stack : qft.stack.spec.StackSpec, optional
+        A stack design's cascade (``attitude='qft'`` then flies it).
+    progress : callable, optional
+        Called with the fraction done.
+    **chirp
+        Keyword arguments of :func:`~qft.flight.scenarios.chirp_scenario`.
+
+    Returns
+    -------
+    dict of ndarray
+        Histories (see :func:`run_scenario`, with the ``chirp_*`` log).
+    dict
+        The chirp settings, the cases' inertia scales and their true plants (expressions).
+    """
+    if attitude not in ATTITUDE_CHOICES:
+        raise SpecError(f"--attitude: expected one of {', '.join(ATTITUDE_CHOICES)}, got {attitude!r}")
+    if position not in POSITION_CHOICES:
+        raise SpecError(f"--position: expected one of {', '.join(POSITION_CHOICES)}, got {position!r}")
+    veh = _scaled_vehicle(flight["vehicle"], inertia_scales)
+    att, pos = _controllers(flight, veh.n, export_data, attitude, position, stack)
+    rate = float(getattr(att, "rate_hz", ATTITUDE_RATE_HZ))
+    sc = chirp_scenario(rng=rng, attitude_rate_hz=rate, **chirp)
+    hist = run_scenario("chirp", veh, att, pos, sc, progress)
+    axis = sc["chirp"]["axis"]
+    cases = [{"inertia_scale": float(k), "true_plant": chirp_true_plant(flight["vehicle"], k, axis)[1]["expression"]}
+             for k in np.atleast_1d(inertia_scales)]
+    return hist, {"chirp": dict(sc["chirp"], attitude_rate_hz=rate, attitude=attitude), "cases": cases,
+                  "columns": list(CHIRP_COLUMNS)}
+
+
+def chirp_table(hist: Mapping[str, np.ndarray], case: int = 0) -> tuple[tuple[str, ...], tuple[tuple, ...]]:
+    """The chirp log of one case as ``(header, rows)`` (:data:`~qft.flight.scenarios.CHIRP_COLUMNS`)."""
+    cols = [np.asarray(hist[f"chirp_{k}"][case], dtype=float) for k in _CHIRP_KEYS]
+    return tuple(CHIRP_COLUMNS), tuple(zip(*(c.tolist() for c in cols)))
+
+
 # ---------------------------------------------------------------- qft simulate
 
 @dataclass(frozen=True)
@@ -302,7 +418,9 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     flight_spec_path : str or path-like
         The flight spec.
     scenario : str
-        ``'step'``, ``'disturbance'`` or ``'square'``.
+        ``'step'``, ``'disturbance'``, ``'square'`` or ``'chirp'`` (the identification experiment on the
+        nominal vehicle: :func:`fly_chirp` with the defaults of
+        :func:`~qft.flight.scenarios.chirp_scenario`, seed 0; ``tables['chirp.csv']`` is its log).
     attitude, position : str
         Controllers (see :func:`fly`).
     progress : callable, optional
@@ -318,8 +436,8 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     >>> r.passed is None, r.lines[0]                                  # doctest: +SKIP
     (True, 'disturbance: 36 cases, attitude qft, position fuzzy')
     """
-    if scenario not in SCENARIOS:
-        raise SpecError(f"--scenario: expected one of {', '.join(SCENARIOS)}, got {scenario!r}")
+    if scenario not in FLIGHTS:
+        raise SpecError(f"--scenario: expected one of {', '.join(FLIGHTS)}, got {scenario!r}")
     flight = load_flight_spec(flight_spec_path)
     exp = flight.get("export", {})
     design, export_data = _exported_filters(flight["_design_path"], exp.get("rate_hz", 400.0),
@@ -327,6 +445,8 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     from ..spec import load
 
     stack = load(flight["_design_path"])[1].stack
+    if scenario == "chirp":
+        return _chirp_result(flight, export_data, attitude, position, stack if attitude == "qft" else None, progress)
     # the asked configuration first; the square flight also flies the comparison configurations
     runs = [(attitude, position)] + ([r for r in SQUARE_RUNS if r != (attitude, position)] if scenario == "square"
                                      else [])
@@ -367,6 +487,21 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
                             {run: results[run][0] for run in runs}, envelope)
 
 
+def _chirp_result(flight, export_data, attitude, position, stack, progress) -> SimulationResult:
+    """``qft simulate --scenario chirp``: the nominal vehicle, pitch, the default chirp (seed 0) -> chirp.csv."""
+    hist, info = fly_chirp(flight, export_data, (1.0,), attitude, position, np.random.default_rng(0), stack,
+                           progress)
+    c = info["chirp"]
+    lines = [f"chirp: nominal vehicle, {c['axis']} axis, attitude {attitude}; a {c['amplitude_nm']:g} N m torque sweep "
+             f"{c['omega_start_rad_s']:g} .. {c['omega_stop_rad_s']:g} rad/s injected at the actuator command, gyro "
+             f"noise {c['gyro_noise_rad_s']:g} rad/s (seed 0)",
+             f"true plant (torque -> angle, linearized at hover): {info['cases'][0]['true_plant']}",
+             "identify it: qft identify DIR/chirp.csv --axis pitch --out plant.csv"]
+    metrics = dict(info, seed=0)
+    return SimulationResult("chirp", None, tuple(lines), metrics, {"chirp.csv": chirp_table(hist)}, {},
+                            {(attitude, position): hist}, None)
+
+
 def render_simulation(result: SimulationResult) -> dict:
     """The figures ``qft simulate`` writes, as ``file stem -> matplotlib Figure`` (matplotlib imported here).
 
@@ -380,8 +515,8 @@ def render_simulation(result: SimulationResult) -> dict:
     Returns
     -------
     dict
-        ``step_envelope`` (step), ``disturbance_pitch`` (disturbance), or ``trajectory_xy``, ``attitude``
-        and ``controls`` (square).
+        ``step_envelope`` (step), ``disturbance_pitch`` (disturbance), ``chirp`` (chirp), or
+        ``trajectory_xy``, ``attitude`` and ``controls`` (square).
     """
     from ..plotting import plot_all_cases, plot_step_envelope, plot_time_series, plot_trajectories
 
@@ -393,6 +528,14 @@ def render_simulation(result: SimulationResult) -> dict:
         ax = plot_step_envelope(e.t_s, e.responses, e.lower, e.upper,
                                 title="normalized nonlinear pitch steps (5, 15, 25 deg) vs TL/TU")
         return {"step_envelope": ax.figure}
+    if result.scenario == "chirp":
+        axis = result.metrics["chirp"]["axis"]
+        h = {"t": hist["chirp_time_s"], "inj": hist["chirp_injection"], "u": hist["chirp_actuator"],
+             "rate": hist["chirp_rate_rad_s"], "angle": hist["chirp_angle_rad"] * deg}
+        ax = plot_time_series(h, [("inj", "injected torque (N m)"), ("u", "actuator command (N m)"),
+                                  ("rate", f"measured {axis} rate (rad/s)"), ("angle", f"measured {axis} (deg)")],
+                              title=f"closed-loop chirp experiment ({axis}, nominal vehicle)")
+        return {"chirp": ax.figure}
     if result.scenario == "disturbance":
         sm = result.metrics.get("summary", {})
         t0, hang = sm.get("release_s"), sm.get("hang_s")

@@ -1,9 +1,14 @@
-"""Flight scenarios (thesis section 5): pitch steps, the pendulum disturbance, the square, wind.
+"""Flight scenarios (thesis section 5): pitch steps, the pendulum disturbance, the square, wind;
+and the system-identification chirp (:func:`chirp_scenario`, not a thesis scenario).
 
 A scenario is a dict read by :func:`qft.flight.run.run_scenario`: ``duration_s``,
 ``altitude_m`` (initial hover altitude), ``target`` (a callable ``(t, x) -> ref``
 with ``mode`` ``'attitude'`` or ``'position'``), optionally ``disturbance``
-(``(t, n) -> (n, 3)`` body torque, N m) and ``wind`` (``(t, n) -> (n, 3)`` world force, N).
+(``(t, n) -> (n, 3)`` body torque, N m), ``wind`` (``(t, n) -> (n, 3)`` world force, N),
+``dt_s`` (the RK4 step), and for a chirp experiment ``injection`` (``t -> torque``, N m,
+added to the actuator command of ``injection_axis`` at every attitude tick), ``sensor``
+(``(angles, rates) -> (angles, rates)``, the measured ``(n, 2)`` roll/pitch signals the
+controller sees and the log records) and ``log_chirp`` (record the experiment at the loop rate).
 """
 
 from __future__ import annotations
@@ -17,11 +22,17 @@ import numpy as np
 
 from .model import G
 
-__all__ = ["SCENARIOS", "step_scenario", "disturbance_scenario", "square_scenario", "square_waypoints",
-           "pendulum_torque", "wind_force", "scenario_from_spec"]
+__all__ = ["SCENARIOS", "FLIGHTS", "step_scenario", "disturbance_scenario", "square_scenario", "square_waypoints",
+           "pendulum_torque", "wind_force", "scenario_from_spec", "chirp_scenario", "chirp_waveform", "GyroNoise",
+           "CHIRP_COLUMNS"]
 
 #: The scenarios a flight spec may configure (``scenarios.wind`` is an option of them, not one).
 SCENARIOS = ("step", "disturbance", "square")
+#: Every scenario ``qft simulate`` flies: the spec's, and the identification chirp (configured by
+#: :func:`chirp_scenario`'s defaults; not a spec block).
+FLIGHTS = SCENARIOS + ("chirp",)
+#: Columns of the chirp experiment's CSV (what :mod:`qft.identify.csv` reads).
+CHIRP_COLUMNS = ("time_s", "injection", "actuator", "rate_rad_s", "angle_rad")
 
 #: Time step (s) of the pendulum's own fine integration (semi-implicit Euler), far below the RK4 step.
 _PENDULUM_DT_S = 1e-4
@@ -223,4 +234,151 @@ def scenario_from_spec(name: str, scenarios: Mapping, amplitudes_rad=None) -> di
     if w and name in w.get("applies_to", ["square"]):
         sc["wind"] = wind_force(w.get("constant_n", (0, 0, 0)), w.get("gust_n", (0, 0, 0)),
                                 w.get("gust_start_s", 10.0), w.get("gust_duration_s", 3.0))
+    return sc
+
+
+# ---------------------------------------------------------------- system identification chirp
+
+def chirp_waveform(t, omega_start: float, omega_stop: float, t_fade_in: float, t_record: float,
+                   t_fade_out: float, magnitude: float = 1.0) -> np.ndarray:
+    """ArduPilot's SYSID chirp (``ModeSystemId::waveform``), in rad/s: lead-in, log sweep, fades.
+
+    Two full cycles at ``omega_start`` (``time_const_freq = 2 / f_start``), then a logarithmic
+    sweep to ``omega_stop`` ending at ``t_record``; a raised-cosine fade-in over ``t_fade_in``
+    and fade-out over the last ``t_fade_out`` of ``t_record``; zero before 0 and after
+    ``t_record``.  Source: ArduPilot ``ArduCopter/mode_systemid.cpp`` at commit
+    00f3ec237e2db3f269db47af51b47d85eddb4419 (``waveform()``).
+
+    Parameters
+    ----------
+    t : array_like
+        Time since the start of the injection (s).
+    omega_start, omega_stop : float
+        Sweep start and stop frequencies (rad/s).
+    t_fade_in, t_record, t_fade_out : float
+        Fade-in time, total sweep length (lead-in included), fade-out time (s).
+    magnitude : float
+        Amplitude.
+
+    Returns
+    -------
+    ndarray
+        The waveform at ``t``.
+
+    Example
+    -------
+    >>> t = np.linspace(0, 40, 40001)
+    >>> r = chirp_waveform(t, 2.0, 60.0, 3.0, 36.0, 1.0, 0.5)
+    >>> float(np.max(np.abs(r))) <= 0.5, float(r[-1])
+    (True, 0.0)
+    """
+    t = np.asarray(t, dtype=float)
+    t_const = 2 * 2 * np.pi / omega_start
+    if not t_record > t_const:
+        raise ValueError(f"t_record ({t_record:g} s) must exceed the lead-in of two cycles ({t_const:g} s)")
+    B = math.log(omega_stop / omega_start)
+    window = np.where(t <= 0, 0.0,
+                      np.where(t <= t_fade_in, 0.5 - 0.5 * np.cos(np.pi * t / max(t_fade_in, 1e-12)),
+                               np.where(t <= t_record - t_fade_out, 1.0,
+                                        np.where(t <= t_record,
+                                                 0.5 - 0.5 * np.cos(np.pi * (t - (t_record - t_fade_out))
+                                                                    / max(t_fade_out, 1e-12) + np.pi), 0.0))))
+    sweep = omega_start * (t_record - t_const) / B * (np.exp(B * (t - t_const) / (t_record - t_const)) - 1)
+    phase = np.where(t <= t_const, omega_start * t - omega_start * t_const, sweep)
+    return np.where((t <= 0) | (t > t_record), 0.0, window * magnitude * np.sin(phase))
+
+
+class GyroNoise:
+    """Measured roll/pitch rates and angles: white gyro noise and the attitude estimate's drift.
+
+    Each attitude tick adds independent normal noise of standard deviation ``gyro_rad_s`` to
+    the body rates; the angle the controller sees (and the log records) carries the gyro noise
+    integrated through a complementary filter of time constant ``tau_s``
+    (``e[k+1] = exp(-T/tau) e[k] + T n[k]``).  Seeded by a :class:`numpy.random.Generator`.
+
+    Parameters
+    ----------
+    gyro_rad_s : float
+        Standard deviation of the gyro noise per sample (rad/s).
+    rng : numpy.random.Generator
+        The noise source.
+    period_s : float
+        The attitude tick (s).
+    tau_s : float
+        Complementary-filter time constant of the angle estimate (s).
+    """
+
+    def __init__(self, gyro_rad_s: float, rng: np.random.Generator, period_s: float, tau_s: float = 1.0):
+        self.sigma, self.rng, self.T = float(gyro_rad_s), rng, float(period_s)
+        self.a = math.exp(-self.T / tau_s)
+        self.drift: np.ndarray | None = None
+
+    def __call__(self, angles: np.ndarray, rates: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        noise = self.sigma * self.rng.standard_normal(rates.shape)
+        if self.drift is None:
+            self.drift = np.zeros(rates.shape)
+        out = angles + self.drift
+        self.drift = self.a * self.drift + self.T * noise
+        return out, rates + noise
+
+
+def chirp_scenario(axis: str = "pitch", amplitude_nm: float = 0.02, omega_start: float = 2.0,
+                   omega_stop: float = 60.0, t_fade_in: float = 3.0, t_record: float = 36.0,
+                   t_fade_out: float = 1.0, t_start: float = 0.5, t_settle: float = 1.0,
+                   gyro_noise_rad_s: float = 1e-3, rng: np.random.Generator | None = None,
+                   altitude: float = 5.0, dt_s: float = 1.25e-3, attitude_rate_hz: float = 400.0) -> dict:
+    """Hover with the attitude loop closed; a chirp torque injected at the actuator command of ``axis``.
+
+    Like ArduPilot's SYSID mode with ``SID_AXIS`` = 10/11 (mixer roll/pitch): the torque
+    :func:`chirp_waveform` is added to the controller's output at every attitude tick (held
+    until the next one); the gyro and the angle estimate are noisy (:class:`GyroNoise`).  The
+    run records, at every attitude tick, the columns :data:`CHIRP_COLUMNS`.
+
+    Parameters
+    ----------
+    axis : {'pitch', 'roll'}
+        The excited axis.
+    amplitude_nm : float
+        Chirp torque amplitude (N m).
+    omega_start, omega_stop : float
+        Sweep band (rad/s).
+    t_fade_in, t_record, t_fade_out : float
+        As :func:`chirp_waveform` (s).
+    t_start, t_settle : float
+        Hover before the injection and after it (s): the record keeps the responses' tails.
+    gyro_noise_rad_s : float
+        Gyro noise per sample (rad/s); 0 for none.
+    rng : numpy.random.Generator, optional
+        Noise source (default ``numpy.random.default_rng(0)``).
+    altitude : float
+        Hover altitude (m).
+    dt_s : float
+        RK4 step (s); 1.25 ms divides the 2.5 ms attitude tick and the 10 ms position tick, and
+        its RK4 error is below 1e-6 relative at the sweep's top (``(omega dt)^5 / 120``).
+    attitude_rate_hz : float
+        The attitude loop rate the noise is drawn at (Hz).
+
+    Returns
+    -------
+    dict
+        The scenario (with ``chirp`` settings for the record).
+    """
+    if axis not in ("pitch", "roll"):
+        raise ValueError(f"axis: expected 'pitch' or 'roll', got {axis!r}")
+    rng = np.random.default_rng(0) if rng is None else rng
+    settings = {"axis": axis, "amplitude_nm": amplitude_nm, "omega_start_rad_s": omega_start,
+                "omega_stop_rad_s": omega_stop, "t_fade_in_s": t_fade_in, "t_record_s": t_record,
+                "t_fade_out_s": t_fade_out, "t_start_s": t_start, "t_settle_s": t_settle,
+                "gyro_noise_rad_s": gyro_noise_rad_s, "dt_s": dt_s, "injection_point": "actuator command (torque)"}
+
+    def injection(t):
+        return float(chirp_waveform(t - t_start, omega_start, omega_stop, t_fade_in, t_record, t_fade_out,
+                                    amplitude_nm))
+
+    def target(t, x):
+        return _hold(altitude, x.shape[0])
+    sc = {"duration_s": t_start + t_record + t_settle, "altitude_m": altitude, "target": target, "dt_s": dt_s,
+          "injection": injection, "injection_axis": axis, "log_chirp": True, "chirp": settings}
+    if gyro_noise_rad_s > 0:
+        sc["sensor"] = GyroNoise(gyro_noise_rad_s, rng, 1.0 / attitude_rate_hz)
     return sc
