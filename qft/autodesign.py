@@ -32,7 +32,8 @@ class AutoDesign:
 
 def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int = 0, dense: bool = True,
                 points: int = 1000, tracking_share: float | None = None,
-                progress: Callable[[float], None] | None = None) -> AutoDesign:
+                progress: Callable[[float], None] | None = None, posing: str | None = None,
+                margin_db: float = 0.2, gain_margin_db: float = 0.05, search: str = "global") -> AutoDesign:
     """Design the controller of least high-frequency gain for ``design``'s structure, then its prefilter.
 
     Parameters
@@ -53,6 +54,17 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
         Share (in dB) of the tracking corridor the loop's spread may use.
     progress : callable, optional
         Called with the fraction done, in [0, 1].
+    posing : str, optional
+        ``design-frequencies``, ``stability-dense`` or ``dense`` (see
+        :func:`qft.shaping.design_controller`); overrides ``dense``.
+    margin_db : float
+        The weight margin: dB every weight but tracking is lowered by (>= 0).
+    gain_margin_db : float
+        dB the gain is kept inside its admissible piece (>= 0).
+    search : str
+        ``global`` (the multi-start search) or ``certified`` (interval branch
+        and bound, :func:`qft.certify.structure.certify_structure`, at most 4
+        free parameters with the gain).
 
     Returns
     -------
@@ -66,8 +78,20 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
         raise SpecError("controller: --auto needs the controller as a list of elements with 'gain: auto'")
     f_struct = design.prefilter_structure
     c_budget = time_budget_s * (0.85 if f_struct is not None and f_struct.free else 0.95)
-    cd = design_controller(problem, design, time_budget_s=c_budget, seed=seed, dense=dense, progress=progress,
-                           points=points, tracking_share=tracking_share)
+    if posing is None:
+        posing = "dense" if dense else "design-frequencies"
+    cert = None
+    if search == "certified":
+        from .certify.structure import certify_structure
+
+        cert = certify_structure(problem, design, time_budget_s=c_budget, posing=posing, margin_db=margin_db,
+                                 gain_margin_db=gain_margin_db, tracking_share=tracking_share, points=points,
+                                 progress=progress)
+        cd = cert.require_design()
+    else:
+        cd = design_controller(problem, design, time_budget_s=c_budget, seed=seed, progress=progress,
+                               points=points, tracking_share=tracking_share, posing=posing,
+                               margin_db=gain_margin_db, spec_margin_db=margin_db)
     pf_info, F, f_vals = None, design.prefilter, None
     if design.prefilter_synthesis is not None:
         nn, nd = design.prefilter_synthesis
@@ -89,17 +113,24 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
     elif f_vals is not None:
         data["prefilter"] = f_struct.instantiate(f_vals).to_yaml()
     hf_db = 20 * math.log10(abs(cd.hf_gain))
-    limits = range_limits(cd.structure, cd.free_values)
+    limits = range_limits(cd.structure, cd.free_values, cd.gain)
     info = {"hf_gain": cd.hf_gain, "hf_gain_db": hf_db, "relative_degree": cd.relative_degree,
             "mode": cd.mode, "seed": seed, "evaluations": cd.evaluations, "elapsed_s": round(cd.elapsed_s, 2),
-            "margin_db": cd.margin_db, "controller": str(cd.expression), "prefilter": pf_info,
-            "on_range_limit": limits}
-    info["text"] = (f"automatic design ({cd.mode}, seed {seed}, {cd.evaluations} shapes in {cd.elapsed_s:.1f} s): "
-                    f"C(s) = {round_numbers(str(cd.expression))}; realized high-frequency gain {cd.hf_gain:.6g} "
-                    f"({hf_db:.2f} dB), relative degree {cd.relative_degree}")
-    header = (f"# Designed by `qft design --auto` (seed {seed}, {cd.mode}); realized high-frequency gain "
+            "margin_db": cd.margin_db, "gain_margin_db": cd.margin_db, "weight_margin_db": cd.spec_margin_db,
+            "posing": cd.posing, "search": search, "cut_by_budget": cd.cut_by_budget, "starts": cd.starts,
+            "controller": str(cd.expression), "prefilter": pf_info, "on_range_limit": limits}
+    if cert is not None:
+        info["certified"] = cert.to_dict()
+    posed = (f"posing {cd.posing}, weight margin {cd.spec_margin_db:g} dB, gain margin {cd.margin_db:g} dB"
+             + (", cut by the time budget" if cd.cut_by_budget else ""))
+    info["text"] = (f"automatic design ({cd.mode}, seed {seed}, {cd.evaluations} shapes in {cd.elapsed_s:.1f} s; "
+                    f"{posed}): C(s) = {round_numbers(str(cd.expression))}; realized high-frequency gain "
+                    f"{cd.hf_gain:.6g} ({hf_db:.2f} dB), relative degree {cd.relative_degree}")
+    header = (f"# Designed by `qft design --auto` (seed {seed}, {posed}); realized high-frequency gain "
               f"{cd.hf_gain:.6g} (lim s^{cd.relative_degree} C(s)).\n")
     lines = [info["text"]]
+    if cert is not None:
+        lines.append(cert.text())
     for lim in limits:
         lines.append(f"warning: {lim['key']} = {lim['value']:.6g} ends on the {lim['end']} end of its search range "
                      f"[{lim['lo']:g}, {lim['hi']:g}]: the optimum may lie beyond it (widen the range)")
@@ -154,7 +185,7 @@ def _auto_stack(problem, design: Design, time_budget_s, seed, dense, points, pro
 RANGE_LIMIT_REL = 0.01
 
 
-def range_limits(structure, free_values) -> list[dict]:
+def range_limits(structure, free_values, gain: float | None = None) -> list[dict]:
     """The free parameters that ended on an end of their search range (within 1 % of its log width).
 
     Parameters
@@ -163,6 +194,8 @@ def range_limits(structure, free_values) -> list[dict]:
         The searched structure.
     free_values : sequence of float
         The values found, in ``structure.free`` order.
+    gain : float, optional
+        The solved gain: flagged too when a ``gain: {auto: [lo, hi]}`` ended on an end of its range.
 
     Returns
     -------
@@ -189,4 +222,16 @@ def range_limits(structure, free_values) -> list[dict]:
         if end is not None:
             out.append({"key": f"controller[{i}].{name}", "value": float(v), "lo": free.lo, "hi": free.hi,
                         "end": end})
+    if gain is not None:
+        from .controller import AutoRange
+
+        for i, e in enumerate(structure.elements):
+            r = e.values[0] if e.kind == "gain" else None
+            if isinstance(r, AutoRange):
+                width = math.log(r.hi / r.lo)
+                end = "lower" if math.log(gain / r.lo) <= RANGE_LIMIT_REL * width else \
+                    "upper" if math.log(r.hi / gain) <= RANGE_LIMIT_REL * width else None
+                if end is not None:
+                    out.append({"key": f"controller[{i}].gain", "value": float(gain), "lo": r.lo, "hi": r.hi,
+                                "end": end})
     return out

@@ -128,6 +128,21 @@ class _Problem:
         self.Np = np.array([np.r_[np.zeros(ln - n.size), n] for n, _ in polys])
         self.Dp = np.array([np.r_[np.zeros(ln - d.size), d] for _, d in polys])
 
+    def guide_plants(self, gi):
+        """The plants of group ``gi`` that guide the graded infeasibility: the template hulls' vertices
+        (the nominal first), at most 96 of them (a guide for the search, not a verdict)."""
+        cache = self.__dict__.setdefault("_guide", {})
+        if gi not in cache:
+            spec, omega, P, W, _ = self.groups[gi]
+            if P.shape[0] <= 96:
+                cache[gi] = P
+            else:
+                idx = np.unique(np.concatenate([[0]] + [hull_vertices(P[:, j]) for j in range(omega.size)]))
+                if idx.size > 96:
+                    idx = np.unique(np.r_[0, idx[np.linspace(0, idx.size - 1, 95).astype(int)]])
+                cache[gi] = P[idx]
+        return cache[gi]
+
     def stable(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
         num, den = np.atleast_1d(num), np.atleast_1d(den)
@@ -407,7 +422,8 @@ def _violation_db(pre, shape_expr, ks):
     ks = np.asarray(ks, dtype=float)
     worst = np.full(ks.size, -np.inf)
     where: list = [None] * ks.size
-    for spec, omega, P, W, _ in pre.groups:
+    for gi, (spec, omega, P, W, _) in enumerate(pre.groups):
+        P = pre.guide_plants(gi)
         g = shape.freqresp(omega)
         step = max(1, int(2e6 // max(1, P.size)))          # memory: gains per chunk
         for i0 in range(0, ks.size, step):
@@ -848,18 +864,60 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
     best_val = min(caches[id(pre)].values()) if caches[id(pre)] else None
-    deadline = t0 + time_budget_s
+    found = verify_candidates(problem, design, structure, pre, [clip(x) if free else x for x in candidates],
+                              margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val)
+    if found.cut:
+        cut[0] = True
+    if found.result is not None:
+        x, k, m, expr, realized, report = found.result
+        hf, rd = high_frequency_gain(realized)
+        if progress:
+            progress(1.0)
+        return ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
+                                realized, hf, rd, report, count[0], time.perf_counter() - t0,
+                                _mode_text(posing_name), m, posing_name, spec_margin_db, cut[0], n_starts)
+    x_best = candidates[0] if candidates and (best_val is not None and best_val < 1e3) else \
+        (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
+    elapsed = time.perf_counter() - t0
+    msg = _why(pre, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
+               points, count[0], elapsed, gain_range)
+    if cut[0]:
+        msg += f"; the time budget of {time_budget_s:g} s cut the search short"
+    raise DesignNotFoundError(msg)
+
+
+def _mode_text(posing_name):
+    return "dense" if posing_name == "dense" else \
+        "design frequencies only" if posing_name == "design-frequencies" else posing_name
+
+
+@dataclass(frozen=True)
+class _Verified:
+    result: tuple | None      # (log10 free values, gain, gain margin dB, expression, realized, report)
+    cut: bool                 # the deadline stopped the verification
+
+
+def verify_candidates(problem, design, structure, pre, candidates, margin_db, posing_name, points, deadline,
+                      check_s=0.0, best_val=None) -> _Verified:
+    """The first candidate shape (log10 free values) whose least admissible gain passes the checker.
+
+    Each candidate gets its exact least admissible stabilizing gain at the
+    gain margin, then at margins raised by up to 0.4 dB when a peak slips
+    between grid points; a candidate whose gain is more than 1.5 x the best
+    objective ``best_val`` (log10) is skipped.  Only the first candidate is
+    verified past ``deadline`` (a ``time.perf_counter()`` value, less the
+    ``check_s`` one check is expected to take).
+    """
+    dense = posing_name != "design-frequencies"
+    free = structure.free
     for n_tried, x in enumerate(candidates):
         if n_tried and time.perf_counter() + check_s > deadline:
-            cut[0] = True
-            break                       # the best candidate is always verified; the others only within budget
-        x = clip(x) if free else x
-        shape = shape_of(x) if free else structure.expression((), 1.0)
+            return _Verified(None, True)   # the best candidate is always verified; the others within budget
+        shape = structure.expression(tuple(10 ** np.asarray(x)), 1.0) if free else structure.expression((), 1.0)
         hf_unit = abs(high_frequency_gain(_realize(design.realization, shape))[0])
         for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
             if (n_tried or m != margin_db) and time.perf_counter() + check_s > deadline:
-                cut[0] = True
-                break
+                return _Verified(None, True)
             k = _solve_gain(pre, problem, shape, m)
             if k is None:
                 pieces = admissible_gains(problem, shape, m, _pre=pre)
@@ -876,26 +934,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 report = check_design(problem, ContinuousLoop(realized), points)
                 ok = _acceptable(report, posing_name)
             if ok:
-                hf, rd = high_frequency_gain(realized)
-                if progress:
-                    progress(1.0)
-                return ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr, realized, hf, rd, report,
-                                        count[0], time.perf_counter() - t0,
-                                        "dense" if posing_name == "dense" else
-                                        "design frequencies only" if posing_name == "design-frequencies"
-                                        else posing_name, m, posing_name, spec_margin_db, cut[0], n_starts)
-        else:
-            continue
-        if cut[0] and time.perf_counter() + check_s > deadline:
-            break
-    x_best = candidates[0] if candidates and (best_val is not None and best_val < 1e3) else \
-        (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
-    elapsed = time.perf_counter() - t0
-    msg = _why(pre, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
-               points, count[0], elapsed, gain_range)
-    if cut[0]:
-        msg += f"; the time budget of {time_budget_s:g} s cut the search short"
-    raise DesignNotFoundError(msg)
+                return _Verified((x, k, m, expr, realized, report), False)
+    return _Verified(None, False)
 
 
 def _acceptable(report, posing: str) -> bool:

@@ -1,0 +1,623 @@
+"""Certified automatic design for small structures: interval branch and bound.
+
+Over the box of the structure's parameters (log10 of each free value, and
+of the gain), every sub-box gets
+
+- an **exclusion test**: at each enforced frequency the element responses
+  are enclosed in polar form (a log-magnitude and a phase interval, exact
+  for real zeros and poles, from rectangles in the complex plane for complex
+  pairs, notches and PID terms), so ``L0 = k C(jw) P0(jw)`` lies in
+  ``l in [l0, l1]``, ``psi in [psi0, psi1]``; each plant's spec reads
+  ``f(l, psi) = a l^2 + 2 Re(z e^{j psi}) l + c >= 0`` (the bound
+  coefficients of :mod:`qft.spectypes`, tracking on the ordered pairs of the
+  hull vertices), and ``max f`` over the box is bounded exactly (the
+  cosine's range over the phase interval, then the quadratic's maximum over
+  the magnitude interval).  A negative maximum for one plant at one
+  frequency proves that no point of the box meets that bound: the box holds
+  no design;
+- a **cost lower bound**: ``log10`` of the high-frequency gain is affine in
+  the log-parameters (every element's leading coefficient is a monomial),
+  so its minimum over the box is at a corner.
+
+Boxes are processed best-first (least lower bound); a box whose lower bound
+reaches the incumbent (the cheapest design the global search and the box
+centres found, verified by the full checker) is dropped.  The result is the
+best design, a **certified lower bound** on the high-frequency gain of any
+controller of the structure that meets the posing's bounds (at the enforced
+frequencies, with the weight margin; stability and the gain margin are not
+used in the exclusion, so the bound holds a fortiori), and the gap.  When
+every box is excluded and no design was found, no controller of the
+structure meets the posing's bounds: the only claim of infeasibility qft
+makes.  A plain ``gain: auto`` is searched within
+[:data:`qft.limits.MIN_FREE`, :data:`qft.limits.MAX_FREE`].
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from ..bounds import hull_vertices
+from ..errors import DesignNotFoundError, QFTError
+from ..limits import MAX_FREE, MIN_FREE
+from ..spectypes import SPEC_TABLE
+
+__all__ = ["StructureCertificate", "certify_structure", "MAX_CERTIFIED_PARAMETERS"]
+
+#: Free parameters, the gain included, the branch and bound takes on.
+MAX_CERTIFIED_PARAMETERS = 4
+
+
+@dataclass(frozen=True)
+class StructureCertificate:
+    """The outcome of :func:`certify_structure`.
+
+    Parameters
+    ----------
+    status : str
+        ``optimal`` (the gap closed to ``tolerance``), ``infeasible`` (every
+        box excluded, no design: proved), ``inconclusive`` (the budget ran out
+        first; the gap says how far it got).
+    design : qft.shaping.ControllerDesign or None
+        The best verified design.
+    lower_bound : float
+        Certified lower bound on the realized high-frequency gain of any
+        controller of the structure meeting the posing's bounds (0 when none
+        is known).
+    upper_bound : float or None
+        The design's high-frequency gain.
+    boxes : int
+        Boxes processed.
+    open_boxes : int
+        Boxes left when the search stopped.
+    elapsed_s : float
+        Wall time in s.
+    posing : str
+    weight_margin_db : float
+    gain_box : tuple of float
+        The gain range searched.
+    tolerance : float
+        Relative gap at which the search stops.
+    """
+
+    status: str
+    design: Any
+    lower_bound: float
+    upper_bound: float | None
+    boxes: int
+    open_boxes: int
+    elapsed_s: float
+    posing: str
+    weight_margin_db: float
+    gain_box: tuple
+    tolerance: float
+
+    @property
+    def gap(self) -> float | None:
+        """``upper / lower - 1`` (None without a design; inf with a zero lower bound)."""
+        if self.upper_bound is None:
+            return None
+        return math.inf if self.lower_bound <= 0 else self.upper_bound / self.lower_bound - 1
+
+    def text(self) -> str:
+        """One line: what was proved."""
+        where = (f"posing {self.posing}, weight margin {self.weight_margin_db:g} dB, gain in "
+                 f"[{self.gain_box[0]:g}, {self.gain_box[1]:g}]")
+        head = f"certified search ({self.boxes} boxes in {self.elapsed_s:.1f} s; {where})"
+        if self.status == "infeasible":
+            return (f"{head}: no controller of this structure exists that meets the bounds at the enforced "
+                    "frequencies (every parameter box excluded)")
+        lb = f"certified lower bound on the high-frequency gain {self.lower_bound:.6g}"
+        if self.upper_bound is None:
+            return f"{head}: inconclusive: no design found; {lb}; {self.open_boxes} boxes left"
+        gap = self.gap
+        gap_text = "inf" if gap is None or math.isinf(gap) else f"{100 * gap:.2f} %"
+        if self.status == "optimal":
+            return f"{head}: optimal within {gap_text}: design {self.upper_bound:.6g}, {lb}"
+        return f"{head}: inconclusive: design {self.upper_bound:.6g}, {lb}, gap {gap_text}; " \
+               f"{self.open_boxes} boxes left"
+
+    def to_dict(self) -> dict:
+        """The JSON rendering."""
+        gap = self.gap
+        return {"status": self.status, "lower_bound": self.lower_bound, "upper_bound": self.upper_bound,
+                "gap": None if gap is None or math.isinf(gap) else gap, "boxes": self.boxes,
+                "open_boxes": self.open_boxes, "elapsed_s": round(self.elapsed_s, 2), "posing": self.posing,
+                "weight_margin_db": self.weight_margin_db, "gain_box": list(self.gain_box),
+                "tolerance": self.tolerance, "text": self.text()}
+
+    def require_design(self):
+        """The design, else :class:`qft.errors.DesignNotFoundError` with :meth:`text`."""
+        if self.design is None:
+            raise DesignNotFoundError(self.text())
+        return self.design
+
+
+# ----------------------------------------------------------------- enclosures
+def _rect_polar(re_lo, re_hi, im_lo, im_hi):
+    """log|q| and arg q ranges of ``q`` in a rectangle (arrays); a rectangle holding 0 gives (-inf, .) and +-pi."""
+    cr = np.stack([re_lo, re_hi, re_hi, re_lo])
+    ci = np.stack([im_lo, im_lo, im_hi, im_hi])
+    mag_hi = 0.5 * np.log((cr ** 2 + ci ** 2).max(axis=0))
+    dx = np.maximum(0.0, np.maximum(re_lo, -re_hi))
+    dy = np.maximum(0.0, np.maximum(im_lo, -im_hi))
+    with np.errstate(divide="ignore"):
+        mag_lo = 0.5 * np.log(dx ** 2 + dy ** 2)
+    centre = np.arctan2(0.5 * (im_lo + im_hi), 0.5 * (re_lo + re_hi))
+    rel = np.angle(np.exp(1j * (np.arctan2(ci, cr) - centre)))
+    ph_lo, ph_hi = centre + rel.min(axis=0), centre + rel.max(axis=0)
+    holds0 = (re_lo <= 0) & (re_hi >= 0) & (im_lo <= 0) & (im_hi >= 0)
+    ph_lo = np.where(holds0, -np.inf, ph_lo)
+    ph_hi = np.where(holds0, np.inf, ph_hi)
+    return mag_lo, mag_hi, ph_lo, ph_hi
+
+
+def _quad(u_lo, u_hi, z_lo, z_hi):
+    """Rectangle of ``1 - u^2 + 2 j zeta u`` for ``u``, ``zeta`` in intervals (u, zeta > 0)."""
+    return 1 - u_hi ** 2, 1 - u_lo ** 2, 2 * z_lo * u_lo, 2 * z_hi * u_hi
+
+
+def _element_polar(kind, vals, omega):
+    """(log-magnitude lo, hi, phase lo, hi) of one element over interval field values, at each omega."""
+    one = np.ones_like(omega)
+    if kind == "gain":
+        lo, hi = vals[0]
+        return np.log(lo) * one, np.log(hi) * one, 0 * one, 0 * one
+    if kind in ("integrator", "differentiator"):
+        n = vals[0][0] * (-1 if kind == "integrator" else 1)
+        return n * np.log(omega), n * np.log(omega), n * np.pi / 2 * one, n * np.pi / 2 * one
+    if kind in ("real_zero", "real_pole"):
+        w_lo, w_hi = vals[0]
+        r = _rect_polar(one, one, omega / w_hi, omega / w_lo)
+    elif kind == "lead_lag":
+        z = _element_polar("real_zero", vals[:1], omega)
+        p = _element_polar("real_pole", vals[1:], omega)
+        return z[0] + p[0], z[1] + p[1], z[2] + p[2], z[3] + p[3]
+    elif kind in ("complex_zero", "complex_pole"):
+        (wn_lo, wn_hi), (z_lo, z_hi) = vals
+        r = _rect_polar(*_quad(omega / wn_hi, omega / wn_lo, z_lo * one, z_hi * one))
+    elif kind == "notch":
+        (wn_lo, wn_hi), zz, zp = vals
+        a = _element_polar("complex_zero", [(wn_lo, wn_hi), zz], omega)
+        b = _element_polar("complex_pole", [(wn_lo, wn_hi), zp], omega)
+        return a[0] + b[0], a[1] + b[1], a[2] + b[2], a[3] + b[3]
+    elif kind == "pid":
+        (kp_lo, kp_hi), (ki_lo, ki_hi), (kd_lo, kd_hi) = vals
+        r = _rect_polar(kp_lo * one, kp_hi * one, kd_lo * omega - ki_hi / omega, kd_hi * omega - ki_lo / omega)
+    elif kind == "pidd2":
+        (k2_lo, k2_hi), (k1_lo, k1_hi), (k0_lo, k0_hi), (ki_lo, ki_hi) = vals
+        r = _rect_polar(k0_lo - k2_hi * omega ** 2, k0_hi - k2_lo * omega ** 2,
+                        k1_lo * omega - ki_hi / omega, k1_hi * omega - ki_lo / omega)
+    else:                                                      # pragma: no cover - every kind is above
+        raise QFTError(f"certified search: element {kind!r} has no enclosure")
+    if kind in ("real_pole", "complex_pole"):
+        return -r[1], -r[0], -r[3], -r[2]
+    return r
+
+
+class _Enclosure:
+    """The structure's realized response over a box, in polar form, at fixed frequencies."""
+
+    def __init__(self, structure, realization, omega):
+        self.structure = structure
+        self.omega = omega
+        fixed = 1.0 + 0j
+        if realization is not None:
+            from ..expr import Expression
+
+            fixed = realization.apply(Expression.parse("1")).freqresp(omega)
+        self.fixed_logmag = np.log(np.abs(fixed)) * np.ones_like(omega)
+        self.fixed_phase = np.angle(fixed) * np.ones_like(omega)
+        self.slots = {(i, j): n for n, (i, j, _) in enumerate(structure.free)}
+
+    def polar(self, box_lo, box_hi):
+        """(log-mag lo, hi, phase lo, hi) of the shape at unit gain, ``box`` in log10 of the free values."""
+        m_lo, m_hi = self.fixed_logmag.copy(), self.fixed_logmag.copy()
+        p_lo, p_hi = self.fixed_phase.copy(), self.fixed_phase.copy()
+        for i, e in enumerate(self.structure.elements):
+            if e.kind == "gain" and not isinstance(e.values[0], (int, float)):
+                continue                                        # the auto gain is the k coordinate
+            vals = []
+            for j, v in enumerate(e.values):
+                n = self.slots.get((i, j))
+                vals.append((10 ** box_lo[n], 10 ** box_hi[n]) if n is not None else (float(v), float(v)))
+            if e.kind == "gain" and vals[0][0] < 0:
+                vals = [(-vals[0][1], -vals[0][0])]
+                p_lo, p_hi = p_lo + np.pi, p_hi + np.pi
+            r = _element_polar(e.kind, vals, self.omega)
+            m_lo, m_hi, p_lo, p_hi = m_lo + r[0], m_hi + r[1], p_lo + r[2], p_hi + r[3]
+        return m_lo, m_hi, p_lo, p_hi
+
+
+class _Constraints:
+    """Every plant's (and tracking pair's) bound coefficients ``a, z, c`` at the enforced frequencies."""
+
+    def __init__(self, pre):
+        blocks = []                          # (omega_index into self.omega, a, z, c) per row
+        omega_all = pre.omega_all
+        self.omega = omega_all
+        self.P0 = pre.problem.plant.freqresp(omega_all)[0]
+        for spec, omega, P, W, hulls in pre.groups:
+            idx = np.searchsorted(omega_all, omega)
+            for j in range(omega.size):
+                p, p0, w = P[:, j], P[0, j], float(W[j])
+                r = p / p0
+                if spec.type == "tracking":
+                    v = hulls[j] if hulls is not None else np.arange(p.size)
+                    ri, rk = np.meshgrid(r[v], r[v], indexing="ij")
+                    off = ~np.eye(v.size, dtype=bool)
+                    ri, rk = ri[off], rk[off]
+                    A, B, C, D = ri, ri * rk, rk, ri * rk
+                else:
+                    # the template's hull vertices (and the nominal): a subset of the plants, so every
+                    # exclusion stays sound
+                    keep = np.unique(np.r_[0, hull_vertices(r)])
+                    p, r = p[keep], r[keep]
+                    coeffs = SPEC_TABLE[spec.type].coefficients
+                    assert coeffs is not None
+                    A, B, C, D = (np.broadcast_to(np.asarray(x, dtype=complex), r.shape) for x in coeffs(p, p0, r))
+                a = w ** 2 * np.abs(D) ** 2 - np.abs(B) ** 2
+                z = w ** 2 * np.conj(C) * D - np.conj(A) * B
+                c = w ** 2 * np.abs(C) ** 2 - np.abs(A) ** 2
+                blocks.append((np.full(a.size, idx[j]), a, z, c))
+        if blocks:
+            self.row_omega = np.concatenate([b[0] for b in blocks])
+            self.a = np.concatenate([b[1] for b in blocks])
+            self.z = np.concatenate([b[2] for b in blocks])
+            self.c = np.concatenate([b[3] for b in blocks])
+        else:
+            self.row_omega, self.a, self.z, self.c = (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=complex),
+                                                      np.zeros(0))
+        self.abs_z = np.abs(self.z)
+        self.arg_z = np.angle(self.z)
+        self.logmag_p0 = np.log(np.abs(self.P0))
+        self.phase_p0 = np.angle(self.P0)
+
+    def gain_pieces(self, lm_lo, lm_hi, ph_lo, ph_hi, k_lo, k_hi) -> list[tuple[float, float]]:
+        """The gains ``k`` in ``[k_lo, k_hi]`` not excluded for a box, as ascending pieces (log of k).
+
+        ``lm``: the enclosure of ``log|C P0|`` at unit gain, ``ph`` of its
+        phase, per enforced frequency.  For each row, ``f < 0`` for every
+        phase of the box on an ``l``-set ``F`` (the roots of the quadratic
+        with the cosine at its maximum over the phase interval); ``k`` is
+        excluded by that row where ``k |C P0|`` lies in ``F`` for every
+        magnitude of the box.  Every end is moved outward by a relative
+        1e-9 first, so rounding cannot exclude a feasible gain.
+        """
+        j = self.row_omega
+        t0, t1 = ph_lo[j] + self.arg_z, ph_hi[j] + self.arg_z
+        width = t1 - t0
+        with np.errstate(invalid="ignore"):
+            kk = np.ceil(t0 / (2 * np.pi))
+            has_peak = ~np.isfinite(width) | (width >= 2 * np.pi) | (2 * np.pi * kk <= t1)
+            cmax = np.where(has_peak, 1.0, np.maximum(np.cos(t0), np.cos(t1)))
+        b = 2 * self.abs_z * cmax
+        b = b + 1e-12 * (np.abs(b) + np.abs(self.a) + np.abs(self.c))     # rounding: only less forbidden
+        a, c = self.a, self.c
+        c = c + 1e-12 * (np.abs(self.a) + np.abs(c) + 2 * self.abs_z)
+        lo_l, hi_l = [], []                                # forbidden l-intervals (log l), per row
+        rows = []
+        with np.errstate(all="ignore"):
+            disc = b * b - 4 * a * c
+            sq = np.sqrt(np.maximum(disc, 0.0))
+            q = -0.5 * (b + np.where(b >= 0, sq, -sq))
+            r1, r2 = q / a, np.where(q != 0, c / q, 0.0)
+            rmin, rmax = np.minimum(r1, r2), np.maximum(r1, r2)
+            # a > 0: forbidden between the roots (when real)
+            m = (a > 0) & (disc > 0) & (rmax > 0)
+            rows.append((np.flatnonzero(m), np.maximum(rmin[m], 0.0), rmax[m]))
+            # a < 0: forbidden outside the roots; everywhere without real roots
+            m = (a < 0) & (disc > 0)
+            rows.append((np.flatnonzero(m), np.zeros(int(m.sum())), np.maximum(rmin[m], 0.0)))
+            rows.append((np.flatnonzero(m), np.maximum(rmax[m], 0.0), np.full(int(m.sum()), np.inf)))
+            m = (a < 0) & (disc <= 0)
+            rows.append((np.flatnonzero(m), np.zeros(int(m.sum())), np.full(int(m.sum()), np.inf)))
+            # a = 0: b l + c < 0
+            z0 = a == 0
+            m = z0 & (b > 0)
+            rows.append((np.flatnonzero(m), np.zeros(int(m.sum())), np.maximum(-c[m] / b[m], 0.0)))
+            m = z0 & (b < 0)
+            rows.append((np.flatnonzero(m), np.maximum(-c[m] / b[m], 0.0), np.full(int(m.sum()), np.inf)))
+            m = z0 & (b == 0) & (c < 0)
+            rows.append((np.flatnonzero(m), np.zeros(int(m.sum())), np.full(int(m.sum()), np.inf)))
+            for idx, l0, l1 in rows:
+                if idx.size == 0:
+                    continue
+                keep = l1 > l0
+                idx, l0, l1 = idx[keep], l0[keep], l1[keep]
+                jj = j[idx]
+                # k excluded iff k e^{lm_lo} >= l0 and k e^{lm_hi} <= l1 (log k)
+                klo = np.log(l0 * (1 + 1e-9)) - lm_lo[jj]
+                khi = np.log(l1 * (1 - 1e-9)) - lm_hi[jj]
+                lo_l.append(klo)
+                hi_l.append(khi)
+        if not lo_l:
+            return [(k_lo, k_hi)]
+        lo = np.concatenate(lo_l)
+        hi = np.concatenate(hi_l)
+        keep = hi > lo
+        lo, hi = lo[keep], hi[keep]
+        order = np.argsort(lo)
+        lo, hi = lo[order], hi[order]
+        out = []
+        cur = k_lo
+        run_hi = np.maximum.accumulate(hi) if hi.size else hi
+        # sweep: the complement of the union of open intervals (lo, hi) within [k_lo, k_hi]
+        i = 0
+        n = lo.size
+        while cur <= k_hi:
+            # skip intervals ending before cur
+            while i < n and lo[i] < cur and hi[i] <= cur:
+                i += 1
+            if i < n and lo[i] < cur:           # cur is covered: jump past the covering chain
+                reach = hi[i]
+                while i < n and lo[i] < reach:
+                    reach = max(reach, hi[i])
+                    i += 1
+                cur = reach
+                continue
+            nxt = lo[i] if i < n else math.inf
+            end = min(nxt, k_hi)
+            if end >= cur:
+                out.append((cur, end))
+            if i >= n or nxt > k_hi:
+                break
+            reach = hi[i]
+            while i < n and lo[i] < reach:
+                reach = max(reach, hi[i])
+                i += 1
+            cur = reach
+        _ = run_hi
+        return [(x, y) for x, y in out if y >= x]
+
+
+def _hf_affine(structure, realization, n_free):
+    """``log10 hf = c0 + c . x`` (x: log10 free values, then log10 k); None when not affine."""
+    from ..loop import high_frequency_gain
+
+    lo = np.array([math.log10(f.lo) for _, _, f in structure.free])
+    hi = np.array([math.log10(f.hi) for _, _, f in structure.free])
+
+    def hf(x):
+        e = structure.expression(tuple(10 ** x), 1.0)
+        e = realization.apply(e) if realization is not None else e
+        return math.log10(abs(high_frequency_gain(e)[0]))
+    mid = (lo + hi) / 2
+    c0m = hf(mid)
+    coef = np.zeros(n_free)
+    for n in range(n_free):
+        x = mid.copy()
+        x[n] += 0.5
+        coef[n] = (hf(x) - c0m) / 0.5
+    c0 = c0m - float(coef @ mid)
+    rng = np.random.default_rng(0)
+    for _ in range(3):
+        x = lo + rng.random(n_free) * (hi - lo)
+        if abs(hf(x) - (c0 + coef @ x)) > 1e-6 * max(1.0, abs(hf(x))):
+            return None
+    return c0, coef
+
+
+def certify_structure(problem, design, structure=None, time_budget_s: float = 30.0, posing: str = "design-frequencies",
+                      margin_db: float = 0.0, gain_margin_db: float = 0.0, tracking_share: float | None = None,
+                      points: int = 1000, tolerance: float = 0.01, seed: int = 0, search_share: float = 0.3,
+                      progress: Callable[[float], Any] | None = None,
+                      max_boxes: int = 2_000_000) -> StructureCertificate:
+    """Interval branch and bound over the structure's box: the best design and a certified lower bound.
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+    design : qft.loop.Design
+        Supplies the realization and, by default, the structure.
+    structure : qft.controller.Structure, optional
+        At most :data:`MAX_CERTIFIED_PARAMETERS` parameters with the gain.
+    time_budget_s : float
+        Wall-time budget in s (the global search first takes ``search_share``
+        of it for an incumbent).
+    posing : str
+        Where the bounds are enforced (see :func:`qft.shaping.design_controller`).
+    margin_db, gain_margin_db : float
+        Weight margin (part of the bounds certified) and gain margin (used by
+        the designs only) in dB.
+    tolerance : float
+        Relative gap ``upper/lower - 1`` at which the search stops.
+
+    Returns
+    -------
+    StructureCertificate
+
+    Example
+    -------
+    A static plant ``P = 1`` with ``|1/(1 + L)| <= 0.5``: ``k >= 1`` exactly.
+
+    >>> import numpy as np
+    >>> from qft.controller import Element, Structure
+    >>> from qft.expr import Expression
+    >>> from qft.loop import Design
+    >>> from qft.plant import Plant
+    >>> from qft.spec import Problem, Spec
+    >>> p = Problem("static", Plant.from_parameters(Expression.parse("1"), []), np.array([1.0]),
+    ...             (Spec("output_disturbance", "od", weight=Expression.parse("0.5")),))
+    >>> c = certify_structure(p, Design(controller_structure=Structure((Element("gain", ("auto",)),))))
+    >>> c.status, round(c.upper_bound, 6), c.lower_bound <= c.upper_bound <= 1.01 * c.lower_bound
+    ('optimal', 1.0, True)
+    """
+    from ..loop import high_frequency_gain
+    from ..shaping import (
+        ControllerDesign,
+        _mode_text,
+        _posing_of,
+        _Problem,
+        _realized_rational,
+        _solve_gain,
+        _stabilizing_pieces,
+        admissible_gains,
+        design_controller,
+        verify_candidates,
+    )
+
+    t0 = time.perf_counter()
+    structure = structure or design.controller_structure
+    if structure is None or not structure.auto_gain:
+        raise QFTError("controller: the certified search needs elements with 'gain: auto'")
+    free = structure.free
+    n_par = len(free) + 1
+    if n_par > MAX_CERTIFIED_PARAMETERS:
+        raise QFTError(f"controller: the certified search takes at most {MAX_CERTIFIED_PARAMETERS} parameters "
+                       f"with the gain; this structure has {n_par}")
+    posing_name, dense, dense_tracking, dense_types = _posing_of(posing, True, True)
+    if tracking_share is None:
+        designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
+                                                                and not design.prefilter_structure.is_fixed))
+        tracking_share = 0.8 if designs_prefilter else 1.0
+    pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
+                   spec_margin_db=margin_db, realization=design.realization, dense_types=dense_types)
+    g_lo, g_hi = structure.gain_range
+    g_lo, g_hi = max(g_lo, MIN_FREE), min(g_hi, MAX_FREE)
+    if structure.gain_range != (0.0, math.inf):
+        pre.gain_range = structure.gain_range
+    affine = _hf_affine(structure, design.realization, len(free))
+    if affine is None:
+        raise QFTError("controller: the certified search needs a high-frequency gain that is a monomial of the "
+                       "parameters (every element of the language has one; an expression element has not)")
+    c0, coef = affine
+    coef = np.r_[coef, 1.0]                       # the gain coordinate, log10 k
+    deadline = t0 + time_budget_s
+    # an incumbent from the global search (a share of the budget)
+    best = None
+    best_cost = math.inf
+    if search_share > 0 and free:
+        try:
+            best = design_controller(problem, design, structure, time_budget_s=search_share * time_budget_s,
+                                     seed=seed, margin_db=gain_margin_db, spec_margin_db=margin_db,
+                                     points=points, tracking_share=tracking_share, posing=posing_name)
+            best_cost = math.log10(abs(best.hf_gain))
+        except DesignNotFoundError:
+            best = None
+    if not free and best is None:
+        found = verify_candidates(problem, design, structure, pre, [np.zeros(0)], gain_margin_db, posing_name,
+                                  points, deadline, 0.0, None)
+        if found.result is not None:
+            x, k, m, expr, realized, report = found.result
+            hf, rd = high_frequency_gain(realized)
+            best = ControllerDesign(structure, (), float(k), expr, realized, hf, rd, report, 0,
+                                    time.perf_counter() - t0, _mode_text(posing_name), m, posing_name, margin_db,
+                                    False, 0)
+            best_cost = math.log10(abs(hf))
+    cons = _Constraints(pre)
+    enc = _Enclosure(structure, design.realization, cons.omega)
+    lo0 = np.array([math.log10(f.lo) for _, _, f in free] + [math.log10(g_lo)])
+    hi0 = np.array([math.log10(f.hi) for _, _, f in free] + [math.log10(g_hi)])
+
+    ln10 = math.log(10)
+
+    def lower(blo, bhi):
+        """Least log10 cost over the box (inf: the box holds no design)."""
+        m_lo, m_hi, p_lo, p_hi = enc.polar(blo, bhi)
+        pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
+                                  p_hi + cons.phase_p0, lo0[-1] * ln10, hi0[-1] * ln10)
+        if not pieces:
+            return math.inf
+        return c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi))) + pieces[0][0] / ln10
+
+    # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
+    cand: list = []
+    tried: set = set()
+
+    def try_centre(blo, bhi):
+        x = 0.5 * (blo + bhi)
+        key = tuple(np.round(x, 4))
+        if key in tried or not free:
+            return
+        tried.add(key)
+        shape = structure.expression(tuple(10 ** x), 1.0)
+        k = _solve_gain(pre, problem, shape, gain_margin_db)
+        if k is None:
+            pieces = admissible_gains(problem, shape, gain_margin_db, _pre=pre)
+            k = _stabilizing_pieces(pre, _realized_rational(pre, shape), pieces, gain_margin_db) if pieces else None
+        if k is not None:
+            real = _realized_rational(pre, shape)
+            cand.append((math.log10(k * abs(float(real.num[0] / real.den[0]))), tuple(x)))
+
+    slo, shi = lo0[:-1], hi0[:-1]                       # the shape box; the gain is solved per box
+    lb0 = lower(slo, shi)
+    heap: list = [(lb0, 0, slo, shi)] if math.isfinite(lb0) else []
+    counter = 1
+    boxes = 1
+    width0 = np.maximum(shi - slo, 1e-12)
+    stop_at = deadline - 0.15 * time_budget_s            # the verification's share
+    while heap and boxes < max_boxes:
+        if time.perf_counter() > stop_at:
+            break
+        lb, _, blo, bhi = heap[0]
+        inc = min(best_cost, min((c for c, _ in cand), default=math.inf))
+        if lb >= inc - math.log10(1 + tolerance):
+            break                                        # every open box is within tolerance of a design
+        heapq.heappop(heap)
+        if not free:
+            heap.append((lb, counter, blo, bhi))         # nothing to split: the gain set is exact
+            break
+        if boxes % 16 == 1:
+            try_centre(blo, bhi)
+            if progress:
+                progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
+        if not np.max(bhi - blo) > 1e-9:
+            heapq.heappush(heap, (lb, counter, blo, bhi))   # cannot split further: stays open
+            counter += 1
+            break
+        # split where the children's lower bounds rise most (ties: the widest side, relative to the box)
+        best_split = None
+        for n in np.argsort(-(bhi - blo) / width0)[:2] if len(free) > 1 else [0]:
+            if not bhi[n] - blo[n] > 1e-9:
+                continue
+            mid = 0.5 * (blo[n] + bhi[n])
+            kids = []
+            for a, b in ((blo[n], mid), (mid, bhi[n])):
+                nlo, nhi = blo.copy(), bhi.copy()
+                nlo[n], nhi[n] = a, b
+                boxes += 1
+                kids.append((max(lower(nlo, nhi), lb), nlo, nhi))
+            score = min(k[0] for k in kids)
+            if best_split is None or score > best_split[0]:
+                best_split = (score, kids)
+        for lbn, nlo, nhi in best_split[1] if best_split else []:
+            if math.isfinite(lbn):
+                heapq.heappush(heap, (lbn, counter, nlo, nhi))
+                counter += 1
+    # verify the cheapest box-centre candidates that beat the incumbent
+    cand.sort()
+    better = [np.array(x) for c, x in cand if c < best_cost - 1e-9][:5]
+    if better:
+        found = verify_candidates(problem, design, structure, pre, better, gain_margin_db, posing_name, points,
+                                  deadline, 0.0, None)
+        if found.result is not None:
+            x, k, m, expr, realized, report = found.result
+            hf, rd = high_frequency_gain(realized)
+            if math.log10(abs(hf)) < best_cost:
+                best = ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
+                                        realized, hf, rd, report, boxes, time.perf_counter() - t0,
+                                        _mode_text(posing_name), m, posing_name, margin_db, False, 0)
+                best_cost = math.log10(abs(hf))
+    lb_open = min((h[0] for h in heap), default=math.inf)
+    lb_log = min(lb_open, best_cost)
+    lower_bound = 0.0 if not math.isfinite(lb_log) and not heap and best is None else \
+        (10 ** lb_log if math.isfinite(lb_log) else 0.0)
+    if not heap and best is None:
+        status = "infeasible"
+    elif best is not None and lb_log >= best_cost - math.log10(1 + tolerance) - 1e-12:
+        status = "optimal"
+    else:
+        status = "inconclusive"
+    if status == "infeasible":
+        lower_bound = math.inf
+    return StructureCertificate(status, best, float(lower_bound), None if best is None else float(abs(best.hf_gain)),
+                                boxes,
+                                len(heap), time.perf_counter() - t0, posing_name, margin_db, (g_lo, g_hi), tolerance)
+
