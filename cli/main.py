@@ -427,7 +427,21 @@ def _fraction_callback(bar):
 @click.option("--seed", type=click.IntRange(0, MAX_SEED), default=0, show_default=True,
               help="Seed of the automatic search.")
 @click.option("--design-frequencies-only", "df_only", is_flag=True,
-              help="With --auto: enforce the bounds at the design frequencies only (the dense check may fail).")
+              help="With --auto: the same as --posing design-frequencies.")
+@click.option("--posing", type=click.Choice(["design-frequencies", "stability-dense", "dense"]), default=None,
+              help="With --auto: where the bounds are enforced: at the design frequencies only (the dense check "
+                   "may fail), the stability margin also on the dense grid (QFTbx's 'extended' posing), or every "
+                   "spec densely (the default).")
+@click.option("--margin-db", "margin_db", type=float, default=0.2, show_default=True,
+              callback=_finite("--margin-db", 0.0, 20.0),
+              help="With --auto: the weight margin, dB every weight but tracking is lowered by (0 = none).")
+@click.option("--gain-margin-db", "gain_margin_db", type=float, default=0.05, show_default=True,
+              callback=_finite("--gain-margin-db", 0.0, 20.0),
+              help="With --auto: dB the gain is kept inside its admissible interval (0 = none).")
+@click.option("--search", type=click.Choice(["global", "certified"]), default="global", show_default=True,
+              help="With --auto: the multi-start search, or interval branch and bound (at most 4 free "
+                   "parameters with the gain; the only mode that may prove no controller exists).")
+@click.option("--certified", "certified", is_flag=True, help="With --auto: the same as --search certified.")
 @click.option("--time", "time_check", is_flag=True,
               help="Also validate in the time domain (step envelope, disturbance step) into OUT/time.")
 @click.option("--tracking-share", type=float, default=None, callback=_finite("--tracking-share", 0.0, 1.0, True),
@@ -438,7 +452,7 @@ def _fraction_callback(bar):
 @xlim_option
 @ylim_option
 def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only,
-           time_check, tracking_share, charts, xlim, ylim):
+           posing, margin_db, gain_margin_db, search, certified, time_check, tracking_share, charts, xlim, ylim):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
     With --auto, first find the controller of least high-frequency gain for
@@ -450,6 +464,10 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     from qft.pipeline import run_design, summary
     from qft.plotting import nichols_figures, plot_templates, time_figures
 
+    if df_only and posing not in (None, "design-frequencies"):
+        raise click.UsageError(f"--design-frequencies-only contradicts --posing {posing}")
+    posing = "design-frequencies" if df_only else (posing or "dense")
+    search = "certified" if certified else search
     problem, des = _load(spec, controller, prefilter)
     if not auto:
         des.require_loop()
@@ -459,8 +477,9 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             from qft.autodesign import auto_design
 
             with _progress_bar(1000, "qft design --auto") as bar:
-                auto_result = auto_design(problem, des, time_budget or 30.0, seed, not df_only, points,
-                                          tracking_share, progress=_fraction_callback(bar))
+                auto_result = auto_design(problem, des, time_budget or 30.0, seed, posing != "design-frequencies",
+                                          points, tracking_share, progress=_fraction_callback(bar), posing=posing,
+                                          margin_db=margin_db, gain_margin_db=gain_margin_db, search=search)
             des = auto_result.design
             _say("\n".join(auto_result.lines))
             time_budget = None
