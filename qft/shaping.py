@@ -811,51 +811,66 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
             pass
         report_progress()
         scored.sort()
-        # differential evolution from the best starts (its population: popsize * d shapes)
+        res_x = np.array(scored[0][1]) if scored else (lo_b + hi_b) / 2
+        res_f = scored[0][0] if scored else OVER_BUDGET
         n_pop = max(5, popsize * d)
-        init = np.array([x for _, x in scored[:n_pop]] or [tuple((lo_b + hi_b) / 2)])
-        if init.shape[0] < 5:
-            init = np.r_[init, [lo_b + u * (hi_b - lo_b) for u in sob[:5 - init.shape[0]]]]
-        de_end = time.perf_counter() + 0.55 * max(0.0, left())
-
-        def callback(xk, convergence=0.0):
-            report_progress()
-            if time.perf_counter() > de_end:
-                cut[0] = True
-                return True
-            return False
-
-        res_x, res_f = init[0], scored[0][0] if scored else OVER_BUDGET
-        if left() > 0:
-            res = differential_evolution(safe(evaluate), bounds, seed=seed, maxiter=maxiter, init=init,
-                                         polish=False, tol=1e-7, callback=callback, updating="deferred")
-            if res.fun < res_f:
-                res_x, res_f = res.x, res.fun
-        # local refinement from the best distinct shapes, with continuation on the margins
-        ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
-        seeds, seen = [np.array(res_x)], [tuple(np.round(clip(res_x), 3))]
-        for _, k in ranked:
-            key = tuple(np.round(np.array(k), 3))
-            if all(np.max(np.abs(np.array(key) - np.array(s))) > 0.15 for s in seen):
-                seeds.append(np.array(k))
-                seen.append(key)
-            if len(seeds) >= 4:
-                break
-        for x in seeds:
+        rounds = 3
+        for rnd in range(rounds):
             if left() <= 0:
                 cut[0] = True
                 break
-            try:
-                if evaluate(x) >= 1e3 and relax:
-                    x = minimize(lambda z: evaluate(z, pre_relaxed), x, method="Nelder-Mead", bounds=bounds,
-                                 options={"maxfev": 200, "xatol": 1e-4, "fatol": 1e-6}).x
-                loc = minimize(evaluate, x, method="Nelder-Mead", bounds=bounds,
-                               options={"maxfev": 300, "xatol": 1e-5, "fatol": 1e-7})
-                if loc.fun < res_f:
-                    res_x, res_f = clip(loc.x), loc.fun
-            except _BudgetSpentError:
-                break
-            report_progress()
+            # differential evolution from the best distinct shapes so far (population popsize * d),
+            # the rest of the population fresh Sobol points; a new seed per round
+            ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
+            pool: list = []
+            for _, k in ranked:
+                if all(np.max(np.abs(np.array(k) - q)) > 0.05 for q in pool):
+                    pool.append(np.array(k))
+                if len(pool) >= n_pop // 2 if rnd else len(pool) >= n_pop:
+                    break
+            fresh = qmc.Sobol(d, scramble=True, seed=seed + 1000 * (rnd + 1)).random(
+                1 << max(3, math.ceil(math.log2(max(1, n_pop - len(pool))))))
+            pool += [lo_b + u * (hi_b - lo_b) for u in fresh[:max(0, n_pop - len(pool))]]
+            init = np.array(pool[:n_pop])
+            if init.shape[0] < 5:
+                init = np.r_[init, [lo_b + u * (hi_b - lo_b) for u in sob[:5 - init.shape[0]]]]
+            de_end = time.perf_counter() + 0.6 * max(0.0, left()) / (rounds - rnd)
+
+            def callback(xk, convergence=0.0, de_end=de_end):
+                report_progress()
+                if time.perf_counter() > de_end:
+                    cut[0] = True
+                    return True
+                return False
+
+            res = differential_evolution(safe(evaluate), bounds, seed=seed + rnd, maxiter=maxiter, init=init,
+                                         polish=False, tol=1e-7, callback=callback, updating="deferred")
+            if res.fun < res_f:
+                res_x, res_f = clip(res.x), res.fun
+            # local refinement from the best distinct shapes, with continuation on the margins
+            ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
+            seeds, seen = [np.array(res_x)], [np.round(clip(res_x), 3)]
+            for _, k in ranked:
+                if all(np.max(np.abs(np.array(k) - q)) > 0.15 for q in seen):
+                    seeds.append(np.array(k))
+                    seen.append(np.array(k))
+                if len(seeds) >= 5:
+                    break
+            for x in seeds:
+                if left() <= 0:
+                    cut[0] = True
+                    break
+                try:
+                    if evaluate(x) >= 1e3 and relax:
+                        x = minimize(lambda z: evaluate(z, pre_relaxed), x, method="Nelder-Mead", bounds=bounds,
+                                     options={"maxfev": 200, "xatol": 1e-4, "fatol": 1e-6}).x
+                    loc = minimize(evaluate, x, method="Nelder-Mead", bounds=bounds,
+                                   options={"maxfev": 300, "xatol": 1e-5, "fatol": 1e-7})
+                    if loc.fun < res_f:
+                        res_x, res_f = clip(loc.x), loc.fun
+                except _BudgetSpentError:
+                    break
+                report_progress()
         ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
         # the best shape first, then the next best distinct ones (near the optimum the
         # admissible gain piece can be too narrow to survive a larger margin)
