@@ -132,8 +132,8 @@ def _design_frequency_check(name):
     assert all(s.bounds_passed for s in report.specs), [s.label for s in report.specs if not s.bounds_passed]
     assert report.smallest_design_margin_db >= -1e-9
     assert report.stability.passed and not report.stability.unstable_plants
-    k, _ = report.hf_gain, report.relative_degree
-    assert k == pytest.approx(RESULTS[name]["qftbx_gain"], rel=1e-9)
+    # qft's high-frequency gain lim s^r C(s) is QFTbx's k: the quantity the benchmark compares
+    assert report.hf_gain == pytest.approx(RESULTS[name]["qftbx_gain"], rel=1e-9)
 
 
 @pytest.mark.parametrize("name", FAST_CHECK)
