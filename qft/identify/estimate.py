@@ -14,9 +14,12 @@ estimate uses only cross spectra with ``r``, which is uncorrelated with the nois
 reported for both legs, ``gamma^2_ry`` and ``gamma^2_ru``; a point is trusted when the
 smaller one reaches the threshold.
 
-Welch settings (the rule, :func:`welch_settings`): a Hann window, overlap >= 50 % spread so
-that the segments reach the end of the record (:func:`tiling_overlap`: a chirp's top
-frequencies are at its end, and scipy drops the samples after the last whole segment); the
+Welch settings (the rule, :func:`welch_settings`): a Hann window, linear detrend per segment
+(a slow loop drifts); the record is extended by half a segment of its end values at both
+ends, so that every sample is at the centre of some window (a chirp's lowest frequencies are
+at its start, where an unextended record's first window has no weight: 10 deg of phase error
+at the low edge, measured), and the overlap (>= 50 %) is spread so that the segments reach
+the end (:func:`tiling_overlap`: scipy drops the samples after the last whole segment); the
 segment holds at least :data:`PERIODS_AT_LOW_EDGE` periods of the band's low edge (so that
 the lowest kept frequency is at least that many bins above DC, clear of the Hann main
 lobe of +-2 bins), rounded up to a power of two, but at most half the record (at least
@@ -452,7 +455,8 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
     points_per_decade : float
         Output points per decade when smoothing (default :data:`POINTS_PER_DECADE`).
     signals : dict, optional
-        Names of ``r``, ``u``, ``y`` in the source (for the summary).
+        Names of ``r``, ``u`` and of the ``rate`` and ``angle`` signals in the source (for the
+        summary; ``y`` is the measured one's).
 
     Returns
     -------
@@ -468,7 +472,7 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
     -------
     >>> from scipy import signal
     >>> fs = 200.0; t = np.arange(0, 60, 1 / fs)
-    >>> r = signal.chirp(t, 0.2, 60, 10, method="logarithmic")
+    >>> r = signal.chirp(t, 0.2, 60, 10, method="logarithmic") * signal.windows.tukey(t.size, 0.05)
     >>> y = signal.lfilter([0.1], [1, -0.9], r)                   # u = r, a first-order lag
     >>> est = estimate_frf(ChirpRecord(t, r, r, rate_rad_s=y), output="rate", hold_s=0, band_rad_s=(2, 50))
     >>> z = np.exp(1j * est.omega_rad_s / fs)
@@ -528,8 +532,14 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
         raise SpecError(f"hold_s: expected a finite number >= 0, got {hold_s!r}")
     if not (0 <= smoothing < 0.5):
         raise SpecError(f"smoothing: expected 0 <= smoothing < 0.5, got {smoothing!r}")
-    r, u = record.injection, record.actuator
-    kw = dict(fs=fs, window="hann", nperseg=nper, noverlap=nover, detrend="constant")
+    # half a segment of each end value before and after the record: every sample is then at the
+    # centre of some Hann window (a chirp's lowest frequencies are at its start, where the first
+    # window of an unpadded record has no weight); the overlap tiles the padded record
+    pad = nper // 2
+    r, u, y = (np.pad(v, pad, mode="edge") for v in (record.injection, record.actuator, y))
+    n_padded = r.size
+    nover = tiling_overlap(n_padded, nper)
+    kw = dict(fs=fs, window="hann", nperseg=nper, noverlap=nover, detrend="linear")   # drifts of a slow loop
     f, s_ry = sps.csd(r, y, **kw)
     _, s_ru = sps.csd(r, u, **kw)
     _, s_uy = sps.csd(u, y, **kw)
@@ -561,13 +571,16 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
         gd = Suy / Suu
         c_ry = np.nan_to_num(np.abs(Sry) ** 2 / (Srr * Syy))
         c_ru = np.nan_to_num(np.abs(Sru) ** 2 / (Srr * Suu))
-    n_seg = 1 + (n - nper) // max(nper - nover, 1)
+    n_seg = 1 + (n_padded - nper) // max(nper - nover, 1)
     if smoothing:
         rule += (f"; spectra summed over +-{100 * smoothing:g} % in frequency around {points_per_decade:g} points "
                  "per decade (at least one bin each)")
     settings = WelchSettings(fs, nper, nover, "hann", n_seg, 2 * np.pi * fs / nper, rule, smoothing,
                              points_per_decade)
     names = {"r": "injection", "u": "actuator", "y": "rate_rad_s" if measured == "rate" else "angle_rad"}
-    names.update(signals or {})
+    sig = dict(signals or {})
+    if measured in sig:
+        names["y"] = sig[measured]
+    names.update({k: v for k, v in sig.items() if k not in MEASURED})
     return FrequencyResponseEstimate(w, g, np.minimum(c_ry, c_ru), c_ry, c_ru, gd, (float(lo), float(hi)), source,
                                      measured, output, names, record.actuator_unit, hold, settings, tuple(notes))
