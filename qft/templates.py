@@ -31,6 +31,9 @@ class TemplateSet:
         Parameter values of each plant, shape ``(n_plants, n_parameters)``.
     nominal_index : int
         Row of the nominal plant (default 0).
+    labels : tuple of str, optional
+        Names of the rows for a family with explicit members (measured FRD
+        files, listed systems); ``templates.csv`` then has a ``member`` column.
 
     Example
     -------
@@ -46,6 +49,7 @@ class TemplateSet:
     parameter_names: tuple
     parameter_values: np.ndarray
     nominal_index: int = 0
+    labels: tuple[str, ...] | None = None
 
     @property
     def nominal(self) -> np.ndarray:
@@ -101,7 +105,8 @@ class TemplateSet:
         Returns
         -------
         header : list of str
-            ``["omega", <parameter names>, "is_nominal", "mag_db", "phase_deg"]``.
+            ``["omega", <parameter names>, "is_nominal", "mag_db", "phase_deg"]``
+            (``member`` after the parameter names when :attr:`labels` is given).
         rows : list of list
             One row per (frequency, plant), frequency major: omega in rad/s,
             the parameter values, 1 for the nominal else 0, the magnitude in
@@ -118,10 +123,14 @@ class TemplateSet:
         """
         mag, ph = self.mag_db, self.phase_deg
         rows = []
+        labels = self.labels
+        tag = (lambda i: [labels[i]]) if labels is not None else (lambda i: [])
         for j, w in enumerate(self.omega):
             for i in range(self.values.shape[0]):
-                rows.append([w, *self.parameter_values[i], int(i == self.nominal_index), mag[i, j], ph[i, j]])
-        header = ["omega", *self.parameter_names, "is_nominal", "mag_db", "phase_deg"]
+                rows.append([w, *self.parameter_values[i], *tag(i), int(i == self.nominal_index), mag[i, j],
+                             ph[i, j]])
+        header = ["omega", *self.parameter_names, *(["member"] if self.labels is not None else []),
+                  "is_nominal", "mag_db", "phase_deg"]
         return header, rows
 
 
@@ -129,7 +138,10 @@ def compute_templates(problem: Problem, omega: np.ndarray | None = None) -> Temp
     """Templates of ``problem``'s plant set at ``omega`` (default: design frequencies).
 
     One vectorized evaluation: parameters ``(n_plants, 1)`` broadcast against
-    frequencies ``(n_freqs,)``.
+    frequencies ``(n_freqs,)``; explicit members each by their own model, measured
+    members (FRD) by interpolation in log omega of dB and unwrapped phase
+    (:mod:`qft.frd`; a frequency outside a measured band raises
+    :class:`qft.frd.FrdBandError`).
 
     Parameters
     ----------
@@ -152,5 +164,6 @@ def compute_templates(problem: Problem, omega: np.ndarray | None = None) -> Temp
     """
     omega = problem.frequencies if omega is None else np.asarray(omega, dtype=float)
     plant = problem.plant
+    labels = tuple(plant.label_of(i) for i in range(plant.n_plants)) if plant.members else None
     return TemplateSet(readonly(omega), readonly(plant.freqresp(omega)),
-                       plant.names, plant.values, 0)
+                       plant.names, plant.values, 0, labels)
