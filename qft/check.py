@@ -647,6 +647,10 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
         warnings.append(unstable_prefilter)
     grid = dense_grid(problem, points, decades)
     dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
+    if mprob is None:             # measured members only: their own frequencies are the grid
+        dense = DenseGrid(int(sum(m.n_points for m in notes)), float(min(m.omega_min for m in notes)),
+                          float(max(m.omega_max for m in notes)), "none: each measured member at its measured "
+                          "frequencies")
     passed = (all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
               and not unstable_prefilter)
     hf, rd = loop.hf_gain()
@@ -658,9 +662,9 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
         undecided = [label for label, c in certs.items() if not c.certified]
         note = f"; {how}" + (f" (not certified: {', '.join(undecided)})" if undecided else "")
         frequency = (f"dense log grid of {dense.points} points refined at the peaks; tracking on its band"
-                     + (note if certs else f"; {how}"))
+                     + (note if certs else f"; {how}")) if mprob is not None else ""
         if measured:
-            frequency += ("; measured members (FRD) at their measured frequencies only: "
+            frequency += (("; " if frequency else "") + "measured members (FRD) at their measured frequencies only: "
                           + ", ".join(f"{m.name} {m.omega_min:g} to {m.omega_max:g} rad/s ({m.n_points} points)"
                                       for m in notes))
         evidence = Evidence(frequency, dense.omega_min, dense.omega_max, False, tail,

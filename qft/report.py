@@ -439,8 +439,12 @@ class Report:
         out += self.guidance_lines()
         out.append("")
         d = self.dense
-        out.append(f"2. every plant on a dense grid ({d.points} points, {d.omega_min:g} to "
-                   f"{d.omega_max:g} rad/s, refined at peaks)")
+        if d.refined.startswith("none: each measured member"):
+            out.append(f"2. every measured member at its measured frequencies ({d.points} points, {d.omega_min:g} "
+                       f"to {d.omega_max:g} rad/s)")
+        else:
+            out.append(f"2. every plant on a dense grid ({d.points} points, {d.omega_min:g} to "
+                       f"{d.omega_max:g} rad/s, refined at peaks)")
         for s in self.specs:
             w = s.worst
             where = w.where

@@ -101,6 +101,8 @@ def test_mixed_family_keeps_the_parametric_nominal(tmp_path):
     t = qft.compute_templates(mixed)
     assert np.array_equal(t.values[:n], qft.compute_templates(problem).values)
     assert np.isnan(t.parameter_values[n:]).all()
+    header, rows = t.table()
+    assert header[:4] == ["omega", "Iyy", "km", "member"] and rows[n][3] == names[0]
     # without an expression the nominal is the first file, or `nominal:`
     only = qft.load_spec(_spec(tmp_path, {"frd": names, "nominal": names[1]}, name="n.yaml"))
     assert only.plant.label_of(0) == names[1]
