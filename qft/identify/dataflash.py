@@ -87,14 +87,17 @@ def _messages(path, types):
     except Exception as exc:   # noqa: BLE001 - pymavlink raises bare exceptions on a damaged file
         raise SpecError(f"{name}: not a readable DataFlash log ({type(exc).__name__}: {exc})") from None
     out: dict[str, list] = {t: [] for t in types}
-    while True:
-        try:
-            m = log.recv_match(type=list(types))
-        except Exception as exc:   # noqa: BLE001
-            raise SpecError(f"{name}: damaged DataFlash log ({type(exc).__name__}: {exc})") from None
-        if m is None:
-            break
-        out[m.get_type()].append(m)
+    try:
+        while True:
+            try:
+                m = log.recv_match(type=list(types))
+            except Exception as exc:   # noqa: BLE001
+                raise SpecError(f"{name}: damaged DataFlash log ({type(exc).__name__}: {exc})") from None
+            if m is None:
+                break
+            out[m.get_type()].append(m)
+    finally:
+        log.close()
     return out
 
 
