@@ -294,7 +294,7 @@ class Plant:
             plist = tuple(Parameter(n, float(v[0]), float(v.min()), float(v.max()), int(np.unique(v).size))
                           for n, v in params)
         else:
-            base = cls.from_parameters(NO_GRID, parameters)
+            base = cls.from_parameters(Expression.parse("1"), parameters)     # the grid rows only
             values, plist = np.asarray(base.values), base.parameters
         names = [p.name for p in plist]
         members = []
