@@ -564,7 +564,7 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
 
 @cli.command()
 @spec_argument
-@click.option("--scenario", type=click.Choice(["step", "disturbance", "square"]), required=True)
+@click.option("--scenario", type=click.Choice(["step", "disturbance", "square", "chirp"]), required=True)
 @out_option
 @click.option("--attitude", type=click.Choice(["qft", "ardupilot", "px4"]), default="qft", show_default=True,
               help="Attitude controller: the design (its exported filters, or a stack design's firmware loop), or the "
@@ -597,6 +597,9 @@ def simulate(spec, scenario, out, attitude, position):
 from .shape import shape as _shape  # noqa: E402 - qft shape lives in cli/shape.py (Bokeh imported when run)
 
 cli.add_command(_shape)
+from .identify import identify as _identify  # noqa: E402 - qft identify lives in cli/identify.py
+
+cli.add_command(_identify)
 
 
 def _exit_code(exc: BaseException, debug: bool = False) -> int:
