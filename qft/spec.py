@@ -12,6 +12,7 @@ import hashlib
 import math
 import re
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,11 +27,14 @@ from .spectypes import SPEC_TYPES
 from .vehicle import FRAMES, Vehicle
 from .yamlsafe import load_yaml, read_text_capped, short
 
+if TYPE_CHECKING:
+    from .implementation import Implementation
+
 __all__ = ["Spec", "Problem", "load", "load_spec", "parse", "parse_spec", "SPEC_TYPES", "implied_margins"]
 
 SPEC_VERSION = 1
 _TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description",
-             "realization", "vehicle", "stack"}
+             "realization", "vehicle", "stack", "implementation"}
 _REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
 _VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax"}
 _PLANT_KEYS = {"expression", "parameters", "frd", "frd_unstable_poles", "nominal"}
@@ -92,6 +96,10 @@ class Problem:
     sha256: str | None = None
     raw: dict | None = field(default=None, repr=False, compare=False)
     vehicle: Vehicle | None = None
+    #: how the processor runs the loop (``implementation:``); then this problem is the w-plane
+    #: problem of :mod:`qft.implementation` and ``continuous`` the problem as written, in ``s``
+    implementation: Implementation | None = None
+    continuous: Problem | None = field(default=None, repr=False, compare=False)
 
     def spec(self, label):
         for s in self.specs:
@@ -568,6 +576,15 @@ def parse(data, source=None, text=None):
             for msg in exc.problems:
                 col.problems.append(msg)
 
+    implementation = None
+    if "implementation" in data:
+        from .implementation import parse_implementation
+
+        implementation = parse_implementation(data["implementation"], col)
+        if stack is not None:
+            col.add("implementation", "give either implementation: (a continuous design run at a loop rate) or "
+                                      "stack: (the flight stack's own cascade, which models its rates itself)")
+
     if plant is not None:
         _check_plant(plant, freqs, col)
 
@@ -576,6 +593,10 @@ def parse(data, source=None, text=None):
     sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
     assert plant is not None          # every way to lose it added a problem
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
+    if implementation is not None:
+        from .implementation import w_problem
+
+        problem = w_problem(problem, implementation)
     return problem, Design(controller, prefilter, realization, c_struct, f_struct, f_synth, stack)
 
 
