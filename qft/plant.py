@@ -154,7 +154,8 @@ class Plant:
     def __post_init__(self):
         if len(self.members) > self.values.shape[0]:
             raise ValueError(f"{len(self.members)} explicit members but only {self.values.shape[0]} rows of values")
-        if self.expression is NO_GRID and len(self.members) < self.values.shape[0]:
+        if (self.expression is NO_GRID and len(self.members) < self.values.shape[0]) or \
+                (self.values.size and np.isnan(self.values[:self.values.shape[0] - len(self.members)]).any()):
             # a copy that kept the rows but lost the members (Plant(p.expression, p.parameters, p.values))
             raise SpecError("this plant family is a list of explicit members (measured FRD or python-control "
                             "systems); this command copies the family without them and cannot use it")
