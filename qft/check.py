@@ -8,6 +8,12 @@ Three independent checks:
    peaks, for every spec;
 3. closed-loop stability of every plant of the set (roots of
    ``num(C P) + den(C P)``; a dead time is replaced by a Pade approximant).
+
+Measured members (FRD, :mod:`qft.frd`) enter (1) by interpolation at the
+design frequencies, (2) at their own measured frequencies only (no refinement,
+no extrapolation), (3) by a Nyquist count on their data when their open-loop
+right-half-plane pole count is stated (:func:`qft.frd.nyquist_on_data`), else
+"assumed, not checked"; the report's ``measured`` notes say so.
 """
 
 from __future__ import annotations
