@@ -14,6 +14,18 @@ problem only, with the 30 s and the 10 s budget)
    and a structure with a complex zero pair.
 Each run states its mode, seed, evaluations and whether the full checker
 passes the result.
+
+3. ``--literature [NAME ...] [--budget S] [--certify]``: QFTbx's literature set
+   (``problems()`` of ``benchmarks/bench_literature.py``), each problem in QFTbx's
+   posing (the bounds at the spec's design frequencies, no weight or gain margin)
+   and in qft's dense posing (default margins), printing QFTbx's gain, qft's gain
+   and their ratio (target <= 1.02), whether the dense design passes the full
+   checker, and the time (target <= 60 s per problem).  ``--certify`` runs the
+   certified branch and bound (``qft.certify.structure``) where the structure has
+   at most 4 parameters and the global search missed a target, and prints its
+   lower bound and gap (or its proof of infeasibility).  ``--structure`` adds a
+   richer structure (a complex zero pair in place of two real zeros, or an extra
+   lead) on the same posing and reports whether it lowers the gain.
 """
 
 from __future__ import annotations
@@ -52,7 +64,86 @@ def run(label, loaded, **kw):
     return d, elapsed
 
 
+def literature(argv):
+    """The literature set in QFTbx's posing and the dense posing (see the module docstring)."""
+    import argparse
+    import math
+
+    from qft.autodesign import auto_design
+    from qft.errors import DesignNotFoundError, QFTError
+
+    sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+    try:
+        from bench_literature import problems
+    except ImportError:
+        print("benchmarks/bench_literature.py is missing: no literature problems")
+        return 0
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--literature", nargs="*", default=[])
+    ap.add_argument("--budget", type=float, default=25.0, help="s per posing")
+    ap.add_argument("--certify", action="store_true")
+    ap.add_argument("--certify-budget", type=float, default=30.0)
+    ap.add_argument("--structure", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    chosen = [p for p in problems() if not args.literature or p.name in args.literature]
+    print(f"load: {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} {os.getloadavg()[2]:.2f}; budget {args.budget:g} s "
+          "per posing")
+    print("| problem | QFTbx gain | qft gain (QFTbx posing) | ratio | time s | dense | dense gain | time s | note |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for p in chosen:
+        problem, design = qft.load(str(p.spec))
+        row = [p.name, f"{p.qftbx_gain:.6g}"]
+        notes = []
+        t = time.perf_counter()
+        gain_qp = None
+        try:
+            ad = auto_design(problem, design, time_budget_s=args.budget, seed=args.seed, posing="design-frequencies",
+                             margin_db=0.0, gain_margin_db=0.0)
+            gain_qp = ad.info["hf_gain"]
+            row += [f"{gain_qp:.6g}", f"{gain_qp / p.qftbx_gain:.3f}"]
+            if ad.info.get("cut_by_budget"):
+                notes.append("QFTbx posing cut by budget")
+        except (DesignNotFoundError, QFTError) as exc:
+            row += ["none", "-"]
+            notes.append(f"QFTbx posing: {str(exc)[:160]}")
+        row.append(f"{time.perf_counter() - t:.1f}")
+        t = time.perf_counter()
+        gain_d = None
+        try:
+            ad = auto_design(problem, design, time_budget_s=args.budget, seed=args.seed, posing="dense")
+            gain_d = ad.info["hf_gain"]
+            rep = qft.check_design(problem, ad.design)
+            row += ["PASS" if rep.passed else "FAIL", f"{gain_d:.6g}"]
+        except (DesignNotFoundError, QFTError) as exc:
+            row += ["FAIL", "none"]
+            notes.append(f"dense: {str(exc)[:160]}")
+        row.append(f"{time.perf_counter() - t:.1f}")
+        missed = gain_qp is None or gain_qp > 1.02 * p.qftbx_gain or gain_d is None
+        structure = design.controller_structure
+        if args.certify and missed and structure is not None and len(structure.free) + 1 <= 4:
+            from qft.certify.structure import certify_structure
+
+            for posing, m, gm, miss in (("design-frequencies", 0.0, 0.0, gain_qp is None or
+                                         gain_qp > 1.02 * p.qftbx_gain), ("dense", 0.2, 0.05, gain_d is None)):
+                if not miss:
+                    continue
+                try:
+                    c = certify_structure(problem, design, time_budget_s=args.certify_budget, posing=posing,
+                                          margin_db=m, gain_margin_db=gm, seed=args.seed)
+                    notes.append(f"certified {posing}: {c.status}, lower bound {c.lower_bound:.6g}"
+                                 + ("" if c.upper_bound is None else f", design {c.upper_bound:.6g}"))
+                except QFTError as exc:
+                    notes.append(f"certified {posing}: {exc}")
+        row.append("; ".join(notes).replace("|", "/"))
+        print("| " + " | ".join(row) + " |", flush=True)
+        _ = math
+    return 0
+
+
 def main():
+    if "--literature" in sys.argv:
+        return literature(sys.argv[1:])
     pitch = qft.load(os.path.join(ROOT, "specs", "pitch_search.yaml"))
     d, el = run("pitch, PIDD^2 + roll-off at 300 rad/s", pitch, time_budget_s=30.0, seed=1)
     wf = pitch[1].realization.wf_rad_s

@@ -318,7 +318,7 @@ class ControllerDesign:
         The time budget stopped the search before it converged (the result
         may then differ from run to run).
     starts : int
-        Starting shapes evaluated (classical constructions and Sobol points).
+        Starting shapes evaluated (classical constructions and low-discrepancy points).
     """
 
     structure: Structure
@@ -593,6 +593,19 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     return list(uniq.values())
 
 
+def _low_discrepancy(d, n, seed):
+    """``n`` points of ``[0, 1)^d``: the R_d (generalized golden ratio) sequence with a seeded random shift.
+
+    Used instead of scipy's Sobol generator, whose module (scipy.stats) takes seconds to import.
+    """
+    phi = 2.0
+    for _ in range(40):
+        phi = (1 + phi) ** (1 / (d + 1))
+    alpha = (1 / phi) ** np.arange(1, d + 1)
+    shift = np.random.default_rng(seed).random(d)
+    return (shift[None, :] + np.arange(1, n + 1)[:, None] * alpha[None, :]) % 1.0
+
+
 def design_controller(problem: Problem, design: Design, structure: Structure | None = None, time_budget_s: float = 30.0,
                       seed: int = 0, margin_db: float = 0.05, dense: bool = True,
                       dense_tracking: bool = True, spec_margin_db: float = 0.2,
@@ -611,7 +624,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     stability test fails); a shape with none is graded by
     :func:`infeasibility_db` (the dB by which its best gain misses the
     enforced bounds), never a flat penalty.  Starting shapes are classical
-    constructions (:func:`classical_starts`) and Sobol points; differential
+    constructions (:func:`classical_starts`) and low-discrepancy points; differential
     evolution starts from the best of them; then Nelder-Mead on the
     log-parameters refines the best distinct shapes, with continuation
     (margins relaxed to 0 until the shape is feasible, then the asked
@@ -637,7 +650,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     time_budget_s : float
         Time budget in s for search and verification.
     seed : int
-        Seed of the Sobol starts and the differential evolution.
+        Seed of the low-discrepancy starts and the differential evolution.
     margin_db : float
         Gain margin in dB kept inside the admissible piece (raised by up to
         0.4 dB when the full check fails).
@@ -694,7 +707,6 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     (1.0, [{'gain': 1.0}], True)
     """
     from scipy.optimize import differential_evolution, minimize
-    from scipy.stats import qmc
 
     structure = structure or design.controller_structure
     if structure is None or not structure.auto_gain:
@@ -728,17 +740,11 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     caches: dict[int, dict] = {id(pre): {}, id(pre_relaxed): {}}
     best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
 
-    # the verification's share of the budget: one timed check of a representative shape
-    def timed_check_s():
-        mid = structure.expression(tuple(10 ** ((lo_b + hi_b) / 2)), 1.0) if free else structure.expression((), 1.0)
-        t = time.perf_counter()
-        try:
-            check_design(problem, ContinuousLoop(_realize(design.realization, mid)), points)
-        except QFTError:
-            pass
-        return time.perf_counter() - t
-    check_s = timed_check_s()
-    reserve_s = min(0.5 * time_budget_s, 2.5 * check_s + 0.05)
+    # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
+    # the explanation's check when nothing passes); later candidates are verified only while a check
+    # as long as the first one still fits
+    reserve_s = 0.2 * time_budget_s
+    check_s = 0.0
     search_end = t0 + time_budget_s - reserve_s
 
     def clip(x):
@@ -800,7 +806,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         d = len(free)
         starts = classical_starts(structure, problem.frequencies)
         n_sobol = max(16, 8 * d)
-        sob = qmc.Sobol(d, scramble=True, seed=seed).random(1 << max(4, math.ceil(math.log2(n_sobol))))
+        sob = _low_discrepancy(d, 1 << max(4, math.ceil(math.log2(n_sobol))), seed)
         starts += [lo_b + u * (hi_b - lo_b) for u in sob]
         scored = []
         try:
@@ -820,7 +826,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 cut[0] = True
                 break
             # differential evolution from the best distinct shapes so far (population popsize * d),
-            # the rest of the population fresh Sobol points; a new seed per round
+            # the rest of the population fresh low-discrepancy points; a new seed per round
             ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
             pool: list = []
             for _, k in ranked:
@@ -828,8 +834,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                     pool.append(np.array(k))
                 if len(pool) >= n_pop // 2 if rnd else len(pool) >= n_pop:
                     break
-            fresh = qmc.Sobol(d, scramble=True, seed=seed + 1000 * (rnd + 1)).random(
-                1 << max(3, math.ceil(math.log2(max(1, n_pop - len(pool))))))
+            fresh = _low_discrepancy(d, max(1, n_pop - len(pool)), seed + 1000 * (rnd + 1))
             pool += [lo_b + u * (hi_b - lo_b) for u in fresh[:max(0, n_pop - len(pool))]]
             init = np.array(pool[:n_pop])
             if init.shape[0] < 5:
@@ -844,7 +849,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 return False
 
             res = differential_evolution(safe(evaluate), bounds, seed=seed + rnd, maxiter=maxiter, init=init,
-                                         polish=False, tol=1e-7, callback=callback, updating="deferred")
+                                         polish=False, tol=1e-4, atol=1e-6, callback=callback, updating="deferred")
+            if rnd and not res.fun < res_f - 1e-6:
+                break                  # a fresh round found nothing better: converged
             if res.fun < res_f:
                 res_x, res_f = clip(res.x), res.fun
             # local refinement from the best distinct shapes, with continuation on the margins
@@ -921,7 +928,8 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
     between grid points; a candidate whose gain is more than 1.5 x the best
     objective ``best_val`` (log10) is skipped.  Only the first candidate is
     verified past ``deadline`` (a ``time.perf_counter()`` value, less the
-    ``check_s`` one check is expected to take).
+    ``check_s`` one check is expected to take, raised to the longest check
+    seen).
     """
     dense = posing_name != "design-frequencies"
     free = structure.free
@@ -943,6 +951,7 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
             expr = structure.expression(tuple(10 ** np.asarray(x)), k)
             realized = _realize(design.realization, expr)
             # screen on the dense grid (fast), then verify the accepted candidate beyond the grid too
+            t_check = time.perf_counter()
             report = check_design(problem, ContinuousLoop(realized), points, whole_axis=False)
             ok = _acceptable(report, posing_name)
             if ok and dense:
@@ -950,6 +959,7 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
                 ok = _acceptable(report, posing_name)
             if ok:
                 return _Verified((x, k, m, expr, realized, report), False)
+            check_s = max(check_s, time.perf_counter() - t_check)     # what the next one is expected to take
     return _Verified(None, False)
 
 
@@ -1005,7 +1015,8 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain
         w_mid = float(np.sqrt(problem.frequencies.min() * problem.frequencies.max()))
         k = 1.0 / float(abs(shape.freqresp(w_mid) * problem.plant.freqresp(w_mid)[0, 0]))
         how = f"at the gain putting |L0| = 1 at {w_mid:.3g} rad/s"
-    report = check_design(problem, ContinuousLoop(_realize(pre.realization, _scaled(ideal, k))), points)
+    report = check_design(problem, ContinuousLoop(_realize(pre.realization, _scaled(ideal, k))), points,
+                          whole_axis=False)
     misses = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in report.specs if not s.passed)
     parts, issues = [head], []
     v_db, k_v, loc = infeasibility_db(pre, ideal, gain_range)
@@ -1014,7 +1025,8 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain
                      f"{loc[0]} by {v_db:.2f} dB at omega = {loc[1]:.4g} rad/s")
     if misses:
         m, label, w = misses[0]
-        issues.append(f"misses {label} by {-m:.2f} dB at {w:.4g} rad/s")
+        issues.append(f"misses {label} by {-m:.2f} dB at {w:.4g} rad/s" if m < 0 else
+                      f"fails {label} (worst grid margin {m:+.2f} dB at {w:.4g} rad/s)")
     if not report.stability.passed:
         issues.append(f"leaves {len(report.stability.unstable_plants)} of {report.stability.n_plants} plants unstable")
     if issues:
