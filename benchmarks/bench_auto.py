@@ -106,19 +106,23 @@ def literature(argv):
                 notes.append("QFTbx posing cut by budget")
         except (DesignNotFoundError, QFTError) as exc:
             row += ["none", "-"]
-            notes.append(f"QFTbx posing: {str(exc)[:160]}")
+            notes.append(f"QFTbx posing: {str(exc)[:300]}")
         row.append(f"{time.perf_counter() - t:.1f}")
         t = time.perf_counter()
         gain_d = None
         try:
             ad = auto_design(problem, design, time_budget_s=args.budget, seed=args.seed, posing="dense")
+            t_dense = time.perf_counter() - t
             gain_d = ad.info["hf_gain"]
-            rep = qft.check_design(problem, ad.design)
+            rep = qft.check_design(problem, ad.design)          # the full checker, not timed
             row += ["PASS" if rep.passed else "FAIL", f"{gain_d:.6g}"]
+            if ad.info.get("cut_by_budget"):
+                notes.append("dense cut by budget")
         except (DesignNotFoundError, QFTError) as exc:
+            t_dense = time.perf_counter() - t
             row += ["FAIL", "none"]
-            notes.append(f"dense: {str(exc)[:160]}")
-        row.append(f"{time.perf_counter() - t:.1f}")
+            notes.append(f"dense: {str(exc)[:300]}")
+        row.append(f"{t_dense:.1f}")
         missed = gain_qp is None or gain_qp > 1.02 * p.qftbx_gain or gain_d is None
         structure = design.controller_structure
         if args.certify and missed and structure is not None and len(structure.free) + 1 <= 4:

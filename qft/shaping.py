@@ -133,15 +133,44 @@ class _Problem:
         (the nominal first), at most 96 of them (a guide for the search, not a verdict)."""
         cache = self.__dict__.setdefault("_guide", {})
         if gi not in cache:
-            spec, omega, P, W, _ = self.groups[gi]
-            if P.shape[0] <= 96:
-                cache[gi] = P
-            else:
-                idx = np.unique(np.concatenate([[0]] + [hull_vertices(P[:, j]) for j in range(omega.size)]))
-                if idx.size > 96:
-                    idx = np.unique(np.r_[0, idx[np.linspace(0, idx.size - 1, 95).astype(int)]])
-                cache[gi] = P[idx]
+            cache[gi] = self.groups[gi][2][self._guide_index(gi)]
         return cache[gi]
+
+    def light(self, max_plants=96):
+        """A copy for the search: on a dense grid, every spec but tracking on the template hulls' plants
+        (at most ``max_plants``, :meth:`guide_plants`), tracking on its hull vertices (the same
+        bounds); groups at the design frequencies only and the stability test keep every plant.
+        Candidates are then verified on the full problem."""
+        if self.problem.plant.n_plants <= max_plants:
+            return self
+        import copy
+
+        out = copy.copy(self)
+        out.groups = []
+        n_design = self.problem.frequencies.size
+        for gi, (spec, omega, P, W, hulls) in enumerate(self.groups):
+            if omega.size <= 2 * n_design:
+                out.groups.append((spec, omega, P, W, hulls))        # design frequencies: every plant
+                continue
+            if spec.type == "tracking":
+                idx = np.unique(np.concatenate([np.zeros(1, dtype=np.intp)] + [np.asarray(h) for h in hulls or ()]))
+            else:
+                idx = self._guide_index(gi)
+            Ps = P[idx]
+            h = [hull_vertices(1.0 / (Ps[:, j] / Ps[0, j])) for j in range(omega.size)] \
+                if spec.type == "tracking" else None
+            out.groups.append((spec, omega, Ps, W, h))
+        out.__dict__["_guide"] = {}
+        return out
+
+    def _guide_index(self, gi):
+        spec, omega, P, W, _ = self.groups[gi]
+        if P.shape[0] <= 96:
+            return np.arange(P.shape[0])
+        idx = np.unique(np.concatenate([[0]] + [hull_vertices(P[:, j]) for j in range(omega.size)]))
+        if idx.size > 96:
+            idx = np.unique(np.r_[0, idx[np.linspace(0, idx.size - 1, 95).astype(int)]])
+        return idx
 
     def stable(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
@@ -727,9 +756,10 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
             pre.gain_range = structure.gain_range
         return pre
 
-    pre = make_pre(spec_margin_db)
+    pre_full = make_pre(spec_margin_db)
+    pre = pre_full.light() if free else pre_full        # the search's copy; candidates verified on pre_full
     relax = margin_db > 0 or spec_margin_db > 0
-    pre_relaxed = make_pre(0.0) if relax and free else pre
+    pre_relaxed = make_pre(0.0).light() if relax and free else pre
     if relax and free:
         pre_relaxed.memo = pre.memo         # the same realized shapes
     gain_range = structure.gain_range
@@ -886,7 +916,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
     best_val = min(caches[id(pre)].values()) if caches[id(pre)] else None
-    found = verify_candidates(problem, design, structure, pre, [clip(x) if free else x for x in candidates],
+    if best_val is not None and pre is not pre_full:
+        best_val += math.log10(2.0)      # the search's copy holds fewer plants: its gains can be lower
+    found = verify_candidates(problem, design, structure, pre_full, [clip(x) if free else x for x in candidates],
                               margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val)
     if found.cut:
         cut[0] = True
@@ -901,7 +933,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     x_best = candidates[0] if candidates and (best_val is not None and best_val < 1e3) else \
         (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
     elapsed = time.perf_counter() - t0
-    msg = _why(pre, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
+    msg = _why(pre_full, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
                points, count[0], elapsed, gain_range)
     if cut[0]:
         msg += f"; the time budget of {time_budget_s:g} s cut the search short"
