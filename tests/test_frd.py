@@ -282,3 +282,21 @@ def test_control_frequency_response_data_members():
     assert np.allclose(h[1], h[0], rtol=2e-3)
     with pytest.raises(SpecError, match="outside the measured band"):
         p.freqresp([1000.0])
+
+
+def test_certify_mixed_family_certifies_the_box_alone_and_stays_inconclusive(tmp_path, capsys):
+    from conftest import GATE
+
+    problem = qft.load_spec(GATE)
+    w = _grid(0.001, 1e4)
+    write_frd_csv(tmp_path / "hs.csv", w, problem.plant.freqresp(w)[3])
+    with open(GATE) as fh:
+        data = yaml.safe_load(fh)
+    data["plant"].update(frd=["hs.csv"], frd_unstable_poles=0)
+    spec = tmp_path / "mixed.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    assert cli_main.run(["check", str(spec)]) == 0
+    capsys.readouterr()
+    assert cli_main.run(["check", str(spec), "--certify", "--certify-budget", "20"]) == 1
+    out = capsys.readouterr().out
+    assert "INCONCLUSIVE" in out and "certified alone" in out and "proved" in out
