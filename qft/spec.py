@@ -590,7 +590,14 @@ def parse(data, source=None, text=None):
 
     if col.problems:
         raise SpecError([_with_caret(p, text) for p in col.problems])
-    sha = hashlib.sha256(text.encode()).hexdigest() if text is not None else None
+    sha = None
+    if text is not None:
+        h = hashlib.sha256(text.encode())
+        for _, m in plant.measured_members() if plant is not None else []:
+            # a measured family's hash covers its data too: a changed CSV is a changed problem
+            for a in (m.omega, m.mag_db, m.phase_deg) + ((m.coherence,) if m.coherence is not None else ()):
+                h.update(np.ascontiguousarray(a, dtype="<f8").tobytes())
+        sha = h.hexdigest()
     assert plant is not None          # every way to lose it added a problem
     problem = Problem(name, plant, np.asarray(freqs), tuple(specs), source, sha, data, vehicle)
     if implementation is not None:

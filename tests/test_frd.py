@@ -300,3 +300,13 @@ def test_certify_mixed_family_certifies_the_box_alone_and_stays_inconclusive(tmp
     assert cli_main.run(["check", str(spec), "--certify", "--certify-budget", "20"]) == 1
     out = capsys.readouterr().out
     assert "INCONCLUSIVE" in out and "certified alone" in out and "proved" in out
+
+
+def test_the_spec_hash_covers_the_measured_data(tmp_path):
+    problem = qft.load_spec(PITCH)
+    names = _write_members(tmp_path, problem.plant, [0])
+    spec = _spec(tmp_path, {"frd": names})
+    before = qft.load_spec(spec).sha256
+    w = _grid(0.005, 1000.0)
+    write_frd_csv(tmp_path / names[0], w, 1.001 * problem.plant.freqresp(w)[0])
+    assert qft.load_spec(spec).sha256 != before
