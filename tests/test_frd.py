@@ -310,3 +310,33 @@ def test_the_spec_hash_covers_the_measured_data(tmp_path):
     w = _grid(0.005, 1000.0)
     write_frd_csv(tmp_path / names[0], w, 1.001 * problem.plant.freqresp(w)[0])
     assert qft.load_spec(spec).sha256 != before
+
+
+def test_nyquist_on_data_agrees_with_closed_loop_roots_on_random_loops():
+    """An independent oracle: the closed-loop roots of random rational loops (RHP plant poles, integrators
+    in the plant and the controller), sampled at 150 points per decade; undecided cases are allowed (near
+    marginal loops, where the data are too sparse), a wrong verdict is not."""
+    from qft.check import _controller_poles
+    from qft.expr import Expression
+    from qft.frd import nyquist_on_data
+
+    rng = np.random.default_rng(7)
+    w = np.geomspace(1e-3, 1e5, 1200)
+    decided = 0
+    for _ in range(80):
+        kp, n = int(rng.integers(0, 3)), int(rng.integers(1, 3))
+        poles = -rng.uniform(-0.5, 5, n) * rng.choice([1, 1, 1, -1], n)
+        poles = np.where(np.abs(poles) < 0.05, -1.0, poles)
+        den, num = np.poly(np.r_[poles, np.zeros(kp)]), np.array([rng.uniform(0.2, 20)])
+        text = f"{10 ** rng.uniform(-1, 1.5)}*(s/{rng.uniform(0.1, 5)} + 1)/(s/{rng.uniform(20, 200)} + 1)^2"
+        C = Expression.parse(text + ("/s" if rng.integers(0, 2) else ""))
+        data = MeasuredResponse.from_response("m", w, np.polyval(num, 1j * w) / np.polyval(den, 1j * w),
+                                              unstable_poles=int(np.sum(poles > 0)))
+        rhp, integ, _ = _controller_poles(C.rational())
+        r = nyquist_on_data(data, C.freqresp(w), rhp, integ)
+        Cr = C.rational()
+        roots = np.roots(np.polyadd(np.polymul(Cr.num, num), np.polymul(Cr.den, den)))
+        if r.status != "not decided":
+            decided += 1
+            assert (r.status == "stable") == bool(roots.real.max() < 0), (poles, kp, str(C), r.detail)
+    assert decided >= 70
