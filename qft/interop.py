@@ -145,12 +145,15 @@ def loop_to_control(design: Design, form: str = "realized", fs_hz: float | None 
         return control.sample_system(C, 1.0 / fs_hz, method)
     if form == "two_dof":
         F = to_control(design.prefilter, pade_order) if design.prefilter is not None else control.tf([1.0], [1.0])
-        # u = C F r - C y: the two SISO realizations side by side (inputs r, y; one output)
-        from scipy.linalg import block_diag
-
-        a, b = control.ss(C * F), control.ss(-C)
-        return control.ss(block_diag(a.A, b.A), block_diag(a.B, b.B), np.hstack([a.C, b.C]),
-                          np.hstack([a.D, b.D]))
+        # u = C (F r - y): the prefilter's states, then the controller's, driven by the error e = F r - y
+        # (one realization of C shared by both inputs: n_F + n_C states, what a processor runs)
+        f, c = control.ss(F), control.ss(C)
+        nf, nc = f.A.shape[0], c.A.shape[0]
+        A = np.block([[f.A, np.zeros((nf, nc))], [c.B @ f.C, c.A]])
+        B = np.block([[f.B, np.zeros((nf, 1))], [c.B @ f.D, -c.B]])
+        Cm = np.hstack([c.D @ f.C, c.C])
+        D = np.hstack([c.D @ f.D, -c.D])
+        return control.ss(A, B, Cm, D)
     raise SpecError(f"form: expected realized, ideal, prefilter, discrete or two_dof, got {form!r}")
 
 

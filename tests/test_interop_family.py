@@ -106,6 +106,10 @@ def test_two_dof_state_space_from_r_and_y_to_u():
     F = design.prefilter.freqresp(w)
     H = np.array([K(1j * x) for x in w])[:, 0, :]              # (n, 2): from r and from y
     assert _rel(H[:, 0], C * F) <= 1e-8 and _rel(H[:, 1], -C) <= 1e-8
+    # one realization of C shared by both inputs: the prefilter's states plus the controller's
+    nC = control.ss(loop_to_control(design, "realized")).A.shape[0]
+    nF = control.ss(loop_to_control(design, "prefilter")).A.shape[0]
+    assert K.A.shape[0] == nC + nF
 
 
 def test_two_dof_with_a_dead_time_needs_an_explicit_pade_order():
