@@ -740,7 +740,8 @@ def _dense_worst(problem, mprob, mrows, loop, spec, grid, spread, bases):
         if pts.size:
             c, p, v, lim, _ = _columns(problem, loop, spec, pts, spread)
             results.append(_pick(c, p, v, lim, pts))
-        elif mprob is not None:
+        if mprob is not None:
+            # the models' own spread on the whole grid too (refined): the common band may be narrower
             w = _worst_on_grid(lambda g, rows=None, top=False: _columns(mprob, loop, spec, g, spread, rows, top), grid)
             if mrows is not None:
                 w["plant"] = int(mrows[w["plant"]])
