@@ -340,3 +340,20 @@ def test_nyquist_on_data_agrees_with_closed_loop_roots_on_random_loops():
             decided += 1
             assert (r.status == "stable") == bool(roots.real.max() < 0), (poles, kp, str(C), r.detail)
     assert decided >= 70
+
+
+def test_the_spread_without_a_prefilter_counts_the_measured_members():
+    import dataclasses
+
+    problem, design = qft.load(PITCH)
+    bare = dataclasses.replace(design, prefilter=None)
+    w = _grid(0.005, 1000.0)
+    copy = MeasuredResponse.from_response("copy", w, problem.plant.freqresp(w)[5], unstable_poles=0)
+    mixed = dataclasses.replace(problem, plant=problem.plant.with_measured([copy]))
+    s0 = qft.check_design(problem, bare, whole_axis=False).spec("tracking")
+    s1 = qft.check_design(mixed, bare, whole_axis=False).spec("tracking")
+    assert s1.worst.kind.startswith("spread")
+    assert s1.worst.margin_db == pytest.approx(s0.worst.margin_db, abs=1e-6)    # a copy widens no spread
+    other = MeasuredResponse.from_response("wide", w, 3 * problem.plant.freqresp(w)[0], unstable_poles=0)
+    wide = dataclasses.replace(problem, plant=problem.plant.with_measured([other]))
+    assert qft.check_design(wide, bare, whole_axis=False).spec("tracking").worst.margin_db < s0.worst.margin_db
