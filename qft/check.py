@@ -464,6 +464,11 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
     out = {}
     for spec in problem.specs:
         if spec.type not in DELAY_SPEC_TYPES or spec.frequencies is not None:
+            if problem.plant.members:
+                # the branch and bound bounds the plant expression over its grid; listed members have none
+                note = "not certified: listed plants (python-control systems) with a dead time on a band"
+                out[spec.label] = WholeAxis(False, False, False, math.nan, math.nan, {}, (0.0, math.inf), note)
+                continue
             # tracking, or a spec on some design frequencies: on its band, each grid plant by branch and bound
             g = certify_grid_band(problem, loop, spec, DELAY_CERTIFY_BUDGET_S)
             certified = g.status != "inconclusive"
