@@ -124,3 +124,14 @@ def test_two_dof_with_a_dead_time_needs_an_explicit_pade_order():
     w = 10.0
     want = complex(delayed.realized_controller.freqresp(np.array([w]))[0])
     assert abs(complex(K(1j * w)[0, 1]) + want) / abs(want) < 1e-6      # Pade(4) at w tau = 0.02
+
+
+def test_listed_plants_with_a_dead_time_are_never_certified_through_the_grid_expression():
+    """The band branch and bound evaluates a grid's expression; a listed family has only its members."""
+    problem, design = qft.load(PITCH)
+    rows = [problem.plant.parameters_of(i) for i in (0, 5, 30)]
+    fam = Plant.from_systems([_pitch_tf(r["Iyy"], r["km"]) for r in rows], io_delay=0.002)
+    report = qft.check_design(problem_from_control(problem, fam), design, points=300)
+    track = report.spec("tracking").whole_axis
+    assert not track.certified and "listed plants" in track.method
+    assert report.evidence.whole_axis is False
