@@ -172,6 +172,18 @@ class _Problem:
             idx = np.unique(np.r_[0, idx[np.linspace(0, idx.size - 1, 95).astype(int)]])
         return idx
 
+    def unstable_count(self, num, den):
+        """How many plants ``den Dp + num Np`` leaves with a root in the closed right half-plane."""
+        return sum(0 if self._stable_rows(num, den, slice(i, i + 1)) else 1 for i in range(self.Np.shape[0]))
+
+    def _stable_rows(self, num, den, rows):
+        save = self.Np, self.Dp
+        try:
+            self.Np, self.Dp = self.Np[rows], self.Dp[rows]
+            return self.stable(num, den)
+        finally:
+            self.Np, self.Dp = save
+
     def stable(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
         num, den = np.atleast_1d(num), np.atleast_1d(den)
@@ -530,14 +542,18 @@ def _stabilizing_pieces(pre, real, pieces, margin_db):
     """The least gain of ``pieces`` that stabilizes every plant, from the exact crossing gains."""
     from .guidance import _crossing_gains
 
-    if pre.Np.shape[0] > 400:
-        return None                      # the per-plant crossing gains cost too much here
-    nums = [np.polymul(real.num, n) for n in pre.Np]
-    dens = [np.polymul(real.den, d) for d in pre.Dp]
+    rows = np.arange(pre.Np.shape[0])
+    if rows.size > 16:
+        # the crossing gains of the nominal and 15 spread plants place the candidates; every candidate
+        # is then tested on every plant (pre.stable), so nothing unstable is returned
+        rows = np.unique(np.r_[0, np.linspace(0, rows.size - 1, 15).astype(int)])
+    nums = [np.polymul(real.num, pre.Np[i]) for i in rows]
+    dens = [np.polymul(real.den, pre.Dp[i]) for i in rows]
     cuts = np.unique(np.concatenate([_crossing_gains(n, d) for n, d in zip(nums, dens)] + [np.zeros(0)]))
     cuts = cuts[np.isfinite(cuts) & (cuts > 0)]
     edges = np.r_[0.0, cuts, math.inf]
     f = 10 ** (max(margin_db, 0.01) / 20)
+    tests = 0
     for a, b in pieces:
         for s0, s1 in zip(edges[:-1], edges[1:]):
             lo, hi = max(a, s0), min(b, s1)
@@ -546,8 +562,15 @@ def _stabilizing_pieces(pre, real, pieces, margin_db):
             k = lo if s0 < a else lo * f
             if not k < hi:
                 k = math.sqrt(lo * hi) if math.isfinite(hi) else 2 * lo
+            # the subset's segment is stable for the subset only if its middle is: test that first
+            mid = math.sqrt(lo * hi) if math.isfinite(hi) else 2 * lo
+            if rows.size < pre.Np.shape[0] and not pre._stable_rows(mid * real.num, real.den, rows):
+                continue
+            tests += 1
             if pre.stable(k * real.num, real.den):
                 return k
+            if tests >= 8:
+                return None
     return None
 
 
@@ -620,6 +643,25 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     for x in out:
         uniq.setdefault(tuple(np.round(x, 9)), x)
     return list(uniq.values())
+
+
+def _check_time_estimate(problem, structure, design, points, n_sample=24):
+    """Seconds one full check of a loop of this structure should take: a check of a sample of
+    ``n_sample`` plants, timed, scaled by the family's size (the checker's cost grows with the plant count)."""
+    from dataclasses import replace
+
+    n = problem.plant.n_plants
+    rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, n_sample)).astype(int)])
+    try:
+        sub = replace(problem, plant=problem.plant.select(rows)) if rows.size < n else problem
+        free = structure.free
+        mid = structure.expression(tuple(math.sqrt(f.lo * f.hi) for _, _, f in free), 1.0) if free else \
+            structure.expression((), 1.0)
+        t = time.perf_counter()
+        check_design(sub, ContinuousLoop(_realize(design.realization, mid)), points)
+        return (time.perf_counter() - t) * n / rows.size
+    except (QFTError, ValueError, ArithmeticError):
+        return 0.0
 
 
 def _low_discrepancy(d, n, seed):
@@ -773,8 +815,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
     # the explanation's check when nothing passes); later candidates are verified only while a check
     # as long as the first one still fits
-    reserve_s = 0.2 * time_budget_s
-    check_s = 0.0
+    check_s = _check_time_estimate(problem, structure, design, points)
+    reserve_s = min(0.6 * time_budget_s, max(0.1 * time_budget_s, 2.3 * check_s + 0.1))
     search_end = t0 + time_budget_s - reserve_s
 
     def clip(x):
@@ -1047,9 +1089,12 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain
         w_mid = float(np.sqrt(problem.frequencies.min() * problem.frequencies.max()))
         k = 1.0 / float(abs(shape.freqresp(w_mid) * problem.plant.freqresp(w_mid)[0, 0]))
         how = f"at the gain putting |L0| = 1 at {w_mid:.3g} rad/s"
-    report = check_design(problem, ContinuousLoop(_realize(pre.realization, _scaled(ideal, k))), points,
-                          whole_axis=False)
-    misses = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in report.specs if not s.passed)
+    # the enforced bounds and the closed-loop stability of every plant at that gain (no full check here:
+    # on a large family it can take longer than the whole search)
+    v_at, where_at = _violation_db(pre, ideal, [k])
+    misses = [(-float(v_at[0]), where_at[0][0], where_at[0][1])] if where_at[0] is not None and v_at[0] > 0 else []
+    real = _realized_rational(pre, ideal)
+    n_unstable = pre.unstable_count(k * real.num, real.den) if pre.Np.shape[0] <= 2000 else None
     parts, issues = [head], []
     v_db, k_v, loc = infeasibility_db(pre, ideal, gain_range)
     if loc is not None and v_db > 0:
@@ -1059,8 +1104,8 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain
         m, label, w = misses[0]
         issues.append(f"misses {label} by {-m:.2f} dB at {w:.4g} rad/s" if m < 0 else
                       f"fails {label} (worst grid margin {m:+.2f} dB at {w:.4g} rad/s)")
-    if not report.stability.passed:
-        issues.append(f"leaves {len(report.stability.unstable_plants)} of {report.stability.n_plants} plants unstable")
+    if n_unstable:
+        issues.append(f"leaves {n_unstable} of {pre.Np.shape[0]} plants unstable")
     if issues:
         parts.append(f"the best shape {how} " + " and ".join(issues))
     if blocked:
