@@ -136,6 +136,20 @@ class _Problem:
             cache[gi] = self.groups[gi][2][self._guide_index(gi)]
         return cache[gi]
 
+    def guide_columns(self, gi, n_max=64):
+        """Frequencies of group ``gi`` that guide the graded infeasibility: the design frequencies and
+        an even subset of a dense grid (at most ``n_max`` in all)."""
+        cache = self.__dict__.setdefault("_guide_cols", {})
+        if gi not in cache:
+            omega = self.groups[gi][1]
+            if omega.size <= n_max:
+                cache[gi] = np.arange(omega.size)
+            else:
+                design = np.flatnonzero(np.isin(omega, self.problem.frequencies))
+                even = np.linspace(0, omega.size - 1, max(8, n_max - design.size)).astype(int)
+                cache[gi] = np.unique(np.r_[design, even])
+        return cache[gi]
+
     def light(self, max_plants=96):
         """A copy for the search: on a dense grid, every spec but tracking on the template hulls' plants
         (at most ``max_plants``, :meth:`guide_plants`), tracking on its hull vertices (the same
@@ -161,6 +175,7 @@ class _Problem:
                 if spec.type == "tracking" else None
             out.groups.append((spec, omega, Ps, W, h))
         out.__dict__["_guide"] = {}
+        out.__dict__["_guide_cols"] = {}
         return out
 
     def _guide_index(self, gi):
@@ -464,7 +479,8 @@ def _violation_db(pre, shape_expr, ks):
     worst = np.full(ks.size, -np.inf)
     where: list = [None] * ks.size
     for gi, (spec, omega, P, W, _) in enumerate(pre.groups):
-        P = pre.guide_plants(gi)
+        cols = pre.guide_columns(gi)
+        P, omega, W = pre.guide_plants(gi)[:, cols], omega[cols], W[cols]
         g = shape.freqresp(omega)
         step = max(1, int(2e6 // max(1, P.size)))          # memory: gains per chunk
         for i0 in range(0, ks.size, step):
@@ -497,7 +513,9 @@ def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
     ``|L0| = 1`` at the enforced frequencies (two decades beyond either
     end), within ``gain_range``, then refined by golden-section search
     around the best grid gain.  0 or less: some gain meets every enforced
-    bound (stability is not judged here).
+    bound (stability is not judged here).  A guide for the search: it is
+    evaluated on the template hulls' plants (:meth:`_Problem.guide_plants`)
+    and at most 64 frequencies per spec (the design frequencies kept).
 
     Returns
     -------
@@ -517,7 +535,7 @@ def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
     lo_k, hi_k = max(lo_k, gain_range[0], 1e-300), min(hi_k, gain_range[1])
     if not hi_k > lo_k:
         lo_k = hi_k = max(gain_range[0], min(gain_range[1], lo_k))
-    n = 1 if hi_k == lo_k else int(min(80, max(24, 8 * math.log10(hi_k / lo_k))))
+    n = 1 if hi_k == lo_k else int(min(48, max(16, 4 * math.log10(hi_k / lo_k))))
     ks = np.geomspace(lo_k, hi_k, n)
     v, where = _violation_db(pre, shape_expr, ks)
     i = int(np.argmin(v))
@@ -525,7 +543,7 @@ def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
     if n > 2 and best_v > 0:
         a, b = math.log(ks[max(i - 1, 0)]), math.log(ks[min(i + 1, n - 1)])
         g = (math.sqrt(5) - 1) / 2
-        for _ in range(14):
+        for _ in range(12):
             c, d = b - g * (b - a), a + g * (b - a)
             (vc, vd), wh = _violation_db(pre, shape_expr, [math.exp(c), math.exp(d)])
             for val, x, loc in ((vc, c, wh[0]), (vd, d, wh[1])):
