@@ -322,7 +322,7 @@ class GyroNoise:
         return out, rates + noise
 
 
-def chirp_scenario(axis: str = "pitch", amplitude_nm: float = 0.02, omega_start: float = 2.0,
+def chirp_scenario(axis: str = "pitch", amplitude_nm: float = 0.05, omega_start: float = 2.0,
                    omega_stop: float = 60.0, t_fade_in: float = 3.0, t_record: float = 36.0,
                    t_fade_out: float = 1.0, t_start: float = 0.5, t_settle: float = 1.0,
                    gyro_noise_rad_s: float = 1e-3, rng: np.random.Generator | None = None,
