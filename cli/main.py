@@ -551,7 +551,8 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
     # every target is checked before anything is computed at length: a refusal writes nothing
     with _progress_bar(4 + len(names), "qft export") as bar:
         if rate_hz is None:
-            rate_hz = des.stack.loop_rate_hz if des.stack is not None else 400.0
+            rate_hz = des.stack.loop_rate_hz if des.stack is not None else \
+                problem.implementation.rate_hz if problem.implementation is not None else 400.0
         result = run_export(problem, des, rate_hz, method, prewarp_rad_s, names, points, spec_name=stem,
                             progress=lambda label: bar.update(1), vehicle_id=vehicle_id)
     with OutputDir(out, command="export") as od:

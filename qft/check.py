@@ -662,6 +662,11 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
         dense = DenseGrid(int(sum(m.n_points for m in notes)), float(min(m.omega_min for m in notes)),
                           float(max(m.omega_max for m in notes)), "none: each measured member at its measured "
                           "frequencies")
+    impl = getattr(problem, "implementation", None)
+    if impl is not None:
+        from .implementation import w_plane_note
+
+        warnings.append(w_plane_note(impl, float(problem.frequencies.max())))
     passed = (all(s.passed for s in specs) and st.passed and all(d.passed for d in rows_all)
               and not unstable_prefilter)
     hf, rd = loop.hf_gain()
@@ -692,6 +697,10 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
 
 def _grid_text(problem) -> str:
     """The plant set covered, e.g. ``the grid of 37 plants (Iyy: 6 x km: 6 points + nominal)``."""
+    impl = getattr(problem, "implementation", None)
+    if impl is not None and problem.continuous is not None:
+        return (_grid_text(problem.continuous) + f", each as its exact zero-order-hold equivalent at "
+                f"{impl.rate_hz:g} Hz (w-plane)")
     plant = problem.plant
     parts = " x ".join(f"{p.name}: {p.points}" for p in plant.parameters)
     n_meas = len(plant.measured_rows)

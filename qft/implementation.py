@@ -416,3 +416,55 @@ def w_problem(problem: Problem, impl: Implementation) -> Problem:
     wplant = Plant(NO_GRID, plant.parameters, plant.values, tuple(members))
     return replace(problem, plant=wplant, frequencies=w_omega(problem.frequencies, impl),
                    implementation=impl, continuous=problem)
+
+
+def discrete_in_w(sos, impl: Implementation) -> Expression:
+    """A discrete filter's second-order sections as the rational function of ``w`` it is on the unit circle.
+
+    ``Cd(z)`` with ``z = (1 + w/K)/(1 - w/K)``: the exported (or float32-quantized) controller,
+    checked on the w-plane problem exactly as the design was.  Zeros at ``z = -1`` (Tustin's image
+    of ``s = infinity``) leave no finite zero in ``w``.
+
+    Example
+    -------
+    The Tustin image of ``1/(s + 1)`` at 10 Hz is ``1/(w + 1)`` again:
+
+    >>> from qft.export.discretize import discretize
+    >>> d = discretize(Expression.parse("1/(s + 1)"), 10.0, "tustin")
+    >>> e = discrete_in_w(d.sos, Implementation(10.0))
+    >>> bool(abs(complex(e.freqresp(3.0)) - 1 / (3j + 1)) < 1e-12)
+    True
+    """
+    from scipy.signal import sos2zpk
+
+    from .interop import _poly_text
+
+    zeros, poles, gain = sos2zpk(np.asarray(sos, dtype=float))
+    # sos2zpk pads every section to order 2: drop the pairs of roots at z = 0 on both sides
+    zeros, poles = list(zeros), list(poles)
+    for c in [c for c in zeros if c == 0]:
+        if 0 in poles:
+            zeros.remove(c)
+            poles.remove(0)
+    zeros_a, poles_a = np.asarray(zeros, dtype=complex), np.asarray(poles, dtype=complex)
+    nw, dw = to_w(float(gain), zeros_a, poles_a, impl.k)
+    return Expression.parse(f"({_poly_text(nw)})/({_poly_text(dw)})", allowed_names=())
+
+
+def discrete_loop_in_w(dc, df, impl: Implementation):
+    """The loop of discrete controller ``dc`` (and prefilter ``df``) on the w-plane problem (continuous in ``w``)."""
+    from .loop import ContinuousLoop
+
+    loop = ContinuousLoop(discrete_in_w(dc.sos, impl), None if df is None else discrete_in_w(df.sos, impl))
+    loop.description = f"discrete controller at {impl.rate_hz:g} Hz, exact (w-plane: {impl.describe()})"
+    return loop
+
+
+def w_plane_note(impl: Implementation, nu_max: float) -> str:
+    """What a report of a w-plane problem must say about its frequencies and verdict (one line)."""
+    real = float(real_omega(nu_max, impl))
+    return (f"sampled-data design ({impl.describe()}): the loop is judged exactly at the sample instants, in the "
+            f"w-plane; every omega above is nu = K tan(omega T/2) with K = {impl.k:.6g} 1/s (real omega = "
+            f"(2/T) atan(nu/K): {nu_max:g} rad/s is {real:.6g} rad/s; the axis ends at the Nyquist frequency "
+            f"{impl.nyquist_rad_s:.6g} rad/s); frequency-dependent weights are judged as their Tustin "
+            "equivalents")

@@ -274,13 +274,17 @@ def time_validation(problem, design: Design, duration_s: float | None = None, po
         if expr is not None and expr.rational().delay:
             raise SpecError(f"{name}: a dead time is not supported in the time-domain validation "
                             "(only the plant's)")
-    auto_duration, fast, reason, dipoles = _window(problem, design, spec)
+    impl = getattr(problem, "implementation", None)
+    # a sampled-data design: the window from the same controller's continuous loop (it only sizes the
+    # window); the responses are the discrete loop's (see _simulate_sampled)
+    auto_duration, fast, reason, dipoles = _window(problem.continuous if impl is not None else problem, design, spec)
     env = np.r_[np.roots(spec.lower.rational().den), np.roots(spec.upper.rational().den)]
     env = env[env.real < 0]
     short = 8.0 / (float(np.abs(env.real).min()) if env.size else 1.0)
     if duration_s is not None:
         auto_duration, short, reason = float(duration_s), min(short, float(duration_s)), "as asked"
-    delays = [problem.plant.rational(i).delay for i in range(problem.plant.n_plants)]
+    delays = [problem.plant.rational(i).delay for i in range(problem.plant.n_plants)] if impl is None else \
+        [problem.continuous.plant.rational(i).delay for i in range(problem.plant.n_plants)]
     windows = [np.linspace(0.0, short, points)]
     if auto_duration > short * 1.01:
         n_long = int(min(MAX_POINTS, max(points, math.ceil(auto_duration / short * points / 10))))
@@ -311,6 +315,8 @@ def time_validation(problem, design: Design, duration_s: float | None = None, po
 
 def _simulate(problem, design, spec, t, delays):
     """``(Y, TL step, TU step, disturbance)`` of every plant on the uniform times ``t``."""
+    if getattr(problem, "implementation", None) is not None:
+        return _simulate_sampled(problem, design, spec, t)
     Cr = design.realized_controller.rational()
     Fr = design.prefilter.rational()
     if any(delays):
@@ -328,6 +334,60 @@ def _simulate(problem, design, spec, t, delays):
         P = tf(problem.plant.rational(i))
         ys.append(control.step_response(F * control.feedback(C * P, 1), t).outputs)
         ds.append(control.step_response(control.feedback(P, C), t).outputs)
+    return np.array(ys), lo, up, np.array(ds)
+
+
+def _simulate_sampled(problem, design, spec, t):
+    """:func:`_simulate` for a w-plane (``implementation:``) design: the discrete loop at its sample instants.
+
+    The controller and prefilter run as their Tustin discretizations (what the design in ``w``
+    is); each plant as its exact zero-order-hold equivalent with the implementation's delay and
+    sensor filters (:func:`qft.implementation.discrete_plant`).  The responses are computed at the
+    sample instants and interpolated linearly onto ``t`` (the intersample ripple is not part of it).
+    """
+    import control
+
+    from .export.discretize import discretize
+    from .implementation import discrete_plant
+
+    impl = problem.implementation
+    T = impl.dt
+    n = int(math.ceil(t[-1] / T)) + 1
+    if n > MAX_DELAY_STEPS:
+        raise SpecError(f"--time: {n} samples at {impl.rate_hz:g} Hz exceed {MAX_DELAY_STEPS}: give a shorter "
+                        "--time-duration")
+    td = np.arange(n) * T
+    def sections(sos):
+        # a series of second-order sections in state space: well conditioned where the whole
+        # polynomial (poles clustered near z = 1) is not
+        out = None
+        for row in np.atleast_2d(sos):
+            s = control.ss(control.tf(row[:3], row[3:], T))
+            out = s if out is None else s * out
+        return out
+
+    C = discretize(design.realized_controller, impl.rate_hz, "tustin", impl.prewarp_rad_s)
+    F = discretize(design.prefilter, impl.rate_hz, "tustin", impl.prewarp_rad_s)
+    Cz, Fz = sections(C.sos), sections(F.sos)
+
+    def tf(r):
+        return control.tf(r.num, r.den)
+
+    lo = control.step_response(tf(spec.lower.rational()), t).outputs
+    up = control.step_response(tf(spec.upper.rational()), t).outputs
+    ys, ds = [], []
+    cont = problem.continuous.plant
+    for i in range(cont.n_plants):
+        r = cont.rational(i)
+        g, zeros, poles = discrete_plant(r.num, r.den, r.delay, impl)
+        # polynomials in z (not scipy's z^-1 sections, whose zero padding would drop the plant's
+        # relative degree: its samples of delay)
+        num_z = np.real(g * np.poly(zeros)) if zeros.size else np.array([g])
+        Pz = control.ss(control.tf(num_z, np.real(np.poly(poles)), T))
+        y = control.step_response(Fz * control.feedback(Cz * Pz, 1), td).outputs
+        d = control.step_response(control.feedback(Pz, Cz), td).outputs
+        ys.append(np.interp(t, td, np.ravel(y)))
+        ds.append(np.interp(t, td, np.ravel(d)))
     return np.array(ys), lo, up, np.array(ds)
 
 

@@ -183,3 +183,104 @@ def test_refusals_name_the_key(tmp_path):
         with pytest.raises(SpecError) as exc:
             qft.load(_spec(tmp_path, body, "1"))
         assert key in str(exc.value), (body, str(exc.value))
+
+
+def _sampled_pitch_subset(tmp_path):
+    """specs/pitch_sampled.yaml's design on a 3 x 3 grid of the same box (a fast stand-in for the 37 plants)."""
+    import yaml
+
+    with open("specs/pitch_sampled.yaml") as f:
+        data = yaml.safe_load(f)
+    for p in data["plant"]["parameters"].values():
+        p["points"] = 3
+    path = tmp_path / "sampled.yaml"
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return str(path)
+
+
+def test_export_of_a_sampled_design_passes_by_construction(tmp_path):
+    from click.testing import CliRunner
+
+    from qft_cli.main import cli
+
+    spec = _sampled_pitch_subset(tmp_path)
+    res = CliRunner().invoke(cli, ["export", spec, "--out", str(tmp_path / "o")])
+    assert res.exit_code == 0, res.output
+    assert "sampled-data loop at 400 Hz (exact: 400 Hz, zero-order hold, 1-sample computation delay" in res.output
+    assert "controller error up to 400 rad/s: gain 0.000 %, phase 0.000 deg" in res.output
+    data = yaml_load(tmp_path / "o" / "sampled.qftexport.yaml")
+    assert data["implementation"]["rate_hz"] == 400
+    assert data["verification"]["checks"]["sampled_data"]["passed"] is True
+    # the discrete filter is the w-plane design on the unit circle (the exported loop is the checked one)
+    assert data["verification"]["frequency_response"]["controller"]["max_gain_error_pct"] < 1e-6
+    # refusals: another rate, a firmware target
+    for args, key in ((["--rate", "500"], "--rate"), (["--target", "ardupilot"], "--target")):
+        res = CliRunner().invoke(cli, ["export", spec, "--out", str(tmp_path / "r"), *args])
+        assert res.exit_code == 2 and key in res.output, res.output
+        assert not (tmp_path / "r").exists()
+
+
+def yaml_load(path):
+    import yaml
+
+    with open(path) as f:
+        return yaml.safe_load(f)
+
+
+def test_sampled_step_response_equals_a_hybrid_simulation(tmp_path):
+    """The discrete loop's step response at the sample instants vs a hand-written hybrid simulation.
+
+    The oracle: the plant integrated exactly over each sample interval (matrix exponential) with the
+    held command, the controller's Tustin difference equation written out by hand, one sample of
+    computation delay; nothing of qft's discretization is used.
+    """
+    from scipy.linalg import expm
+    from scipy.signal import tf2ss
+
+    from qft.timedomain import _simulate_sampled
+
+    J, tau, k, a, b, rate = 0.0123, 0.1, 0.6, 2.0, 40.0, 100.0
+    text = f"""qft: 1
+name: hybrid oracle
+plant:
+  expression: "1/({J}*s^2*({tau}*s + 1))"
+frequencies: [1, 5]
+implementation: {{rate_hz: {rate}, delay_samples: 1}}
+specs:
+  - {{type: stability, weight: 1.2}}
+  - {{type: tracking, lower: "1/(s + 1)^2", upper: "1/(s/20 + 1)"}}
+controller: "{k}*(s/{a} + 1)/(s/{b} + 1)"
+prefilter: "1"
+"""
+    path = tmp_path / "h.yaml"
+    path.write_text(text)
+    problem, design = qft.load(str(path))
+    T = 1.0 / rate
+    n = 300
+    t = np.arange(n) * T
+    Y, _, _, _ = _simulate_sampled(problem, design, problem.specs[1], t)
+
+    A, B, C, D = tf2ss([1.0], np.convolve([J, 0.0, 0.0], [tau, 1.0]))
+    M = np.zeros((A.shape[0] + 1, A.shape[0] + 1))
+    M[:-1, :-1], M[:-1, -1:] = A, B
+    E = expm(M * T)
+    Phi, Gam = E[:-1, :-1], E[:-1, -1:]
+    K = 2.0 / T
+    # Tustin of k (s/a + 1)/(s/b + 1): (n1 z + n0)/(d1 z + d0)
+    n1, n0 = k * (K / a + 1), k * (1 - K / a)
+    d1, d0 = K / b + 1, 1 - K / b
+    x = np.zeros((A.shape[0], 1))
+    e_prev = u_prev = 0.0
+    u_applied = 0.0                       # the command computed one sample earlier (the delay)
+    y_ref = []
+    for _ in range(n):
+        y = float((C @ x)[0, 0])
+        y_ref.append(y)
+        e = 1.0 - y
+        u = (n1 * e + n0 * e_prev - d0 * u_prev) / d1
+        e_prev, u_prev = e, u
+        x = Phi @ x + Gam * u_applied
+        u_applied = u
+    y_ref = np.array(y_ref)
+    assert np.max(np.abs(Y[0] - y_ref)) < 1e-9 * max(1.0, np.max(np.abs(y_ref)))
+    assert np.max(np.abs(y_ref)) > 0.5                       # it moved: the comparison can fail

@@ -53,6 +53,14 @@ def _cf(x):
     return t + "f"
 
 
+def _cd(x):
+    """A C double literal (17 significant digits, always with a decimal point or exponent)."""
+    t = f"{float(x):.17g}"
+    if not any(ch in t for ch in ".en"):
+        t += ".0"
+    return t
+
+
 def export_date() -> str:
     """UTC date of the export; ``SOURCE_DATE_EPOCH`` makes it reproducible.
 
@@ -82,7 +90,8 @@ def export_date() -> str:
 
 def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilter: Discrete | None,
              torque_limit_nm: float | None, test_in: Sequence[float] | np.ndarray,
-             test_out: Sequence[float] | np.ndarray, test_pf_out: Sequence[float] | np.ndarray | None = None) -> str:
+             test_out: Sequence[float] | np.ndarray, test_pf_out: Sequence[float] | np.ndarray | None = None,
+             ctype: str = "float") -> str:
     """Text of a C header with the SOS of the controller (and prefilter) and a test vector.
 
     Parameters
@@ -103,6 +112,10 @@ def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilte
         Test input (rad) and the expected controller output (N m).
     test_pf_out : sequence of float, optional
         The expected prefilter output for ``test_in``.
+    ctype : str
+        ``"float"`` (default) or ``"double"``: the type of the coefficients, states and step function
+        (double where float32 sections are too ill-conditioned to keep the verdict; CMSIS-DSP's
+        ``arm_biquad_cascade_df2T_f64`` runs them).
 
     Returns
     -------
@@ -120,6 +133,9 @@ def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilte
     >>> "#define QFT_PITCH_RATE_HZ 400.0f" in text, "{2.0f, 0.0f, 0.0f, 0.0f, 0.0f}," in text
     (True, True)
     """
+    if ctype not in ("float", "double"):
+        raise ValueError(f"ctype: expected float or double, got {ctype!r}")
+    lit = _cf if ctype == "float" else _cd
     up = slug(name).upper()
     low = slug(name)
     lines = [f"/* {title}: discrete QFT controller exported by qft. Generated file: do not edit. */",
@@ -137,14 +153,15 @@ def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilte
         n = d.sos.shape[0]
         out = [f"/* {tag}: {n} sections, direct form II transposed; rows b0 b1 b2 a1 a2 with",
                " * y = b0 x + s1; s1 = b1 x - a1 y + s2; s2 = b2 x - a2 y  (scipy sign convention) */",
-               f"static const float qft_{low}_{tag}_sos[{n}][5] = {{"]
+               f"static const {ctype} qft_{low}_{tag}_sos[{n}][5] = {{"]
         for row in d.sos:
-            out.append("    {" + ", ".join(_cf(row[k]) for k in (0, 1, 2, 4, 5)) + "},")
+            out.append("    {" + ", ".join(lit(row[k]) for k in (0, 1, 2, 4, 5)) + "},")
         out.append("};")
-        out.append(f"/* {tag} for CMSIS-DSP arm_biquad_cascade_df2T_f32: {{b0, b1, b2, -a1, -a2}} per stage */")
-        out.append(f"static const float qft_{low}_{tag}_cmsis[{5 * n}] = {{")
+        fn = "arm_biquad_cascade_df2T_f32" if ctype == "float" else "arm_biquad_cascade_df2T_f64"
+        out.append(f"/* {tag} for CMSIS-DSP {fn}: {{b0, b1, b2, -a1, -a2}} per stage */")
+        out.append(f"static const {ctype} qft_{low}_{tag}_cmsis[{5 * n}] = {{")
         for row in d.sos:
-            out.append("    " + ", ".join(_cf(v) for v in (row[0], row[1], row[2], -row[4], -row[5])) + ",")
+            out.append("    " + ", ".join(lit(v) for v in (row[0], row[1], row[2], -row[4], -row[5])) + ",")
         out.append("};")
         return out
 
@@ -165,20 +182,21 @@ def c_header(name: str, title: str, fs_hz: float, controller: Discrete, prefilte
         lines += ["    " + ", ".join(_cf(x) for x in test_pf_out[k:k + 6]) + ","
                   for k in range(0, len(test_pf_out), 6)]
         lines.append("};")
-    lines += ["", "/* One step of a DF2T cascade; state holds 2 floats per stage, zeroed at start. */",
-              f"static inline float qft_{low}_sos_step(const float (*sos)[5], float *state, int stages, float x)",
+    T = ctype
+    lines += ["", f"/* One step of a DF2T cascade; state holds 2 {T}s per stage, zeroed at start. */",
+              f"static inline {T} qft_{low}_sos_step(const {T} (*sos)[5], {T} *state, int stages, {T} x)",
               "{", "    for (int i = 0; i < stages; ++i) {",
-              "        const float *c = sos[i];", "        float *s = state + 2 * i;",
-              "        float y = c[0] * x + s[0];", "        s[0] = c[1] * x - c[3] * y + s[1];",
+              f"        const {T} *c = sos[i];", f"        {T} *s = state + 2 * i;",
+              f"        {T} y = c[0] * x + s[0];", "        s[0] = c[1] * x - c[3] * y + s[1];",
               "        s[1] = c[2] * x - c[4] * y;", "        x = y;", "    }", "    return x;", "}", ""]
     if torque_limit_nm is not None:
         lines += ["/* One controller step, the torque limited to [U_MIN, U_MAX], with anti-windup by conditional",
                   " * integration: while the computed torque is beyond a limit, the states keep their previous",
                   " * values, so the integrator cannot wind up past the limit. */",
-                  f"static inline float qft_{low}_control_step(float *state, float e)",
-                  "{", f"    float saved[QFT_{up}_C_STATE_LEN];",
+                  f"static inline {T} qft_{low}_control_step({T} *state, {T} e)",
+                  "{", f"    {T} saved[QFT_{up}_C_STATE_LEN];",
                   f"    for (int i = 0; i < QFT_{up}_C_STATE_LEN; ++i) saved[i] = state[i];",
-                  f"    float u = qft_{low}_sos_step(qft_{low}_c_sos, state, QFT_{up}_C_STAGES, e);",
+                  f"    {T} u = qft_{low}_sos_step(qft_{low}_c_sos, state, QFT_{up}_C_STAGES, e);",
                   f"    if (u > QFT_{up}_U_MAX || u < QFT_{up}_U_MIN) {{",
                   f"        for (int i = 0; i < QFT_{up}_C_STATE_LEN; ++i) state[i] = saved[i];",
                   f"        u = u > QFT_{up}_U_MAX ? QFT_{up}_U_MAX : QFT_{up}_U_MIN;", "    }",

@@ -11,6 +11,7 @@ import numpy as np
 
 from ..check import check_design
 from ..errors import ExportError
+from ..implementation import discrete_loop_in_w, real_omega, w_omega
 from ..loop import Design, Loop
 from ..report import Report, json_clean
 from .discretize import METHODS, discretize, verification
@@ -144,6 +145,18 @@ def float32_sections(sos: np.ndarray) -> np.ndarray:
     return out
 
 
+def _w_verification(d, expr, impl, up_to_rad_s: float) -> dict:
+    """:func:`verification` for a w-plane design: ``d(e^{j omega T})`` against ``expr(j nu(omega))``."""
+    w = np.geomspace(min(1e-2, up_to_rad_s / 100), up_to_rad_s, 2000)
+    hc, hd = expr.freqresp(w_omega(w, impl)), d.freqresp(w)
+    gain = np.abs(np.abs(hd) / np.abs(hc) - 1.0) * 100
+    phase = np.degrees(np.abs(np.angle(hd / hc)))
+    return {"up_to_rad_s": float(up_to_rad_s), "max_gain_error_pct": float(gain.max()),
+            "max_phase_error_deg": float(phase.max()),
+            "at_rad_s": {"gain": float(w[np.argmax(gain)]), "phase": float(w[np.argmax(phase)])},
+            "compared_with": "the w-plane design at nu = K tan(omega T / 2)"}
+
+
 def float32_check(problem: Problem, reference: Report, dc, df, points: int) -> dict:
     """The C header's float32 sections re-checked: DC gains and the sampled-data loop with them.
 
@@ -169,7 +182,9 @@ def float32_check(problem: Problem, reference: Report, dc, df, points: int) -> d
 
     dq = quantized(dc)
     dfq = quantized(df) if df is not None else None
-    rep = check_design(problem, SampledDataLoop(dq, dfq), points)
+    impl = problem.implementation
+    loop = SampledDataLoop(dq, dfq) if impl is None else discrete_loop_in_w(dq, dfq, impl)
+    rep = check_design(problem, loop, points)
     reg = regressions(reference, rep)
     record = {"check": summarize(rep), "regressions": reg}
     lines = [f"float32 header coefficients: sampled-data loop {'PASS' if rep.passed else 'FAIL'}"
@@ -289,6 +304,22 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
                             {design.stack.name: report})
     if design.controller is None:
         raise ExportError("controller: no controller to export")
+    impl = problem.implementation
+    if impl is not None:
+        # the design was made for this implementation: its rate, Tustin and prewarp are the design's
+        if fs_hz != impl.rate_hz:
+            raise ExportError(f"--rate: the design is for implementation.rate_hz = {impl.rate_hz:g} Hz, not "
+                              f"{fs_hz:g} Hz (change the spec's implementation block and design again)")
+        if method != "tustin":
+            raise ExportError(f"--method: the w-plane design is exact for tustin only, got {method!r}")
+        if prewarp_rad_s is not None and prewarp_rad_s != impl.prewarp_rad_s:
+            raise ExportError(f"--prewarp: the design is for implementation.prewarp_rad_s = {impl.prewarp_rad_s}")
+        prewarp_rad_s = impl.prewarp_rad_s
+        fw_targets = [t for t in targets if t in ("ardupilot", "px4")]
+        if fw_targets:
+            raise ExportError(f"--target {','.join(fw_targets)}: a continuous design with an implementation block is "
+                              "exported as a discrete filter (yaml, c); for a flight stack's own cascade use a "
+                              "stack: spec")
     if method not in METHODS:
         raise ExportError(f"--method: expected one of {', '.join(METHODS)}, got {method!r}")
     if isinstance(fs_hz, bool) or not (isinstance(fs_hz, (int, float)) and math.isfinite(fs_hz)
@@ -303,23 +334,41 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
     # the type checker cannot see it: design.controller is not None (checked above), so neither is realized
     dc = discretize(realized, fs_hz, method, prewarp_rad_s)  # type: ignore[arg-type]
     df = discretize(design.prefilter, fs_hz, method, prewarp_rad_s) if design.prefilter is not None else None
-    below = problem.frequencies[problem.frequencies < nyquist]
+    freqs = problem.frequencies if impl is None else real_omega(problem.frequencies, impl)
+    below = freqs[freqs < nyquist]
     up_to = float(below.max()) if below.size else 0.5 * nyquist
-    ver = {"controller": verification(dc, realized, up_to)}  # type: ignore[arg-type]
-    if df is not None:
-        ver["prefilter"] = verification(df, design.prefilter, up_to)  # type: ignore[arg-type]
+    if impl is None:
+        ver = {"controller": verification(dc, realized, up_to)}  # type: ignore[arg-type]
+        if df is not None:
+            ver["prefilter"] = verification(df, design.prefilter, up_to)  # type: ignore[arg-type]
+    else:
+        # the design is C(w): the discrete filter must be it on the unit circle, Cd(e^{j w T}) = C(j nu)
+        ver = {"controller": _w_verification(dc, realized, impl, up_to)}
+        if df is not None:
+            ver["prefilter"] = _w_verification(df, design.prefilter, impl, up_to)
 
     tick("check continuous")
-    cont = check_design(problem, design.loop(), points)
-    tick("check sampled-data")
-    sampled_loop = SampledDataLoop(dc, df)
+    if impl is not None:
+        # the design's own check is already the exact discrete loop (w-plane); "continuous" is the same
+        # controller unsampled, for comparison only
+        assert problem.continuous is not None
+        cont = check_design(problem.continuous, design.loop(), points)
+        tick("check sampled-data")
+        sampled_loop: Loop = discrete_loop_in_w(dc, df, impl)
+    else:
+        cont = check_design(problem, design.loop(), points)
+        tick("check sampled-data")
+        sampled_loop = SampledDataLoop(dc, df)
     disc = check_design(problem, sampled_loop, points)
     loops: dict[str, Loop] = {"sampled_data": sampled_loop}
     reports = {"continuous": cont, "sampled_data": disc}
     checks = {"continuous": summarize(cont), "sampled_data": summarize(disc)}
-    failures = {"sampled_data": regressions(cont, disc)}
-    lines = [f"continuous (realized) design: {'PASS' if cont.passed else 'FAIL'}",
-             f"sampled-data loop at {fs_hz:g} Hz ({method}): {'PASS' if disc.passed else 'FAIL'}",
+    # with an implementation the discrete loop is the design's own verdict (the unsampled one may fail)
+    failures = {"sampled_data": [] if impl is not None else regressions(cont, disc)}
+    how = f"exact: {impl.describe()}" if impl is not None else method
+    lines = [f"continuous (realized) design{' (unsampled, for comparison)' if impl else ''}: "
+             f"{'PASS' if cont.passed else 'FAIL'}",
+             f"sampled-data loop at {fs_hz:g} Hz ({how}): {'PASS' if disc.passed else 'FAIL'}",
              f"  controller error up to {up_to:g} rad/s: gain {ver['controller']['max_gain_error_pct']:.3f} %, "
              f"phase {ver['controller']['max_phase_error_deg']:.3f} deg"]
     if df is not None:
@@ -390,13 +439,20 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         "limits": {"torque_max_nm": torque_limit,
                    "note": "full-scale torque of the vehicle block" if torque_limit else "no vehicle block"},
     }
+    if impl is not None:
+        data["implementation"] = {**impl.to_dict(), "design": "w-plane: the discrete loop is the design's own"}
     if "c" in targets:
         # the header's float32 coefficients: the sampled-data verdict and the DC gains recomputed with them
-        q = float32_check(problem, cont, dc, df, points)
+        q = float32_check(problem, disc if impl is not None else cont, dc, df, points)
         data["verification"]["float32"] = q["record"]
         lines.extend(q["lines"])
+        # float32 sections that lose a verdict the float64 ones keep: the header is written in double
+        # (its float64 sections are the ones checked above), never shipped in float32
+        c_type = "double" if q["regressions"] else "float"
+        data["verification"]["float32"]["c_type"] = c_type
         if q["regressions"]:
-            failures["c_float32"] = q["regressions"]
+            lines.append("  the C header is written in double precision (CMSIS-DSP arm_biquad_cascade_df2T_f64): "
+                         "its float64 sections keep every verdict above")
     if "yaml" in targets:
         import json
 
@@ -411,15 +467,20 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         x = np.round(rng.uniform(-0.1, 0.1, 240), 6)
         from dataclasses import replace as _replace
 
-        dc32 = _replace(dc, sos=float32_sections(dc.sos))
-        df32 = None if df is None else _replace(df, sos=float32_sections(df.sos))
-        files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dc32, df32, torque_limit, x, sosfilt(dc.sos, x),
-                                          None if df is None else sosfilt(df.sos, x))
-    passed = cont.passed and not any(failures.values())
+        if c_type == "float":
+            dch = _replace(dc, sos=float32_sections(dc.sos))
+            dfh = None if df is None else _replace(df, sos=float32_sections(df.sos))
+        else:
+            dch, dfh = dc, df
+        files[f"{name}_qft.h"] = c_header(name, problem.name, fs_hz, dch, dfh, torque_limit, x, sosfilt(dc.sos, x),
+                                          None if df is None else sosfilt(df.sos, x), ctype=c_type)
+    passed = (disc.passed if impl is not None else cont.passed) and not any(failures.values())
     if any(failures.values()):
         lines.append("export FAILS: " + "; ".join(f"{k}: {', '.join(v)}" for k, v in failures.items() if v)
                      + " (the continuous design met these)")
-    if not cont.passed:
+    if impl is not None and not disc.passed:
+        lines.append("export FAILS: the sampled-data design itself fails its specs: " + "; ".join(disc.failures()))
+    elif impl is None and not cont.passed:
         lines.append("export FAILS: the continuous (realized) design itself fails its specs: "
                      + "; ".join(cont.failures()))
     return ExportResult(files, data, passed, tuple(lines), loops, reports)

@@ -249,6 +249,7 @@ verification:
     prefilter_dc_gain:
       float64: 1.0
       float32: 1.0
+    c_type: float
 limits:
   torque_max_nm: 2.272854740981482
   note: full-scale torque of the vehicle block
