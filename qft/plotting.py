@@ -384,7 +384,9 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
         w = np.geomspace(problem.frequencies.min() / 10, problem.frequencies.max() * 10, 2000) \
             if omega_dense is None else omega_dense
         w = np.union1d(w, problem.frequencies)
-        L = loop.open_loop(problem.plant, w)[0]
+        lo, hi = problem.plant.band_of(0)          # a measured nominal: drawn on its measured band only
+        w = w[(w >= lo) & (w <= hi)]
+        L = loop.open_loop(problem.plant.nominal_only(), w)[0]
         mag = 20 * np.log10(np.abs(L))
         ph = _loop_phase_window(np.degrees(np.unwrap(np.angle(L))))
         at = np.searchsorted(w, problem.frequencies)

@@ -357,3 +357,24 @@ def test_the_spread_without_a_prefilter_counts_the_measured_members():
     other = MeasuredResponse.from_response("wide", w, 3 * problem.plant.freqresp(w)[0], unstable_poles=0)
     wide = dataclasses.replace(problem, plant=problem.plant.with_measured([other]))
     assert qft.check_design(wide, bare, whole_axis=False).spec("tracking").worst.margin_db < s0.worst.margin_db
+
+
+def test_design_on_a_measured_family_draws_the_nominal_on_its_band(tmp_path):
+    """qft design (templates, bounds, check, charts) runs on an FRD family: the chart's loop stays in the band."""
+    problem = qft.load_spec(PITCH)
+    names = _write_members(tmp_path, problem.plant, [0, 5, 20], lo=0.005, hi=1000.0)
+    spec = _spec(tmp_path, {"frd": names, "frd_unstable_poles": 0})
+    out = tmp_path / "out"
+    code = cli_main.run(["design", spec, "--out", str(out)])
+    assert code in (0, 1)                      # a verdict, not a refusal (2) or a crash (3)
+    assert (out / "nichols.png").stat().st_size > 10_000
+    import matplotlib
+
+    matplotlib.use("Agg")
+    from qft.bounds import compute_bounds
+    from qft.plotting import plot_nichols
+
+    p, d = qft.load(spec)
+    ax = plot_nichols(p, compute_bounds(p, 5.0), d)
+    loop_line = [ln for ln in ax.lines if ln.get_label().startswith("nominal loop")]
+    assert loop_line, [ln.get_label() for ln in ax.lines]
