@@ -191,3 +191,13 @@ def test_cli_identify_bad_input_exits_2_naming_it(tmp_path, capsys):
     assert run(["identify", str(tmp_path / "x.unknown"), "--out", str(out)]) == 2
     assert "--format" in capsys.readouterr().err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("name", ["qft.identify.estimate", "qft.identify.csv", "qft.identify.plotting",
+                                  "qft.flight.scenarios"])
+def test_docstring_examples(name):
+    import doctest
+    import importlib
+
+    result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
+    assert result.attempted > 0 and result.failed == 0, name

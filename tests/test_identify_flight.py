@@ -47,7 +47,7 @@ def test_short_chirp_flight_logs_the_columns_reproducibly():
     h3, _ = fly_chirp(f, export_data, (1.2,), rng=np.random.default_rng(6), **kw)
     t = h1["chirp_time_s"][0]
     assert np.allclose(np.diff(t), 1 / 400.0)                       # one row per attitude tick
-    np.testing.assert_allclose(h1["chirp_injection"][0], chirp_waveform(t - 0.05, 20.0, 60.0, 0.1, 0.8, 0.1, 0.02))
+    np.testing.assert_allclose(h1["chirp_injection"][0], chirp_waveform(t - 0.05, 20.0, 60.0, 0.1, 0.8, 0.1, 0.05))
     np.testing.assert_array_equal(h1["chirp_rate_rad_s"], h2["chirp_rate_rad_s"])
     assert not np.array_equal(h1["chirp_rate_rad_s"], h3["chirp_rate_rad_s"])
     header, rows = chirp_table(h1, 0)

@@ -116,6 +116,9 @@ def test_missing_pymavlink_is_a_clear_message(tmp_path, monkeypatch, short):
     monkeypatch.setitem(sys.modules, "pymavlink", None)
     with pytest.raises(SpecError, match=r"needs pymavlink: pip install 'qft-toolkit\[identify\]'"):
         read_log(log, None, "pitch")
+    monkeypatch.setitem(sys.modules, "pyulog", None)
+    with pytest.raises(SpecError, match=r"needs pyulog: pip install 'qft-toolkit\[identify\]'"):
+        read_log(str(tmp_path / "any.ulg"), None, "pitch")
 
 
 # ---------------------------------------------------------------- ulog
