@@ -139,10 +139,49 @@ def literature(argv):
                                  + ("" if c.upper_bound is None else f", design {c.upper_bound:.6g}"))
                 except QFTError as exc:
                     notes.append(f"certified {posing}: {exc}")
+        if args.structure and gain_qp is not None:
+            richer = _richer(p.spec, problem)
+            if richer is not None:
+                label, loaded = richer
+                t = time.perf_counter()
+                try:
+                    ad = auto_design(*loaded, time_budget_s=args.budget, seed=args.seed, posing="design-frequencies",
+                                     margin_db=0.0, gain_margin_db=0.0)
+                    g = ad.info["hf_gain"]
+                    verdict = "lowers" if g < gain_qp * (1 - 1e-3) else "does not lower"
+                    notes.append(f"richer structure ({label}): {g:.6g}, {verdict} the gain ({g / gain_qp:.3f} x) "
+                                 f"in {time.perf_counter() - t:.1f} s")
+                except (DesignNotFoundError, QFTError) as exc:
+                    notes.append(f"richer structure ({label}): no design ({str(exc)[:80]})")
         row.append("; ".join(notes).replace("|", "/"))
         print("| " + " | ".join(row) + " |", flush=True)
         _ = math
     return 0
+
+
+def _richer(spec_path, problem):
+    """The spec with a richer controller structure: the first two free real zeros as one complex pair
+    (zeta in [0.2, 3] holds every pair of real zeros, so the structure contains the original), else an
+    extra lead/lag (zero = pole is the identity).  None when the controller is not an element list."""
+    with open(spec_path) as fh:
+        data = yaml.safe_load(fh)
+    ctrl = data.get("controller")
+    if not isinstance(ctrl, list):
+        return None
+    zeros = [i for i, e in enumerate(ctrl) if isinstance(e, dict) and isinstance(e.get("real_zero"), dict)]
+    w = problem.frequencies
+    if len(zeros) >= 2:
+        lo = min(ctrl[i]["real_zero"]["free"][0] for i in zeros[:2])
+        hi = max(ctrl[i]["real_zero"]["free"][1] for i in zeros[:2])
+        new = [e for i, e in enumerate(ctrl) if i not in zeros[:2]]
+        new.insert(zeros[0], {"complex_zero": {"wn": {"free": [lo, hi]}, "zeta": {"free": [0.2, 3.0]}}})
+        label = "two real zeros -> a complex zero pair"
+    else:
+        band = [float(w.min()) / 10, float(w.max()) * 10]
+        new = list(ctrl) + [{"lead_lag": {"zero": {"free": band}, "pole": {"free": band}}}]
+        label = "an extra lead/lag"
+    data["controller"] = new
+    return label, parse(data, source=str(spec_path))
 
 
 def main():

@@ -129,8 +129,8 @@ class _Problem:
         self.Dp = np.array([np.r_[np.zeros(ln - d.size), d] for _, d in polys])
 
     def guide_plants(self, gi):
-        """The plants of group ``gi`` that guide the graded infeasibility: the template hulls' vertices
-        (the nominal first), at most 96 of them (a guide for the search, not a verdict)."""
+        """The plants of group ``gi`` that guide the graded infeasibility (:meth:`_guide_index`; the
+        nominal first): a guide for the search, not a verdict."""
         cache = self.__dict__.setdefault("_guide", {})
         if gi not in cache:
             cache[gi] = self.groups[gi][2][self._guide_index(gi)]
@@ -150,10 +150,10 @@ class _Problem:
                 cache[gi] = np.unique(np.r_[design, even])
         return cache[gi]
 
-    def light(self, max_plants=96):
+    def light(self, max_plants=160):
         """A copy for the search: on a dense grid, every spec but tracking on the template hulls' plants
-        (at most ``max_plants``, :meth:`guide_plants`), tracking on its hull vertices (the same
-        bounds); groups at the design frequencies only and the stability test keep every plant.
+        and the parameter box's faces (at most ``max_plants``); tracking, the groups at the design
+        frequencies only and the stability test keep every plant.
         Candidates are then verified on the full problem."""
         if self.problem.plant.n_plants <= max_plants:
             return self
@@ -163,29 +163,34 @@ class _Problem:
         out.groups = []
         n_design = self.problem.frequencies.size
         for gi, (spec, omega, P, W, hulls) in enumerate(self.groups):
-            if omega.size <= 2 * n_design:
-                out.groups.append((spec, omega, P, W, hulls))        # design frequencies: every plant
+            if omega.size <= 2 * n_design or spec.type == "tracking":
+                # design frequencies: every plant; tracking: every plant (its engine prunes to the
+                # hull pairs itself; a subset's recomputed hulls gave other bounds)
+                out.groups.append((spec, omega, P, W, hulls))
                 continue
-            if spec.type == "tracking":
-                idx = np.unique(np.concatenate([np.zeros(1, dtype=np.intp)] + [np.asarray(h) for h in hulls or ()]))
-            else:
-                idx = self._guide_index(gi)
-            Ps = P[idx]
-            h = [hull_vertices(1.0 / (Ps[:, j] / Ps[0, j])) for j in range(omega.size)] \
-                if spec.type == "tracking" else None
-            out.groups.append((spec, omega, Ps, W, h))
+            out.groups.append((spec, omega, P[self._guide_index(gi)], W, None))
         out.__dict__["_guide"] = {}
         out.__dict__["_guide_cols"] = {}
         return out
 
-    def _guide_index(self, gi):
+    def _guide_index(self, gi, n_max=160):
+        """The nominal, the plants on the parameter box's faces (the template boundary is usually their
+        image) and the template hulls' vertices, at most ``n_max`` (thinned evenly, faces first)."""
         spec, omega, P, W, _ = self.groups[gi]
-        if P.shape[0] <= 96:
+        if P.shape[0] <= n_max:
             return np.arange(P.shape[0])
-        idx = np.unique(np.concatenate([[0]] + [hull_vertices(P[:, j]) for j in range(omega.size)]))
-        if idx.size > 96:
-            idx = np.unique(np.r_[0, idx[np.linspace(0, idx.size - 1, 95).astype(int)]])
-        return idx
+        vals = np.asarray(self.problem.plant.values, dtype=float)
+        faces = np.zeros(1, dtype=np.intp)
+        if vals.ndim == 2 and vals.shape[1] and vals.shape[0]:
+            edge = np.any((vals == vals.min(axis=0)) | (vals == vals.max(axis=0)), axis=1)
+            faces = np.unique(np.r_[0, np.flatnonzero(edge)])
+        if faces.size >= n_max:
+            return np.unique(np.r_[0, faces[np.linspace(0, faces.size - 1, n_max - 1).astype(int)]])
+        hull = np.setdiff1d(np.unique(np.concatenate([hull_vertices(P[:, j]) for j in range(omega.size)])), faces)
+        room = n_max - faces.size
+        if hull.size > room:
+            hull = hull[np.linspace(0, hull.size - 1, room).astype(int)]
+        return np.unique(np.r_[faces, hull])
 
     def unstable_count(self, num, den):
         """How many plants ``den Dp + num Np`` leaves with a root in the closed right half-plane."""
@@ -834,7 +839,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the explanation's check when nothing passes); later candidates are verified only while a check
     # as long as the first one still fits
     check_s = _check_time_estimate(problem, structure, design, points)
-    reserve_s = min(0.6 * time_budget_s, max(0.1 * time_budget_s, 2.3 * check_s + 0.1))
+    # the first candidate's checks: a screen and, in a dense posing, the full check
+    reserve_s = min(0.6 * time_budget_s, max(0.1 * time_budget_s,
+                                             (2.2 if dense else 1.2) * check_s + 0.1))
     search_end = t0 + time_budget_s - reserve_s
 
     def clip(x):
@@ -995,6 +1002,14 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     elapsed = time.perf_counter() - t0
     msg = _why(pre_full, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
                points, count[0], elapsed, gain_range)
+    if found.failed is not None:
+        k_f, rep = found.failed
+        bad = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in rep.specs if not s.passed)
+        what = [f"{label} by {-m:.2f} dB at {w:.4g} rad/s" for m, label, w in bad[:2] if m < 0]
+        if not rep.stability.passed:
+            what.append(f"{len(rep.stability.unstable_plants)} of {rep.stability.n_plants} plants unstable")
+        if what:
+            msg += f"; the best candidate (gain {k_f:.4g}) fails the full check: " + ", ".join(what)
     if cut[0]:
         msg += f"; the time budget of {time_budget_s:g} s cut the search short"
     raise DesignNotFoundError(msg)
@@ -1009,6 +1024,7 @@ def _mode_text(posing_name):
 class _Verified:
     result: tuple | None      # (log10 free values, gain, gain margin dB, expression, realized, report)
     cut: bool                 # the deadline stopped the verification
+    failed: tuple | None = None   # (gain, report) of the first candidate the checker refused
 
 
 def verify_candidates(problem, design, structure, pre, candidates, margin_db, posing_name, points, deadline,
@@ -1025,14 +1041,15 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
     """
     dense = posing_name != "design-frequencies"
     free = structure.free
+    failed = None
     for n_tried, x in enumerate(candidates):
         if n_tried and time.perf_counter() + check_s > deadline:
-            return _Verified(None, True)   # the best candidate is always verified; the others within budget
+            return _Verified(None, True, failed)   # the best candidate is always verified; the others within budget
         shape = structure.expression(tuple(10 ** np.asarray(x)), 1.0) if free else structure.expression((), 1.0)
         hf_unit = abs(high_frequency_gain(_realize(design.realization, shape))[0])
         for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
             if (n_tried or m != margin_db) and time.perf_counter() + check_s > deadline:
-                return _Verified(None, True)
+                return _Verified(None, True, failed)
             k = _solve_gain(pre, problem, shape, m)
             if k is None:
                 pieces = admissible_gains(problem, shape, m, _pre=pre)
@@ -1052,7 +1069,8 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
             if ok:
                 return _Verified((x, k, m, expr, realized, report), False)
             check_s = max(check_s, time.perf_counter() - t_check)     # what the next one is expected to take
-    return _Verified(None, False)
+            failed = failed or (k, report)
+    return _Verified(None, False, failed)
 
 
 def _acceptable(report, posing: str) -> bool:
