@@ -332,6 +332,8 @@ def fly_chirp(flight: Mapping, export_data: Mapping, inertia_scales=(1.0,), atti
     veh = _scaled_vehicle(flight["vehicle"], inertia_scales)
     att, pos = _controllers(flight, veh.n, export_data, attitude, position, stack)
     rate = float(getattr(att, "rate_hz", ATTITUDE_RATE_HZ))
+    if getattr(att, "gyro_hz", None) is not None and "dt_s" not in chirp:
+        chirp = dict(chirp, dt_s=RK4_STEP_S)      # a firmware loop's raw gyro rate: the simulator's usual step
     sc = chirp_scenario(rng=rng, attitude_rate_hz=rate, **chirp)
     hist = run_scenario("chirp", veh, att, pos, sc, progress)
     axis = sc["chirp"]["axis"]

@@ -39,8 +39,13 @@ Hold correction: the logged actuator command is a sample held for one loop perio
 designs for are continuous (the realization and export add their own hold), so by default
 the estimate is divided by ``H`` with ``T`` the record's sample period
 (``hold_s=0`` keeps the sampled-data response).  The aliases are negligible for a plant
-rolling off as ``1/s^3`` far below the Nyquist frequency (< 1e-4 relative at 60 rad/s and
-400 Hz).
+rolling off as ``1/s^3`` far below the Nyquist frequency: the exact zero-order-hold
+discretization of the pitch plant at 400 Hz differs from ``P H`` by 7e-7 (relative) at
+60 rad/s.
+
+Frequency smoothing: the spectra of the Welch bins within +-:data:`SMOOTHING` of each output
+frequency (:data:`POINTS_PER_DECADE` per decade, at least one bin each) are summed before the
+ratio and the coherences, so that the dense bins at high frequency add averages.
 """
 
 from __future__ import annotations
@@ -127,6 +132,11 @@ class ChirpRecord:
                 raise SpecError(f"{self.source or 'record'}: {name} has {v.size} samples, time_s has {n}")
         if self.rate_rad_s is None and self.angle_rad is None:
             raise SpecError(f"{self.source or 'record'}: neither a rate nor an angle signal")
+        for name in ("time_s", "injection", "actuator", "rate_rad_s", "angle_rad"):
+            v = getattr(self, name)
+            if v is not None and not np.all(np.isfinite(v)):
+                k = int(np.argmax(~np.isfinite(v)))
+                raise SpecError(f"{self.source or 'record'}: {name}[{k}] is {v[k]!r} (every sample must be finite)")
 
     @property
     def fs_hz(self) -> float:
@@ -492,6 +502,10 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
         raise SpecError(f"{record.source or 'record'}: no {measured} signal "
                         f"({'rate_rad_s' if measured == 'rate' else 'angle_rad'}) to estimate from")
     fs = record.fs_hz
+    steps = np.diff(record.time_s)
+    if steps.size and np.max(np.abs(steps * fs - 1.0)) > UNIFORM_TOLERANCE:
+        raise SpecError(f"{record.source or 'record'}: the samples are not uniform (steps vary by more than "
+                        f"{100 * UNIFORM_TOLERANCE:g} %): build the record with ChirpRecord.uniform")
     nyq = np.pi * fs
     notes = list(record.notes)
     if band_rad_s is None:
