@@ -346,7 +346,7 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
     data = report.to_dict()
     lines = [report.to_text(final=False)]
     passed = report.passed
-    parts = [("frequency domain", report.passed)]
+    parts: list[tuple[str, bool | str]] = [("frequency domain", report.passed)]
     if cost is not None:
         lines += cost.lines()
         data["realization"] = cost.to_dict()
@@ -363,7 +363,7 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
         data["certify"] = cert.to_dict()
         lines += cert.lines()
         passed = passed and cert.proved
-        parts.append(("parameter box certificate", cert.proved))
+        parts.append(("parameter box certificate", True if cert.proved else cert.status.upper()))
     data["overall_passed"] = passed
     lines.append(overall_line(parts))
     if tv is not None:

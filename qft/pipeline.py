@@ -8,7 +8,7 @@ same loop the checker judged.
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 from .bounds import Bounds, compute_bounds
@@ -45,16 +45,23 @@ class DesignRun:
         return self.report is not None and self.report.passed and (self.time is None or self.time.passed)
 
 
-def overall_line(parts: list[tuple[str, bool]]) -> str:
+def overall_line(parts: Sequence[tuple[str, bool | str]]) -> str:
     """The one final verdict line over every check that ran, e.g.
     ``overall: FAIL (frequency domain PASS; time domain FAIL)``.
 
+    A part's verdict is True (PASS), False (FAIL) or a word of its own (``"INCONCLUSIVE"``), which
+    counts as not passed.
+
     >>> overall_line([("frequency domain", True), ("time domain", False)])
     'overall: FAIL (frequency domain PASS; time domain FAIL)'
+    >>> overall_line([("frequency domain", True), ("parameter box certificate", "INCONCLUSIVE")])
+    'overall: FAIL (frequency domain PASS; parameter box certificate INCONCLUSIVE)'
     """
-    passed = all(ok for _, ok in parts)
-    return f"overall: {'PASS' if passed else 'FAIL'} (" + "; ".join(
-        f"{name} {'PASS' if ok else 'FAIL'}" for name, ok in parts) + ")"
+    def word(ok):
+        return ok if isinstance(ok, str) else ("PASS" if ok else "FAIL")
+
+    passed = all(ok is True for _, ok in parts)
+    return f"overall: {'PASS' if passed else 'FAIL'} (" + "; ".join(f"{name} {word(ok)}" for name, ok in parts) + ")"
 
 
 def bounds_notes(problem, bounds: Bounds) -> list[str]:
