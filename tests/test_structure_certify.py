@@ -80,6 +80,7 @@ def test_too_many_parameters_are_refused():
         certify_structure(problem, design, time_budget_s=2.0)
 
 
+@pytest.mark.slow
 def test_cli_certified_infeasible_exits_1_and_says_so(tmp_path):
     path = tmp_path / "inf.yaml"
     path.write_text(yaml.safe_dump(INFEASIBLE))
