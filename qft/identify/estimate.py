@@ -296,9 +296,9 @@ class FrequencyResponseEstimate:
         """Lines for the user: source signals, band, points kept, Welch settings, notes."""
         s = self.settings
         n_ok = int(np.count_nonzero(self.mask(min_coherence)))
-        lines = [f"plant: {self.signals.get('u', 'u')} -> {self.output} "
-                 f"(measured {self.measured}: {self.signals.get('y', 'y')}; injection {self.signals.get('r', 'r')}); "
-                 f"per {self.actuator_unit}",
+        sig = self.signals
+        lines = [f"plant: u = {sig.get('u', 'u')} -> {self.output}, per {self.actuator_unit} (indirect "
+                 f"S_ry / S_ru; y = {sig.get('y', 'y')}, the {self.measured}; r = {sig.get('r', 'r')})",
                  f"band {self.band_rad_s[0]:.4g} .. {self.band_rad_s[1]:.4g} rad/s ({self.band_source}); "
                  f"{n_ok} of {self.omega_rad_s.size} points with coherence >= {min_coherence:g}"]
         if n_ok:
@@ -308,6 +308,7 @@ class FrequencyResponseEstimate:
             lines.append(f"Welch: {s.window} window, {s.nperseg} samples per segment ({s.nperseg / s.fs_hz:.4g} s) at "
                          f"{s.fs_hz:.6g} Hz, {s.noverlap} overlap, {s.n_segments} segments, resolution "
                          f"{s.resolution_rad_s:.4g} rad/s")
+            lines.append(f"rule: {s.rule}")
         hold = (f"divided by the zero-order hold of {self.hold_s:.6g} s" if self.hold_s
                 else "none (the sampled-data response)")
         lines.append(f"hold correction: {hold}")
@@ -510,7 +511,7 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
     notes = list(record.notes)
     if band_rad_s is None:
         band = chirp_band(record.time_s, record.injection)
-        source = band_source or "the injection's instantaneous frequency"
+        source = band_source or "the injection's zero crossings"
     else:
         band = (float(band_rad_s[0]), float(band_rad_s[1]))
         source = band_source or "--band"
