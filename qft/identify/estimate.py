@@ -584,8 +584,9 @@ def estimate_frf(record: ChirpRecord, *, output: str = "angle", measured: str | 
     with np.errstate(divide="ignore", invalid="ignore"):
         g = Sry / Sru
         gd = Suy / Suu
-        c_ry = np.nan_to_num(np.abs(Sry) ** 2 / (Srr * Syy))
-        c_ru = np.nan_to_num(np.abs(Sru) ** 2 / (Srr * Suu))
+        # <= 1 by Cauchy-Schwarz; clipped against rounding (the FRD reader refuses values above 1)
+        c_ry = np.clip(np.nan_to_num(np.abs(Sry) ** 2 / (Srr * Syy)), 0.0, 1.0)
+        c_ru = np.clip(np.nan_to_num(np.abs(Sru) ** 2 / (Srr * Suu)), 0.0, 1.0)
     n_seg = 1 + (n_padded - nper) // max(nper - nover, 1)
     if smoothing:
         rule += (f"; spectra summed over +-{100 * smoothing:g} % in frequency around {points_per_decade:g} points "
