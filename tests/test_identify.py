@@ -172,6 +172,11 @@ def test_cli_identify_writes_the_frd_member_and_figure(tmp_path, capsys):
     q = g / plant(vals[:, 0])
     assert np.max(np.abs(20 * np.log10(np.abs(q)))) < 1.0 and np.max(np.abs(np.degrees(np.angle(q)))) < 5.0
     assert (tmp_path / "id" / "plant.png").stat().st_size > 10_000
+    # the measured-plant form reads it back as one member
+    from qft.frd import MeasuredResponse
+
+    member = MeasuredResponse.from_csv(str(out))
+    np.testing.assert_allclose(member.omega, vals[:, 0])
     assert run(["identify", log, "--out", str(tmp_path / "r.csv"), "--output", "rate", "--band", "5", "40",
                 "--min-coherence", "0.5"]) == 0
 
