@@ -528,10 +528,11 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
 @click.option("--method", type=click.Choice(["tustin", "zoh", "matched"]), default="tustin", show_default=True)
 @click.option("--prewarp", "prewarp_rad_s", type=float, default=None, metavar="RAD_S",
               callback=_finite("--prewarp", 0.0, lo_open=True), help="Tustin prewarp frequency (rad/s).")
-@click.option("--target", "targets", default="yaml,c", show_default=True,
-              help="Comma-separated: yaml, c, ardupilot, px4.")
-@click.option("--vehicle-id", type=click.IntRange(1, 255), default=1, show_default=True,
-              help="QGroundControl vehicle id of the PX4 .params file.")
+@click.option("--target", "targets", default=None,
+              help="Comma-separated: yaml, c, ardupilot, px4  [default: yaml,c; a stack design adds its own "
+                   "parameter file].")
+@click.option("--vehicle-id", type=click.IntRange(1, 255), default=None,
+              help="QGroundControl vehicle id of a PX4 .params file  [default: 1].")
 @points_option
 def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, points):
     """Discrete controller and prefilter for a flight stack, re-verified.
@@ -544,9 +545,15 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
     from qft.outdir import OutputDir
 
     problem, des = _load(spec)
+    if targets is None:
+        targets = "yaml,c" + (f",{des.stack.name}" if des.stack is not None else "")
     names = tuple(t.strip() for t in targets.split(",") if t.strip())
     if not names:
         raise click.BadParameter("give at least one of yaml, c, ardupilot, px4", param_hint="--target")
+    if vehicle_id is not None and "px4" not in names:
+        raise click.BadParameter("applies to a PX4 .params file only (add px4 to --target, or leave it out)",
+                                 param_hint="--vehicle-id")
+    vehicle_id = 1 if vehicle_id is None else vehicle_id
     stem = os.path.splitext(os.path.basename(spec))[0]
     # every target is checked before anything is computed at length: a refusal writes nothing
     with _progress_bar(4 + len(names), "qft export") as bar:
@@ -627,7 +634,8 @@ def _exit_code(exc: BaseException, debug: bool = False) -> int:
     from qft._version import __version__
 
     click.echo(f"internal error ({type(exc).__name__}): this is a bug in qft {__version__}; please report it "
-               "with the command and spec file (run with --debug or QFT_DEBUG=1 for the traceback)", err=True)
+               "with the command and spec file (for the traceback: qft --debug <command> ..., or QFT_DEBUG=1)",
+               err=True)
     return EXIT_INTERNAL
 
 

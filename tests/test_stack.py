@@ -211,3 +211,14 @@ def test_search_refuses_a_partial_rate_gain_set():
     partial = type(st)(st.name, st.axis, st.frame, st.max_thrust_n, st.arm_length_m, st.values, ("ATC_RAT_PIT_P",))
     with pytest.raises(SpecError, match="together"):
         design_stack(problem, partial, 5.0)
+
+
+def test_export_writes_the_parameter_file_asked_for_and_vehicle_id_only_for_px4(tmp_path):
+    runner = CliRunner()
+    res = runner.invoke(cli, ["export", AP, "--out", str(tmp_path / "y"), "--target", "yaml", "--points", "200"])
+    assert res.exit_code in (0, 1), res.output
+    assert sorted(f for f in os.listdir(tmp_path / "y") if not f.startswith(".")) == \
+        ["pitch_ardupilot.qftexport.json", "pitch_ardupilot.qftexport.yaml"]
+    res = runner.invoke(cli, ["export", AP, "--out", str(tmp_path / "v"), "--vehicle-id", "7"])
+    assert res.exit_code == 2 and "--vehicle-id" in res.output, res.output
+    assert not (tmp_path / "v").exists()

@@ -143,9 +143,10 @@ def stack_export(problem: Problem, stack: StackSpec, fs_hz: float, targets, poin
         notes.append(f"Tracking needs the setpoint prefilter F(s) = {stack.setpoint_prefilter} on the attitude "
                      f"setpoint (the file {name}_setpoint.h): the stack has no parameter for it.")
     files: dict[str, str] = {}
-    if stack.name == "ardupilot":
+    # the parameter file is written when its target is asked (qft export asks for it by default)
+    if stack.name == "ardupilot" and "ardupilot" in targets:
         files[f"{name}.param"] = ardupilot_param_text(problem.name, rows, notes)
-    else:
+    elif stack.name == "px4" and "px4" in targets:
         files[f"{name}.params"] = px4_params_text(problem.name, rows, notes, vehicle_id, _PX4_INT)
     lines = [f"{stack.name} firmware loop at {loop_rate:g} Hz ({stack.release}): "
              f"{'PASS' if report.passed else 'FAIL'}" + "".join(f"; {s.label} {s.worst.margin_db:+.2f} dB"
