@@ -523,6 +523,23 @@ def _unstable_prefilter(loop) -> str | None:
     return None
 
 
+def _unrealizable_prefilter(loop) -> str | None:
+    """A warning when the prefilter is improper or has a dead time: judged here, refused by ``qft export``."""
+    expr = getattr(loop, "prefilter", None)
+    if expr is None or not hasattr(expr, "rational"):
+        return None
+    r = expr.rational()
+    why = []
+    if np.flatnonzero(r.num).size and r.num.size - np.flatnonzero(r.num)[0] > r.den.size - np.flatnonzero(r.den)[0]:
+        why.append("is improper (numerator degree above the denominator's)")
+    if r.delay:
+        why.append(f"has a dead time of {r.delay:g} s")
+    if not why:
+        return None
+    return (f"the prefilter {expr} {' and '.join(why)}: the tracking verdict is for that ideal filter; "
+            "no processor runs it, and qft export refuses it")
+
+
 def check_design(problem, design, points: int = 1000, decades: float = 1.0, whole_axis: bool = True) -> Report:
     """Check a design (or one loop form of it) against every spec of ``problem``.
 
@@ -656,6 +673,9 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     unstable_prefilter = _unstable_prefilter(loop)
     if unstable_prefilter:
         warnings.append(unstable_prefilter)
+    unrealizable = _unrealizable_prefilter(loop)
+    if unrealizable:
+        warnings.append(unrealizable)
     grid = dense_grid(problem, points, decades)
     dense = DenseGrid(int(grid.size), float(grid.min()), float(grid.max()))
     if mprob is None:             # measured members only: their own frequencies are the grid

@@ -161,3 +161,16 @@ def test_an_unstable_prefilter_fails_the_check():
     r = check_design(p, bad.loop(), points=300)
     assert not r.passed and any("unstable" in f for f in r.failures())
     assert check_design(p, design.loop(), points=300).passed
+
+
+def test_an_unrealizable_prefilter_is_named_in_the_report():
+    import qft
+    from qft.check import check_design
+
+    problem, design = qft.load("specs/pitch_handshaped.yaml")
+    rep = check_design(problem, design.with_filters(prefilter="(s/5 + 1)"), points=200, whole_axis=False)
+    assert any("prefilter (s/5 + 1) is improper" in w for w in rep.warnings)
+    rep = check_design(problem, design.with_filters(prefilter="exp(-0.01*s)/(s/5 + 1)"), points=200, whole_axis=False)
+    assert any("has a dead time of 0.01 s" in w for w in rep.warnings)
+    rep = check_design(problem, design, points=200, whole_axis=False)
+    assert not any("improper" in w or "dead time" in w for w in rep.warnings)
