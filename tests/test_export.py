@@ -329,3 +329,21 @@ int main(void) {
     # the limited controller never leaves [U_MIN, U_MAX] and its states stay where saturation began;
     # the unlimited cascade's integrator state grew for 10 s
     assert umax <= limit * (1 + 1e-6) and smax * 50 < wmax
+
+
+def test_tustin_of_a_high_order_filter_at_a_high_rate_maps_the_roots():
+    """PX4's 4th-order setpoint prefilter at 2000 Hz: z-polynomials lose its clustered poles, mapped roots do not."""
+    import math
+
+    from qft.export.discretize import discretize
+    from qft.expr import Expression
+
+    e = Expression.parse("(0.0006881961952771968*s^4 + 0.0637187229943405*s^3 + 0.8634530464767359*s^2"
+                         " + 2.440271976399331*s + 1.0)/(1.0668293385459724e-05*s^4 + 0.006580862682125646*s^3"
+                         " + 0.12317972855071245*s^2 + 0.7082205341506552*s + 1.0)")
+    for fs in (2000.0, 8000.0):
+        d = discretize(e, fs, "tustin")
+        w = np.geomspace(1e-2, 0.95 * math.pi * fs, 500)
+        want = e.freqresp(2 * fs * np.tan(w / (2 * fs)))
+        assert np.max(np.abs(d.sos_freqresp(w) / want - 1)) < 1e-9
+        assert abs(d.sos_freqresp([0.0])[0] - 1.0) < 1e-9            # the DC gain kept

@@ -118,6 +118,33 @@ class Discrete:
                 "sos_layout": "b0 b1 b2 a0 a1 a2 per section (scipy; y = b.x - a1 y1 - a2 y2)"}
 
 
+def _tustin(r, dt: float, prewarp_rad_s: float | None, expr) -> Discrete:
+    """Tustin's map applied to the roots: ``s - c`` becomes ``(K - c)(z - (K + c)/(K - c)) / (z + 1)``.
+
+    Each pole and zero maps exactly (an integrator to ``z = 1``), the relative degree leaves zeros
+    at ``z = -1``, and the sections are built from the mapped roots: no polynomial in ``z`` is
+    ever factored, so a high-order filter at a high rate (poles clustered near ``z = 1``) keeps
+    its accuracy.  ``num``/``den`` (for the record) are the products of the sections' roots.
+    """
+    from scipy.signal import zpk2sos
+
+    k = 2.0 / dt if prewarp_rad_s is None else prewarp_rad_s / math.tan(prewarp_rad_s * dt / 2)
+    num = np.trim_zeros(np.asarray(r.num, dtype=float), "f")
+    den = np.trim_zeros(np.asarray(r.den, dtype=float), "f")
+    zc = np.roots(num) if num.size > 1 else np.zeros(0, dtype=complex)
+    pc = np.roots(den) if den.size > 1 else np.zeros(0, dtype=complex)
+    if np.any(np.isclose(zc, k, rtol=1e-12)) or np.any(np.isclose(pc, k, rtol=1e-12)):
+        raise ExportError(f"{expr}: a root at s = {k:g} (= 2/T) maps to z = infinity under Tustin at this rate")
+    gain = num[0] / den[0] * np.prod(k - zc) / np.prod(k - pc)
+    zd = np.r_[(k + zc) / (k - zc), -np.ones(pc.size - zc.size)]
+    pd = (k + pc) / (k - pc)
+    gain = float(np.real(gain))
+    sos = zpk2sos(zd, pd, gain) if pd.size else np.array([[gain, 0, 0, 1, 0, 0]])
+    num_z = np.real(gain * np.poly(zd)) if zd.size else np.array([gain])
+    den_z = np.real(np.poly(pd)) if pd.size else np.array([1.0])
+    return Discrete(num_z, den_z, np.asarray(sos, dtype=float), dt)
+
+
 def _sos(num, den):
     """Second-order sections of ``num(z)/den(z)``, keeping every delay.
 
@@ -227,7 +254,14 @@ def discretize(expr: Expression, fs_hz: float, method: str = "tustin", prewarp_r
         want = expr.freqresp(k * np.tan(w * dt / 2))
     else:
         want = d.freqresp(w)
-    if not np.allclose(d.sos_freqresp(w), want, rtol=1e-6, atol=1e-12 * np.abs(want).max()):
+    def close(d):
+        return np.allclose(d.sos_freqresp(w), want, rtol=1e-6, atol=1e-12 * np.abs(want).max())
+
+    if method == "tustin" and not close(d):
+        # the z-polynomials lost the clustered roots (a high-order filter at a high rate): map the
+        # continuous roots themselves
+        d = _tustin(r, dt, prewarp_rad_s, expr)
+    if not close(d):
         raise ExportError("the second-order sections do not reproduce the discretized filter to 1e-6 "
                           f"(a badly conditioned {r.den.size - 1}th-order filter?)")
     return d
