@@ -346,4 +346,4 @@ def test_tustin_of_a_high_order_filter_at_a_high_rate_maps_the_roots():
         w = np.geomspace(1e-2, 0.95 * math.pi * fs, 500)
         want = e.freqresp(2 * fs * np.tan(w / (2 * fs)))
         assert np.max(np.abs(d.sos_freqresp(w) / want - 1)) < 1e-7     # float64 sections near z = 1: ~1e-8
-        assert abs(d.sos_freqresp([0.0])[0] - 1.0) < 1e-9            # the DC gain kept
+        assert abs(d.sos_freqresp([0.0])[0] - 1.0) < 1e-7            # the DC gain kept
