@@ -839,9 +839,10 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the explanation's check when nothing passes); later candidates are verified only while a check
     # as long as the first one still fits
     check_s = _check_time_estimate(problem, structure, design, points)
-    # the first candidate's checks: a screen and, in a dense posing, the full check
+    # the first candidate's checks: a screen and, in a dense posing, the full check (with slack: the
+    # sample underestimates the whole-axis step of large families)
     reserve_s = min(0.6 * time_budget_s, max(0.1 * time_budget_s,
-                                             (2.2 if dense else 1.2) * check_s + 0.1))
+                                             (3.0 if dense else 1.5) * check_s + 0.1))
     search_end = t0 + time_budget_s - reserve_s
 
     def clip(x):

@@ -377,6 +377,166 @@ class _Constraints:
         return [(x, y) for x, y in out if y >= x]
 
 
+# ----------------------------------------------------------------- stability (interval Routh)
+def _imul(a_lo, a_hi, b_lo, b_hi):
+    """Interval product, elementwise."""
+    c = np.stack([a_lo * b_lo, a_lo * b_hi, a_hi * b_lo, a_hi * b_hi])
+    return c.min(axis=0), c.max(axis=0)
+
+
+def _ipolymul(a, b):
+    """Product of interval polynomials ``(lo, hi)`` (descending coefficients)."""
+    (al, ah), (bl, bh) = a, b
+    n = al.size + bl.size - 1
+    lo, hi = np.zeros(n), np.zeros(n)
+    for i in range(al.size):
+        pl, ph = _imul(al[i], ah[i], bl, bh)
+        lo[i:i + bl.size] += pl
+        hi[i:i + bl.size] += ph
+    return lo, hi
+
+
+def _ipoly(c):
+    c = np.asarray(c, dtype=float)
+    return c.copy(), c.copy()
+
+
+def _element_polys(kind, vals):
+    """Interval numerator and denominator of one element over interval field values."""
+    def iv(lo, hi):
+        return np.array([lo]), np.array([hi])
+
+    def cat(*parts):
+        return np.concatenate([p[0] for p in parts]), np.concatenate([p[1] for p in parts])
+
+    one = _ipoly([1.0])
+    if kind == "gain":
+        return iv(*vals[0]), one
+    if kind in ("integrator", "differentiator"):
+        n = int(vals[0][0])
+        sn = _ipoly([1.0] + [0.0] * n)
+        return (one, sn) if kind == "integrator" else (sn, one)
+    if kind in ("real_zero", "real_pole", "lead_lag"):
+        def first(w):
+            return cat(iv(1 / w[1], 1 / w[0]), iv(1.0, 1.0))
+        if kind == "lead_lag":
+            return first(vals[0]), first(vals[1])
+        return (first(vals[0]), one) if kind == "real_zero" else (one, first(vals[0]))
+
+    def quad(wn, z):
+        return cat(iv(1 / wn[1] ** 2, 1 / wn[0] ** 2), iv(2 * z[0] / wn[1], 2 * z[1] / wn[0]), iv(1.0, 1.0))
+    if kind == "complex_zero":
+        return quad(*vals), one
+    if kind == "complex_pole":
+        return one, quad(*vals)
+    if kind == "notch":
+        return quad(vals[0], vals[1]), quad(vals[0], vals[2])
+    s1 = _ipoly([1.0, 0.0])
+    if kind == "pid":
+        return cat(iv(*vals[2]), iv(*vals[0]), iv(*vals[1])), s1
+    if kind == "pidd2":
+        return cat(*(iv(*v) for v in vals)), s1
+    raise QFTError(f"certified search: element {kind!r} has no polynomial enclosure")   # pragma: no cover
+
+
+def _routh_unstable(lo, hi) -> bool:
+    """Is every polynomial with coefficients in ``[lo, hi]`` (descending) proved not Hurwitz?
+
+    Interval Routh array: a first-column entry whose enclosure has the other sign than the leading
+    coefficient (every entry before it bounded away from 0) proves a sign change at every point.
+    """
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    while lo.size and lo[0] == 0 and hi[0] == 0:
+        lo, hi = lo[1:], hi[1:]
+    if lo.size < 2:
+        return False
+    if lo[0] <= 0 <= hi[0]:
+        return False
+    if hi[0] < 0:
+        lo, hi = -hi, -lo
+    if np.any(hi < 0):
+        return True                      # a coefficient of the other sign at every point
+    r0 = [(lo[i], hi[i]) for i in range(0, lo.size, 2)]
+    r1 = [(lo[i], hi[i]) for i in range(1, lo.size, 2)]
+    for _ in range(lo.size - 2):
+        if not r1:
+            return False
+        p_lo, p_hi = r1[0]
+        if p_hi < 0:
+            return True
+        if p_lo <= 0:
+            return False                 # not bounded away from 0: no conclusion
+        nxt = []
+        for i in range(len(r0) - 1):
+            a = r0[i + 1]
+            b = r1[i + 1] if i + 1 < len(r1) else (0.0, 0.0)
+            # (r1[0] * r0[i+1] - r0[0] * r1[i+1]) / r1[0] = r0[i+1] - r0[0] * r1[i+1] / r1[0]
+            q = _imul(np.array(r0[0][0]), np.array(r0[0][1]), np.array(b[0]), np.array(b[1]))
+            d_lo, d_hi = min(q[0] / p_lo, q[0] / p_hi), max(q[1] / p_lo, q[1] / p_hi)
+            nxt.append((a[0] - d_hi, a[1] - d_lo))
+        r0, r1 = r1, nxt
+    if r1 and r1[0][1] < 0:
+        return True
+    return False
+
+
+class _Stability:
+    """Interval closed-loop characteristic polynomials of a few plants over a box and a gain interval."""
+
+    def __init__(self, structure, realization, plant, n_plants=2):
+        self.structure = structure
+        self.slots = {(i, j): n for n, (i, j, _) in enumerate(structure.free)}
+        fixed_num, fixed_den = np.array([1.0]), np.array([1.0])
+        if realization is not None:
+            from ..expr import Expression
+
+            r = realization.apply(Expression.parse("1")).rational()
+            fixed_num, fixed_den = np.asarray(r.num, float), np.asarray(r.den, float)
+        self.fixed = (_ipoly(fixed_num), _ipoly(fixed_den))
+        self.plants: list = []
+        n = plant.n_plants
+        for i in sorted(set(np.linspace(0, n - 1, min(n, n_plants)).astype(int)) | {0}):
+            r = plant.rational(int(i))
+            if getattr(r, "delay", 0):
+                self.plants = []         # a dead time: no polynomial test
+                return
+            self.plants.append((np.asarray(r.num, float), np.asarray(r.den, float)))
+
+    def prepare(self, box_lo, box_hi):
+        """The interval polynomials ``(den_C den_P, num_C num_P)`` of each plant over the box."""
+        if not self.plants:
+            return []
+        num, den = self.fixed
+        for i, e in enumerate(self.structure.elements):
+            vals = []
+            for j, v in enumerate(e.values):
+                n = self.slots.get((i, j))
+                if n is not None:
+                    vals.append((10 ** box_lo[n], 10 ** box_hi[n]))
+                elif e.kind == "gain" and not isinstance(v, (int, float)):
+                    vals.append((1.0, 1.0))                 # the auto gain: the k interval below
+                else:
+                    vals.append((float(v), float(v)))
+            en, ed = _element_polys(e.kind, vals)
+            num, den = _ipolymul(num, en), _ipolymul(den, ed)
+        out = []
+        for pn, pd in self.plants:
+            a = _ipolymul(den, _ipoly(pd))
+            b = _ipolymul(num, _ipoly(pn))
+            n = max(a[0].size, b[0].size)
+            out.append([np.r_[np.zeros(n - x.size), x] for x in (a[0], a[1], b[0], b[1])])
+        return out
+
+    @staticmethod
+    def unstable(prepared, k_lo, k_hi) -> bool:
+        """Proved: for every point of the prepared box and gain in [k_lo, k_hi] some plant is unstable."""
+        for a_lo, a_hi, b_lo, b_hi in prepared:
+            kb = _imul(b_lo, b_hi, np.array(k_lo), np.array(k_hi))
+            if _routh_unstable(a_lo + kb[0], a_hi + kb[1]):
+                return True
+        return False
+
+
 def _hf_affine(structure, realization, n_free):
     """``log10 hf = c0 + c . x`` (x: log10 free values, then log10 k); None when not affine."""
     from ..loop import high_frequency_gain
@@ -518,14 +678,36 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
 
     ln10 = math.log(10)
 
+    stab = _Stability(structure, design.realization, problem.plant)
+    step = math.log(10 ** 0.05)                          # gain sub-intervals of the stability test (log)
+
+    def least_gain(blo, bhi, pieces):
+        """The least log gain of the pieces not proved destabilizing (interval Routh on a few plants)."""
+        prepared = stab.prepare(blo, bhi)
+        if not prepared:
+            return pieces[0][0] if pieces else None
+        for a, b in pieces:
+            k = a
+            for tries in range(40):
+                top = min(b, k + step * 2.0 ** min(tries, 24))   # widening steps up a long piece
+                if not stab.unstable(prepared, math.exp(k), math.exp(top)):
+                    return k
+                if top >= b:
+                    break                                # the whole piece destabilizes: the next one
+                k = top
+            else:
+                return k                                 # the test gave up inside the piece: no claim beyond
+        return None
+
     def lower(blo, bhi):
         """Least log10 cost over the box (inf: the box holds no design)."""
         m_lo, m_hi, p_lo, p_hi = enc.polar(blo, bhi)
         pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
                                   p_hi + cons.phase_p0, lo0[-1] * ln10, hi0[-1] * ln10)
-        if not pieces:
+        k = least_gain(blo, bhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
+        if k is None:
             return math.inf
-        return c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi))) + pieces[0][0] / ln10
+        return c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi))) + k / ln10
 
     # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
     cand: list = []
@@ -564,7 +746,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         if not free:
             heap.append((lb, counter, blo, bhi))         # nothing to split: the gain set is exact
             break
-        if boxes % 16 == 1:
+        if boxes % 64 == 1:
             try_centre(blo, bhi)
             if progress:
                 progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
@@ -574,9 +756,10 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             break
         # split where the children's lower bounds rise most (ties: the widest side, relative to the box)
         best_split = None
-        for n in np.argsort(-(bhi - blo) / width0)[:2] if len(free) > 1 else [0]:
-            if not bhi[n] - blo[n] > 1e-9:
-                continue
+        rel = (bhi - blo) / width0
+        for n in np.argsort(-rel)[:2] if len(free) > 1 else [0]:
+            if not bhi[n] - blo[n] > 1e-9 or rel[n] < 0.25 * rel.max():
+                continue                 # only sides within a factor 4 of the widest: boxes stay round
             mid = 0.5 * (blo[n] + bhi[n])
             kids = []
             for a, b in ((blo[n], mid), (mid, bhi[n])):
