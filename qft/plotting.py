@@ -89,6 +89,14 @@ def _omega_text(w: float) -> str:
     return f"{w:g}"
 
 
+def _kind(problem, loop) -> str:
+    """The loop's form as a chart names it; a w-plane (``implementation:``) problem says its frequencies are ``nu``."""
+    impl = getattr(problem, "implementation", None)
+    if impl is None:
+        return loop.kind
+    return f"{impl.rate_hz:g} Hz, w-plane ν"
+
+
 def plot_templates(templates: TemplateSet, ax: Axes | None = None) -> Axes:
     """Templates on the Nichols plane: points, convex outline and ω label per frequency, nominal hollow.
 
@@ -313,7 +321,7 @@ def _summary_title(problem, loop, label, report, fails) -> str:
         head = f"{problem.name}: {what}; {'PASS' if not fails else 'FAIL'}{n} (design frequencies only)"
     else:
         return f"{problem.name}: bounds, {what}"
-    return f"{head}\nL0 = C P0, C(s) = {desc} [{loop.kind}]"
+    return f"{head}\nL0 = C P0, C(s) = {desc} [{_kind(problem, loop)}]"
 
 
 def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = None, label: str = "all",
@@ -414,7 +422,7 @@ def plot_nichols(problem: Problem, bounds: Bounds, loop: Loop | Design | None = 
     plot_bounds(bounds, label, ax=ax, ylim=ylim, xlim=xlim, shade=False, avoid=avoid, polylines=lines)
     if loop is not None:
         inview = (ph >= xlim[0] - 30) & (ph <= xlim[1] + 30)
-        ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 ({loop.kind})",
+        ax.plot(np.where(inview, ph, np.nan), mag, "k-", lw=1.5, label=f"nominal loop L0 ({_kind(problem, loop)})",
                 zorder=4)
         for k, j in enumerate(at):
             ax.plot(ph[j], mag[j], "o", ms=7, mfc=colour(k), mec="k", zorder=5, gid="loop-point")
