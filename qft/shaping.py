@@ -764,7 +764,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     tracking_share : float, optional
         Exponent applied to the tracking ratio ``|TU|/|TL|`` (its share in
         dB the loop's spread may use); default 0.8 when a prefilter will be
-        designed, else 1.
+        designed, else 1 (0.97 in the dense posing, where the checker judges
+        the spread on its dense grid).
     posing : str, optional
         One of :data:`POSINGS`: ``design-frequencies`` (every bound at the
         design frequencies only), ``stability-dense`` (the stability bound
@@ -812,7 +813,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     if tracking_share is None:
         designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
                                                                 and not design.prefilter_structure.is_fixed))
-        tracking_share = 0.8 if designs_prefilter else 1.0
+        # without a prefilter the loop's spread is judged on the checker's dense grid: in the dense
+        # posing keep 3 % of the corridor (in dB) as a margin, as the weight margin does for the others
+        tracking_share = 0.8 if designs_prefilter else (0.97 if posing_name == "dense" else 1.0)
 
     def make_pre(m_spec):
         pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
@@ -1005,8 +1008,16 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                points, count[0], elapsed, gain_range)
     if found.failed is not None:
         k_f, rep = found.failed
-        bad = sorted((s.worst.margin_db, s.label, s.worst.omega) for s in rep.specs if not s.passed)
-        what = [f"{label} by {-m:.2f} dB at {w:.4g} rad/s" for m, label, w in bad[:2] if m < 0]
+        what = []
+        for sp in rep.specs:
+            if sp.passed:
+                continue
+            if sp.spread is not None and not sp.spread.passed:
+                what.append(f"{sp.label} spread by {-sp.spread.margin_db:.2f} dB at {sp.spread.omega:.4g} rad/s")
+            elif sp.worst.margin_db < 0:
+                what.append(f"{sp.label} by {-sp.worst.margin_db:.2f} dB at {sp.worst.omega:.4g} rad/s")
+            else:
+                what.append(f"{sp.label} (beyond the grid: the whole-axis certificate)")
         if not rep.stability.passed:
             what.append(f"{len(rep.stability.unstable_plants)} of {rep.stability.n_plants} plants unstable")
         if what:
