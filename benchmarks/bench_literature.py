@@ -105,6 +105,8 @@ def controller_text(elements) -> str:
         else:
             raise ValueError(f"element {kind!r}: QFTbx controllers are gain, real zeros and real poles")
     text = repr(float(gain)) + "".join("*" + z for z in num)
+    if len(den) == 1:
+        return text + "/" + den[0]
     return text + (("/(" + "*".join(den) + ")") if den else "")
 
 
