@@ -133,7 +133,7 @@ class _Problem:
         nominal first): a guide for the search, not a verdict."""
         cache = self.__dict__.setdefault("_guide", {})
         if gi not in cache:
-            cache[gi] = self.groups[gi][2][self._guide_index(gi)]
+            cache[gi] = self.groups[gi][2][self._guide_index(gi, 96)]
         return cache[gi]
 
     def guide_columns(self, gi, n_max=64):
@@ -150,7 +150,7 @@ class _Problem:
                 cache[gi] = np.unique(np.r_[design, even])
         return cache[gi]
 
-    def light(self, max_plants=160):
+    def light(self, max_plants=400):
         """A copy for the search: on a dense grid, every spec but tracking on the template hulls' plants
         and the parameter box's faces (at most ``max_plants``); tracking, the groups at the design
         frequencies only and the stability test keep every plant.
@@ -173,7 +173,7 @@ class _Problem:
         out.__dict__["_guide_cols"] = {}
         return out
 
-    def _guide_index(self, gi, n_max=160):
+    def _guide_index(self, gi, n_max=400):
         """The nominal, the plants on the parameter box's faces (the template boundary is usually their
         image) and the template hulls' vertices, at most ``n_max`` (thinned evenly, faces first)."""
         spec, omega, P, W, _ = self.groups[gi]
@@ -181,7 +181,7 @@ class _Problem:
             return np.arange(P.shape[0])
         vals = np.asarray(self.problem.plant.values, dtype=float)
         faces = np.zeros(1, dtype=np.intp)
-        if vals.ndim == 2 and vals.shape[1] and vals.shape[0]:
+        if vals.ndim == 2 and vals.shape[1] and vals.shape[0] == P.shape[0]:     # not on a thinned copy
             edge = np.any((vals == vals.min(axis=0)) | (vals == vals.max(axis=0)), axis=1)
             faces = np.unique(np.r_[0, np.flatnonzero(edge)])
         if faces.size >= n_max:
@@ -970,9 +970,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                     break
                 try:
                     if evaluate(x) >= 1e3 and relax:
-                        x = minimize(lambda z: evaluate(z, pre_relaxed), x, method="Nelder-Mead", bounds=bounds,
+                        x = minimize(lambda z: evaluate(z, pre_relaxed), clip(x), method="Nelder-Mead", bounds=bounds,
                                      options={"maxfev": 200, "xatol": 1e-4, "fatol": 1e-6}).x
-                    loc = minimize(evaluate, x, method="Nelder-Mead", bounds=bounds,
+                    loc = minimize(evaluate, clip(x), method="Nelder-Mead", bounds=bounds,
                                    options={"maxfev": 300, "xatol": 1e-5, "fatol": 1e-7})
                     if loc.fun < res_f:
                         res_x, res_f = clip(loc.x), loc.fun
@@ -991,6 +991,12 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         best_val += math.log10(2.0)      # the search's copy holds fewer plants: its gains can be lower
     found = verify_candidates(problem, design, structure, pre_full, [clip(x) if free else x for x in candidates],
                               margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val)
+    if found.result is None and not found.cut and best_val is not None and best_val < 1e3:
+        # every candidate's exact gain was far above the search's: verify the best few at any cost
+        again = verify_candidates(problem, design, structure, pre_full,
+                                  [clip(x) if free else x for x in candidates[:5]], margin_db, posing_name, points,
+                                  t0 + time_budget_s, check_s, None)
+        found = _Verified(again.result, again.cut, again.failed or found.failed)
     if found.cut:
         cut[0] = True
     if found.result is not None:
