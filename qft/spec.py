@@ -36,7 +36,8 @@ SPEC_VERSION = 1
 _TOP_KEYS = {"qft", "name", "plant", "frequencies", "specs", "controller", "prefilter", "description",
              "realization", "vehicle", "stack", "implementation"}
 _REALIZATION_KEYS = {"rolloff", "wf_rad_s"}
-_VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax"}
+_VEHICLE_KEYS = {"axis", "frame", "arm_length_m", "kT", "kQ", "max_motor_speed_rad_s", "max_thrust_n", "imax",
+                 "thrust_curve_expo", "hover_thrust_fraction"}
 _PLANT_KEYS = {"expression", "parameters", "frd", "frd_unstable_poles", "nominal"}
 _FRD_ITEM_KEYS = {"file", "unstable_poles"}
 _PARAM_KEYS = {"nominal", "range", "points", "spacing"}
@@ -451,9 +452,24 @@ def _vehicle(body, col):
             thrust = None
     else:
         thrust = _number(body["max_thrust_n"], "vehicle.max_thrust_n", col, positive=True)
+    expo = hover = None
+    if "thrust_curve_expo" in body or "hover_thrust_fraction" in body:
+        # the motors' own thrust curve and the hover point (qft/stack/thrust.py): both or neither
+        for key in ("thrust_curve_expo", "hover_thrust_fraction"):
+            if key not in body:
+                col.add(f"vehicle.{key}", "missing: thrust_curve_expo and hover_thrust_fraction go together")
+                ok = False
+        if "thrust_curve_expo" in body:
+            expo = _number(body["thrust_curve_expo"], "vehicle.thrust_curve_expo", col, lo=-1.0, hi=1.0)
+            ok &= expo is not None
+        if "hover_thrust_fraction" in body:
+            hover = _number(body["hover_thrust_fraction"], "vehicle.hover_thrust_fraction", col, positive=True,
+                            lo=0.0, hi=0.999)
+            ok &= hover is not None
     if not ok or thrust is None or kq is None or imax is None:
         return None
-    return Vehicle(axis, frame, vals["arm_length_m"], vals["kT"], kq, thrust, imax)
+    return Vehicle(axis, frame, vals["arm_length_m"], vals["kT"], kq, thrust, imax, thrust_curve_expo=expo,
+                   hover_thrust_fraction=hover)
 
 
 def parse(data, source=None, text=None):

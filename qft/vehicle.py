@@ -45,6 +45,9 @@ class Vehicle:
         Largest thrust of one rotor (N).
     imax : float
         Integrator limit as a fraction of full-scale output, in (0, 1].
+    thrust_curve_expo, hover_thrust_fraction : float or None
+        The motors' own thrust curve ``(1 - e) x + e x^2`` and the hover thrust per motor as a
+        fraction of its maximum (:mod:`qft.stack.thrust`); None: the motors match the stack's curve.
     mass_kg, Ixx, Iyy, Izz, km, max_motor_speed_rad_s : float or None
         Flight fields: mass (kg), inertias (kg m^2), motor time constant (s),
         largest motor speed (rad/s); ``None`` when not given.
@@ -69,6 +72,8 @@ class Vehicle:
     Izz: float | None = None
     km: float | None = None
     max_motor_speed_rad_s: float | None = None
+    thrust_curve_expo: float | None = None
+    hover_thrust_fraction: float | None = None
 
     @classmethod
     def for_flight(cls, mass_kg: float, arm_length_m: float, kT: float, kQ: float, Ixx: float, Iyy: float,

@@ -222,3 +222,54 @@ def test_export_writes_the_parameter_file_asked_for_and_vehicle_id_only_for_px4(
     res = runner.invoke(cli, ["export", AP, "--out", str(tmp_path / "v"), "--vehicle-id", "7"])
     assert res.exit_code == 2 and "--vehicle-id" in res.output, res.output
     assert not (tmp_path / "v").exists()
+
+
+# --- the motors' thrust curve at hover ------------------------------------------------------
+@pytest.mark.parametrize("fw, motor, hover", [(0.65, 1.0, 0.3), (0.65, 0.0, 0.5), (0.0, 1.0, 0.25), (-0.5, 0.8, 0.6)])
+def test_hover_gain_is_the_slope_of_real_thrust_against_commanded_thrust(fw, motor, hover):
+    """Oracle: real thrust f_m(f_fw^-1(t)) by root finding (scipy brentq), differentiated numerically at hover."""
+    from scipy.optimize import brentq
+
+    from qft.stack.thrust import hover_gain
+
+    def f(x, e):
+        return (1 - e) * x + e * x * x
+
+    x_h = brentq(lambda x: f(x, motor) - hover, 0.0, 1.0, xtol=1e-15)
+    t_cmd = f(x_h, fw)                                      # what the firmware commands at hover
+
+    def real(t):
+        return f(brentq(lambda x: f(x, fw) - t, 0.0, 1.0, xtol=1e-15), motor)
+
+    h = 1e-6
+    slope = (real(t_cmd + h) - real(t_cmd - h)) / (2 * h)
+    assert hover_gain(fw, motor, hover) == pytest.approx(slope, rel=1e-6)
+
+
+def test_the_motors_curve_sets_the_firmware_loop_gain_and_is_written_down(tmp_path):
+    base = qft.load(AP)[1].stack
+    assert base is not None
+    with open(AP, encoding="utf-8") as fh:
+        data = yaml.safe_load(fh)
+    data["vehicle"].update({"thrust_curve_expo": 1.0, "hover_thrust_fraction": 0.3})
+    path = tmp_path / "m.yaml"
+    path.write_text(yaml.safe_dump(data))
+    stack = qft.load(str(path))[1].stack
+    g = stack.loop().torque_per_unit_nm / base.loop().torque_per_unit_nm
+    from qft.stack.thrust import hover_gain
+
+    assert g == pytest.approx(hover_gain(0.65, 1.0, 0.3), rel=1e-12) and g > 1.03
+    assert any("loop gain x1.0315" in a for a in stack.loop().assumptions)
+    # both keys or neither; the range named
+    for upd, key in (({"thrust_curve_expo": 1.0}, "vehicle.hover_thrust_fraction"),
+                     ({"thrust_curve_expo": 3.0, "hover_thrust_fraction": 0.3}, "vehicle.thrust_curve_expo"),
+                     ({"thrust_curve_expo": 0.5, "hover_thrust_fraction": 1.5}, "vehicle.hover_thrust_fraction")):
+        bad = yaml.safe_load(path.read_text())
+        for k in ("thrust_curve_expo", "hover_thrust_fraction"):
+            bad["vehicle"].pop(k, None)
+        bad["vehicle"].update(upd)
+        p2 = tmp_path / "bad.yaml"
+        p2.write_text(yaml.safe_dump(bad))
+        with pytest.raises(SpecError) as exc:
+            qft.load(str(p2))
+        assert key in str(exc.value)

@@ -41,6 +41,7 @@ import math
 from .filters import Filter, difference, gain, integrator, lowpass1p, lowpass2p, parallel, series, unit_delay
 from .firmware import FirmwareLoop, GyroPath, RateController
 from .params import Param
+from .thrust import motors_gain
 
 __all__ = ["RELEASE", "PARAMS", "DESIGNED", "build_loop", "torque_per_unit_nm"]
 
@@ -75,6 +76,8 @@ PARAMS: tuple[Param, ...] = (
           "main loop rate (rate and attitude controllers)"),
     Param("MOT_BAT_VOLT_MAX", 0.0, 0.0, 0.0, "V", "libraries/AP_Motors/AP_Motors_Thrust_Linearization.cpp",
           "battery compensation off (the model's thrust scale)", values=(0.0,)),
+    Param("MOT_THST_EXPO", 0.65, -1.0, 1.0, "", "libraries/AP_Motors/AP_Motors_Thrust_Linearization.cpp",
+          "thrust curve the output inverts (the loop gain at hover against the motors' own curve)"),
 )
 
 #: The gains the automatic design chooses (the rest stay at the values above or the spec's).
@@ -89,7 +92,7 @@ def torque_per_unit_nm(frame: str, max_thrust_n: float, arm_length_m: float) -> 
 
 
 def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_length_m: float,
-               prefilter=None) -> FirmwareLoop:
+               prefilter=None, motors: tuple[float, float | None] | None = None) -> FirmwareLoop:
     """The ArduCopter loop for complete parameter ``values`` (names for ``axis``, as :func:`params.validate` gives).
 
     Example
@@ -125,8 +128,10 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
     else:
         shaper = gain(ka, dt)
     gyro = GyroPath(1.0 / fs_raw, (lowpass2p(v["INS_GYRO_FILTER"], fs_raw, "INS_GYRO_FILTER"),))
+    expo = v.get("MOT_THST_EXPO", 0.65)
+    g, thrust_text = motors_gain(expo, motors, "MOT_THST_EXPO")
     return FirmwareLoop("ardupilot", gyro, RateController(dt, ka, shaper, target, error_path, ff=ff),
-                        torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter, dict(v),
+                        g * torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter, dict(v),
                         (RELEASE, "angle P in the sqrt_controller's linear region (|error| <= 0.47 rad)",
-                         "attitude estimate exact; compute and ESC latency not modelled",
-                         "thrust linear in the command (MOT_THST_EXPO matches the motors)"))
+                         "attitude estimate exact; compute and ESC latency not modelled", thrust_text))
+

@@ -34,6 +34,7 @@ from __future__ import annotations
 from .filters import gain, integrator, lowpass1p, lowpass2p, parallel, unit_delay
 from .firmware import FirmwareLoop, GyroPath, RateController
 from .params import Param
+from .thrust import motors_gain
 
 __all__ = ["RELEASE", "PARAMS", "DESIGNED", "build_loop", "torque_per_unit_nm"]
 
@@ -70,7 +71,8 @@ def torque_per_unit_nm(frame: str, max_thrust_n: float, arm_length_m: float) -> 
 
 
 def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_length_m: float,
-               prefilter=None, imu_raw_rate_hz: float = 1000.0) -> FirmwareLoop:
+               prefilter=None, imu_raw_rate_hz: float = 1000.0,
+               motors: tuple[float, float | None] | None = None) -> FirmwareLoop:
     """The PX4 loop for complete parameter ``values`` (names for ``axis``).
 
     Example
@@ -92,9 +94,9 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
                     (lowpass2p(v["IMU_GYRO_CUTOFF"], imu_raw_rate_hz, "IMU_GYRO_CUTOFF"),),
                     (lowpass1p(v["IMU_DGYRO_CUTOFF"], imu_raw_rate_hz, "IMU_DGYRO_CUTOFF"),))
     ka = v[f"MC_{p}_P"]
+    g, thrust_text = motors_gain(v.get("THR_MDL_FAC", 0.0), motors, "THR_MDL_FAC")
     return FirmwareLoop("px4", gyro, RateController(dt, ka, gain(ka, dt), target, error_path, ff=ff, accel=-k * kd),
-                        torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter,
+                        g * torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter,
                         dict(v, imu_raw_rate_hz=imu_raw_rate_hz),
                         (RELEASE, "attitude loop at the rate-loop rate, one loop ahead (EKF2 rate not verified)",
-                         "attitude estimate exact; compute and output latency not modelled",
-                         "thrust linear in the command (THR_MDL_FAC = 0)"))
+                         "attitude estimate exact; compute and output latency not modelled", thrust_text))

@@ -56,6 +56,9 @@ class StackSpec:
     free: tuple[str, ...] = ()
     setpoint_prefilter: Expression | None = None
     imu_raw_rate_hz: float = 1000.0
+    #: the motors' own thrust curve and the hover thrust fraction (qft.stack.thrust); None: they match
+    thrust_curve_expo: float | None = None
+    hover_thrust_fraction: float | None = None
 
     @property
     def module(self):
@@ -98,7 +101,9 @@ class StackSpec:
         """The firmware loop of these values (every parameter must be set)."""
         if self.free:
             raise SpecError(f"stack: {', '.join(self.free)} still 'auto': run qft design --auto")
-        kw = {"imu_raw_rate_hz": self.imu_raw_rate_hz} if self.name == "px4" else {}
+        kw: dict = {"imu_raw_rate_hz": self.imu_raw_rate_hz} if self.name == "px4" else {}
+        if self.thrust_curve_expo is not None:
+            kw["motors"] = (self.thrust_curve_expo, self.hover_thrust_fraction)
         return self.module.build_loop(self.values, self.axis, self.frame, self.max_thrust_n, self.arm_length_m,
                                       self.setpoint_prefilter, **kw)
 
@@ -186,4 +191,4 @@ def parse_stack(body, vehicle: Vehicle | None, has_controller: bool) -> StackSpe
         raise SpecError(f"stack.imu_raw_rate_hz: {float(raw_rate):g} Hz is below IMU_GYRO_RATEMAX = "
                         f"{values['IMU_GYRO_RATEMAX']:g} Hz: the gyro is published at most at its raw rate")
     return StackSpec(name, vehicle.axis, vehicle.frame, vehicle.max_thrust_n, vehicle.arm_length_m, values, free,
-                     prefilter, float(raw_rate))
+                     prefilter, float(raw_rate), vehicle.thrust_curve_expo, vehicle.hover_thrust_fraction)
