@@ -689,10 +689,11 @@ def _end_margin(ev: _Evaluator, w_end: float) -> float:
     expo, logc = 0, 0.0
     for key, sg in (("vn", 1), ("vd", -1), ("ln", -1), ("ld", 1)):
         for f in ev.f[key]:
-            c = np.trim_zeros(f.coeffs, "f" if w_end else "b")
-            if c.size == 0:
+            nz = np.flatnonzero(f.coeffs)
+            if nz.size == 0:
                 return -math.inf if sg < 0 else math.inf
-            k = (c.size - 1) if w_end else (f.coeffs.size - 1 - np.flatnonzero(f.coeffs)[-1])
+            c = f.coeffs[nz[0]:] if w_end else f.coeffs[:nz[-1] + 1]
+            k = (c.size - 1) if w_end else (f.coeffs.size - 1 - nz[-1])
             lead = c[0] if w_end else c[-1]
             expo += sg * k
             logc += sg * (math.log2(abs(lead)) + f.exp2)
