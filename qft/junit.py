@@ -71,7 +71,7 @@ def junit_xml(report, spec_name: str, suite_name: str = "qft check", time_valida
         msg = None
         if not s.dense_passed:
             msg = (f"{s.label}: worst {w.value:.4g} vs limit {w.limit:.4g} (margin {w.margin_db:+.2f} dB) at "
-                   f"omega = {w.omega:.4g} rad/s for [{_params(w.parameters)}]")
+                   f"omega = {w.omega:.4g} rad/s for [{w.where}]")
         _case(suite, cls, f"{s.label}: dense grid", msg)
         wa = s.whole_axis
         if wa is None or not wa.certified:
@@ -84,7 +84,7 @@ def junit_xml(report, spec_name: str, suite_name: str = "qft check", time_valida
     st = report.stability
     msg = None
     if not st.passed:
-        names = "; ".join(f"[{_params(u.parameters)}]" for u in st.unstable_plants[:5])
+        names = "; ".join(f"[{getattr(u, 'member', None) or _params(u.parameters)}]" for u in st.unstable_plants[:5])
         msg = (f"{len(st.unstable_plants)} of {st.n_plants} plants unstable ({st.method}): {names}"
                + (" ..." if len(st.unstable_plants) > 5 else ""))
     _case(suite, cls, "closed-loop stability", msg)
