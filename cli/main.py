@@ -579,18 +579,29 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
                    "ArduCopter (baseline gains) or PX4 (shipped defaults) firmware loop with its default filters.")
 @click.option("--position", type=click.Choice(["fuzzy", "ardupilot"]), default="fuzzy", show_default=True,
               help="Position controller (every scenario; the square flight also flies the comparison set).")
-def simulate(spec, scenario, out, attitude, position):
+@click.option("--cases", type=click.IntRange(1, 2000), default=None, metavar="N",
+              help="Monte-Carlo: fly N cases drawn uniformly from the family's parameter box instead of its grid "
+                   "(every configuration flown); the metrics' mean, worst and percentiles are reported.")
+@click.option("--seed", type=click.IntRange(0, MAX_SEED), default=None,
+              help="With --cases: seed of the draw (default 0).")
+def simulate(spec, scenario, out, attitude, position, cases, seed):
     """Fly the nonlinear quadrotor for every case of the family (flight spec).
 
     step: exit 1 if a normalized response leaves the TL/TU step envelope.
     square: also flies the baselines and writes the comparison table.
+    Every configuration's cases fly in one batched run (compiled with the `fast` extra's numba).
     """
     from qft.flight import render_simulation, run_simulation
     from qft.io import csv_text
     from qft.outdir import OutputDir
 
+    if seed is not None and cases is None:
+        raise click.UsageError("--seed: only with --cases (the grid has no draw)")
+    if cases is not None and scenario == "chirp":
+        raise click.UsageError("--cases: the chirp experiment flies the nominal vehicle only")
     with _progress_bar(1000, f"qft simulate {scenario}") as bar:
-        result = run_simulation(spec, scenario, attitude, position, progress=_fraction_callback(bar))
+        result = run_simulation(spec, scenario, attitude, position, progress=_fraction_callback(bar), cases=cases,
+                                seed=0 if seed is None else seed)
     with OutputDir(out, command="simulate") as od:
         _save_figures(od, render_simulation(result))
         od.write_text("metrics.json", _json_text(result.metrics))

@@ -23,8 +23,8 @@ from ..vehicle import Vehicle
 from .fuzzy import FuzzyPD
 from .model import G
 
-__all__ = ["SOSBank", "qft_attitude", "FirmwareAttitude", "RatedAttitude", "stack_baseline", "fuzzy_position",
-           "cascade_position"]
+__all__ = ["SOSBank", "QFTAttitude", "qft_attitude", "FirmwareAttitude", "RatedAttitude", "stack_baseline",
+           "fuzzy_position", "cascade_position"]
 
 AttitudeStep = Callable[..., list]
 
@@ -56,7 +56,32 @@ class SOSBank:
         return x
 
 
-def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
+class QFTAttitude:
+    """Roll and pitch by the exported discrete prefilter and controller (one bank per axis); see :func:`qft_attitude`.
+
+    Attributes
+    ----------
+    controller_sos, prefilter_sos : ndarray, shape (n_sections, 6)
+        The exported sections (``prefilter_sos`` ``None`` without a prefilter), read by the batched flight.
+    """
+
+    def __init__(self, controller_sos, prefilter_sos, n: int):
+        self.controller_sos = np.asarray(controller_sos, dtype=float)
+        self.prefilter_sos = None if prefilter_sos is None else np.asarray(prefilter_sos, dtype=float)
+        self.banks = {ax: (SOSBank(self.controller_sos, n),
+                           None if self.prefilter_sos is None else SOSBank(self.prefilter_sos, n))
+                      for ax in ("roll", "pitch")}
+
+    def __call__(self, ref_roll, ref_pitch, roll, pitch, p, q):
+        out = []
+        for ax, ref, y in (("roll", ref_roll, roll), ("pitch", ref_pitch, pitch)):
+            C, F = self.banks[ax]
+            r = ref if F is None else F.step(ref)
+            out.append(C.step(r - y))
+        return out
+
+
+def qft_attitude(export_data: Mapping, n: int) -> QFTAttitude:
     """Roll and pitch by the exported discrete prefilter and controller (one bank per axis).
 
     Parameters
@@ -69,32 +94,22 @@ def qft_attitude(export_data: Mapping, n: int) -> AttitudeStep:
 
     Returns
     -------
-    callable
+    QFTAttitude
         ``step(ref_roll, ref_pitch, roll, pitch, p, q) -> [U2, U3]`` (rad in, N m out).
     """
-    c = np.asarray(export_data["discrete"]["controller"]["sos"])
     f = export_data["discrete"]["prefilter"]
-    fsos = None if f is None else np.asarray(f["sos"])
-    banks = {ax: (SOSBank(c, n), None if fsos is None else SOSBank(fsos, n)) for ax in ("roll", "pitch")}
-
-    def step(ref_roll, ref_pitch, roll, pitch, p, q):
-        out = []
-        for ax, ref, y in (("roll", ref_roll, roll), ("pitch", ref_pitch, pitch)):
-            C, F = banks[ax]
-            r = ref if F is None else F.step(ref)
-            out.append(C.step(r - y))
-        return out
-    return step
+    return QFTAttitude(export_data["discrete"]["controller"]["sos"], None if f is None else f["sos"], n)
 
 
-def fuzzy_position(fx: FuzzyPD, fy: FuzzyPD, fz: FuzzyPD, mass: float) -> Callable:
+def fuzzy_position(fx: FuzzyPD | Callable, fy: FuzzyPD | Callable, fz: FuzzyPD | Callable, mass: float) -> Callable:
     """Three fuzzy PD controllers: X -> pitch, Y -> roll (degrees), Z -> thrust correction (N).
 
     Parameters
     ----------
-    fx, fy : FuzzyPD
-        X and Y controllers (error in m, rate in m/s, output in deg).
-    fz : FuzzyPD
+    fx, fy : FuzzyPD or callable
+        X and Y controllers (error in m, rate in m/s, output in deg); a callable with
+        :meth:`FuzzyPD.__call__`'s signature (e.g. :class:`qft.flight.batch.CompiledFuzzy`) is accepted.
+    fz : FuzzyPD or callable
         Altitude controller (output in N).
     mass : float
         Nominal mass (kg) for the hover thrust feed-forward.

@@ -9,7 +9,10 @@ from typing import Any, NamedTuple
 import numpy as np
 
 __all__ = ["mse", "error_average_deviation", "scenario_metrics", "step_envelope", "StepEnvelope",
-           "STEP_TOLERANCE", "step_verdict"]
+           "STEP_TOLERANCE", "step_verdict", "distribution", "case_distributions", "PERCENTILES"]
+
+#: Percentiles of a Monte-Carlo metric's distribution (linear interpolation between order statistics).
+PERCENTILES = (5, 50, 95)
 
 #: A normalized step response counts as inside the TL/TU envelope when it leaves it by at most this
 #: (round-off of the envelope's own evaluation, not a design margin).
@@ -164,3 +167,33 @@ def step_verdict(excursion: np.ndarray) -> dict:
                                           for k, (e, o) in enumerate(zip(excursion, ok))],
             "summary": {"worst_excursion": float(excursion.max()), "passed": bool(ok.all()),
                         "cases_outside": int((~ok).sum())}}
+
+
+def distribution(values) -> dict:
+    """Mean, worst (largest: every flight metric here is a cost) and :data:`PERCENTILES` of per-case values.
+
+    Example
+    -------
+    >>> distribution([1.0, 2.0, 3.0, 4.0, 5.0])
+    {'mean': 3.0, 'worst': 5.0, 'p5': 1.2, 'p50': 3.0, 'p95': 4.8}
+    """
+    v = np.asarray(values, dtype=float)
+    out = {"mean": float(v.mean()), "worst": float(v.max())}
+    out.update({f"p{q}": float(np.percentile(v, q)) for q in PERCENTILES})
+    return out
+
+
+def case_distributions(scenario: str, metrics: Mapping) -> dict:
+    """The distribution (:func:`distribution`) of each per-case metric of a scenario's ``metrics``.
+
+    ``step``: ``worst_excursion`` (of the step); ``disturbance``: ``peak_deg``, ``attenuation_s``;
+    ``square``: ``<axis>_mse`` per axis (m^2, deg^2).
+    """
+    cases = metrics.get("cases") or []
+    if scenario == "step":
+        keys: Sequence[str] = ("worst_excursion",)
+    elif scenario == "disturbance":
+        keys = ("peak_deg", "attenuation_s")
+    else:
+        keys = tuple(f"{a}_mse" for a in ("x_m", "y_m", "z_m", "roll_deg", "pitch_deg"))
+    return {k: distribution([c[k] for c in cases]) for k in keys if cases and k in cases[0]}

@@ -25,7 +25,7 @@ import numpy as np
 
 from ..vehicle import Vehicle
 
-__all__ = ["G", "Vehicle6DOF", "family", "rotation", "derivatives", "rk4", "as_vehicle"]
+__all__ = ["G", "Vehicle6DOF", "family", "sample_family", "rotation", "derivatives", "rk4", "as_vehicle"]
 
 #: Gravity (m/s^2).
 G = 9.81
@@ -137,6 +137,52 @@ def family(vehicle: Vehicle | Mapping, inertia_points: int = 6, km_points: int =
     n = S.size
     I = np.stack([Ixx * S, Iyy * S, Izz * S], -1)
     arrays = Vehicle6DOF(np.full(n, mass), np.full(n, v.arm_length_m), np.full(n, v.kT), np.full(n, v.kQ), I,
+                         km_ * K, float(w_max))
+    return arrays, [{"inertia_scale": float(a), "km": float(km_ * b)} for a, b in zip(S, K)]
+
+
+def sample_family(vehicle: Vehicle | Mapping, n: int, rng: np.random.Generator,
+                  spread: float = 0.25) -> tuple[Vehicle6DOF, list[dict]]:
+    """``n`` cases drawn uniformly from the parameter box of :func:`family` (Monte-Carlo).
+
+    The inertia scale (Ixx, Iyy, Izz together) and km are independent and uniform over
+    ``1 -+ spread`` of nominal: the box the grid of :func:`family` spans.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or mapping
+        Nominal vehicle.
+    n : int
+        Number of cases (>= 1).
+    rng : numpy.random.Generator
+        The source of the samples (e.g. ``numpy.random.default_rng(seed)``).
+    spread : float
+        Relative half-width of both parameters' ranges.
+
+    Returns
+    -------
+    Vehicle6DOF, list of dict
+        As :func:`family` (``{"inertia_scale", "km"}`` per case, km in s).
+
+    Example
+    -------
+    >>> v = {"mass_kg": 1.26, "arm_length_m": 0.26, "kT": 1.5e-6, "kQ": 2.5e-8, "Ixx": 0.0123,
+    ...      "Iyy": 0.0123, "Izz": 0.023, "km": 0.1, "max_motor_speed_rad_s": 2030}
+    >>> arrays, cases = sample_family(v, 3, np.random.default_rng(1))
+    >>> arrays.n, all(0.075 <= c["km"] <= 0.125 for c in cases)
+    (3, True)
+    """
+    if int(n) != n or n < 1:
+        raise ValueError(f"n: expected a positive whole number of cases, got {n!r}")
+    v = as_vehicle(vehicle)
+    Ixx, Iyy, Izz, km, mass, w_max = (getattr(v, k) for k in ("Ixx", "Iyy", "Izz", "km", "mass_kg",
+                                                               "max_motor_speed_rad_s"))
+    km_: Any = km
+    S = rng.uniform(1 - spread, 1 + spread, int(n))
+    K = rng.uniform(1 - spread, 1 + spread, int(n))
+    I = np.stack([Ixx * S, Iyy * S, Izz * S], -1)
+    m = int(n)
+    arrays = Vehicle6DOF(np.full(m, mass), np.full(m, v.arm_length_m), np.full(m, v.kT), np.full(m, v.kQ), I,
                          km_ * K, float(w_max))
     return arrays, [{"inertia_scale": float(a), "km": float(km_ * b)} for a, b in zip(S, K)]
 

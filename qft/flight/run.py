@@ -25,14 +25,15 @@ from .controllers import (
     stack_baseline,
 )
 from .fuzzy import FuzzyPD
-from .metrics import StepEnvelope, scenario_metrics, step_envelope, step_verdict
-from .model import G, Vehicle6DOF, as_vehicle, family, rk4
+from .metrics import PERCENTILES, StepEnvelope, case_distributions, scenario_metrics, step_envelope, step_verdict
+from .model import G, Vehicle6DOF, as_vehicle, family, rk4, sample_family
 from .scenarios import CHIRP_COLUMNS, FLIGHTS, SCENARIOS, chirp_scenario, scenario_from_spec
 from .spec import load_flight_spec
 
-__all__ = ["fly", "fly_chirp", "chirp_true_plant", "run_scenario", "run_simulation", "render_simulation",
+__all__ = ["fly", "fly_many", "fly_chirp", "chirp_true_plant", "run_scenario", "run_simulation", "render_simulation",
            "SimulationResult", "RK4_STEP_S",
-           "ATTITUDE_RATE_HZ", "POSITION_RATE_HZ", "ATTITUDE_CHOICES", "POSITION_CHOICES", "SQUARE_RUNS"]
+           "ATTITUDE_RATE_HZ", "POSITION_RATE_HZ", "ATTITUDE_CHOICES", "POSITION_CHOICES", "SQUARE_RUNS",
+           "MAX_MONTE_CARLO_CASES"]
 
 #: RK4 step (s).  The thesis's 1 ms step cannot hold a 400 Hz loop (2.5 ms is not a multiple of
 #: 1 ms); sampling alternately 2 and 3 ms apart distorts the high-gain controller (0.22 of a step
@@ -64,7 +65,7 @@ _CHIRP_KEYS = ("time_s", "injection", "actuator", "rate_rad_s", "angle_rad")
 
 
 def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, scenario: Mapping,
-                 progress: Callable[[float], None] | None = None) -> dict[str, np.ndarray]:
+                 progress: Callable[[float], None] | None = None, state_every: int = 0) -> dict[str, np.ndarray]:
     """Fly ``scenario`` for every case at once.
 
     Parameters
@@ -81,6 +82,9 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
         From :mod:`qft.flight.scenarios` (``dt_s`` overrides :data:`RK4_STEP_S`).
     progress : callable, optional
         Called with the fraction done, in [0, 1].
+    state_every : int
+        Also record the whole state after every this many RK4 steps (``"state"``, ``(n_cases, n_states, 16)``;
+        0: not): what the batched run is tested against.
 
     Returns
     -------
@@ -110,6 +114,7 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
     steps = int(round(scenario["duration_s"] / dt))
     rec_every = int(round(RECORD_PERIOD_S / dt))
     hist: dict[str, list] = {k: [] for k in _HISTORY_KEYS}
+    states: list[np.ndarray] = []
     roll_d = np.zeros(n)
     pitch_d = np.zeros(n)
     U = np.zeros((n, 4))
@@ -160,11 +165,15 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
                     x[:, 8], roll_d, pitch_d, U[:, 0], U[:, 1], U[:, 2], U[:, 3])
             for key, val in zip(_HISTORY_KEYS, vals):
                 hist[key].append(np.broadcast_to(np.asarray(val, dtype=float), (n,)).copy())
+        if state_every > 0 and k % state_every == 0:
+            states.append(x.copy())
         if progress and k % _PROGRESS_EVERY == 0:
             progress(k / steps)
     if progress:
         progress(1.0)
     out = {k: np.stack(vv, axis=1) for k, vv in hist.items()}
+    if state_every > 0:
+        out["state"] = np.stack(states, axis=1)
     if chirp_log is not None:
         out.update({f"chirp_{k}": np.stack(vv, axis=1) for k, vv in chirp_log.items()})
     return out
@@ -174,7 +183,8 @@ def _fuzzy(d, out_key):
     return FuzzyPD(float(d["error_step_m"]), float(d["rate_step_m_s"]), float(d[out_key]))
 
 
-def _controllers(flight, n, export_data, attitude, position, stack=None):
+def _controllers(flight, n, export_data, attitude, position, stack=None, compiled=False):
+    """The attitude step and position controller of a configuration (``compiled``: the fuzzy sets' compiled form)."""
     v = as_vehicle(flight["vehicle"])
     mass: Any = v.mass_kg          # given: as_vehicle checked the flight fields
     baseline = flight.get("baseline") or {}
@@ -195,15 +205,103 @@ def _controllers(flight, n, export_data, attitude, position, stack=None):
         att = FirmwareAttitude(stack_baseline("px4", v), n)
     f = flight["fuzzy"]
     if position == "fuzzy":
-        pos = fuzzy_position(_fuzzy(f["x"], "output_step_deg"), _fuzzy(f["y"], "output_step_deg"),
-                             _fuzzy(f["z"], "output_step_n"), mass)
+        fx, fy, fz = (_fuzzy(f["x"], "output_step_deg"), _fuzzy(f["y"], "output_step_deg"),
+                      _fuzzy(f["z"], "output_step_n"))
+        if compiled:
+            from .batch import CompiledFuzzy
+
+            pos = fuzzy_position(CompiledFuzzy(fx), CompiledFuzzy(fy), CompiledFuzzy(fz), mass)
+        else:
+            pos = fuzzy_position(fx, fy, fz, mass)
     else:
         pos = cascade_position(mass, **baseline.get("position", {}))
     return att, pos
 
 
+def _check_configuration(attitude: str, position: str) -> None:
+    if attitude not in ATTITUDE_CHOICES:
+        raise SpecError(f"--attitude: expected one of {', '.join(ATTITUDE_CHOICES)}, got {attitude!r}")
+    if position not in POSITION_CHOICES:
+        raise SpecError(f"--position: expected one of {', '.join(POSITION_CHOICES)}, got {position!r}")
+
+
+def _cases(flight: Mapping, scenario: str, monte_carlo: tuple[int, np.random.Generator] | None):
+    """The family flown (the grid, or ``monte_carlo = (n, rng)`` samples of its box), its case list, step amplitudes."""
+    fam = flight.get("family", {})
+    if monte_carlo is None:
+        veh, cases = family(flight["vehicle"], fam.get("inertia_points", 6), fam.get("km_points", 6),
+                            fam.get("spread", 0.25))
+    else:
+        veh, cases = sample_family(flight["vehicle"], monte_carlo[0], monte_carlo[1], fam.get("spread", 0.25))
+    amplitudes = None
+    if scenario == "step":
+        # every amplitude for every case, flown at once: amplitude major, case minor
+        amps = flight["scenarios"].get("step", {}).get("amplitudes_deg", [5, 15, 25])
+        veh = veh.repeat(len(amps))
+        cases = [dict(c, amplitude_deg=a) for a in amps for c in cases]
+        amplitudes = np.radians(np.repeat(amps, len(cases) // len(amps)))
+    return veh, cases, amplitudes
+
+
+def fly_many(flight: Mapping, scenario: str, export_data: Mapping, runs,
+             progress: Callable[[float], None] | None = None, stack=None, batched: bool = True,
+             monte_carlo: tuple[int, np.random.Generator] | None = None,
+             state_every: int = 0) -> dict[tuple[str, str], tuple[dict, dict]]:
+    """Run ``scenario`` for the whole family with each configuration of ``runs``.
+
+    Batched (the default), every configuration's cases fly together in one run of
+    :func:`qft.flight.batch.run_batched` (compiled when numba is installed); ``batched=False`` flies
+    the configurations one after the other in the reference loop :func:`run_scenario`.  The two
+    agree within 1e-9 in every state (``tests/test_flight_batch.py``).
+
+    Parameters
+    ----------
+    flight, scenario, export_data, stack
+        As :func:`fly`.
+    runs : sequence of (str, str)
+        ``(attitude, position)`` configurations.
+    progress : callable, optional
+        Called with the fraction of all flights done, in [0, 1].
+    batched : bool
+        One batched run, or the reference loop per configuration.
+    monte_carlo : (int, numpy.random.Generator), optional
+        Fly ``n`` cases drawn uniformly from the family's parameter box
+        (:func:`~qft.flight.model.sample_family`, the same cases for every configuration) instead of the grid.
+    state_every : int
+        Also record the whole state every this many RK4 steps (see :func:`run_scenario`).
+
+    Returns
+    -------
+    dict
+        ``(attitude, position) -> (histories, metrics)`` in the order of ``runs``.
+    """
+    if scenario not in SCENARIOS:
+        raise SpecError(f"--scenario: expected one of {', '.join(SCENARIOS)}, got {scenario!r}")
+    runs = [tuple(r) for r in runs]
+    for a, p in runs:
+        _check_configuration(a, p)
+    veh, cases, amplitudes = _cases(flight, scenario, monte_carlo)
+    scenarios = [scenario_from_spec(scenario, flight["scenarios"], amplitudes) for _ in runs]  # set points keep state
+    ctrls = [_controllers(flight, veh.n, export_data, a, p, stack if a == "qft" else None, compiled=batched)
+             for a, p in runs]
+    if batched:
+        from .batch import Group, run_batched
+
+        hists = run_batched([Group(veh, att, pos, sc) for (att, pos), sc in zip(ctrls, scenarios)], progress,
+                            state_every=state_every)
+    else:
+        hists = []
+        for i, ((att, pos), sc) in enumerate(zip(ctrls, scenarios)):
+            def part(frac, i=i):
+                if progress:
+                    progress((i + frac) / len(runs))
+            hists.append(run_scenario(scenario, veh, att, pos, sc, part, state_every))
+    return {run: (h, scenario_metrics(scenario, h, cases, sc)) for run, h, sc in zip(runs, hists, scenarios)}
+
+
 def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "qft", position: str = "fuzzy",
-        progress: Callable[[float], None] | None = None, stack=None) -> tuple[dict[str, np.ndarray], dict]:
+        progress: Callable[[float], None] | None = None, stack=None,
+        batched: bool = True) -> tuple[dict[str, np.ndarray], dict]:
     """Run ``scenario`` for the whole family with one controller configuration.
 
     Parameters
@@ -224,6 +322,8 @@ def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "q
         Called with the fraction done, in [0, 1].
     stack : qft.stack.spec.StackSpec, optional
         The design's stack cascade (``attitude='qft'`` then flies it).
+    batched : bool
+        The batched, compiled run (default) or the reference loop :func:`run_scenario` (see :func:`fly_many`).
 
     Returns
     -------
@@ -232,27 +332,8 @@ def fly(flight: Mapping, scenario: str, export_data: Mapping, attitude: str = "q
     dict
         Metrics (see :func:`~qft.flight.metrics.scenario_metrics`).
     """
-    if scenario not in SCENARIOS:
-        raise SpecError(f"--scenario: expected one of {', '.join(SCENARIOS)}, got {scenario!r}")
-    if attitude not in ATTITUDE_CHOICES:
-        raise SpecError(f"--attitude: expected one of {', '.join(ATTITUDE_CHOICES)}, got {attitude!r}")
-    if position not in POSITION_CHOICES:
-        raise SpecError(f"--position: expected one of {', '.join(POSITION_CHOICES)}, got {position!r}")
-    fam = flight.get("family", {})
-    veh, cases = family(flight["vehicle"], fam.get("inertia_points", 6), fam.get("km_points", 6),
-                        fam.get("spread", 0.25))
-    scenarios = flight["scenarios"]
-    amplitudes = None
-    if scenario == "step":
-        # every amplitude for every case, flown at once: amplitude major, case minor
-        amps = scenarios.get("step", {}).get("amplitudes_deg", [5, 15, 25])
-        veh = veh.repeat(len(amps))
-        cases = [dict(c, amplitude_deg=a) for a in amps for c in cases]
-        amplitudes = np.radians(np.repeat(amps, len(cases) // len(amps)))
-    sc = scenario_from_spec(scenario, scenarios, amplitudes)
-    att, pos = _controllers(flight, veh.n, export_data, attitude, position, stack)
-    hist = run_scenario(scenario, veh, att, pos, sc, progress)
-    return hist, scenario_metrics(scenario, hist, cases, sc)
+    return fly_many(flight, scenario, export_data, [(attitude, position)], progress, stack, batched)[
+        (attitude, position)]
 
 
 # ---------------------------------------------------------------- the identification chirp
@@ -325,10 +406,7 @@ def fly_chirp(flight: Mapping, export_data: Mapping, inertia_scales=(1.0,), atti
     dict
         The chirp settings, the cases' inertia scales and their true plants (expressions).
     """
-    if attitude not in ATTITUDE_CHOICES:
-        raise SpecError(f"--attitude: expected one of {', '.join(ATTITUDE_CHOICES)}, got {attitude!r}")
-    if position not in POSITION_CHOICES:
-        raise SpecError(f"--position: expected one of {', '.join(POSITION_CHOICES)}, got {position!r}")
+    _check_configuration(attitude, position)
     veh = _scaled_vehicle(flight["vehicle"], inertia_scales)
     att, pos = _controllers(flight, veh.n, export_data, attitude, position, stack)
     rate = float(getattr(att, "rate_hz", ATTITUDE_RATE_HZ))
@@ -408,8 +486,14 @@ def _exported_filters(design_path, rate_hz: float, method: str):
         raise SpecError([f"design: {design_path}: {p}" for p in problems]) from None
 
 
+#: Most Monte-Carlo cases of one ``qft simulate`` (each case of the square keeps ~0.5 MB of histories
+#: per configuration flown: 2,000 cases of the three-configuration square hold ~3 GB).
+MAX_MONTE_CARLO_CASES = 2000
+
+
 def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", position: str = "fuzzy",
-                   progress: Callable[[float], None] | None = None) -> SimulationResult:
+                   progress: Callable[[float], None] | None = None, cases: int | None = None, seed: int = 0,
+                   batched: bool = True) -> SimulationResult:
     """Everything ``qft simulate`` computes: load, export, fly, measure, judge (no files, no figures).
 
     Every scenario flies ``(attitude, position)``; the square scenario also flies the other
@@ -427,6 +511,14 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
         Controllers (see :func:`fly`).
     progress : callable, optional
         Called with the fraction of all flights done, in [0, 1].
+    cases : int, optional
+        Monte-Carlo: fly this many cases drawn uniformly from the family's parameter box
+        (:func:`~qft.flight.model.sample_family`) instead of its grid; the metrics' distributions
+        (:func:`~qft.flight.metrics.case_distributions`) go to ``metrics["monte_carlo"]`` and the lines.
+    seed : int
+        Seed of the Monte-Carlo draw (``numpy.random.default_rng(seed)``).
+    batched : bool
+        Every configuration in one compiled run (default), or the reference loop (see :func:`fly_many`).
 
     Returns
     -------
@@ -440,6 +532,13 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     """
     if scenario not in FLIGHTS:
         raise SpecError(f"--scenario: expected one of {', '.join(FLIGHTS)}, got {scenario!r}")
+    if cases is not None:
+        if isinstance(cases, bool) or int(cases) != cases or not 1 <= cases <= MAX_MONTE_CARLO_CASES:
+            raise SpecError(f"--cases: expected a whole number of cases in 1 .. {MAX_MONTE_CARLO_CASES}, got {cases!r}")
+        if scenario == "chirp":
+            raise SpecError("--cases: the chirp experiment flies the nominal vehicle only (no Monte-Carlo)")
+    if isinstance(seed, bool) or int(seed) != seed or not 0 <= seed <= 2 ** 32 - 1:
+        raise SpecError(f"--seed: expected a whole number in 0 .. {2 ** 32 - 1}, got {seed!r}")
     flight = load_flight_spec(flight_spec_path)
     exp = flight.get("export", {})
     design, export_data = _exported_filters(flight["_design_path"], exp.get("rate_hz", 400.0),
@@ -452,12 +551,8 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
     # the asked configuration first; the square flight also flies the comparison configurations
     runs = [(attitude, position)] + ([r for r in SQUARE_RUNS if r != (attitude, position)] if scenario == "square"
                                      else [])
-    results = {}
-    for i, (a, p) in enumerate(runs):
-        def part(frac, i=i):
-            if progress:
-                progress((i + frac) / len(runs))
-        results[(a, p)] = fly(flight, scenario, export_data, a, p, part, stack if a == "qft" else None)
+    mc = None if cases is None else (int(cases), np.random.default_rng(int(seed)))
+    results = fly_many(flight, scenario, export_data, runs, progress, stack, batched, mc)
     hist, metrics = results[runs[0]]
     lines = [f"{scenario}: {hist['x'].shape[0]} cases, attitude {runs[0][0]}, position {runs[0][1]}"]
     passed, envelope, tables, texts = None, None, {}, {}
@@ -482,6 +577,23 @@ def run_simulation(flight_spec_path, scenario: str, attitude: str = "qft", posit
         md += [f"| {r[0]} | {r[1]} | {r[2]:.4g} | {r[3]:.4g} | {r[4]:.4g} |" for r in rows]
         texts["comparison.md"] = "\n".join(md) + "\n"
         lines += [" ".join(f"{c}" for c in r[:2]) + f": MSE {r[2]:.4g}, avg dev {r[4]:.4g}" for r in rows]
+    if mc is not None:
+        spread = float(flight.get("family", {}).get("spread", 0.25))
+        dists = {}
+        for (a, p), (_, m) in results.items():
+            m_final = metrics if (a, p) == runs[0] else m
+            dists[f"{a} attitude + {p} position"] = case_distributions(scenario, m_final)
+        metrics = dict(metrics, monte_carlo={
+            "cases": int(cases), "seed": int(seed),  # type: ignore[arg-type]
+            "sampling": f"inertia scale (Ixx, Iyy, Izz together) and km independent, uniform over 1 -+ {spread:g} "
+                        "of nominal (numpy.random.default_rng(seed))",
+            "percentiles": list(PERCENTILES), "distribution": dists})
+        lines.append(f"Monte-Carlo: {cases} cases drawn uniformly from the parameter box (inertia scale, km over "
+                     f"1 -+ {spread:g}), seed {seed}")
+        for config, d in dists.items():
+            for key, st in d.items():
+                pct = ", ".join(f"p{q} {st[f'p{q}']:.4g}" for q in PERCENTILES)
+                lines.append(f"  {config}: {key} mean {st['mean']:.4g}, worst {st['worst']:.4g}, {pct}")
     if metrics.get("cases"):
         keys = sorted({k for c in metrics["cases"] for k in c})
         tables["metrics.csv"] = (tuple(keys), tuple(tuple(c.get(k, "") for k in keys) for c in metrics["cases"]))
