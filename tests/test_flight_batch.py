@@ -168,3 +168,23 @@ def test_cli_monte_carlo_reports_the_distribution(tmp_path):
     assert d["worst"] == pytest.approx(max(c["peak_deg"] for c in m["cases"]))
     assert d["p5"] <= d["p50"] <= d["p95"] <= d["worst"]
     assert "Monte-Carlo: 5 cases" in res.output and "peak_deg mean" in res.output
+
+
+@pytest.mark.skipif(not batch.HAVE_NUMBA, reason="numba not installed (the fast extra)")
+def test_threads_do_not_change_the_result(short):
+    from qft.flight.run import _cases, _controllers
+    from qft.flight.scenarios import scenario_from_spec
+
+    fl, export = short
+    fl = copy.deepcopy(fl)
+    fl["family"] = {"inertia_points": 2, "km_points": 2, "spread": 0.25}
+    fl["scenarios"]["square"]["duration_s"] = 0.2
+    veh, _, _ = _cases(fl, "square", None)
+
+    def groups():
+        return [batch.Group(veh, *_controllers(fl, veh.n, export, a, p, None, compiled=True),
+                            scenario_from_spec("square", fl["scenarios"])) for a, p in RUNS]
+    one, two = batch.run_batched(groups(), threads=1), batch.run_batched(groups(), threads=2)
+    for h1, h2 in zip(one, two):
+        for key in h1:
+            np.testing.assert_array_equal(h1[key], h2[key])

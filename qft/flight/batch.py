@@ -46,7 +46,7 @@ except ImportError:                    # pragma: no cover - exercised by forcing
     _numba = None
 
 __all__ = ["AttitudeArrays", "attitude_arrays", "advance", "advance_numpy", "fuzzy_eval", "fuzzy_eval_numpy",
-           "CompiledFuzzy", "run_batched", "HAVE_NUMBA", "use_numba"]
+           "CompiledFuzzy", "run_batched", "HAVE_NUMBA", "use_numba", "default_threads", "Group"]
 
 #: Whether numba is installed (the compiled kernels are used when :func:`use_numba` says so).
 HAVE_NUMBA = _numba is not None
@@ -263,18 +263,18 @@ def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out):
 
 def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                     dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                    states):
+                    states, scratch):
     n = x.shape[0]
-    k1_ = np.empty(16)
-    k2_ = np.empty(16)
-    k3_ = np.empty(16)
-    k4_ = np.empty(16)
-    xt = np.empty(16)
     h = 0.5 * dt
     d6 = dt / 6.0
-    for r in range(n):
+    for r in range(n):               # rows are independent between two position ticks
         xr = x[r]
         pr = par[r]
+        k1_ = scratch[r, 0]
+        k2_ = scratch[r, 1]
+        k3_ = scratch[r, 2]
+        k4_ = scratch[r, 3]
+        xt = scratch[r, 4]
         for k in range(k0, k1):
             ge = gyro_every[r]
             if ge > 0 and k % ge == 0:
@@ -382,7 +382,7 @@ def _deriv_rows(p, x, omd, d, f, has_force):
 
 def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                   dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                  states):
+                  states, scratch):
     """:func:`advance` in numpy, vectorized over rows (the fallback without numba; same arguments)."""
     h, d6 = 0.5 * dt, dt / 6.0
     for k in range(k0, k1):
@@ -555,7 +555,12 @@ class CompiledFuzzy:
         return fuzzy_eval(self.f, error, rate, self.tables)
 
 
-def advance(*args) -> None:
+#: Arguments of :func:`advance` with the row on axis 0 (``rec`` has it on axis 1); the rest are shared.
+_ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29})
+_REC_ARG = 26
+
+
+def advance(*args, threads: int = 1) -> None:
     """Advance every row from step ``k0`` to ``k1`` (exclusive): gyro samples, attitude ticks, RK4, records.
 
     Arguments (in place where they are state): ``k0, k1, dt, x (n, 16), par (n, 8), Minv (n, 4, 4),
@@ -563,12 +568,52 @@ def advance(*args) -> None:
     z (n, 2, 6, S, M), gains (n, 2, 4), lat (n, 2, 2), dline (n, 2, D), dpos (n,), delay (n,),
     att_every (n,), gyro_every (n,), dist (steps, 3), force (steps, 3), has_force, rec_every,
     rec (15, n, n_rec), state_every, states (n, n_states, 16)`` (the whole state after every
-    ``state_every``-th step; 0: none).  The compiled scalar loops when numba runs, else :func:`advance_numpy`.
+    ``state_every``-th step; 0: none), ``scratch (n, 5, 16)`` (work space).  The compiled scalar
+    loops when numba runs, else :func:`advance_numpy`.  ``threads > 1`` splits the rows between
+    that many threads (the compiled kernel releases the GIL; every row's arithmetic is unchanged).
     """
-    if _USE["numba"]:
-        _advance_c(*args)
-    else:
+    if not _USE["numba"]:
         advance_numpy(*args)
+        return
+    n = args[3].shape[0]
+    if threads <= 1 or n < 2 * threads:
+        _advance_c(*args)
+        return
+    edges = np.linspace(0, n, threads + 1).astype(int)
+    parts = []
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        parts.append(tuple(v[lo:hi] if i in _ROW_ARGS else v[:, lo:hi] if i == _REC_ARG else v
+                           for i, v in enumerate(args)))
+    futures = [_pool(threads).submit(_advance_c, *p) for p in parts]
+    for f in futures:
+        f.result()
+
+
+_POOLS: dict = {}
+
+
+def _pool(threads: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if threads not in _POOLS:
+        _POOLS[threads] = ThreadPoolExecutor(threads, thread_name_prefix="qft-flight")
+    return _POOLS[threads]
+
+
+def default_threads() -> int:
+    """Threads of a batched run: the processors this process may use (``QFT_THREADS`` overrides)."""
+    import os
+
+    env = os.environ.get("QFT_THREADS", "")
+    if env.strip():
+        try:
+            return max(1, int(env))
+        except ValueError:
+            raise ValueError(f"QFT_THREADS: expected a whole number of threads, got {env!r}") from None
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:                 # pragma: no cover - not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 # ---------------------------------------------------------------- the run
@@ -594,7 +639,7 @@ def _per_step(fn, steps: int, dt: float) -> np.ndarray:
 
 def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | None = None,
                 dt: float | None = None, progress_every: int = 2000,
-                state_every: int = 0) -> list[dict[str, np.ndarray]]:
+                state_every: int = 0, threads: int | None = None) -> list[dict[str, np.ndarray]]:
     """Fly every group's cases in one run; histories as :func:`qft.flight.run.run_scenario` returns them.
 
     Parameters
@@ -611,6 +656,8 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
     state_every : int
         Also record the whole state (``"state"``, ``(n_cases, n_states, 16)``) after every this many steps
         (0: not), as :func:`qft.flight.run.run_scenario` does.
+    threads : int, optional
+        Threads the rows are split between (default :func:`default_threads`; results do not depend on it).
 
     Returns
     -------
@@ -657,10 +704,12 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
     force = _per_step(wind, steps, dt)
     n_rec = (steps - 1) // rec_every + 1 if steps else 0
     rec = np.zeros((len(REC_KEYS), n, n_rec))
+    scratch = np.zeros((n, 5, 16))
     states = np.zeros((n, (steps - 1) // state_every + 1 if state_every > 0 and steps else 1, 16))
     targets = [g.scenario["target"] for g in groups]
     refs = [t(0.0, x[s]) for t, s in zip(targets, sl)]
     args_fixed = (par, Minv, wmax2)
+    threads = default_threads() if threads is None else int(threads)
     next_progress = 0
     for k0 in range(0, steps, pos_every):
         t = k0 * dt
@@ -676,7 +725,7 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
         k1 = min(k0 + pos_every, steps)
         advance(k0, k1, dt, x, *args_fixed, U, omd, roll_d, pitch_d, refp, atts.b, atts.a, z, atts.gains, lat,
                 dline, dpos, atts.delay, atts.att_every, atts.gyro_every, dist, force, wind is not None, rec_every,
-                rec, int(state_every), states)
+                rec, int(state_every), states, scratch, threads=threads)
         if progress and k1 > next_progress:
             progress(k0 / steps)
             next_progress = (k1 // progress_every + 1) * progress_every
