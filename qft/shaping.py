@@ -89,10 +89,17 @@ class _Problem:
             band = np.geomspace(w.min(), w.max(), tracking_points)
         for spec in problem.specs:
             omega = w[spec.applies(w)]
-            if dense and spec.frequencies is None and (dense_tracking or spec.type != "tracking") and \
+            if dense and (dense_tracking or spec.type != "tracking") and \
                     (dense_types is None or spec.type in dense_types):
-                # tracking holds over the design band (as in the checker), the others beyond it
-                omega = np.union1d(omega, band if spec.type == "tracking" else extra)
+                # as in the checker: tracking and a spec listing its frequencies hold over the span of
+                # their frequencies, the others a decade beyond the design frequencies
+                if spec.frequencies is None and spec.type != "tracking":
+                    omega = np.union1d(omega, extra)
+                elif spec.frequencies is None:
+                    omega = np.union1d(omega, band)
+                elif omega.size > 1:
+                    omega = np.union1d(omega, np.geomspace(omega.min(), omega.max(),
+                                                           tracking_points if spec.type == "tracking" else 100))
             if omega.size == 0:
                 continue
             P = problem.plant.freqresp(omega)
