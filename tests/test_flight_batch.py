@@ -188,3 +188,35 @@ def test_threads_do_not_change_the_result(short):
     for h1, h2 in zip(one, two):
         for key in h1:
             np.testing.assert_array_equal(h1[key], h2[key])
+
+
+@pytest.mark.skipif(not batch.HAVE_NUMBA, reason="numba not installed (the fast extra)")
+def test_a_stack_designs_firmware_loop_with_a_delay_equals_the_reference():
+    # the setpoint prefilter, the acceleration feed-forward (PX4) and a 2-tick delay line
+    from dataclasses import replace
+
+    from qft.flight.run import _cases, _controllers, run_scenario
+    from qft.flight.scenarios import scenario_from_spec
+    from qft.spec import load
+    from qft.stack.stepper import FirmwareStepper
+
+    fl = copy.deepcopy(load_flight_spec(os.path.join(SPECS, "quadrotor_px4.yaml")))
+    fl["family"] = {"inertia_points": 2, "km_points": 1, "spread": 0.25}
+    fl["scenarios"]["step"] = {"amplitudes_deg": [10], "t_step_s": 0.05, "duration_s": 0.3}
+    _, export = _exported_filters(fl["_design_path"], 400.0, "tustin")
+    stack = load(fl["_design_path"])[1].stack
+    veh, _, amps = _cases(fl, "step", None)
+
+    def configured():
+        att, pos = _controllers(fl, veh.n, export, "qft", "fuzzy", stack, compiled=True)
+        for ax, s in att.axes.items():
+            att.axes[ax] = FirmwareStepper(replace(s.loop, delay_samples=2), veh.n)
+        return att, pos
+    att, pos = configured()
+    assert att.axes["pitch"].setpoint is not None and att.axes["pitch"].accel is not None
+    ref = run_scenario("step", veh, att, pos, scenario_from_spec("step", fl["scenarios"], amps), state_every=1)
+    att, pos = configured()
+    new = batch.run_batched([batch.Group(veh, att, pos, scenario_from_spec("step", fl["scenarios"], amps))],
+                            state_every=1)[0]
+    assert np.max(np.abs(ref["state"] - new["state"])) <= STATE_TOL
+    assert np.max(np.abs(ref["U3"])) > 0
