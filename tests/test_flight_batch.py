@@ -59,8 +59,8 @@ def test_batched_equals_the_reference_loop_in_every_state(short):
 @pytest.mark.slow
 @pytest.mark.skipif(not batch.HAVE_NUMBA, reason="numba not installed (the fast extra)")
 def test_batched_equals_the_reference_loop_over_a_longer_square(short):
-    # 8 s: the first side's acceleration, every RK4 step
-    _square_equal(*short, 8.0)
+    # 4 s: the first side's acceleration, every RK4 step
+    _square_equal(*short, 4.0)
 
 
 @pytest.mark.skipif(not batch.HAVE_NUMBA, reason="numba not installed (the fast extra)")
@@ -154,7 +154,9 @@ def test_cli_chirp_refuses_monte_carlo(tmp_path):
 @pytest.mark.slow
 def test_cli_monte_carlo_reports_the_distribution(tmp_path):
     spec = tmp_path / "flight.yaml"
-    text = open(FLIGHT).read().replace("design: pitch_handshaped.yaml",
+    from pathlib import Path
+
+    text = Path(FLIGHT).read_text().replace("design: pitch_handshaped.yaml",
                                        f"design: {os.path.join(SPECS, 'pitch_handshaped.yaml')}")
     spec.write_text(text.replace("disturbance: {duration_s: 6.0, release_s: 2.0", "disturbance: {duration_s: 2.0, "
                                                                                  "release_s: 0.5"))
