@@ -211,28 +211,49 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
 
 # ---------------------------------------------------------------- the kernel, scalar form (compiled by numba)
 
-def _filt(b, a, z, x):
-    """One sample through a cascade of TDF2 sections ``b, a: (S, M + 1)``, state ``z: (S, M)``."""
-    M = z.shape[1]
-    for s in range(b.shape[0]):
-        y = b[s, 0] * x + (z[s, 0] if M > 0 else 0.0)
+def _filt(b, a, z, r, ax, slot, x):
+    """One sample through row ``r``'s cascade of TDF2 sections ``b, a[r, ax, slot]: (S, M + 1)``, state ``z``.
+
+    Indexed in place (no array views: a view per call cost as much as the filter).
+    """
+    M = z.shape[4]
+    for s in range(b.shape[3]):
+        y = b[r, ax, slot, s, 0] * x + (z[r, ax, slot, s, 0] if M > 0 else 0.0)
         for i in range(M - 1):
-            z[s, i] = b[s, i + 1] * x - a[s, i + 1] * y + z[s, i + 1]
+            z[r, ax, slot, s, i] = b[r, ax, slot, s, i + 1] * x - a[r, ax, slot, s, i + 1] * y \
+                + z[r, ax, slot, s, i + 1]
         if M > 0:
-            z[s, M - 1] = b[s, M] * x - a[s, M] * y
+            z[r, ax, slot, s, M - 1] = b[r, ax, slot, s, M] * x - a[r, ax, slot, s, M] * y
         x = y
     return x
 
 
-def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out):
-    """dx/dt of one row (as :func:`qft.flight.model.derivatives`); ``p`` = m, l, kT, kQ, Ixx, Iyy, Izz, km."""
+def _sincos_step(s0, c0, d, angle):
+    """``sin`` and ``cos`` of ``angle = a + d`` from those of ``a`` (angle addition, ``d`` by its Taylor series).
+
+    Within 2.5e-19 of the series' limit for ``|d| <= 0.1`` (an RK4 stage moves an angle by far less);
+    larger steps call ``sin`` and ``cos``.  Three of the four derivative evaluations of a step use it.
+    """
+    if abs(d) > 0.1:
+        return math.sin(angle), math.cos(angle)
+    d2 = d * d
+    sd = d * (1.0 - d2 * (1.0 / 6.0) * (1.0 - d2 * (1.0 / 20.0) * (1.0 - d2 * (1.0 / 42.0)
+                                                                    * (1.0 - d2 * (1.0 / 72.0)))))
+    cd = 1.0 - d2 * 0.5 * (1.0 - d2 * (1.0 / 12.0) * (1.0 - d2 * (1.0 / 30.0) * (1.0 - d2 * (1.0 / 56.0)
+                                                                                   * (1.0 - d2 * (1.0 / 90.0)))))
+    return s0 * cd + c0 * sd, c0 * cd - s0 * sd
+
+
+def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out, trig):
+    """dx/dt of one row (as :func:`qft.flight.model.derivatives`); ``p`` = m, l, kT, kQ, Ixx, Iyy, Izz, km.
+
+    ``trig`` holds sin and cos of roll, pitch, yaw: ``[sf, cf, st, ct, sp, cp]``.
+    """
     m, l, kT, kQ, Ix, Iy, Iz, km = p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7]
-    phi, theta, psi = x[6], x[7], x[8]
     wp, wq, wr = x[9], x[10], x[11]
     T0, T1, T2, T3 = kT * x[12] ** 2, kT * x[13] ** 2, kT * x[14] ** 2, kT * x[15] ** 2
     Q0, Q1, Q2, Q3 = kQ * x[12] ** 2, kQ * x[13] ** 2, kQ * x[14] ** 2, kQ * x[15] ** 2
-    cf, sf, ct, st, cp, sp = math.cos(phi), math.sin(phi), math.cos(theta), math.sin(theta), math.cos(psi), \
-        math.sin(psi)
+    sf, cf, st, ct, sp, cp = trig[0], trig[1], trig[2], trig[3], trig[4], trig[5]
     thrust = (((T0 + T1) + T2) + T3) / m
     ax = (cp * st + ct * sf * sp) * thrust
     ay = (sp * st - cp * ct * sf) * thrust
@@ -275,21 +296,23 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
         k3_ = scratch[r, 2]
         k4_ = scratch[r, 3]
         xt = scratch[r, 4]
+        trig0 = scratch[r, 5, :6]
+        trig = scratch[r, 5, 6:12]
         for k in range(k0, k1):
             ge = gyro_every[r]
             if ge > 0 and k % ge == 0:
                 for ax in range(2):
                     rate = xr[9 + ax]
-                    lat[r, ax, 0] = _filt(b[r, ax, 0], a[r, ax, 0], z[r, ax, 0], rate)
-                    lat[r, ax, 1] = _filt(b[r, ax, 1], a[r, ax, 1], z[r, ax, 1], rate)
+                    lat[r, ax, 0] = _filt(b, a, z, r, ax, 0, rate)
+                    lat[r, ax, 1] = _filt(b, a, z, r, ax, 1, rate)
             if k % att_every[r] == 0:
                 for ax in range(2):
                     ref = roll_d[r] if ax == 0 else pitch_d[r]
                     g = gains[r, ax]
-                    sp_ = _filt(b[r, ax, 2], a[r, ax, 2], z[r, ax, 2], ref)
-                    rr = _filt(b[r, ax, 3], a[r, ax, 3], z[r, ax, 3], sp_) - g[0] * xr[6 + ax]
-                    tf = _filt(b[r, ax, 4], a[r, ax, 4], z[r, ax, 4], rr)
-                    u = _filt(b[r, ax, 5], a[r, ax, 5], z[r, ax, 5], tf - lat[r, ax, 0]) + g[1] * tf \
+                    sp_ = _filt(b, a, z, r, ax, 2, ref)
+                    rr = _filt(b, a, z, r, ax, 3, sp_) - g[0] * xr[6 + ax]
+                    tf = _filt(b, a, z, r, ax, 4, rr)
+                    u = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0]) + g[1] * tf \
                         + g[2] * lat[r, ax, 1]
                     D = delay[r]
                     if D > 0:
@@ -308,16 +331,25 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
             om = omd[r]
             tx, ty, tz = dist[k, 0], dist[k, 1], dist[k, 2]
             fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-            _deriv(pr, xr, om, tx, ty, tz, fx, fy, fz, has_force, k1_)
+            for j in range(3):
+                trig0[2 * j] = math.sin(xr[6 + j])
+                trig0[2 * j + 1] = math.cos(xr[6 + j])
+            _deriv(pr, xr, om, tx, ty, tz, fx, fy, fz, has_force, k1_, trig0)
             for i in range(16):
                 xt[i] = xr[i] + h * k1_[i]
-            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k2_)
+            for j in range(3):
+                trig[2 * j], trig[2 * j + 1] = _sincos_step(trig0[2 * j], trig0[2 * j + 1], h * k1_[6 + j], xt[6 + j])
+            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k2_, trig)
             for i in range(16):
                 xt[i] = xr[i] + h * k2_[i]
-            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k3_)
+            for j in range(3):
+                trig[2 * j], trig[2 * j + 1] = _sincos_step(trig0[2 * j], trig0[2 * j + 1], h * k2_[6 + j], xt[6 + j])
+            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k3_, trig)
             for i in range(16):
                 xt[i] = xr[i] + dt * k3_[i]
-            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k4_)
+            for j in range(3):
+                trig[2 * j], trig[2 * j + 1] = _sincos_step(trig0[2 * j], trig0[2 * j + 1], dt * k3_[6 + j], xt[6 + j])
+            _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k4_, trig)
             for i in range(16):
                 xr[i] = xr[i] + d6 * (((k1_[i] + 2 * k2_[i]) + 2 * k3_[i]) + k4_[i])
             if k % rec_every == 0:
@@ -514,6 +546,7 @@ if _numba is not None:
     # the scalar helpers are rebound to their compiled forms, which the compiled kernel then calls
     _filt = _numba.njit(cache=True, nogil=True)(_filt)
     _deriv = _numba.njit(cache=True, nogil=True)(_deriv)
+    _sincos_step = _numba.njit(cache=True, nogil=True)(_sincos_step)
     _advance_c = _numba.njit(cache=True, nogil=True)(_advance_scalar)
     _fuzzy_c = _numba.njit(cache=True, nogil=True)(_fuzzy_scalar)
 else:                                  # pragma: no cover
@@ -568,7 +601,7 @@ def advance(*args, threads: int = 1) -> None:
     z (n, 2, 6, S, M), gains (n, 2, 4), lat (n, 2, 2), dline (n, 2, D), dpos (n,), delay (n,),
     att_every (n,), gyro_every (n,), dist (steps, 3), force (steps, 3), has_force, rec_every,
     rec (15, n, n_rec), state_every, states (n, n_states, 16)`` (the whole state after every
-    ``state_every``-th step; 0: none), ``scratch (n, 5, 16)`` (work space).  The compiled scalar
+    ``state_every``-th step; 0: none), ``scratch (n, 6, 16)`` (work space).  The compiled scalar
     loops when numba runs, else :func:`advance_numpy`.  ``threads > 1`` splits the rows between
     that many threads (the compiled kernel releases the GIL; every row's arithmetic is unchanged).
     """
@@ -704,7 +737,7 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
     force = _per_step(wind, steps, dt)
     n_rec = (steps - 1) // rec_every + 1 if steps else 0
     rec = np.zeros((len(REC_KEYS), n, n_rec))
-    scratch = np.zeros((n, 5, 16))
+    scratch = np.zeros((n, 6, 16))
     states = np.zeros((n, (steps - 1) // state_every + 1 if state_every > 0 and steps else 1, 16))
     targets = [g.scenario["target"] for g in groups]
     refs = [t(0.0, x[s]) for t, s in zip(targets, sl)]
