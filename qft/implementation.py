@@ -58,6 +58,10 @@ __all__ = ["Implementation", "SensorFilter", "parse_implementation", "w_problem"
 MAX_RATE_HZ = 100_000.0
 #: At most this many samples of computation delay.
 MAX_DELAY_SAMPLES = 16
+#: At most this many samples of delay in all (the plant's dead time and the computation delay): each
+#: sample is one more pole of every w-plane plant, and the exact tests grow with the degree (8 samples
+#: took 34 s to check, 20 took 224 s).
+MAX_TOTAL_DELAY_SAMPLES = 10
 
 _KEYS = {"rate_hz", "delay_samples", "method", "prewarp_rad_s", "sensor_filters", "hold"}
 _FILTER_KINDS = {"lowpass2p_hz": 2, "lowpass1p_hz": 1}
@@ -152,10 +156,15 @@ def parse_implementation(body, col, key: str = "implementation") -> Implementati
 
     def number(name, lo, hi, default=None, integer=False):
         nonlocal ok
-        v = body.get(name, default)
-        if v is None:
-            return None
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and type(v) is not int) \
+        if name not in body:
+            return default
+        v = body[name]               # present: null is an error, never "not given"
+        if isinstance(v, str):
+            try:
+                v = float(v)         # YAML 1.1 reads 4e2 (no decimal point) as text
+            except ValueError:
+                pass
+        if v is None or isinstance(v, bool) or not isinstance(v, (int, float)) or (integer and type(v) is not int) \
                 or not math.isfinite(float(v)) or not lo <= v <= hi:
             col.add(f"{key}.{name}", f"expected {'an integer' if integer else 'a number'} in [{lo:g}, {hi:g}], "
                                      f"got {v!r}")
@@ -276,7 +285,8 @@ def discrete_plant(num, den, delay_s: float, impl: Implementation):
     r = delay_s - m * T
     if r < 1e-12 * T:
         r = 0.0
-    poles_s = np.roots(_trim(den)) if _trim(den).size > 1 else np.zeros(0, dtype=complex)
+    den_t = _trim(den, 0.0)          # exact zeros only: a filter's leading coefficient may be ~1e-16 of the rest
+    poles_s = np.roots(den_t) if den_t.size > 1 else np.zeros(0, dtype=complex)
     A, B, C, d0 = _realize(num, den)
     if A.size == 0:                                    # a static gain
         nz = np.array([d0])
@@ -407,6 +417,14 @@ def w_problem(problem: Problem, impl: Implementation) -> Problem:
         raise SpecError(f"frequencies: {', '.join(f'{w:g}' for w in bad)} rad/s at or above the Nyquist frequency "
                         f"{nyq:g} rad/s of implementation.rate_hz = {impl.rate_hz:g}")
     members = []
+    worst = max(plant.rational(i).delay for i in range(plant.n_plants))
+    total = worst / impl.dt + impl.delay_samples
+    if total > MAX_TOTAL_DELAY_SAMPLES:
+        raise SpecError(f"plant: a dead time of {worst:g} s is {worst / impl.dt:.3g} samples at implementation.rate_hz "
+                        f"= {impl.rate_hz:g}; with implementation.delay_samples = {impl.delay_samples} that is "
+                        f"{total:.3g} samples of delay, above the {MAX_TOTAL_DELAY_SAMPLES} a w-plane design supports "
+                        "(each sample adds a pole to every plant): lower the rate, or design the continuous loop "
+                        "(without implementation:) and check the export")
     for i in range(plant.n_plants):
         r = plant.rational(i)
         g, zeros, poles = discrete_plant(r.num, r.den, r.delay, impl)

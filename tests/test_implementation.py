@@ -284,3 +284,43 @@ prefilter: "1"
     y_ref = np.array(y_ref)
     assert np.max(np.abs(Y[0] - y_ref)) < 1e-9 * max(1.0, np.max(np.abs(y_ref)))
     assert np.max(np.abs(y_ref)) > 0.5                       # it moved: the comparison can fail
+
+
+def test_null_values_are_refused_and_yaml_text_numbers_read(tmp_path):
+    """A null value must never drop the block (a continuous verdict instead of the sampled one)."""
+    for body, key in (("  rate_hz: null", "implementation.rate_hz"),
+                      ("  rate_hz: 400\n  delay_samples: null", "implementation.delay_samples"),
+                      ("  rate_hz: 400\n  prewarp_rad_s: null", "implementation.prewarp_rad_s")):
+        with pytest.raises(SpecError) as exc:
+            qft.load(_spec(tmp_path, body, "1"))
+        assert key in str(exc.value)
+    problem, _ = qft.load(_spec(tmp_path, "  rate_hz: 4e2", "1"))       # YAML 1.1 text '4e2'
+    assert problem.implementation is not None and problem.implementation.rate_hz == 400.0
+
+
+def test_fast_sensor_filters_at_a_high_rate_load(tmp_path):
+    """Two 1 kHz 2-pole filters at 8 kHz: the filter polynomial's leading coefficient is ~1e-15 of the rest."""
+    body = "  rate_hz: 8000\n  sensor_filters: [{lowpass2p_hz: 1000}, {lowpass2p_hz: 1000}, {lowpass1p_hz: 1.0e+5}]"
+    problem, _ = qft.load(_spec(tmp_path, body, "1"))
+    impl = problem.implementation
+    r = problem.continuous.plant.rational(0)
+    G = control.tf(r.num, r.den)
+    for f in impl.sensor_filters:
+        G = G * control.tf(*f.tf())
+    Gd = control.sample_system(control.ss(G), impl.dt, method="zoh")
+    omega = np.array([1.0, 100.0, 3000.0])
+    z = np.exp(1j * omega * impl.dt)
+    ref = np.array([complex(Gd(zz)) for zz in z]) / z
+    got = problem.plant.freqresp(w_omega(omega, impl))[0]
+    assert np.max(np.abs(got / ref - 1)) < 1e-6
+
+
+def test_a_long_dead_time_is_refused_naming_the_plant(tmp_path):
+    import pathlib
+
+    text = pathlib.Path(_spec(tmp_path, "  rate_hz: 400", "1")).read_text().replace(PITCH, PITCH + "*exp(-0.03*s)")
+    path = tmp_path / "d.yaml"
+    path.write_text(text)
+    with pytest.raises(SpecError) as exc:
+        qft.load(str(path))
+    assert "plant: a dead time of 0.03 s is 12 samples" in str(exc.value)
