@@ -66,7 +66,7 @@ def identify(log, axis, out, fmt, output, measured, band, min_coherence, actuato
     from qft.identify.plotting import plot_estimate
     from qft.identify.run import identify as run_identify
     from qft.io import csv_text
-    from qft.outdir import atomic_path, check_output_file, write_file_atomic
+    from qft.outdir import atomic_path, check_distinct, check_output_file, write_file_atomic
 
     from .main import _say
 
@@ -77,6 +77,7 @@ def identify(log, axis, out, fmt, output, measured, band, min_coherence, actuato
         raise SpecError(f"--out: {out!r} ends in .png; the CSV and its figure need different names")
     check_output_file(out, option="--out")
     check_output_file(png, option="--out (its .png)")
+    check_distinct({"--out": out, "--out (its .png)": png}, inputs=(log,))
     result = run_identify(log, axis, fmt, output, measured, band, min_coherence, actuator_scale, hold_s)
     fig = plot_estimate(result.estimate, min_coherence)
     with atomic_path(png, option="--out (its .png)") as tmp:

@@ -203,7 +203,7 @@ def templates(spec, out, svg):
 
     problem = load_spec(spec)
     tpl = compute_templates(problem)
-    with OutputDir(out, command="templates") as od:
+    with OutputDir(out, command="templates", inputs=(spec,)) as od:
         od.write_text("templates.csv", templates_csv_text(tpl))
         names = _save_figures(od, {"templates": plot_templates(tpl).figure}, svg)
     _say(f"{tpl.values.shape[0]} plants x {tpl.omega.size} frequencies -> "
@@ -228,7 +228,7 @@ def bounds(spec, out, phase_step, svg, xlim, ylim):
     problem, design = _load(spec)
     b = compute_bounds(problem, phase_step_deg=phase_step)
     loop = design.loop() if design.controller is not None else None
-    with OutputDir(out, command="bounds") as od:
+    with OutputDir(out, command="bounds", inputs=(spec,)) as od:
         od.write_text("bounds.csv", bounds_csv_text(b))
         names = _save_figures(od, nichols_figures(problem, b, loop, xlim=xlim, ylim=ylim), svg)
     for line in bounds_notes(problem, b):
@@ -327,13 +327,16 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
                 committed=True):
     """One ``qft check``: print the report (and write --json, --time, --junit), return the exit code."""
     from qft.check import check_problem
-    from qft.outdir import OutputDir, check_output_file
+    from qft.outdir import OutputDir, check_distinct, check_output_file
     from qft.pipeline import overall_line
 
     if json_path not in (None, "-"):
         check_output_file(json_path, option="--json")
     if junit_path is not None:
         check_output_file(junit_path, option="--junit")
+    if json_path == "-" and junit_path == "-":
+        raise click.BadParameter("--json and --junit cannot both be standard output (-)", param_hint="--junit")
+    check_distinct({"--json": json_path, "--junit": junit_path}, inputs=(spec,))
     t_start = time.perf_counter()
     problem, design = _load(spec, controller, prefilter)
     report, cost = check_problem(problem, design, points=points)
@@ -369,7 +372,7 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
     if tv is not None:
         from qft.plotting import time_figures
 
-        with OutputDir(time_dir, command="check --time", option="--time") as od:
+        with OutputDir(time_dir, command="check --time", option="--time", inputs=(spec,)) as od:
             _save_figures(od, time_figures(tv))
             od.write_text("time.json", _json_text(tv.to_dict()))
         lines.insert(len(lines) - 1, f"wrote {', '.join(od.written)} to {time_dir}")
@@ -384,7 +387,7 @@ def _check_once(spec, controller, prefilter, json_path, points, time_dir, certif
                           option="--junit")
     if committed:
         _committed()
-    _say("\n".join(lines), err=json_path == "-")
+    _say("\n".join(lines), err="-" in (json_path, junit_path))     # stdout holds the JSON or the XML
     return EXIT_PASS if passed else EXIT_FAIL
 
 
@@ -471,7 +474,7 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     problem, des = _load(spec, controller, prefilter)
     if not auto:
         des.require_loop()
-    with OutputDir(out, command="design") as od:      # the lock is held for the whole run
+    with OutputDir(out, command="design", inputs=(spec,)) as od:      # the lock is held for the whole run
         auto_result = None
         if auto:
             from qft.autodesign import auto_design
@@ -562,7 +565,7 @@ def export_cmd(spec, out, rate_hz, method, prewarp_rad_s, targets, vehicle_id, p
                 problem.implementation.rate_hz if problem.implementation is not None else 400.0
         result = run_export(problem, des, rate_hz, method, prewarp_rad_s, names, points, spec_name=stem,
                             progress=lambda label: bar.update(1), vehicle_id=vehicle_id)
-    with OutputDir(out, command="export") as od:
+    with OutputDir(out, command="export", inputs=(spec,)) as od:
         for fname, text in result.files.items():
             od.write_text(fname, text)
     _say("\n".join(result.lines))
@@ -602,7 +605,7 @@ def simulate(spec, scenario, out, attitude, position, cases, seed):
     with _progress_bar(1000, f"qft simulate {scenario}") as bar:
         result = run_simulation(spec, scenario, attitude, position, progress=_fraction_callback(bar), cases=cases,
                                 seed=0 if seed is None else seed)
-    with OutputDir(out, command="simulate") as od:
+    with OutputDir(out, command="simulate", inputs=(spec,)) as od:
         _save_figures(od, render_simulation(result))
         od.write_text("metrics.json", _json_text(result.metrics))
         for name, (header, rows) in result.tables.items():

@@ -51,9 +51,10 @@ from types import TracebackType
 
 from qft.errors import QFTError
 
-__all__ = ["atomic_path", "OutputError", "OutputDir", "OutputSubdir", "check_output_file", "write_file_atomic",
-           "create_temp_file", "current_umask", "install_signal_handlers", "ignore_signals_from_now",
-           "deferred_signals", "escape_control", "LOCK_NAME", "MANIFEST_NAME", "STAGING_PREFIX"]
+__all__ = ["check_distinct", "atomic_path", "OutputError", "OutputDir", "OutputSubdir", "check_output_file",
+           "write_file_atomic", "create_temp_file", "current_umask", "install_signal_handlers",
+           "ignore_signals_from_now", "deferred_signals", "escape_control", "LOCK_NAME", "MANIFEST_NAME",
+           "STAGING_PREFIX"]
 
 LOCK_NAME = ".qft.lock"
 MANIFEST_NAME = ".qft-manifest.json"
@@ -263,6 +264,34 @@ def _check_file_target(path: str, option: str) -> None:
         pst = os.stat(parent)
         if not stat.S_ISDIR(pst.st_mode):
             raise OutputError(f"{shown}: the parent {_show(parent)} is {_kind(pst.st_mode)}, not a directory")
+
+
+def check_distinct(outputs: dict, inputs=()) -> None:
+    """Refuse single-file outputs that are one of the run's inputs or the same file as another output.
+
+    ``outputs`` maps an option (``"--json"``) to its path (``"-"`` and None are skipped); ``inputs``
+    are the files the run reads.  Paths are compared after resolving links.
+
+    Example
+    -------
+    >>> check_distinct({"--json": "r.json", "--junit": "r.json"})
+    Traceback (most recent call last):
+    ...
+    qft.outdir.OutputError: --junit r.json: the same file as --json; give each output its own file
+    """
+    seen: dict[str, str] = {}
+    ins = {os.path.realpath(os.fspath(p)): os.fspath(p) for p in inputs if p is not None and os.fspath(p) != "-"}
+    for option, path in outputs.items():
+        if path is None or os.fspath(path) == "-":
+            continue
+        real = os.path.realpath(os.fspath(path))
+        if real in ins:
+            raise OutputError(f"{option} {_show(os.fspath(path))}: is the input {_show(ins[real])}; writing it "
+                              "would destroy it: give another file")
+        if real in seen:
+            raise OutputError(f"{option} {_show(os.fspath(path))}: the same file as {seen[real]}; give each output "
+                              "its own file")
+        seen[real] = option
 
 
 def check_output_file(path: str | os.PathLike[str], option: str = "--json") -> None:
@@ -677,10 +706,12 @@ class OutputDir(_Tree):
     """
 
     def __init__(self, path: str | os.PathLike[str], command: str | None = None, *,
-                 option: str = "--out") -> None:
+                 option: str = "--out", inputs: tuple = ()) -> None:
         self.target = os.fspath(path)
         self.command = command
         self.option = option
+        #: the run's input files: never replaced nor deleted as an earlier run's output (exit 2 instead)
+        self.inputs = tuple(os.fspath(p) for p in inputs if p is not None and os.fspath(p) != "-")
         self.written: list[str] = []
         self.removed: list[str] = []
         self._lock_fd: int | None = None
@@ -710,6 +741,7 @@ class OutputDir(_Tree):
         if self._state != "new":
             raise self._error("an OutputDir can be entered once")
         self._check_target()
+        self._check_inputs(self._read_manifest())
         self._lock()
         try:
             self._remove_leftovers()
@@ -914,9 +946,31 @@ class OutputDir(_Tree):
                     what = "a symlink" if stat.S_ISLNK(st.st_mode) else _kind(st.st_mode)
                     raise self._error(f"cannot write {rel}: {sub} is {what}, not a directory")
 
+    def _inputs_inside(self) -> dict[str, str]:
+        """``{name relative to the folder: the input as given}`` for the inputs that lie in the output folder."""
+        out: dict[str, str] = {}
+        try:
+            root = os.path.realpath(self.target)
+        except OSError:
+            return out
+        for p in self.inputs:
+            rel = os.path.relpath(os.path.realpath(p), root)
+            if not rel.startswith(os.pardir) and not os.path.isabs(rel):
+                out["/".join(rel.split(os.sep))] = p
+        return out
+
+    def _check_inputs(self, names) -> None:
+        """Refuse a run that would replace or delete one of its own inputs (``names``: files it would touch)."""
+        inside = self._inputs_inside()
+        hit = sorted(n for n in inside if n in set(names))
+        if hit:
+            raise self._error(f"holds the input {_show(inside[hit[0]])}, which this run would replace or delete "
+                              "(an earlier run's output there); write into another folder, or copy the input out")
+
     def _commit(self) -> None:
         new = self._staged_files()
         old = self._read_manifest()
+        self._check_inputs(set(new) | old)
         stale = old - set(new)
         self._preflight(new, stale)
         root_fd = os.open(self.target, os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC)

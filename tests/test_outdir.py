@@ -539,3 +539,46 @@ def test_error_messages_escape_the_path(tmp_path):
             pass
     assert "\x1b" not in str(info.value)
     assert "f\\x1b[31mx" in str(info.value)
+
+
+def test_an_output_is_never_an_input_nor_another_output(tmp_path):
+    """qft check --json/--junit onto the spec, or both onto one file: exit 2 and the spec intact."""
+    import shutil
+
+    from qft_cli.main import run
+
+    spec = tmp_path / "s.yaml"
+    shutil.copy("specs/pitch_handshaped.yaml", spec)
+    before = spec.read_text()
+    assert run(["check", str(spec), "--points", "200", "--json", str(spec)]) == 2
+    assert run(["check", str(spec), "--points", "200", "--junit", str(spec)]) == 2
+    assert spec.read_text() == before
+    out = tmp_path / "r.out"
+    assert run(["check", str(spec), "--points", "200", "--json", str(out), "--junit", str(out)]) == 2
+    assert not out.exists()
+    assert run(["check", str(spec), "--points", "200", "--json", "-", "--junit", "-"]) == 2
+
+
+def test_a_run_never_deletes_nor_replaces_its_input_in_its_output_folder(tmp_path):
+    """An earlier run's file used as this run's input (DIR/design.yaml with --out DIR): exit 2, nothing lost."""
+    import json
+    import shutil
+
+    from qft.outdir import MANIFEST_NAME, OutputDir, OutputError
+    from qft_cli.main import run
+
+    d = tmp_path / "d"
+    d.mkdir()
+    spec = d / "design.yaml"
+    shutil.copy("specs/pitch_handshaped.yaml", spec)
+    (d / MANIFEST_NAME).write_text(json.dumps({"format": "qft-output-manifest", "files": ["design.yaml"]}))
+    before = spec.read_text()
+    for argv in (["bounds", str(spec), "--out", str(d)], ["check", str(spec), "--points", "200", "--time", str(d)]):
+        assert run(argv) == 2, argv
+        assert spec.read_text() == before
+    # a file the run would write under the input's name: refused at commit, the input kept
+    (d / MANIFEST_NAME).unlink()
+    with pytest.raises(OutputError, match="holds the input"):
+        with OutputDir(d, inputs=(spec,)) as od:
+            od.write_text("design.yaml", "replaced")
+    assert spec.read_text() == before
