@@ -712,7 +712,8 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
     else:
         gain = _admissible_gain(problem, loop)
     return Report(passed, tuple(specs), st, tuple(rows_all), dense, loop.description, loop.prefilter_text,
-                  loop.kind, tuple(warnings), hf, rd, evidence, gain, notes)
+                  loop.kind if impl is None else "sampled-data (w-plane)", tuple(warnings), hf, rd, evidence, gain,
+                  notes)
 
 
 def _grid_text(problem) -> str:

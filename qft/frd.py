@@ -240,11 +240,18 @@ class MeasuredResponse:
 
 
 def _float(text: str) -> float | None:
+    if "_" in text:
+        return None                      # Python's float() reads 2_0 as 20; a CSV number has no underscore
     try:
         v = float(text)
     except ValueError:
         return None
     return v
+
+
+#: |mag_db| and |phase_deg| above these are refused (10^50 of gain; a phase whose float rounding is a degree).
+MAG_DB_LIMIT = 1000.0
+PHASE_DEG_LIMIT = 1.0e12
 
 
 def read_frd_csv(path, name: str | None = None, unstable_poles: int | None = None) -> MeasuredResponse:
@@ -308,6 +315,12 @@ def read_frd_csv(path, name: str | None = None, unstable_poles: int | None = Non
                 continue
             if cname == "omega_rad_s" and v <= 0:
                 problems.append(f"{label}:{lineno}: column {col} (omega_rad_s): {f!r} is not positive")
+            if cname == "mag_db" and abs(v) > MAG_DB_LIMIT:
+                problems.append(f"{label}:{lineno}: column {col} (mag_db): {f[:40]!r} is beyond +-{MAG_DB_LIMIT:g} dB "
+                                "(no measured response is that large or small)")
+            if cname == "phase_deg" and abs(v) > PHASE_DEG_LIMIT:
+                problems.append(f"{label}:{lineno}: column {col} (phase_deg): {f[:40]!r} is beyond "
+                                f"+-{PHASE_DEG_LIMIT:g} deg (its rounding would move the phase by degrees)")
             if cname == "coherence" and not 0 <= v <= 1:
                 problems.append(f"{label}:{lineno}: column {col} (coherence): {f!r} is outside [0, 1]")
             vals.append(v)

@@ -213,7 +213,11 @@ def _all_stable(polys: np.ndarray, rel_tol: float = 1e-9) -> bool:
     if np.any(np.abs(lead) <= 1e-14 * np.abs(polys).max(axis=1)):
         # a degree drop: fall back to np.roots row by row
         for row in polys:
-            r = np.roots(np.trim_zeros(row, "f"))
+            try:
+                with np.errstate(all="ignore"):
+                    r = np.roots(np.trim_zeros(row, "f"))
+            except np.linalg.LinAlgError:
+                return False                     # not finite in floating point: not counted as stabilizing
             if r.size and not np.all(r.real < -rel_tol * max(1.0, float(np.abs(r).max()))):
                 return False
         return True
@@ -221,9 +225,17 @@ def _all_stable(polys: np.ndarray, rel_tol: float = 1e-9) -> bool:
     if deg == 0:
         return True
     mats = np.zeros((polys.shape[0], deg, deg))
-    mats[:, 0, :] = -polys[:, 1:] / lead[:, None]
+    with np.errstate(all="ignore"):
+        mats[:, 0, :] = -polys[:, 1:] / lead[:, None]
     mats[:, 1:, :-1] = np.eye(deg - 1)
-    ev = np.linalg.eigvals(mats)
+    if not np.all(np.isfinite(mats)):
+        # coefficient ratios beyond float range (a gain of 1e-200 on a large loop): undecidable in
+        # floating point here, so not counted as stabilizing (this is guidance, never the verdict)
+        return False
+    try:
+        ev = np.linalg.eigvals(mats)
+    except np.linalg.LinAlgError:
+        return False
     return bool(np.all(ev.real < -rel_tol * np.maximum(1.0, np.abs(ev))))
 
 

@@ -378,3 +378,16 @@ def test_design_on_a_measured_family_draws_the_nominal_on_its_band(tmp_path):
     ax = plot_nichols(p, compute_bounds(p, 5.0), d)
     loop_line = [ln for ln in ax.lines if ln.get_label().startswith("nominal loop")]
     assert loop_line, [ln.get_label() for ln in ax.lines]
+
+
+def test_overflowing_or_odd_numbers_are_refused_with_file_line_column(tmp_path):
+    from qft.errors import SpecError
+    from qft.frd import read_frd_csv
+
+    for row, col in (("1.0,1e308,0", "column 2 (mag_db)"), ("1.0,0,3.6e17", "column 3 (phase_deg)"),
+                     ("2_0,0,0", "column 1 (omega_rad_s)")):
+        p = tmp_path / "m.csv"
+        p.write_text(f"omega_rad_s,mag_db,phase_deg\n0.5,0,0\n{row}\n")
+        with pytest.raises(SpecError) as exc:
+            read_frd_csv(p)
+        assert f"m.csv:3: {col}" in str(exc.value), str(exc.value)

@@ -183,3 +183,10 @@ def test_dense_hint_meets_the_spec_at_that_frequency(pitch):
     assert t.worst.needed_db == pytest.approx(t.worst.margin_db, abs=1e-6) and "|F|" in t.worst.hint
     text = report.to_text()
     assert "raise |L0| by 3.61 dB" in text and "admissible gain factors" in text
+
+
+def test_stabilizing_gains_of_a_vanishing_controller_do_not_crash():
+    """A gain of 1e-200 on the sampled pitch loop: coefficient ratios beyond float range (guidance only)."""
+    from qft_cli.main import run
+
+    assert run(["check", "specs/pitch_sampled.yaml", "--points", "200", "--controller", "1e-200"]) == 1

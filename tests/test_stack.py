@@ -273,3 +273,10 @@ def test_the_motors_curve_sets_the_firmware_loop_gain_and_is_written_down(tmp_pa
         with pytest.raises(SpecError) as exc:
             qft.load(str(p2))
         assert key in str(exc.value)
+
+
+def test_a_stack_export_refuses_method_and_prewarp(tmp_path):
+    for args, key in ((["--method", "zoh"], "--method"), (["--prewarp", "5000"], "--prewarp")):
+        res = CliRunner().invoke(cli, ["export", AP, "--out", str(tmp_path / "o"), *args])
+        assert res.exit_code == 2 and key in res.output, res.output
+        assert not (tmp_path / "o").exists()

@@ -263,7 +263,7 @@ def discretize(expr: Expression, fs_hz: float, method: str = "tustin", prewarp_r
         d = _tustin(r, dt, prewarp_rad_s, expr)
     if not close(d):
         raise ExportError("the second-order sections do not reproduce the discretized filter to 1e-6 "
-                          f"(a badly conditioned {r.den.size - 1}th-order filter?)")
+                          f"(a badly conditioned filter of order {r.den.size - 1}?)")
     return d
 
 

@@ -296,6 +296,11 @@ def run_export(problem: Problem, design: Design, fs_hz: float = 400.0, method: s
         # the design is the stack's own parameters: its file and the check of the loop they set
         from ..stack.export import stack_export
 
+        if method != "tustin" or prewarp_rad_s is not None:
+            raise ExportError(f"{'--method' if method != 'tustin' else '--prewarp'}: a stack design is the "
+                              f"{design.stack.name} cascade itself, discretized as the firmware runs it; "
+                              "--method and --prewarp apply to a continuous controller only")
+
         tick(f"check {design.stack.name}")
         files, data, passed, lines, loop, report = stack_export(
             problem, design.stack, fs_hz, targets, points, spec_name or slug(problem.name), vehicle_id,
