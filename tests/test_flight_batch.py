@@ -95,10 +95,15 @@ def test_numpy_fallback_equals_the_compiled_kernel(short, monkeypatch):
 def test_fuzzy_eval_matches_the_fuzzy_controller(monkeypatch):
     f = FuzzyPD(3.0, 1.0, 15.0)
     rng = np.random.default_rng(3)
-    e, d = rng.uniform(-8, 8, 200), rng.uniform(-3, 3, 200)
+    e, d = rng.uniform(-8, 8, 1500), rng.uniform(-3, 3, 1500)     # enough rows for the threaded path
     e[:3], d[:3] = [0.0, -6.0, 6.0], [0.5, -1.0, 1.0]         # the worked example's point and both shoulders
     want = f(e, d)
     np.testing.assert_allclose(batch.fuzzy_eval(f, e, d), want, rtol=0, atol=1e-12 * f.output_step)
+    if batch.HAVE_NUMBA:
+        monkeypatch.setenv("QFT_THREADS", "1")
+        one = batch.fuzzy_eval(f, e, d)
+        monkeypatch.setenv("QFT_THREADS", "2")
+        np.testing.assert_array_equal(batch.fuzzy_eval(f, e, d), one)
     monkeypatch.setitem(batch._USE, "numba", False)
     np.testing.assert_array_equal(batch.fuzzy_eval(f, e, d), want)
 

@@ -475,7 +475,7 @@ def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp
 
 # ---------------------------------------------------------------- the fuzzy controller's centre of area
 
-def _fuzzy_scalar(error, rate, es, rs, y, shapes, rules, out):
+def _fuzzy_scalar(error, rate, es, rs, y, sets, shapes, rules, out):
     n_e, n_r = 5, 3
     ce = np.empty(n_e)
     me = np.empty(n_e)
@@ -512,8 +512,8 @@ def _fuzzy_scalar(error, rate, es, rs, y, shapes, rules, out):
         mom = 0.0
         for t in range(y.shape[0]):
             v = 0.0
-            for s in range(5):
-                w = min(per[s], shapes[t, s])
+            for c in range(sets.shape[1]):     # the (at most two) output sets nonzero at y[t]
+                w = min(per[sets[t, c]], shapes[t, c])
                 if w > v:
                     v = w
             area += v
@@ -539,7 +539,16 @@ def _fuzzy_tables(f):
     y = np.linspace(-3 * f.output_step, 3 * f.output_step, f.resolution)
     centres = f.output_step * (np.arange(5) - 2)
     shapes = np.clip(1.0 - np.abs(y[:, None] - centres) / f.output_step, 0.0, 1.0)
-    return y, np.ascontiguousarray(shapes)
+    # per grid point the output sets whose shape is nonzero there (padded with a zero shape, which
+    # cannot raise the max): the same max as over all five sets
+    width = max(int((shapes > 0).sum(axis=1).max()), 1)
+    sets = np.zeros((y.size, width), dtype=np.int64)
+    vals = np.zeros((y.size, width))
+    for t in range(y.size):
+        nz = np.flatnonzero(shapes[t] > 0)
+        sets[t, : nz.size] = nz
+        vals[t, : nz.size] = shapes[t, nz]
+    return y, sets, vals
 
 
 if _numba is not None:
@@ -573,7 +582,16 @@ def fuzzy_eval(f, error, rate, tables=None) -> np.ndarray:
     e = np.ascontiguousarray(error, dtype=float).reshape(-1)
     d = np.ascontiguousarray(rate, dtype=float).reshape(-1)
     out = np.empty(e.size)
-    _fuzzy_c(e, d, float(f.error_step), float(f.rate_step), tabs[0], tabs[1], _RULES_INT, out)
+    args = (float(f.error_step), float(f.rate_step), tabs[0], tabs[1], tabs[2], _RULES_INT)
+    threads = default_threads()
+    if e.size < 512 or threads <= 1:
+        _fuzzy_c(e, d, *args, out)
+    else:                                  # the rows between threads, as advance does
+        edges = np.linspace(0, e.size, threads + 1).astype(int)
+        futures = [_pool(threads).submit(_fuzzy_c, e[lo:hi], d[lo:hi], *args, out[lo:hi])
+                   for lo, hi in zip(edges[:-1], edges[1:])]
+        for fut in futures:
+            fut.result()
     return out.reshape(np.shape(error))
 
 
