@@ -84,6 +84,12 @@ class _Problem:
         self.gain_range: tuple[float, float] | None = None    # a bounded auto gain's [lo, hi]
         w = problem.frequencies
         self.groups = []
+        # measured members (FRD): the dense grids stay inside the band every member covers, and their
+        # stability is a Nyquist count on their data (:meth:`stable`)
+        self.measured = problem.plant.measured_members()
+        band_lo, band_hi = 0.0, math.inf
+        for _, data in self.measured:
+            band_lo, band_hi = max(band_lo, data.band[0]), min(band_hi, data.band[1])
         if dense:
             extra = dense_grid(problem, dense_points, 1.0)
             band = np.geomspace(w.min(), w.max(), tracking_points)
@@ -100,6 +106,8 @@ class _Problem:
                 elif omega.size > 1:
                     omega = np.union1d(omega, np.geomspace(omega.min(), omega.max(),
                                                            tracking_points if spec.type == "tracking" else 100))
+            if self.measured:
+                omega = omega[(omega >= band_lo) & (omega <= band_hi)]
             if omega.size == 0:
                 continue
             P = problem.plant.freqresp(omega)
@@ -117,12 +125,15 @@ class _Problem:
             self.groups.append((spec, omega, P, W, hulls))
         self.omega_all = np.unique(np.concatenate([g[1] for g in self.groups]))
         # plant polynomials for the stability test, padded to common lengths
-        br = problem.plant.batch_rational()
+        br = problem.plant.batch_rational() if not self.measured else None
         if br is not None and not np.any(br.delay):
             self.Np, self.Dp = _pad_same(br.num, br.den)      # every plant at once (same coefficients)
             return
         polys = []
+        measured_rows = {i for i, _ in self.measured}
         for i in range(problem.plant.n_plants):
+            if i in measured_rows:
+                continue
             r = problem.plant.rational(i)
             if r.delay:
                 import control
@@ -131,6 +142,9 @@ class _Problem:
                 polys.append((np.polymul(r.num, pn), np.polymul(r.den, pd)))
             else:
                 polys.append((r.num, r.den))
+        if not polys:                                          # measured members only
+            self.Np, self.Dp = np.zeros((0, 1)), np.zeros((0, 1))
+            return
         ln = max(max(n.size for n, _ in polys), max(d.size for _, d in polys))
         self.Np = np.array([np.r_[np.zeros(ln - n.size), n] for n, _ in polys])
         self.Dp = np.array([np.r_[np.zeros(ln - d.size), d] for _, d in polys])
@@ -200,19 +214,49 @@ class _Problem:
         return np.unique(np.r_[faces, hull])
 
     def unstable_count(self, num, den):
-        """How many plants ``den Dp + num Np`` leaves with a root in the closed right half-plane."""
+        """How many model plants ``den Dp + num Np`` leaves with a root in the closed right half-plane."""
         return sum(0 if self._stable_rows(num, den, slice(i, i + 1)) else 1 for i in range(self.Np.shape[0]))
 
     def _stable_rows(self, num, den, rows):
         save = self.Np, self.Dp
         try:
             self.Np, self.Dp = self.Np[rows], self.Dp[rows]
-            return self.stable(num, den)
+            return self._stable_models(num, den)
         finally:
             self.Np, self.Dp = save
 
     def stable(self, num, den):
-        """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every plant?"""
+        """Is the loop of controller ``num/den`` stable for every plant?
+
+        Models: ``den Dp + num Np`` has all roots in the open left half-plane.  Measured members: the
+        Nyquist count on their data (:func:`qft.frd.nyquist_on_data`, its stated assumptions); a member
+        without a stated unstable-pole count, or a count that is not decided, is not counted stable.
+        """
+        if self.Np.shape[0] and not self._stable_models(num, den):
+            return False
+        return self._stable_measured(num, den) if self.measured else True
+
+    def _stable_measured(self, num, den) -> bool:
+        from .check import _controller_poles
+        from .expr import Rational
+        from .frd import nyquist_on_data
+
+        num, den = np.atleast_1d(np.asarray(num, float)), np.atleast_1d(np.asarray(den, float))
+        rhp, integ, axis = _controller_poles(Rational(num, den))
+        if axis:
+            return False
+        for _, data in self.measured:
+            if data.unstable_poles is None:
+                return False
+            s = 1j * data.omega
+            with np.errstate(all="ignore"):
+                C = np.polyval(num, s) / np.polyval(den, s)
+            if not np.all(np.isfinite(C)) or nyquist_on_data(data, C, rhp, integ).status != "stable":
+                return False
+        return True
+
+    def _stable_models(self, num, den):
+        """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every model plant?"""
         num, den = np.atleast_1d(num), np.atleast_1d(den)
         lc = max(num.size, den.size)
         num, den = np.r_[np.zeros(lc - num.size), num], np.r_[np.zeros(lc - den.size), den]
