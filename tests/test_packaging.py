@@ -7,15 +7,19 @@ the README's CI job) while every test, run from the repository root, still impor
 
 from __future__ import annotations
 
+import ast
 import pathlib
-import tomllib
+import re
 
 ROOT = pathlib.Path(__file__).resolve().parent.parent
 
 
 def _listed() -> set[str]:
-    with open(ROOT / "pyproject.toml", "rb") as f:
-        return set(tomllib.load(f)["tool"]["setuptools"]["packages"])
+    # the one `packages = [...]` line of [tool.setuptools] (tomllib is Python >= 3.11; we support 3.10)
+    text = (ROOT / "pyproject.toml").read_text()
+    m = re.search(r"^packages = (\[.*?\])$", text, re.M)
+    assert m, "pyproject.toml: no `packages = [...]` line"
+    return set(ast.literal_eval(m.group(1)))
 
 
 def test_every_qft_package_is_listed():
