@@ -157,8 +157,9 @@ class Plant:
         if (self.expression is NO_GRID and len(self.members) < self.values.shape[0]) or \
                 (self.values.size and np.isnan(self.values[:self.values.shape[0] - len(self.members)]).any()):
             # a copy that kept the rows but lost the members (Plant(p.expression, p.parameters, p.values))
-            raise SpecError("this plant family is a list of explicit members (measured FRD or python-control "
-                            "systems); this command copies the family without them and cannot use it")
+            raise SpecError("this plant family is a list of explicit members (measured FRD, python-control "
+                            "systems, or an implementation: block's sampled-data plants); this command copies the "
+                            "family without them and cannot use it")
         for m in self.members:
             if (m.model is None) == (m.data is None):
                 raise ValueError(f"member {m.label}: give exactly one of a model and measured data")

@@ -104,6 +104,8 @@ def certify_design(problem, loop, time_budget_s: float = 30.0) -> BoxCertificate
         n_meas = len(plant.measured_rows)
         why = (f"{n_meas} measured members (FRD): a measured response is known at its measured frequencies only, "
                "so no certificate covers it" if n_meas else
+               "the sampled-data (implementation:) plants are their exact ZOH equivalents at the grid's points, "
+               "a list with no parameter box" if getattr(problem, "implementation", None) is not None else
                "an explicit list of plants (python-control systems) has no parameter box")
         if plant.n_grid > 0 and plant.parameters:
             from dataclasses import replace
