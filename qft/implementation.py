@@ -46,7 +46,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from .errors import SpecError
-from .expr import Expression
+from .expr import Expression, _trim  # exact zeros only: powers of w differ by K^n
 
 if TYPE_CHECKING:
     from .spec import Problem
@@ -285,7 +285,7 @@ def discrete_plant(num, den, delay_s: float, impl: Implementation):
     r = delay_s - m * T
     if r < 1e-12 * T:
         r = 0.0
-    den_t = _trim(den, 0.0)          # exact zeros only: a filter's leading coefficient may be ~1e-16 of the rest
+    den_t = _trim(den)          # exact zeros only: a filter's leading coefficient may be ~1e-16 of the rest
     poles_s = np.roots(den_t) if den_t.size > 1 else np.zeros(0, dtype=complex)
     A, B, C, d0 = _realize(num, den)
     if A.size == 0:                                    # a static gain
@@ -307,7 +307,7 @@ def discrete_plant(num, den, delay_s: float, impl: Implementation):
         nz = np.polyadd(np.polyadd(np.convolve(n0, [1.0, 0.0]), n1), d0 * char)
         extra = m + 1
     extra += impl.delay_samples
-    nz = _trim(nz, 0.0)            # exact zeros only: a Markov parameter may be ~T^5 and still real
+    nz = _trim(nz)            # exact zeros only: a Markov parameter may be ~T^5 and still real
     zeros = np.roots(nz) if nz.size > 1 else np.zeros(0, dtype=complex)
     poles = np.r_[np.exp(poles_s * T), np.zeros(extra)].astype(complex)
     return float(nz[0]), zeros.astype(complex), poles
@@ -315,7 +315,7 @@ def discrete_plant(num, den, delay_s: float, impl: Implementation):
 
 def _realize(num, den):
     """Controllable canonical form ``(A, B, C, d0)`` of a proper ``num/den`` (polynomials in ``s``)."""
-    num, den = _trim(num, 0.0), _trim(den, 0.0)
+    num, den = _trim(num), _trim(den)
     if num.size > den.size:
         raise SpecError(f"implementation: the plant (with its sensor filters) is improper: numerator degree "
                         f"{num.size - 1} above denominator degree {den.size - 1}")
@@ -352,13 +352,6 @@ def _ss_num(Phi, Gam, C, d0, char):
     return num + d0 * np.asarray(char, dtype=float)
 
 
-def _trim(p, rel: float = 1e-12):
-    p = np.atleast_1d(np.asarray(p, dtype=float))
-    scale = np.abs(p).max() if p.size else 0.0
-    nz = np.flatnonzero(np.abs(p) > rel * scale) if scale > 0 else np.zeros(0, dtype=int)
-    return p[nz[0]:] if nz.size else np.zeros(1)
-
-
 def to_w(gain: float, zeros, poles, k: float) -> tuple[np.ndarray, np.ndarray]:
     """``gain prod(z - zeros)/prod(z - poles)`` with ``z = (1 + w/k)/(1 - w/k)``: polynomials in ``w``.
 
@@ -388,7 +381,7 @@ def to_w(gain: float, zeros, poles, k: float) -> tuple[np.ndarray, np.ndarray]:
         num = np.convolve(num, [-1.0 / k, 1.0])
     for _ in range(max(-extra, 0)):
         den = np.convolve(den, [-1.0 / k, 1.0])
-    return _trim(np.real(num), 0.0), _trim(np.real(den), 0.0)      # w powers differ by K^n: no relative trim
+    return _trim(np.real(num)), _trim(np.real(den))      # w powers differ by K^n: no relative trim
 
 
 def w_problem(problem: Problem, impl: Implementation) -> Problem:

@@ -267,7 +267,7 @@ def discretize(expr: Expression, fs_hz: float, method: str = "tustin", prewarp_r
     return d
 
 
-def verification(d: Discrete, expr: Expression, up_to_rad_s: float) -> dict:
+def verification(d: Discrete, expr: Expression, up_to_rad_s: float, omega_map=None) -> dict:
     """Largest gain (%) and phase (deg) error of ``d`` against ``expr`` up to ``up_to_rad_s``.
 
     Parameters
@@ -279,6 +279,9 @@ def verification(d: Discrete, expr: Expression, up_to_rad_s: float) -> dict:
     up_to_rad_s : float
         Highest frequency compared, in rad/s (2000 log-spaced points from
         ``min(0.01, up_to_rad_s / 100)`` rad/s).
+    omega_map : callable, optional
+        Where ``expr`` is evaluated for the filter's ``omega`` (default the same ``omega``; a
+        w-plane design compares ``d(e^{j omega T})`` with ``expr(j nu(omega))``).
 
     Returns
     -------
@@ -296,7 +299,7 @@ def verification(d: Discrete, expr: Expression, up_to_rad_s: float) -> dict:
     (0.083, 0.0047, {'gain': 10.0, 'phase': 10.0})
     """
     w = np.geomspace(min(1e-2, up_to_rad_s / 100), up_to_rad_s, 2000)
-    hc, hd = expr.freqresp(w), d.freqresp(w)
+    hc, hd = expr.freqresp(w if omega_map is None else omega_map(w)), d.freqresp(w)
     gain = np.abs(np.abs(hd) / np.abs(hc) - 1.0) * 100
     phase = np.degrees(np.abs(np.angle(hd / hc)))
     return {"up_to_rad_s": float(up_to_rad_s), "max_gain_error_pct": float(gain.max()),

@@ -147,13 +147,7 @@ def float32_sections(sos: np.ndarray) -> np.ndarray:
 
 def _w_verification(d, expr, impl, up_to_rad_s: float) -> dict:
     """:func:`verification` for a w-plane design: ``d(e^{j omega T})`` against ``expr(j nu(omega))``."""
-    w = np.geomspace(min(1e-2, up_to_rad_s / 100), up_to_rad_s, 2000)
-    hc, hd = expr.freqresp(w_omega(w, impl)), d.freqresp(w)
-    gain = np.abs(np.abs(hd) / np.abs(hc) - 1.0) * 100
-    phase = np.degrees(np.abs(np.angle(hd / hc)))
-    return {"up_to_rad_s": float(up_to_rad_s), "max_gain_error_pct": float(gain.max()),
-            "max_phase_error_deg": float(phase.max()),
-            "at_rad_s": {"gain": float(w[np.argmax(gain)]), "phase": float(w[np.argmax(phase)])},
+    return {**verification(d, expr, up_to_rad_s, omega_map=lambda w: w_omega(w, impl)),
             "compared_with": "the w-plane design at nu = K tan(omega T / 2)"}
 
 
