@@ -206,3 +206,13 @@ def test_docstring_examples(name):
 
     result = doctest.testmod(importlib.import_module(name), optionflags=doctest.ELLIPSIS)
     assert result.attempted > 0 and result.failed == 0, name
+
+
+def test_csv_with_a_byte_order_mark_reads_like_without(tmp_path):
+    good = _good_csv(tmp_path)
+    with open(good, "rb") as fh:
+        data = fh.read()
+    bom = tmp_path / "bom.csv"
+    bom.write_bytes(b"\xef\xbb\xbf" + data)
+    a, b = read_chirp_csv(good), read_chirp_csv(bom)
+    assert np.array_equal(a.time_s, b.time_s) and np.array_equal(a.rate_rad_s, b.rate_rad_s)

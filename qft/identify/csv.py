@@ -49,7 +49,7 @@ def _read_text(path) -> str:
     try:
         with open(name, "rb") as fh:
             data = fh.read(MAX_BYTES + 1)
-        return data.decode("utf-8")
+        return data.decode("utf-8-sig")       # a leading byte-order mark (spreadsheet exports) dropped
     except UnicodeDecodeError as exc:
         raise SpecError(f"{name}: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
