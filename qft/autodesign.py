@@ -185,6 +185,16 @@ def _auto_stack(problem, design: Design, time_budget_s, seed, dense, points, pro
 RANGE_LIMIT_REL = 0.01
 
 
+def _range_end(v: float, lo: float, hi: float) -> str | None:
+    """``"lower"``/``"upper"`` when ``v`` is within :data:`RANGE_LIMIT_REL` of that end of ``[lo, hi]`` (log width)."""
+    width = math.log(hi / lo)
+    if math.log(v / lo) <= RANGE_LIMIT_REL * width:
+        return "lower"
+    if math.log(hi / v) <= RANGE_LIMIT_REL * width:
+        return "upper"
+    return None
+
+
 def range_limits(structure, free_values, gain: float | None = None) -> list[dict]:
     """The free parameters that ended on an end of their search range (within 1 % of its log width).
 
@@ -216,9 +226,7 @@ def range_limits(structure, free_values, gain: float | None = None) -> list[dict
         e = structure.elements[i]
         fields = ELEMENTS.get(e.kind, ())
         name = f"{e.kind}.{fields[j]}" if len(fields) > 1 and j < len(fields) else e.kind
-        width = math.log(free.hi / free.lo)
-        end = "lower" if math.log(v / free.lo) <= RANGE_LIMIT_REL * width else \
-            "upper" if math.log(free.hi / v) <= RANGE_LIMIT_REL * width else None
+        end = _range_end(v, free.lo, free.hi)
         if end is not None:
             out.append({"key": f"controller[{i}].{name}", "value": float(v), "lo": free.lo, "hi": free.hi,
                         "end": end})
@@ -228,9 +236,7 @@ def range_limits(structure, free_values, gain: float | None = None) -> list[dict
         for i, e in enumerate(structure.elements):
             r = e.values[0] if e.kind == "gain" else None
             if isinstance(r, AutoRange):
-                width = math.log(r.hi / r.lo)
-                end = "lower" if math.log(gain / r.lo) <= RANGE_LIMIT_REL * width else \
-                    "upper" if math.log(r.hi / gain) <= RANGE_LIMIT_REL * width else None
+                end = _range_end(gain, r.lo, r.hi)
                 if end is not None:
                     out.append({"key": f"controller[{i}].gain", "value": float(gain), "lo": r.lo, "hi": r.hi,
                                 "end": end})
