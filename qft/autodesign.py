@@ -84,6 +84,10 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
     if search == "certified":
         from .certify.structure import certify_structure
 
+        if design.controller_structure.hf_gain_range != (0.0, math.inf):
+            raise SpecError("controller: the certified search does not take a range on the high-frequency gain "
+                            "(gain: {auto: [lo, hi], of: high_frequency}) yet: use the global search, or bound "
+                            "the gain element itself (of: gain)")
         cert = certify_structure(problem, design, time_budget_s=c_budget, posing=posing, margin_db=margin_db,
                                  gain_margin_db=gain_margin_db, tracking_share=tracking_share, points=points,
                                  progress=progress)
@@ -132,8 +136,9 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
     if cert is not None:
         lines.append(cert.text())
     for lim in limits:
-        lines.append(f"warning: {lim['key']} = {lim['value']:.6g} ends on the {lim['end']} end of its search range "
-                     f"[{lim['lo']:g}, {lim['hi']:g}]: the optimum may lie beyond it (widen the range)")
+        what = " (its high-frequency gain lim s^r C(s))" if lim.get("of") == "high_frequency" else ""
+        lines.append(f"warning: {lim['key']}{what} = {lim['value']:.6g} ends on the {lim['end']} end of its search "
+                     f"range [{lim['lo']:g}, {lim['hi']:g}]: the optimum may lie beyond it (widen the range)")
     if pf_info and "window_kept" in pf_info:
         lines.append(f"prefilter F(s) = {round_numbers(str(F))} ({pf_info['method']}): centred with "
                      f"{pf_info['window_kept']:.3f} of the free window kept on each side (1 = exactly centred, "
@@ -233,11 +238,19 @@ def range_limits(structure, free_values, gain: float | None = None) -> list[dict
     if gain is not None:
         from .controller import AutoRange
 
+        hf = None
         for i, e in enumerate(structure.elements):
             r = e.values[0] if e.kind == "gain" else None
             if isinstance(r, AutoRange):
-                end = _range_end(gain, r.lo, r.hi)
+                value = gain
+                if r.of == "high_frequency":
+                    if hf is None:
+                        from .loop import high_frequency_gain
+
+                        hf = abs(high_frequency_gain(structure.expression(tuple(free_values), gain))[0])
+                    value = hf
+                end = _range_end(value, r.lo, r.hi)
                 if end is not None:
-                    out.append({"key": f"controller[{i}].gain", "value": float(gain), "lo": r.lo, "hi": r.hi,
-                                "end": end})
+                    out.append({"key": f"controller[{i}].gain", "value": float(value), "lo": r.lo, "hi": r.hi,
+                                "end": end, "of": r.of})
     return out

@@ -4,7 +4,9 @@ A controller (or prefilter) is written either as an expression in ``s`` or
 as a list of elements, each a one-key mapping::
 
     - gain: 0.052                    # or gain: auto (solved exactly by qft design --auto),
-                                     # or gain: {auto: [lo, hi]} (solved within [lo, hi])
+                                     # or gain: {auto: [lo, hi]} (solved within [lo, hi]),
+                                     # or gain: {auto: [lo, hi], of: high_frequency} (the range bounds
+                                     # lim s^r C(s) of the controller, QFTbx's k, instead)
     - integrator: 1                  # s^-n
     - differentiator: 1              # s^n
     - real_zero: 4.25                # (s/w + 1), w in rad/s
@@ -37,7 +39,7 @@ if TYPE_CHECKING:
 
     from .spec import _Collector
 
-__all__ = ["Free", "AutoRange", "Element", "Structure", "ELEMENTS", "parse_elements", "is_auto"]
+__all__ = ["Free", "AutoRange", "AUTO_RANGE_OF", "Element", "Structure", "ELEMENTS", "parse_elements", "is_auto"]
 
 #: element -> (field names; a scalar element has one field, given without a mapping)
 ELEMENTS = {
@@ -82,6 +84,12 @@ class Free:
 AUTO = "auto"
 
 
+#: What a ``gain: {auto: [lo, hi], of: ...}`` range bounds: the gain element's own value (the
+#: DC-normalized gain, default) or the controller's high-frequency gain ``lim s^r C(s)`` (the ``k`` of
+#: ``k prod(s + z)/prod(s + p)``, QFTbx's gain box).
+AUTO_RANGE_OF = ("gain", "high_frequency")
+
+
 @dataclass(frozen=True)
 class AutoRange:
     """A gain solved by automatic design within ``[lo, hi]`` (``gain: {auto: [lo, hi]}``).
@@ -89,16 +97,28 @@ class AutoRange:
     Parameters
     ----------
     lo, hi : float
-        The allowed gain range, ``0 < lo < hi``, finite (controller units).
+        The allowed range, ``0 < lo < hi``, finite (controller units).
+    of : str
+        What the range bounds (:data:`AUTO_RANGE_OF`): ``"gain"``, the gain
+        element's value (the controller's DC-normalized gain, default), or
+        ``"high_frequency"``, the magnitude of the controller's high-frequency
+        gain ``lim s^r C(s)`` (``r`` its relative degree; the controller as
+        written, without a realization roll-off): the ``k`` of the
+        zero-pole-gain form ``k prod(s + z_i)/prod(s + p_j)``, which a search
+        over the zeros and poles maps to a different gain-element range for
+        every shape.
 
     Example
     -------
     >>> is_auto(AutoRange(0.1, 10.0)), is_auto("auto"), is_auto(2.0)
     (True, True, False)
+    >>> AutoRange(1e7, 1e10, "high_frequency").of
+    'high_frequency'
     """
 
     lo: float
     hi: float
+    of: str = "gain"
 
 
 def is_auto(value: Any) -> bool:
@@ -241,7 +261,8 @@ class Structure:
 
     @property
     def gain_range(self) -> tuple[float, float]:
-        """The range ``(lo, hi)`` allowed for the ``auto`` gain: the intersection of every ``{auto: [lo, hi]}``.
+        """The range ``(lo, hi)`` allowed for the ``auto`` gain: the intersection of every ``{auto: [lo, hi]}``
+        on the gain element itself (a range ``of: high_frequency`` is :attr:`hf_gain_range`).
 
         Returns
         -------
@@ -255,9 +276,30 @@ class Structure:
         >>> Structure((Element("gain", ("auto",)),)).gain_range
         (0.0, inf)
         """
+        return self._range("gain")
+
+    @property
+    def hf_gain_range(self) -> tuple[float, float]:
+        """The range ``(lo, hi)`` allowed for ``|lim s^r C(s)|`` (``gain: {auto: [lo, hi], of: high_frequency}``).
+
+        Returns
+        -------
+        tuple of float
+            ``(0, inf)`` when no range is on the high-frequency gain; controller units.
+
+        Example
+        -------
+        >>> st = Structure((Element("gain", (AutoRange(1.0, 9.0, "high_frequency"),)),
+        ...                 Element("real_zero", (Free(1.0, 10.0),))))
+        >>> st.hf_gain_range, st.gain_range
+        ((1.0, 9.0), (0.0, inf))
+        """
+        return self._range("high_frequency")
+
+    def _range(self, of: str) -> tuple[float, float]:
         lo, hi = 0.0, math.inf
         for e in self.elements:
-            if e.kind == "gain" and isinstance(e.values[0], AutoRange):
+            if e.kind == "gain" and isinstance(e.values[0], AutoRange) and e.values[0].of == of:
                 lo, hi = max(lo, e.values[0].lo), min(hi, e.values[0].hi)
         return lo, hi
 
@@ -412,17 +454,34 @@ def _real(x):
     return v if math.isfinite(v) else None
 
 
+#: The bounded auto gain's forms, for messages.
+_AUTO_TEXT = ", {auto: [lo, hi]} (optionally with of: gain or of: high_frequency)"
+
+
 def _value(raw, field, kind, key, col):
     if isinstance(raw, str) and raw == AUTO:
         if kind != "gain":
             col.add(key, "'auto' is for the gain element only")
             return None
         return AUTO
-    if isinstance(raw, dict) and kind == "gain" and set(raw) == {AUTO}:
-        return _auto_range(raw[AUTO], f"{key}.{AUTO}", col)
+    if isinstance(raw, dict) and kind == "gain" and AUTO in raw and "free" not in raw:
+        if True in raw:
+            col.add(key, "a key 'on' (or yes/no) is read by YAML as a boolean: write 'of: high_frequency' "
+                         "(what [lo, hi] bounds)")
+            return None
+        if set(raw) - {AUTO, "of"}:
+            col.unknown(key, raw, {AUTO, "of"})
+            return None
+        of = raw.get("of", "gain")
+        if not isinstance(of, str) or of not in AUTO_RANGE_OF:
+            col.add(f"{key}.of", f"expected one of {', '.join(AUTO_RANGE_OF)} (what [lo, hi] bounds: the gain "
+                                 f"element's value, or the controller's high-frequency gain lim s^r C(s), the k of "
+                                 f"k*prod(s + z)/prod(s + p)), got {short(of)}")
+            return None
+        return _auto_range(raw[AUTO], f"{key}.{AUTO}", col, of)
     if isinstance(raw, dict):
         if set(raw) != {"free"} or not isinstance(raw["free"], list) or len(raw["free"]) != 2:
-            col.add(key, f"expected a number{', auto: [lo, hi]' if kind == 'gain' else ''} or {{free: [lo, hi]}}, "
+            col.add(key, f"expected a number{_AUTO_TEXT if kind == 'gain' else ''} or {{free: [lo, hi]}}, "
                          f"got {short(raw)}")
             return None
         lo, hi = (_real(x) for x in raw["free"])
@@ -439,7 +498,7 @@ def _value(raw, field, kind, key, col):
         return Free(lo, hi)
     value = _real(raw)
     if value is None:
-        col.add(key, f"expected a finite number, 'auto'{', {auto: [lo, hi]}' if kind == 'gain' else ''} or "
+        col.add(key, f"expected a finite number, 'auto'{_AUTO_TEXT if kind == 'gain' else ''} or "
                      f"{{free: [lo, hi]}}, got {short(raw)}")
         return None
     if field in _INTEGER:
@@ -456,10 +515,11 @@ def _value(raw, field, kind, key, col):
     return value
 
 
-def _auto_range(rng, key, col):
+def _auto_range(rng, key, col, of="gain"):
     """``{auto: [lo, hi]}`` -> :class:`AutoRange` (``0 < lo < hi``, finite, within the free limits), else None."""
     if not isinstance(rng, list) or len(rng) != 2:
-        col.add(key, f"expected [lo, hi] (the range of the solved gain), got {short(rng)}")
+        col.add(key, f"expected [lo, hi] (the range of the solved gain; with 'of: high_frequency' of the "
+                     f"controller's high-frequency gain lim s^r C(s)), got {short(rng)}")
         return None
     lo, hi = (_real(x) for x in rng)
     if lo is None or hi is None or not 0 < lo < hi:
@@ -468,4 +528,4 @@ def _auto_range(rng, key, col):
     if lo < MIN_FREE or hi > MAX_FREE:
         col.add(key, f"gain range must lie within [{MIN_FREE:g}, {MAX_FREE:g}], got {short(rng)}")
         return None
-    return AutoRange(lo, hi)
+    return AutoRange(lo, hi, of)

@@ -82,6 +82,9 @@ class _Problem:
         self.realization = realization
         self.memo: dict = {}            # shape text -> [realized shape, its rational form]: each computed once
         self.gain_range: tuple[float, float] | None = None    # a bounded auto gain's [lo, hi]
+        # a range on the controller's high-frequency gain |lim s^r C(s)| (gain: {auto: .., on: high_frequency})
+        self.hf_range: tuple[float, float] | None = None
+        self.hf_unit: dict = {}         # shape text -> |lim s^r shape(s)| of the unit-gain ideal shape
         w = problem.frequencies
         self.groups = []
         # measured members (FRD): the dense grids stay inside the band every member covers, and their
@@ -360,11 +363,32 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     ends = np.r_[lo, np.inf]
     f = 10 ** (margin_db / 20)
     starts, ends = starts * f, ends / f
-    gain_range = gain_range if gain_range is not None else pre.gain_range
+    gain_range = gain_range if gain_range is not None else _shape_gain_range(pre, shape_expr)
     if gain_range is not None:
         starts, ends = np.maximum(starts, gain_range[0]), np.minimum(ends, gain_range[1])
     keep = (ends > starts) & (ends > 0)
     return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
+
+
+def _shape_gain_range(pre, shape_expr):
+    """The gains ``k`` of ``k * shape`` allowed by the structure's ranges, or None when unbounded.
+
+    A range on the gain element (``pre.gain_range``) applies as is; a range on
+    the controller's high-frequency gain (``pre.hf_range``) is divided by the
+    unit shape's ``|lim s^r shape(s)|`` (the ideal shape, without roll-off), so
+    it is exact for every shape.
+    """
+    rng = pre.gain_range
+    if pre.hf_range is None:
+        return rng
+    u = pre.hf_unit.get(shape_expr.text)
+    if u is None:
+        r = shape_expr.rational()
+        u = pre.hf_unit[shape_expr.text] = abs(float(r.num[0] / r.den[0]))
+    lo, hi = pre.hf_range[0] / u, pre.hf_range[1] / u
+    if rng is not None:
+        lo, hi = max(lo, rng[0]), min(hi, rng[1])
+    return lo, hi
 
 
 def _fewest_forbidding(lo, hi):
@@ -562,7 +586,7 @@ def _violation_db(pre, shape_expr, ks):
     return worst, where
 
 
-def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
+def infeasibility_db(pre, shape_expr, gain_range=None):
     """Graded infeasibility of a shape: ``min over k`` of the worst bound violation, in dB.
 
     The gain ``k`` is scanned on a log grid around the gains putting
@@ -582,6 +606,8 @@ def infeasibility_db(pre, shape_expr, gain_range=(0.0, math.inf)):
     where : tuple
         ``(spec label, omega in rad/s)`` of that gain's worst point.
     """
+    if gain_range is None:
+        gain_range = _shape_gain_range(pre, shape_expr) or (0.0, math.inf)
     shape = _realized(pre, shape_expr)[0]
     w = pre.omega_all
     with np.errstate(all="ignore"):
@@ -873,6 +899,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                        spec_margin_db=m_spec, realization=design.realization, dense_types=dense_types)
         if structure.gain_range != (0.0, math.inf):
             pre.gain_range = structure.gain_range
+        if structure.hf_gain_range != (0.0, math.inf):
+            pre.hf_range = structure.hf_gain_range
         return pre
 
     pre_full = make_pre(spec_margin_db)
@@ -881,7 +909,6 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     pre_relaxed = make_pre(0.0).light() if relax and free else pre
     if relax and free:
         pre_relaxed.memo = pre.memo         # the same realized shapes
-    gain_range = structure.gain_range
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
     count = [0]
@@ -930,7 +957,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         if k is not None:
             val = math.log10(hf_of(shape, k))
         else:
-            v, kv, _ = infeasibility_db(p, shape, gain_range)
+            v, kv, _ = infeasibility_db(p, shape)
             # bounds met at some gain but no stabilizing one: a small graded term, the unstable share
             val = 1e3 + (v if v > 0 else 0.01)
             if p is pre and val < best_infeasible[0]:
@@ -1062,7 +1089,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
     elapsed = time.perf_counter() - t0
     msg = _why(pre_full, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
-               points, count[0], elapsed, gain_range)
+               points, count[0], elapsed)
     if found.failed is not None:
         k_f, rep = found.failed
         what = []
@@ -1167,7 +1194,7 @@ def _acceptable(report, posing: str) -> bool:
     return True
 
 
-def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain_range=(0.0, math.inf)):
+def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s):
     """What the search found: how long it ran, and what the best shape misses (never "infeasible").
 
     For the best shape: the specs and frequencies where no gain is admissible,
@@ -1201,7 +1228,7 @@ def _why(pre, problem, design, x, shape_of, points, evaluations, elapsed_s, gain
     real = _realized_rational(pre, ideal)
     n_unstable = pre.unstable_count(k * real.num, real.den) if pre.Np.shape[0] <= 2000 else None
     parts, issues = [head], []
-    v_db, k_v, loc = infeasibility_db(pre, ideal, gain_range)
+    v_db, k_v, loc = infeasibility_db(pre, ideal)
     if loc is not None and v_db > 0:
         parts.append(f"the best shape's least worst bound violation (over its gain, at k = {k_v:.4g}) is "
                      f"{loc[0]} by {v_db:.2f} dB at omega = {loc[1]:.4g} rad/s")

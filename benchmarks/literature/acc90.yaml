@@ -23,7 +23,7 @@ specs:
 # qft writes it as gain*prod(s/z_i + 1)/prod(s/p_j + 1), so gain = k*prod(z)/prod(p), and
 # qft's reported high-frequency gain lim s^r C(s) (r = poles - zeros) is QFTbx's k.
 controller:
-  - gain: auto   # QFTbx gain range [10000000, 10000000000] on k, not on this DC-normalized gain: not expressible (README.md)
+  - gain: {auto: [10000000, 10000000000], of: high_frequency}   # QFTbx's gain box on k = lim s^r C(s)
   - real_zero: {free: [0.007514, 0.142766]}
   - real_zero: {free: [0.02406, 0.45714]}
   - real_zero: {free: [0.3869, 7.3511]}

@@ -27,7 +27,7 @@ specs:
 # qft writes it as gain*prod(s/z_i + 1)/prod(s/p_j + 1), so gain = k*prod(z)/prod(p), and
 # qft's reported high-frequency gain lim s^r C(s) (r = poles - zeros) is QFTbx's k.
 controller:
-  - gain: auto   # QFTbx gain range [0.01, 100000000] on k, not on this DC-normalized gain: not expressible (README.md)
+  - gain: {auto: [0.01, 100000000], of: high_frequency}   # QFTbx's gain box on k = lim s^r C(s)
   - real_zero: {free: [0.01, 1000]}
   - real_pole: {free: [0.01, 1000]}
   - real_pole: {free: [0.01, 1000]}
