@@ -462,10 +462,11 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
     the spec's structure, then the prefilter, and write them as
     OUT/design.yaml.  The exit code follows the check: 0 pass, 1 fail.
     """
+    from qft.forkjobs import run_jobs
     from qft.io import bounds_csv_text, templates_csv_text
     from qft.outdir import OutputDir
     from qft.pipeline import run_design, summary
-    from qft.plotting import nichols_figures, plot_templates, time_figures
+    from qft.plotting import nichols_figures, plot_templates, preload, time_figures
 
     if df_only and posing not in (None, "design-frequencies"):
         raise click.UsageError(f"--design-frequencies-only contradicts --posing {posing}")
@@ -494,13 +495,20 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         if auto_result is not None:
             od.write_text("design.yaml", auto_result.yaml_text)
             written.append("design.yaml")
-        if run.templates is not None:
-            od.write_text("templates.csv", templates_csv_text(run.templates))
-            written += ["templates.csv"] + _save_figures(od, {"templates": plot_templates(run.templates).figure}, svg)
-        if run.bounds is not None:
-            od.write_text("bounds.csv", bounds_csv_text(run.bounds))
-            written += ["bounds.csv"] + _save_figures(od, nichols_figures(problem, run.bounds, des.loop(), charts,
-                                                                          run.report, xlim, ylim), svg)
+        charts_jobs = []                 # drawn side by side in forked processes (qft.forkjobs)
+        tpl, bnd = run.templates, run.bounds
+        if tpl is not None:
+            od.write_text("templates.csv", templates_csv_text(tpl))
+            written.append("templates.csv")
+            charts_jobs.append(lambda: _save_figures(od, {"templates": plot_templates(tpl).figure}, svg))
+        if bnd is not None:
+            od.write_text("bounds.csv", bounds_csv_text(bnd))
+            written.append("bounds.csv")
+            charts_jobs.insert(0, lambda: _save_figures(od, nichols_figures(problem, bnd, des.loop(), charts,
+                                                                             run.report, xlim, ylim), svg))
+        if len(charts_jobs) > 1:
+            preload()                    # imported once, before the fork
+        written += run_jobs(charts_jobs)
         if not run.verified:
             message = (f"time budget of {time_budget:g} s used up after {', '.join(run.steps_done) or 'nothing'} "
                        f"({run.elapsed_s:.1f} s): the design is NOT verified")

@@ -23,7 +23,7 @@ if TYPE_CHECKING:
     from .templates import TemplateSet
     from .timedomain import TimeValidation
 
-__all__ = ["new_axes", "plot_templates", "plot_bounds", "plot_nichols", "nichols_figures", "time_figures",
+__all__ = ["preload", "new_axes", "plot_templates", "plot_bounds", "plot_nichols", "nichols_figures", "time_figures",
            "plot_step_envelope", "plot_trajectories", "plot_time_series", "plot_all_cases", "mark_worst_excursion"]
 
 
@@ -63,6 +63,16 @@ def new_axes(figsize: tuple[float, float] = (11, 7.5), margins: dict | None = No
     else:
         fig = Figure(figsize=figsize, dpi=110, layout="constrained")
     return fig.add_subplot()
+
+
+def preload() -> None:
+    """Import matplotlib's figure and Agg modules now (before charts are drawn in forked processes).
+
+    :func:`qft.forkjobs.run_jobs` forks after this, so each child inherits the
+    imported modules instead of importing them again at the same time.
+    """
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
 
 
 #: Font size (points) of bound and loop labels.
