@@ -324,3 +324,15 @@ def test_a_long_dead_time_is_refused_naming_the_plant(tmp_path):
     with pytest.raises(SpecError) as exc:
         qft.load(str(path))
     assert "plant: a dead time of 0.03 s is 12 samples" in str(exc.value)
+
+
+def test_the_report_says_the_csv_frequencies_are_w_plane(tmp_path):
+    from click.testing import CliRunner
+
+    from qft_cli.main import cli
+
+    spec = _sampled_pitch_subset(tmp_path)
+    res = CliRunner().invoke(cli, ["design", spec, "--out", str(tmp_path / "o")])
+    assert res.exit_code in (0, 1), res.output
+    summary = (tmp_path / "o" / "summary.txt").read_text()
+    assert "every omega above (and in templates.csv and bounds.csv) is nu = K tan(omega T/2)" in summary
