@@ -491,9 +491,10 @@ def _whole_axis_continuous(problem, loop) -> tuple[dict, str, str | None]:
         "above Omega every plant has |R| <= eps, so the closed-loop quantities are bounded there"
 
 
-#: above this many plants the report's admissible-gain guidance is not computed: it tests stability
-#: plant by plant for every candidate gain (1.3 s at 401 plants, minutes at 10^4)
-ADMISSIBLE_GAIN_MAX_PLANTS = 1000
+#: above this many plants the report's admissible-gain guidance is not computed (its batched
+#: stability test, one eigenvalue problem per plant and piece between that plant's crossing gains,
+#: takes ~0.5 s and ~100 MB at 10^4 plants and grows linearly)
+ADMISSIBLE_GAIN_MAX_PLANTS = 100_000
 
 
 def _admissible_gain(problem, loop):
@@ -501,7 +502,7 @@ def _admissible_gain(problem, loop):
         from .guidance import GainSet
 
         return GainSet(None, f"not computed for {problem.plant.n_plants} plants (above "
-                             f"{ADMISSIBLE_GAIN_MAX_PLANTS}: its stability test per plant and gain is too slow)")
+                             f"{ADMISSIBLE_GAIN_MAX_PLANTS}: its batched stability test grows too large)")
     return admissible_gain(problem, loop)
 
 

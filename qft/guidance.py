@@ -278,9 +278,15 @@ def stabilizing_gains(plant_rationals: Sequence, controller_rational) -> list[In
 
     Stability of ``den_C den_P + k num_C num_P`` changes only at the gains
     where a root crosses the imaginary axis (``k = -D(jw)/N(jw)`` real,
-    ``Im(D(jw) conj N(jw)) = 0``) or the degree drops; between consecutive
-    crossing gains (of every plant) one companion-matrix eigenvalue test of
-    the whole family decides.
+    ``Im(D(jw) conj N(jw)) = 0``) or the degree drops.  Each plant's own
+    crossing gains cut ``(0, inf)`` into pieces on which that plant's
+    stability is constant; one companion-matrix eigenvalue test inside each
+    piece decides it (every plant and piece in one batched call,
+    :func:`_stabilizing_gains_rows`).  The family is stable exactly where no
+    plant is unstable: the complement of the closure of the union of the
+    unstable pieces.  (:func:`_stabilizing_gains_reference`, one test of the
+    whole family between consecutive crossing gains of all plants, is the
+    same set; the tests compare them.)
 
     Parameters
     ----------
@@ -306,6 +312,25 @@ def stabilizing_gains(plant_rationals: Sequence, controller_rational) -> list[In
     C = controller_rational
     nums = [np.polymul(C.num, r.num) for r in plant_rationals]
     dens = [np.polymul(C.den, r.den) for r in plant_rationals]
+    if not nums:
+        return [(0.0, math.inf)]
+    L = max(max(n.size for n in nums), max(d.size for d in dens))
+    N = _padded([np.r_[np.zeros(L - n.size), n] for n in nums])
+    D = _padded([np.r_[np.zeros(L - d.size), d] for d in dens])
+    return _stabilizing_gains_rows(N, D)
+
+
+def _stabilizing_gains_reference(plant_rationals: Sequence, controller_rational) -> list[Interval]:
+    """The previous path of :func:`stabilizing_gains`: one family test between consecutive crossing gains.
+
+    Every plant's crossing gains (:func:`_crossing_gains`, one plant at a time)
+    are merged; between consecutive ones the whole family is tested by one
+    eigenvalue call.  Quadratic in the plant count (a test of every plant per
+    piece); kept as the oracle of the batched path.
+    """
+    C = controller_rational
+    nums = [np.polymul(C.num, r.num) for r in plant_rationals]
+    dens = [np.polymul(C.den, r.den) for r in plant_rationals]
     cuts = np.unique(np.concatenate([_crossing_gains(n, d) for n, d in zip(nums, dens)] + [np.zeros(0)]))
     cuts = cuts[np.isfinite(cuts) & (cuts > 0)]
     edges = np.r_[0.0, cuts, math.inf]
@@ -314,16 +339,187 @@ def stabilizing_gains(plant_rationals: Sequence, controller_rational) -> list[In
                                                                                for d in dens])
     out: list[Interval] = []
     for a, b in zip(edges[:-1], edges[1:]):
-        if a == 0:
-            k = 1.0 if math.isinf(b) else b / 2
-        else:
-            k = 2 * a if math.isinf(b) else math.sqrt(a * b)
+        k = _piece_gain(a, b)
         if _all_stable(Dp + k * Np):
             if out and out[-1][1] == a:
                 out[-1] = (out[-1][0], float(b))
             else:
                 out.append((float(a), float(b)))
     return out
+
+
+def _piece_gain(a: float, b: float) -> float:
+    """The test gain inside the piece ``(a, b)`` of ``(0, inf)``: its geometric middle (or a finite stand-in)."""
+    if a == 0:
+        return 1.0 if math.isinf(b) else b / 2
+    return 2 * a if math.isinf(b) else math.sqrt(a * b)
+
+
+def _roots_rows(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``np.roots`` of every row of ``q`` (highest power first), rows of one shape in one eigenvalue call.
+
+    The same companion matrix as :func:`numpy.roots` (leading and trailing zeros stripped; the
+    roots at the origin these stand for are left out), so each row's non-zero roots are those
+    ``np.roots`` returns.  Returns ``(row, root)`` flat arrays.
+    """
+    nzr = q != 0
+    has = nzr.any(axis=1)
+    first = np.where(has, np.argmax(nzr, axis=1), 0)
+    last = np.where(has, q.shape[1] - 1 - np.argmax(nzr[:, ::-1], axis=1), 0)
+    keys = first * (q.shape[1] + 1) + last
+    owners, roots = [np.zeros(0, dtype=np.intp)], [np.zeros(0, dtype=complex)]
+    for key in np.unique(keys[has]):
+        rows = np.flatnonzero(has & (keys == key))
+        f, la = int(first[rows[0]]), int(last[rows[0]])
+        p = q[rows, f:la + 1]
+        deg = p.shape[1] - 1
+        if deg < 1:
+            continue
+        A = np.zeros((rows.size, deg, deg))
+        A[:, 0, :] = -p[:, 1:] / p[:, :1]
+        if deg > 1:
+            A[:, 1:, :-1] = np.eye(deg - 1)
+        ev = np.linalg.eigvals(A)
+        owners.append(np.repeat(rows, deg))
+        roots.append(ev.ravel())
+    return np.concatenate(owners), np.concatenate(roots)
+
+
+def _crossing_gains_rows(N: np.ndarray, D: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_crossing_gains` of every row pair of ``N``, ``D`` (common width, highest power first) at once.
+
+    Returns ``(row, gain)`` flat arrays (unsorted, possibly repeated).
+    """
+    n_rows, width = N.shape
+    powers = np.arange(width - 1, -1, -1)
+    unit = (1j) ** powers
+    even, odd = powers % 2 == 0, powers % 2 == 1
+    Nr, Ni = np.where(even, N * unit.real, 0.0), np.where(odd, N * unit.imag, 0.0)
+    Dr, Di = np.where(even, D * unit.real, 0.0), np.where(odd, D * unit.imag, 0.0)
+    from .batchrational import polymul_rows
+
+    q = polymul_rows(Di, Nr) - polymul_rows(Dr, Ni)
+    row, r = _roots_rows(q)
+    keep = (np.abs(r.imag) <= 1e-7 * np.maximum(1.0, np.abs(r))) & (r.real > 0)
+    own = np.r_[np.arange(n_rows), row[keep]]
+    w = np.r_[np.zeros(n_rows), r.real[keep]]
+    s = 1j * w
+    Nv = np.zeros(w.size, dtype=complex)
+    Dv = np.zeros(w.size, dtype=complex)
+    for j in range(width):                               # Horner, as np.polyval does
+        Nv = Nv * s + N[own, j]
+        Dv = Dv * s + D[own, j]
+    ok = np.abs(Nv) > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k = np.where(ok, -Dv / np.where(ok, Nv, 1.0), np.nan)
+    ok &= (k.real > 0) & (np.abs(k.imag) <= 1e-6 * np.maximum(1.0, np.abs(k)))
+    # the leading coefficient of each row's own degree vanishes at k = -D0/N0: a root through infinity
+    nz = (N != 0) | (D != 0)
+    lead = np.argmax(nz, axis=1)
+    N0, D0 = N[np.arange(n_rows), lead], D[np.arange(n_rows), lead]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        k0 = np.where((N0 != 0) & (D0 != 0), -D0 / np.where(N0 != 0, N0, 1.0), 0.0)
+    drop = np.flatnonzero(k0 > 0)
+    return np.r_[own[ok], drop], np.r_[k.real[ok], k0[drop]]
+
+
+def _stable_rows(P: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
+    """Hurwitz test of every row of ``P`` (highest power first): one batched eigenvalue call per degree.
+
+    The criterion of :func:`_all_stable`: every companion eigenvalue has
+    ``Re < -rel_tol max(1, |ev|)``; for a row whose leading coefficient is
+    tiny against its others (``<= 1e-14``), the roots of the row without its
+    leading zeros (``np.roots``'s companion matrix) with ``_all_stable``'s
+    fallback criterion ``Re < -rel_tol max(1, max |root|)``.  A row ending in
+    0 has a root at the origin (not stable); a row not finite in floating
+    point counts as not stable (guidance, never a verdict).
+    """
+    out = np.zeros(P.shape[0], dtype=bool)
+    nz = P != 0
+    has = nz.any(axis=1) & (P[:, -1] != 0)
+    first = np.where(has, np.argmax(nz, axis=1), P.shape[1])
+    for f in np.unique(first[has]):
+        rows = np.flatnonzero(first == f)
+        p = P[rows, f:]
+        lead = p[:, 0]
+        deg = p.shape[1] - 1
+        if deg == 0:
+            out[rows] = True
+            continue
+        with np.errstate(all="ignore"):
+            tiny = np.abs(lead) <= 1e-14 * np.abs(p).max(axis=1)
+        mats = np.zeros((rows.size, deg, deg))
+        with np.errstate(all="ignore"):
+            mats[:, 0, :] = -p[:, 1:] / lead[:, None]
+        if deg > 1:
+            mats[:, 1:, :-1] = np.eye(deg - 1)
+        finite = np.all(np.isfinite(mats), axis=(1, 2))
+        if not finite.any():
+            continue
+        try:
+            ev = np.linalg.eigvals(mats[finite])
+        except np.linalg.LinAlgError:
+            out[rows[finite]] = [_all_stable(P[r:r + 1, :], rel_tol) for r in rows[finite]]
+            continue
+        mod = np.abs(ev)
+        each = np.all(ev.real < -rel_tol * np.maximum(1.0, mod), axis=1)
+        whole = np.all(ev.real < -rel_tol * np.maximum(1.0, mod.max(axis=1))[:, None], axis=1)
+        out[rows[finite]] = np.where(tiny[finite], whole, each)
+    return out
+
+
+def _stabilizing_gains_rows(N: np.ndarray, D: np.ndarray) -> list[Interval]:
+    """The gains ``k > 0`` for which every row ``D + k N`` is Hurwitz (rows: the family's loops).
+
+    Proof sketch.  For one plant, the roots of ``D + k N`` depend
+    continuously on ``k`` while the degree stays; a root can move between
+    half-planes only through the imaginary axis, i.e. at a crossing gain of
+    that plant (:func:`_crossing_gains`), or through infinity at a degree
+    drop.  So between consecutive crossing gains of one plant its stability
+    is constant, and one test inside each piece decides the whole piece.
+    The family is stable at ``k`` iff no plant is unstable there; the pieces
+    are open, so the family's set is ``(0, inf)`` minus the closure of the
+    union of every plant's unstable pieces (a crossing gain itself has a root
+    on the axis, or is a touching point merged as in the reference path).
+    """
+    n_rows = N.shape[0]
+    row, gain = _crossing_gains_rows(N, D)
+    good = np.isfinite(gain) & (gain > 0)
+    row, gain = row[good], gain[good]
+    # each row's distinct cuts, ascending, padded with inf: (rows, most)
+    order = np.lexsort((gain, row))
+    row, gain = row[order], gain[order]
+    fresh = np.r_[True, (row[1:] != row[:-1]) | (gain[1:] != gain[:-1])] if row.size else np.zeros(0, bool)
+    row, gain = row[fresh], gain[fresh]
+    count = np.bincount(row, minlength=n_rows)
+    most = int(count.max()) if row.size else 0
+    cuts = np.full((n_rows, most), np.inf)
+    if row.size:
+        start_of = np.r_[0, np.cumsum(count)[:-1]]
+        cuts[row, np.arange(row.size) - start_of[row]] = gain
+    edges = np.c_[np.zeros(n_rows), cuts, np.full(n_rows, np.inf)]
+    lo_e, hi_e = edges[:, :-1], edges[:, 1:]
+    real = np.isfinite(lo_e)                            # padding pieces (inf, inf) are not pieces
+    own = np.nonzero(real)[0]
+    a, b = lo_e[real], hi_e[real]
+    with np.errstate(invalid="ignore"):
+        k = np.where(a == 0, np.where(np.isinf(b), 1.0, b / 2), np.where(np.isinf(b), 2 * a, np.sqrt(a * b)))
+    stable = np.zeros(own.size, dtype=bool)
+    block = 200_000
+    for s in range(0, own.size, block):
+        sl = slice(s, s + block)
+        stable[sl] = _stable_rows(D[own[sl]] + k[sl, None] * N[own[sl]])
+    ua, ub = a[~stable], b[~stable]
+    order = np.argsort(ua, kind="stable")
+    out: list[Interval] = []
+    start = 0.0                      # the right end of the closed unstable union so far
+    for x, y in zip(ua[order], ub[order]):
+        if x > start:
+            out.append((float(start), float(x)))
+        start = max(start, float(y))
+    if start < math.inf:
+        out.append((float(start), math.inf))
+    return [(lo_, hi_) for lo_, hi_ in out if lo_ < hi_]
 
 
 def design_frequency_gains(problem, loop) -> list[Interval]:
@@ -451,13 +647,21 @@ def admissible_gain(problem, loop) -> GainSet:
     C = controller.rational()
     batch = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
     if batch is not None:
-        # every plant's coefficients at once (cached on the plant set; the checker's stability uses them too)
-        from .expr import Rational
+        # every plant's coefficients at once (cached on the plant set; the checker's stability uses them
+        # too): the loops' rows without a per-plant object
+        if C.delay > 0 or np.any(batch.delay > 0):
+            return GainSet(None, "a dead time in the loop: the stabilizing gain set is not computed exactly")
+        from .batchrational import polymul_rows
 
-        rationals = [Rational(np.trim_zeros(n, "f"), np.trim_zeros(d, "f"), float(t))
-                     for n, d, t in zip(batch.num, batch.den, batch.delay)]
-    else:
-        rationals = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+        rows = batch.num.shape[0]
+        N = polymul_rows(np.broadcast_to(np.asarray(C.num, float), (rows, np.size(C.num))), batch.num)
+        D = polymul_rows(np.broadcast_to(np.asarray(C.den, float), (rows, np.size(C.den))), batch.den)
+        width = max(N.shape[1], D.shape[1])
+        N = np.c_[np.zeros((rows, width - N.shape[1])), N]
+        D = np.c_[np.zeros((rows, width - D.shape[1])), D]
+        df = design_frequency_gains(problem, loop)
+        return GainSet(tuple(intersect_intervals(df, _stabilizing_gains_rows(N, D))))
+    rationals = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
     if C.delay > 0 or any(r.delay > 0 for r in rationals):
         return GainSet(None, "a dead time in the loop: the stabilizing gain set is not computed exactly")
     df = design_frequency_gains(problem, loop)

@@ -190,3 +190,83 @@ def test_stabilizing_gains_of_a_vanishing_controller_do_not_crash():
     from qft_cli.main import run
 
     assert run(["check", "specs/pitch_sampled.yaml", "--points", "200", "--controller", "1e-200"]) == 1
+
+
+def _same_intervals(a, b, rel=1e-12):
+    """Two unions of gain intervals equal up to the rounding of their crossing gains (``rel``)."""
+    assert len(a) == len(b), (a, b)
+    for (a0, a1), (b0, b1) in zip(a, b):
+        for x, y in ((a0, b0), (a1, b1)):
+            assert x == y or abs(x - y) <= rel * max(abs(x), abs(y)), (a, b)
+
+
+@pytest.mark.parametrize("name", ["pitch.yaml", "flexible_mode.yaml", "roll.yaml", "pitch_sampled.yaml"])
+def test_batched_stabilizing_gains_equal_the_family_test(name):
+    """The per-plant pieces in one eigenvalue call give the reference path's set (one family test per piece)."""
+    from qft.expr import Rational
+    from qft.guidance import _stabilizing_gains_reference
+
+    problem, design = qft.load(os.path.join(SPECS, name))
+    C = design.loop().controller.rational()
+    plants = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+    for k in (1e-3, 0.1, 1.0, 10.0, 1e3):         # gains that put the family on either side of its crossings
+        Ck = Rational(k * np.asarray(C.num), C.den, 0.0)
+        _same_intervals(stabilizing_gains(plants, Ck), _stabilizing_gains_reference(plants, Ck))
+
+
+def test_batched_stabilizing_gains_with_degree_drops_and_conditional_stability():
+    """Plants of different degrees (a leading coefficient 0 for some), a conditionally stable member."""
+    from qft.guidance import _stabilizing_gains_reference
+
+    exprs = ["1/(s*(s + 1)*(s + 2))", "1/(s*(s + 1))", "(s + 1)^2/s^3", "(s + 3)/((s + 1)*(s - 1))",
+             "1/((s + 1)*(s^2 + 0.2*s + 4))", "(s + 10)/(s^2*(s + 0.5))", "(1 - 0.1*s)/(s*(s + 2))"]
+    one = Expression.parse("1").rational()
+    plants = [Expression.parse(e).rational() for e in exprs]
+    for i in range(len(plants)):
+        for j in range(i, len(plants)):
+            fam = plants[i:j + 1]
+            _same_intervals(stabilizing_gains(fam, one), _stabilizing_gains_reference(fam, one))
+    # against root scans of every member
+    iv = stabilizing_gains(plants[:2] + plants[4:5], one)
+    for k in np.geomspace(1e-2, 1e2, 61):
+        ok = all(np.all(np.roots(np.polyadd(k * P.num, P.den)).real < -1e-9) for P in plants[:2] + plants[4:5])
+        near = any(abs(math.log10(k / e)) < 1e-3 for v in iv for e in v if 0 < e < math.inf)
+        if not near:
+            assert any(lo < k < hi for lo, hi in iv) == ok, k
+
+
+def test_admissible_gain_batched_equals_the_per_plant_path():
+    """The checker's path (the plant set's batched rational form) against the per-plant rationals and the
+    reference stabilizing set, on the pitch family refined to 10 x 10 (101 plants)."""
+    import dataclasses
+
+    from qft.guidance import _stabilizing_gains_reference, design_frequency_gains
+    from qft.plant import Plant
+
+    problem, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    params = tuple(dataclasses.replace(q, points=10) for q in problem.plant.parameters)
+    problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params))
+    loop = design.loop()
+    g = admissible_gain(problem, loop)
+    plants = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+    ref = intersect_intervals(design_frequency_gains(problem, loop),
+                              _stabilizing_gains_reference(plants, loop.controller.rational()))
+    assert g.intervals is not None and len(ref) >= 1
+    _same_intervals(list(g.intervals), ref)
+
+
+def test_admissible_gain_is_reported_above_a_thousand_plants():
+    """The report's guidance field at 1090 plants (33 x 33 + nominal): computed, and k = 1 inside it for
+    the passing hand-shaped design."""
+    import dataclasses
+
+    from qft.plant import Plant
+
+    problem, design = qft.load(os.path.join(SPECS, "pitch_handshaped.yaml"))
+    params = tuple(dataclasses.replace(q, points=33) for q in problem.plant.parameters)
+    problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params))
+    rep = check_design(problem, design.loop(), points=200, whole_axis=False)
+    d = rep.to_dict()["controller"]
+    assert problem.plant.n_plants > 1000
+    assert d["admissible_gain"] is not None, d
+    assert rep.passed and any(a <= 1.0 <= (math.inf if b is None else b) for a, b in d["admissible_gain"])
