@@ -47,8 +47,9 @@ from ..bounds import hull_vertices
 from ..errors import DesignNotFoundError, QFTError
 from ..limits import MAX_FREE, MIN_FREE
 from ..spectypes import SPEC_TABLE
+from .structure_rows import TOLERANCE_DB, proof_rows
 
-__all__ = ["StructureCertificate", "certify_structure", "MAX_CERTIFIED_PARAMETERS"]
+__all__ = ["StructureCertificate", "certify_structure", "box_excluded", "MAX_CERTIFIED_PARAMETERS"]
 
 #: Free parameters, the gain included, the branch and bound takes on.
 MAX_CERTIFIED_PARAMETERS = 4
@@ -84,6 +85,13 @@ class StructureCertificate:
         The gain range searched.
     tolerance : float
         Relative gap at which the search stops.
+    open_box : tuple or None
+        ``((lo, hi), ...)`` of the free values (then the gain range) of the
+        open box of least lower bound, where the gap lies (None when none is
+        left).
+    rows : int
+        Necessary conditions (plant or plant pair, spec, frequency) the
+        exclusion tests used.
     """
 
     status: str
@@ -97,6 +105,8 @@ class StructureCertificate:
     weight_margin_db: float
     gain_box: tuple
     tolerance: float
+    open_box: tuple | None = None
+    rows: int = 0
 
     @property
     def gap(self) -> float | None:
@@ -111,8 +121,8 @@ class StructureCertificate:
                  f"[{self.gain_box[0]:g}, {self.gain_box[1]:g}]")
         head = f"certified search ({self.boxes} boxes in {self.elapsed_s:.1f} s; {where})"
         if self.status == "infeasible":
-            return (f"{head}: no controller of this structure exists that meets the bounds at the enforced "
-                    "frequencies (every parameter box excluded)")
+            return (f"{head}: no controller of this structure exists that passes the check in this posing "
+                    "(proved: every parameter box excluded at the checker's own frequencies)")
         lb = f"certified lower bound on the high-frequency gain {self.lower_bound:.6g}"
         if self.upper_bound is None:
             return f"{head}: inconclusive: no design found; {lb}; {self.open_boxes} boxes left"
@@ -130,7 +140,8 @@ class StructureCertificate:
                 "gap": None if gap is None or math.isinf(gap) else gap, "boxes": self.boxes,
                 "open_boxes": self.open_boxes, "elapsed_s": round(self.elapsed_s, 2), "posing": self.posing,
                 "weight_margin_db": self.weight_margin_db, "gain_box": list(self.gain_box),
-                "tolerance": self.tolerance, "text": self.text()}
+                "tolerance": self.tolerance, "open_box": None if self.open_box is None else
+                [list(b) for b in self.open_box], "rows": self.rows, "text": self.text()}
 
     def require_design(self):
         """The design, else :class:`qft.errors.DesignNotFoundError` with :meth:`text`."""
@@ -232,18 +243,26 @@ class _Enclosure:
                 p_lo, p_hi = p_lo + np.pi, p_hi + np.pi
             r = _element_polar(e.kind, vals, self.omega)
             m_lo, m_hi, p_lo, p_hi = m_lo + r[0], m_hi + r[1], p_lo + r[2], p_hi + r[3]
-        return m_lo, m_hi, p_lo, p_hi
+        # outward: the libm log/atan2 of each element and the sums err by a few ulps; 1e-12 covers them
+        # (a phase of +-inf, an enclosure holding 0, stays infinite)
+        with np.errstate(invalid="ignore"):
+            pm = 1e-12 * (1.0 + np.abs(m_lo) + np.abs(m_hi))
+            pp = 1e-12 * (1.0 + np.abs(p_lo) + np.abs(p_hi))
+        return m_lo - pm, m_hi + pm, p_lo - pp, p_hi + pp
 
 
 class _Constraints:
     """Every plant's (and tracking pair's) bound coefficients ``a, z, c`` at the enforced frequencies."""
 
-    def __init__(self, pre):
+    def __init__(self, pre, shrink_db: float = 0.0):
+        #: relative amount each forbidden magnitude interval is shrunk by at both ends (the checker's tolerance)
+        self.shrink = 10 ** (shrink_db / 20) - 1 + 1e-9
         blocks = []                          # (omega_index into self.omega, a, z, c) per row
         omega_all = pre.omega_all
         self.omega = omega_all
         self.P0 = pre.problem.plant.freqresp(omega_all)[0]
-        for spec, omega, P, W, hulls in pre.groups:
+        for spec, omega, P, W, hulls, *more in pre.groups:
+            every = more[0] if more else np.zeros(omega.size, dtype=bool)   # all plants at these frequencies
             idx = np.searchsorted(omega_all, omega)
             for j in range(omega.size):
                 p, p0, w = P[:, j], P[0, j], float(W[j])
@@ -257,8 +276,9 @@ class _Constraints:
                 else:
                     # the template's hull vertices (and the nominal): a subset of the plants, so every
                     # exclusion stays sound
-                    keep = np.unique(np.r_[0, hull_vertices(r)])
-                    p, r = p[keep], r[keep]
+                    if not every[j]:
+                        keep = np.unique(np.r_[0, hull_vertices(r)])
+                        p, r = p[keep], r[keep]
                     coeffs = SPEC_TABLE[spec.type].coefficients
                     assert coeffs is not None
                     A, B, C, D = (np.broadcast_to(np.asarray(x, dtype=complex), r.shape) for x in coeffs(p, p0, r))
@@ -333,8 +353,8 @@ class _Constraints:
                 idx, l0, l1 = idx[keep], l0[keep], l1[keep]
                 jj = j[idx]
                 # k excluded iff k e^{lm_lo} >= l0 and k e^{lm_hi} <= l1 (log k)
-                klo = np.log(l0 * (1 + 1e-9)) - lm_lo[jj]
-                khi = np.log(l1 * (1 - 1e-9)) - lm_hi[jj]
+                klo = np.log(l0 * (1 + self.shrink)) - lm_lo[jj]
+                khi = np.log(l1 / (1 + self.shrink)) - lm_hi[jj]
                 lo_l.append(klo)
                 hi_l.append(khi)
         if not lo_l:
@@ -378,22 +398,46 @@ class _Constraints:
 
 
 # ----------------------------------------------------------------- stability (interval Routh)
+#: relative slack added to every interval operation of the stability test: each product or short sum of
+#: doubles errs by at most a few units of 1.1e-16 of the magnitudes involved; 1e-13 of them is >= 100x that
+_SLACK = 1e-13
+
+
 def _imul(a_lo, a_hi, b_lo, b_hi):
-    """Interval product, elementwise."""
+    """Interval product, elementwise, widened outward by :data:`_SLACK` of its magnitude."""
     c = np.stack([a_lo * b_lo, a_lo * b_hi, a_hi * b_lo, a_hi * b_hi])
-    return c.min(axis=0), c.max(axis=0)
+    lo, hi = c.min(axis=0), c.max(axis=0)
+    pad = _SLACK * np.abs(c).max(axis=0) + 1e-300
+    return lo - pad, hi + pad
 
 
 def _ipolymul(a, b):
     """Product of interval polynomials ``(lo, hi)`` (descending coefficients)."""
     (al, ah), (bl, bh) = a, b
     n = al.size + bl.size - 1
-    lo, hi = np.zeros(n), np.zeros(n)
+    if np.array_equal(al, ah) and not np.array_equal(bl, bh):
+        (al, ah), (bl, bh) = b, a
+    if np.array_equal(bl, bh):
+        # a point factor: each product a_i b_j spans [a_lo b, a_hi b] (b >= 0) or [a_hi b, a_lo b]
+        bp, bm = np.maximum(bl, 0.0), np.minimum(bl, 0.0)
+        lo = np.convolve(al, bp) + np.convolve(ah, bm)
+        hi = np.convolve(ah, bp) + np.convolve(al, bm)
+        mag = np.convolve(np.maximum(np.abs(al), np.abs(ah)), np.abs(bl))
+        pad = (n + 2) * _SLACK * mag + 1e-300
+        return lo - pad, hi + pad
+    if np.all(al >= 0) and np.all(bl >= 0):
+        # non-negative intervals: the products' ends are the ends' products
+        lo, hi = np.convolve(al, bl), np.convolve(ah, bh)
+        pad = (n + 2) * _SLACK * hi + 1e-300
+        return lo - pad, hi + pad
+    lo, hi, mag = np.zeros(n), np.zeros(n), np.zeros(n)
     for i in range(al.size):
         pl, ph = _imul(al[i], ah[i], bl, bh)
         lo[i:i + bl.size] += pl
         hi[i:i + bl.size] += ph
-    return lo, hi
+        mag[i:i + bl.size] += np.maximum(np.abs(pl), np.abs(ph))
+    pad = n * _SLACK * mag                  # the rounding of the sums
+    return lo - pad, hi + pad
 
 
 def _ipoly(c):
@@ -473,7 +517,8 @@ def _routh_unstable(lo, hi) -> bool:
             # (r1[0] * r0[i+1] - r0[0] * r1[i+1]) / r1[0] = r0[i+1] - r0[0] * r1[i+1] / r1[0]
             q = _imul(np.array(r0[0][0]), np.array(r0[0][1]), np.array(b[0]), np.array(b[1]))
             d_lo, d_hi = min(q[0] / p_lo, q[0] / p_hi), max(q[1] / p_lo, q[1] / p_hi)
-            nxt.append((a[0] - d_hi, a[1] - d_lo))
+            pad = _SLACK * (abs(a[0]) + abs(a[1]) + abs(d_lo) + abs(d_hi)) + 1e-300
+            nxt.append((a[0] - d_hi - pad, a[1] - d_lo + pad))
         r0, r1 = r1, nxt
     if r1 and r1[0][1] < 0:
         return True
@@ -537,6 +582,71 @@ class _Stability:
         return False
 
 
+class _Bounder:
+    """The exclusion test and cost lower bound of a shape box (log10 of the free values).
+
+    ``lower(blo, bhi)`` is ``min log10 |hf gain|`` over every point of the box
+    and every gain in ``[10^k_lo, 10^k_hi]`` (and the high-frequency gain
+    range) not excluded, or ``inf`` when the box is proved to hold no design.
+    The proof for one box (see :func:`certify_structure`): the gains the
+    rows forbid for every point of the box (:meth:`_Constraints.gain_pieces`)
+    are removed; the remaining pieces are walked up from the least, a gain
+    sub-interval being removed only when the interval Routh test proves a
+    sampled plant's closed loop unstable at every point of the box and every
+    gain of the sub-interval; the first sub-interval not removed gives the
+    least gain, and the least unit-shape high-frequency gain (affine in the
+    log-parameters, so at a corner) gives the cost bound.
+    """
+
+    step = math.log(10 ** 0.05)                          # gain sub-intervals of the stability test (log)
+
+    def __init__(self, cons, enc, stab, c0, coef, k_lo, k_hi, hf_range):
+        self.cons, self.enc, self.stab = cons, enc, stab
+        self.c0, self.coef = c0, coef
+        self.k_lo, self.k_hi, self.hf_range = k_lo, k_hi, hf_range
+
+    def least_gain(self, blo, bhi, pieces):
+        """The least log gain of the pieces not proved destabilizing (interval Routh on a few plants)."""
+        prepared = self.stab.prepare(blo, bhi)
+        if not prepared:
+            return pieces[0][0] if pieces else None
+        for a, b in pieces:
+            k = a
+            for tries in range(40):
+                top = min(b, k + self.step * 2.0 ** min(tries, 24))   # widening steps up a long piece
+                if not self.stab.unstable(prepared, math.exp(k), math.exp(top)):
+                    return k
+                if top >= b:
+                    break                                # the whole piece destabilizes: the next one
+                k = top
+            else:
+                return k                                 # the test gave up inside the piece: no claim beyond
+        return None
+
+    def lower(self, blo, bhi, k_box=None):
+        """Least log10 cost over the box (inf: the box holds no design); ``k_box``: a log10 gain range."""
+        coef, c0, hf_range = self.coef, self.c0, self.hf_range
+        u_lo = c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi)))   # log10 |hf| of the unit shape
+        u_hi = c0 + float(np.sum(np.maximum(coef[:-1] * blo, coef[:-1] * bhi)))
+        # the gains the box may use: the gain box, and a range on the high-frequency gain divided by the
+        # unit shape's over the box (a superset of every point's own range: sound)
+        k_lo, k_hi = (self.k_lo, self.k_hi) if k_box is None else k_box
+        if hf_range is not None:          # 1e-9 outward (log10): the affine form of log10 |hf| is rounded
+            k_lo, k_hi = max(k_lo, hf_range[0] - u_hi - 1e-9), min(k_hi, hf_range[1] - u_lo + 1e-9)
+        if k_hi < k_lo:
+            return math.inf
+        cons = self.cons
+        m_lo, m_hi, p_lo, p_hi = self.enc.polar(blo, bhi)
+        ln10 = math.log(10)
+        pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
+                                  p_hi + cons.phase_p0, k_lo * ln10, k_hi * ln10)
+        k = self.least_gain(blo, bhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
+        if k is None:
+            return math.inf
+        cost = u_lo + k / ln10
+        return cost if hf_range is None else max(cost, hf_range[0])
+
+
 def _hf_affine(structure, realization, n_free):
     """``log10 hf = c0 + c . x`` (x: log10 free values, then log10 k); None when not affine."""
     from ..loop import high_frequency_gain
@@ -564,11 +674,86 @@ def _hf_affine(structure, realization, n_free):
     return c0, coef
 
 
+def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None):
+    """``(bounder, certified, lo0, hi0)``: the exclusion tests of a structure in a posing, and its log box.
+
+    The rows are necessary conditions of passing the checker in this posing
+    (no weight margin, no tracking share, the checker's frequencies and
+    tolerance: :func:`qft.certify.structure_rows.proof_rows`), so a lower
+    bound and a proof of infeasibility hold for the checker's verdict itself.
+    ``certified`` is False for measured members (then ``pre``'s rows serve as
+    a guide and nothing is claimed).
+    """
+    free = structure.free
+    g_lo, g_hi = structure.gain_range
+    g_lo, g_hi = max(g_lo, MIN_FREE), min(g_hi, MAX_FREE)
+    # a range on the high-frequency gain |lim s^r C(s)| (log10), where the structure has one; with a
+    # realization it is ignored by the exclusions (a superset of the designs: still sound)
+    hf_rng = getattr(structure, "hf_gain_range", (0.0, math.inf))
+    hf_range = None
+    if hf_rng != (0.0, math.inf) and design.realization is None:
+        hf_range = (math.log10(max(hf_rng[0], 1e-300)), math.log10(hf_rng[1]) if math.isfinite(hf_rng[1])
+                    else math.inf)
+    affine = _hf_affine(structure, design.realization, len(free))
+    if affine is None:
+        raise QFTError("controller: the certified search needs a high-frequency gain that is a monomial of the "
+                       "parameters (every element of the language has one; an expression element has not)")
+    c0, coef = affine
+    coef = np.r_[coef, 1.0]                       # the gain coordinate, log10 k
+    rows = proof_rows(problem, posing_name, pool_points=proof_points)
+    if rows is None and pre is None:
+        raise QFTError("controller: the certified search makes no claim for measured plant members")
+    cons = _Constraints(rows if rows is not None else pre, shrink_db=TOLERANCE_DB)
+    enc = _Enclosure(structure, design.realization, cons.omega)
+    lo0 = np.array([math.log10(f.lo) for _, _, f in free] + [math.log10(g_lo)])
+    hi0 = np.array([math.log10(f.hi) for _, _, f in free] + [math.log10(g_hi)])
+    stab = _Stability(structure, design.realization, problem.plant, n_plants=stability_plants)
+    return _Bounder(cons, enc, stab, c0, coef, lo0[-1], hi0[-1], hf_range), rows is not None, lo0, hi0
+
+
+def box_excluded(problem, design, values, gain, posing: str = "design-frequencies", rel: float = 0.0,
+                 proof_points: int = 120, stability_plants: int = 4) -> bool:
+    """Does the prover discard the box around one controller of the structure?
+
+    The box holds the free ``values`` (in the order of ``structure.free``)
+    and the ``gain`` of the gain element, each widened by the relative
+    ``rel`` (0: the point itself).  ``True`` claims that no controller of the
+    box passes the checker in ``posing``; for a controller that passes, it
+    must be ``False`` (the soundness oracle of the tests and of
+    ``benchmarks/bench_certify_structure.py --oracle``).
+
+    Example
+    -------
+    >>> import numpy as np
+    >>> from qft.controller import Element, Structure
+    >>> from qft.expr import Expression
+    >>> from qft.loop import Design
+    >>> from qft.plant import Plant
+    >>> from qft.spec import Problem, Spec
+    >>> p = Problem("static", Plant.from_parameters(Expression.parse("1"), []), np.array([1.0]),
+    ...             (Spec("output_disturbance", "od", weight=Expression.parse("0.5")),))
+    >>> d = Design(controller_structure=Structure((Element("gain", ("auto",)),)))
+    >>> box_excluded(p, d, [], 1.0), box_excluded(p, d, [], 0.9)
+    (False, True)
+    """
+    from ..shaping import _posing_of
+
+    structure = design.controller_structure
+    posing_name = _posing_of(posing, True, True)[0]
+    bounder, _, _, _ = _setup(problem, design, structure, posing_name, proof_points, stability_plants)
+    x = np.log10(np.asarray(values, dtype=float)).reshape(-1)
+    d = math.log10(1 + rel) if rel > 0 else 0.0
+    kg = math.log10(gain)
+    return math.isinf(bounder.lower(x - d, x + d, (kg - d, kg + d)))
+
+
+
 def certify_structure(problem, design, structure=None, time_budget_s: float = 30.0, posing: str = "design-frequencies",
                       margin_db: float = 0.0, gain_margin_db: float = 0.0, tracking_share: float | None = None,
                       points: int = 1000, tolerance: float = 0.01, seed: int = 0, search_share: float = 0.3,
                       progress: Callable[[float], Any] | None = None,
-                      max_boxes: int = 2_000_000) -> StructureCertificate:
+                      max_boxes: int = 2_000_000, proof_points: int = 120,
+                      stability_plants: int = 4) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -588,6 +773,11 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         the designs only) in dB.
     tolerance : float
         Relative gap ``upper/lower - 1`` at which the search stops.
+    proof_points : int
+        Frequencies taken from each densely judged spec's checker grid for
+        the exclusion tests (:func:`qft.certify.structure_rows.proof_rows`).
+    stability_plants : int
+        Sampled plants whose interval Routh test discards destabilizing gains.
 
     Returns
     -------
@@ -643,12 +833,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     g_lo, g_hi = max(g_lo, MIN_FREE), min(g_hi, MAX_FREE)
     if structure.gain_range != (0.0, math.inf):
         pre.gain_range = structure.gain_range
-    affine = _hf_affine(structure, design.realization, len(free))
-    if affine is None:
-        raise QFTError("controller: the certified search needs a high-frequency gain that is a monomial of the "
-                       "parameters (every element of the language has one; an expression element has not)")
-    c0, coef = affine
-    coef = np.r_[coef, 1.0]                       # the gain coordinate, log10 k
+    hf_rng = getattr(structure, "hf_gain_range", (0.0, math.inf))
+    if hf_rng != (0.0, math.inf) and hasattr(pre, "hf_range"):
+        pre.hf_range = hf_rng
+    bounder, certified, lo0, hi0 = _setup(problem, design, structure, posing_name, proof_points, stability_plants,
+                                          pre)
+    cons = bounder.cons
     deadline = t0 + time_budget_s
     # an incumbent from the global search (a share of the budget)
     best = None
@@ -671,43 +861,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                                     time.perf_counter() - t0, _mode_text(posing_name), m, posing_name, margin_db,
                                     False, 0)
             best_cost = math.log10(abs(hf))
-    cons = _Constraints(pre)
-    enc = _Enclosure(structure, design.realization, cons.omega)
-    lo0 = np.array([math.log10(f.lo) for _, _, f in free] + [math.log10(g_lo)])
-    hi0 = np.array([math.log10(f.hi) for _, _, f in free] + [math.log10(g_hi)])
-
-    ln10 = math.log(10)
-
-    stab = _Stability(structure, design.realization, problem.plant)
-    step = math.log(10 ** 0.05)                          # gain sub-intervals of the stability test (log)
-
-    def least_gain(blo, bhi, pieces):
-        """The least log gain of the pieces not proved destabilizing (interval Routh on a few plants)."""
-        prepared = stab.prepare(blo, bhi)
-        if not prepared:
-            return pieces[0][0] if pieces else None
-        for a, b in pieces:
-            k = a
-            for tries in range(40):
-                top = min(b, k + step * 2.0 ** min(tries, 24))   # widening steps up a long piece
-                if not stab.unstable(prepared, math.exp(k), math.exp(top)):
-                    return k
-                if top >= b:
-                    break                                # the whole piece destabilizes: the next one
-                k = top
-            else:
-                return k                                 # the test gave up inside the piece: no claim beyond
-        return None
-
-    def lower(blo, bhi):
-        """Least log10 cost over the box (inf: the box holds no design)."""
-        m_lo, m_hi, p_lo, p_hi = enc.polar(blo, bhi)
-        pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
-                                  p_hi + cons.phase_p0, lo0[-1] * ln10, hi0[-1] * ln10)
-        k = least_gain(blo, bhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
-        if k is None:
-            return math.inf
-        return c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi))) + k / ln10
+    lower = bounder.lower
 
     # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
     cand: list = []
@@ -739,8 +893,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         if time.perf_counter() > stop_at:
             break
         lb, _, blo, bhi = heap[0]
-        inc = min(best_cost, min((c for c, _ in cand), default=math.inf))
-        if lb >= inc - math.log10(1 + tolerance):
+        if lb >= best_cost - math.log10(1 + tolerance):
             break                                        # every open box is within tolerance of a design
         heapq.heappop(heap)
         if not free:
@@ -792,7 +945,10 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     lb_log = min(lb_open, best_cost)
     lower_bound = 0.0 if not math.isfinite(lb_log) and not heap and best is None else \
         (10 ** lb_log if math.isfinite(lb_log) else 0.0)
-    if not heap and best is None:
+    if not certified:
+        lower_bound = 0.0                              # measured members: no certified claim
+        status = "inconclusive"
+    elif not heap and best is None:
         status = "infeasible"
     elif best is not None and lb_log >= best_cost - math.log10(1 + tolerance) - 1e-12:
         status = "optimal"
@@ -800,7 +956,11 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         status = "inconclusive"
     if status == "infeasible":
         lower_bound = math.inf
+    open_box = None
+    if heap:
+        _, _, blo, bhi = min(heap, key=lambda h: h[0])
+        open_box = tuple((float(10 ** a), float(10 ** b)) for a, b in zip(blo, bhi))
     return StructureCertificate(status, best, float(lower_bound), None if best is None else float(abs(best.hf_gain)),
-                                boxes,
-                                len(heap), time.perf_counter() - t0, posing_name, margin_db, (g_lo, g_hi), tolerance)
+                                boxes, len(heap), time.perf_counter() - t0, posing_name, margin_db, (g_lo, g_hi),
+                                tolerance, open_box, int(cons.a.size))
 
