@@ -5,9 +5,26 @@ Oracles: the hand-solved one-zero lead problem of tests/test_search.py (least hi
 ``|1/(1 + L)| <= 0.5`` and ``|C/(1 + L)| <= 0.4`` at 1 rad/s needs ``|1 + C| >= 2`` and
 ``|C| <= 0.4 |1 + C| <= 0.4 (1 + |C|)``, i.e. ``|C| <= 2/3`` and so ``|1 + C| <= 5/3 < 2``.
 Enclosures are checked against point evaluations (a brute-force sample of the box).
+
+A pure gain on ``P = 1/(s (s + 1)^2)``, hand-solved: ``L(j0.5) = 1.6 K e^{-j 143.13 deg}``, so
+``|1/(1 + L(j0.5))| <= W_S`` needs ``K >= K_S(W_S)`` (``K_S(0.5) ~ 1.7``); ``L(j1) = -K/2``, so
+``|L/(1 + L)|(j1) <= 1.3`` holds for ``K <= 2/2.3 * 1.3 = 1.1304`` or ``K >= 8.667``, and the
+closed loop ``s^3 + 2 s^2 + s + K`` is stable only for ``K < 2``.  With ``W_S = 0.5`` no gain passes
+(the bounds forbid ``(0, 1.7)`` and ``(1.1304, 8.667)``, the interval Routh test ``[2, inf)``); with
+``W_S = 0.86`` the gains ``[~1.12, 1.1304]`` pass: near the edge, 1 % wide.
+
+Soundness oracle: QFTbx's own controllers pass qft's check (benchmarks/literature/README.md, the
+oracle table pinned by tests/test_literature.py): at the design frequencies on all 27 problems, and
+densely on acc90, dcm-T33, acc90-extended, msf-extended and maglev-lower-extended; the prover must
+never discard them.
 """
 
 from __future__ import annotations
+
+import math
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +32,8 @@ import yaml
 from click.testing import CliRunner
 
 from cli.main import cli
-from qft.certify.structure import _element_polar, certify_structure
+from qft.certify.structure import _element_polar, box_excluded, certify_structure
+from qft.certify.structure_rows import proof_rows
 from qft.errors import QFTError
 from qft.expr import Expression
 from qft.shaping import design_controller
@@ -57,7 +75,7 @@ def test_lower_bound_is_below_every_found_design_and_near_the_hand_optimum():
     c = certify_structure(problem, design, time_budget_s=8.0, posing="design-frequencies", tolerance=0.01)
     assert c.status == "optimal" and c.design is not None and c.design.report.passed
     assert c.lower_bound <= c.upper_bound <= 1.0101 * c.lower_bound
-    assert c.lower_bound <= 0.01 * 1.0001            # the hand optimum K/z = 0.01 (K = 1, z = 100)
+    assert c.lower_bound <= 0.01 * 1.0001 <= c.upper_bound * 1.0002   # the hand optimum K/z = 0.01 inside
     for seed in (0, 1, 2):
         d = design_controller(problem, design, time_budget_s=6.0, seed=seed, posing="design-frequencies",
                               margin_db=0.0, spec_margin_db=0.0)
@@ -93,3 +111,78 @@ def test_cli_certified_infeasible_exits_1_and_says_so(tmp_path):
     res = CliRunner().invoke(cli, ["design", str(path), "--auto", "--posing", "design-frequencies",
                                    "--time-budget", "4", "--out", str(tmp_path / "o2")])
     assert res.exit_code == 1 and "no controller of this structure exists" not in res.output
+
+
+def _gain_only(w_s):
+    return {"qft": 1, "name": "pure gain, lead needed", "plant": {"expression": "1/(s*(s + 1)^2)"},
+            "frequencies": [0.5, 1],
+            "specs": [{"type": "output_disturbance", "weight": w_s, "frequencies": [0.5]},
+                      {"type": "stability", "weight": 1.3, "frequencies": [1]}],
+            "controller": [{"gain": "auto"}]}
+
+
+def test_a_pure_gain_where_phase_lead_is_needed_is_proved_infeasible():
+    problem, design = parse(_gain_only(0.5))
+    c = certify_structure(problem, design, time_budget_s=5.0, posing="design-frequencies")
+    assert c.status == "infeasible" and c.design is None and math.isinf(c.lower_bound)
+    assert "no controller of this structure exists" in c.text()
+    # every gain: the bounds below 8.667, the interval Routh test beyond 2
+    for k, want in ((0.5, True), (1.0, True), (1.5, True), (5.0, True), (20.0, True), (1e6, True)):
+        assert box_excluded(problem, design, [], k, "design-frequencies") is want
+
+
+def test_a_feasible_pure_gain_near_the_edge_is_never_called_infeasible():
+    problem, design = parse(_gain_only(0.86))
+    for k in (1.125, 1.13):            # inside the hand-solved [~1.12, 1.1304]
+        assert not box_excluded(problem, design, [], k, "design-frequencies")
+    assert box_excluded(problem, design, [], 1.14, "design-frequencies")   # just past the stability bound
+    c = certify_structure(problem, design, time_budget_s=5.0, posing="design-frequencies")
+    assert c.status != "infeasible" and c.design is not None and c.design.report.passed
+    assert 1.11 <= c.lower_bound <= c.upper_bound <= 1.1305
+
+
+def test_a_tiny_budget_gives_an_inconclusive_answer_with_its_gap_and_is_honoured():
+    data = dict(LEAD, controller=[{"gain": "auto"}, {"real_zero": {"free": [1, 100]}},
+                                  {"real_pole": {"free": [100, 1000]}}])
+    problem, design = parse(data)
+    t = time.perf_counter()
+    c = certify_structure(problem, design, time_budget_s=0.4, posing="design-frequencies", tolerance=1e-6)
+    elapsed = time.perf_counter() - t
+    assert c.status == "inconclusive" and c.open_boxes > 0 and c.open_box is not None
+    assert elapsed <= 0.4 + 0.5
+    assert c.lower_bound > 0 and (c.gap is None or c.gap > 0) and "inconclusive" in c.text()
+
+
+def _qftbx(names):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_literature import problems
+
+    from qft.spec import load
+
+    for p in problems():
+        if p.name in names:
+            problem, design = load(str(p.spec))
+            gain = [float(v) for el in p.qftbx_controller for k, v in el.items() if k == "gain"][0]
+            values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
+            yield p.name, problem, design, values, gain
+
+
+def test_qftbx_designs_that_pass_are_never_discarded():
+    for name, problem, design, values, gain in _qftbx({"toolbox-2", "dcm-k", "fopdt", "unstable", "maglev-upper",
+                                                       "acc90-extended", "dcm-T33", "msf-extended"}):
+        assert not box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6), name
+        if name in ("acc90-extended", "dcm-T33", "msf-extended"):       # these pass the dense check too
+            assert not box_excluded(problem, design, values, gain, "dense"), name
+
+
+def test_proof_rows_are_at_the_checkers_frequencies_without_margins():
+    from qft.check import _spec_grid
+
+    problem, _ = parse(dict(LEAD, frequencies=[1, 10]))
+    r = proof_rows(problem, "dense", pool_points=7)
+    grid = _spec_grid(problem, problem.specs[0], 1000, 1.0)
+    assert np.all(np.isin(r.omega_all, grid)) and np.all(np.isin([1.0, 10.0], r.omega_all))
+    spec, omega, P, W, _, every = r.groups[0]
+    assert np.allclose(W, 0.5 * 10 ** (2e-6 / 20), rtol=1e-12, atol=0)      # no margin, the tolerance added
+    assert every.tolist() == np.isin(omega, [1.0, 10.0]).tolist()
+    assert proof_rows(problem, "design-frequencies").omega_all.tolist() == [1.0, 10.0]
