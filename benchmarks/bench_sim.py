@@ -42,6 +42,27 @@ def _timed(fn):
     return out, time.perf_counter() - t
 
 
+_CPU: dict = {}
+
+
+def _timed_cpu(key, fn):
+    """``fn()``, its wall time; the process's CPU time (every thread) is kept under ``key``."""
+    c = time.process_time()
+    out, wall = _timed(fn)
+    _CPU[key] = time.process_time() - c
+    return out, wall
+
+
+def _uptime() -> str:
+    """``uptime``'s line (the load of the shared machine), or the load averages without it."""
+    import subprocess
+
+    try:
+        return subprocess.run(["uptime"], capture_output=True, text=True, timeout=5).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        return "load average " + ", ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="a 5 s reference and 200 Monte-Carlo cases")
@@ -56,7 +77,8 @@ def main(argv=None):
     duration = flight["scenarios"]["square"]["duration_s"]
     steps = duration / RK4_STEP_S
     print(f"numba {'installed' if batch.HAVE_NUMBA else 'NOT installed (numpy fallback)'}; "
-          f"threads {batch.default_threads()}; load average {os.getloadavg()[0]:.2f} at start")
+          f"threads {batch.default_threads()}")
+    print(f"uptime at start: {_uptime()}")
 
     # compile (or load the cached kernel) on a tiny flight, outside the figures
     tiny = copy.deepcopy(flight)
@@ -75,6 +97,7 @@ def main(argv=None):
     ref_rate = rows * ref_duration / RK4_STEP_S / ref_s
     ref_full = rows * steps / ref_rate
     new, new_s = _timed(lambda: fly_many(flight, "square", export, SQUARE_RUNS))
+    print(f"  (uptime after the square: {_uptime()})")
     new_rate = rows * steps / new_s
     print(f"\nsquare, {len(SQUARE_RUNS)} configurations x {n_grid} cases, {duration:g} s of flight "
           f"({steps:.0f} RK4 steps of 0.5 ms)")
@@ -90,17 +113,20 @@ def main(argv=None):
 
     # 2. the Monte-Carlo campaign
     rng = np.random.default_rng(0)
-    _, one_s = _timed(lambda: fly_many(flight, "square", export, SQUARE_RUNS[:1], monte_carlo=(n_mc, rng)))
+    _, one_s = _timed_cpu("one", lambda: fly_many(flight, "square", export, SQUARE_RUNS[:1],
+                                                  monte_carlo=(n_mc, rng)))
+    print(f"  (uptime after the first campaign: {_uptime()})")
     rng = np.random.default_rng(0)
-    _, all_s = _timed(lambda: fly_many(flight, "square", export, SQUARE_RUNS, monte_carlo=(n_mc, rng)))
+    _, all_s = _timed_cpu("all", lambda: fly_many(flight, "square", export, SQUARE_RUNS, monte_carlo=(n_mc, rng)))
     print(f"\nMonte-Carlo square, {n_mc} cases drawn from the parameter box (seed 0)")
-    for label, wall, cfgs in (("qft + fuzzy alone", one_s, 1), (f"all {len(SQUARE_RUNS)} configurations", all_s,
-                                                                 len(SQUARE_RUNS))):
+    for label, wall, cfgs, key in (("qft + fuzzy alone", one_s, 1, "one"),
+                                   (f"all {len(SQUARE_RUNS)} configurations", all_s, len(SQUARE_RUNS), "all")):
         rate = n_mc * cfgs * steps / wall
         target = f"{n_mc * 60 / 1000:g} s" if n_mc != 1000 else "60 s"
         print(f"  {label:24s}: {wall:7.1f} s, {rate:12,.0f} case-steps/s, {rate / ref_rate:6.1f}x the reference's "
-              f"rate (target for {n_mc} cases <= {target}: {'met' if wall <= n_mc * 60 / 1000 else 'NOT met'})")
-    print(f"\nload average {os.getloadavg()[0]:.2f} at the end (2-core machine shared with other work)")
+              f"rate (target for {n_mc} cases <= {target}: {'met' if wall <= n_mc * 60 / 1000 else 'NOT met'}); "
+              f"CPU {_CPU[key]:.1f} s over the threads")
+    print(f"\nuptime at the end: {_uptime()} (2-core machine shared with other work)")
 
 
 if __name__ == "__main__":

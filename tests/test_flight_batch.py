@@ -108,6 +108,23 @@ def test_fuzzy_eval_matches_the_fuzzy_controller(monkeypatch):
     np.testing.assert_array_equal(batch.fuzzy_eval(f, e, d), want)
 
 
+def test_active_sections_skips_identities_and_marks_zero_outputs():
+    # hand case: one row, roll axis; slot 0 = [identity, real section], slot 1 has a zero section
+    b = np.zeros((1, 2, 6, 2, 3))
+    a = np.zeros((1, 2, 6, 2, 3))
+    b[..., 0] = a[..., 0] = 1.0                       # every section an identity ...
+    b[0, 0, 0, 1] = [0.5, 0.25, 0.0]                  # ... but the second of slot 0
+    a[0, 0, 0, 1] = [1.0, -0.5, 0.0]
+    b[0, 0, 1, 0] = 0.0                               # slot 1: a zero section first
+    ns = batch.active_sections(b, a)
+    assert ns.shape == (1, 2, 6)
+    assert ns[0, 0, 0] == 1 and ns[0, 0, 1] == -1
+    assert np.all(ns[0, 0, 2:] == 0) and np.all(ns[0, 1] == 0)
+    np.testing.assert_array_equal(b[0, 0, 0, 0], [0.5, 0.25, 0.0])     # the acting section moved first
+    np.testing.assert_array_equal(a[0, 0, 0, 0], [1.0, -0.5, 0.0])
+    np.testing.assert_array_equal(b[0, 0, 0, 1], [1.0, 0.0, 0.0])
+
+
 def test_use_numba_refuses_without_numba(monkeypatch):
     monkeypatch.setattr(batch, "HAVE_NUMBA", False)
     with pytest.raises(RuntimeError, match="numba is not installed"):

@@ -45,8 +45,8 @@ try:                                   # the optional ``fast`` extra
 except ImportError:                    # pragma: no cover - exercised by forcing the fallback in tests
     _numba = None
 
-__all__ = ["AttitudeArrays", "attitude_arrays", "advance", "advance_numpy", "fuzzy_eval", "fuzzy_eval_numpy",
-           "CompiledFuzzy", "run_batched", "HAVE_NUMBA", "use_numba", "default_threads", "Group"]
+__all__ = ["AttitudeArrays", "attitude_arrays", "active_sections", "advance", "advance_numpy", "fuzzy_eval",
+           "fuzzy_eval_numpy", "CompiledFuzzy", "run_batched", "HAVE_NUMBA", "use_numba", "default_threads", "Group"]
 
 #: Whether numba is installed (the compiled kernels are used when :func:`use_numba` says so).
 HAVE_NUMBA = _numba is not None
@@ -211,19 +211,26 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
 
 # ---------------------------------------------------------------- the kernel, scalar form (compiled by numba)
 
-def _filt(b, a, z, r, ax, slot, x):
-    """One sample through row ``r``'s cascade of TDF2 sections ``b, a[r, ax, slot]: (S, M + 1)``, state ``z``.
+def _filt(b, a, z, r, ax, slot, x, nsec, S, M):
+    """One sample through row ``r``'s cascade ``(ax, slot)`` of TDF2 sections (flat per-row layout, see below).
 
-    Indexed in place (no array views: a view per call cost as much as the filter).
+    ``b, a: (n, 2 * 6 * S * (M + 1))`` and ``z: (n, 2 * 6 * S * M)`` hold section ``s`` of
+    ``(ax, slot)`` at ``((ax * 6 + slot) * S + s) * (M + 1)`` (states ``* M``); only the first
+    ``nsec[r, ax, slot]`` sections run (the rest are identities, which pass their input exactly),
+    and ``nsec`` -1 marks a cascade whose output is 0 (a zero section).  Indexed in place (no
+    array views: a view per call cost as much as the filter).
     """
-    M = z.shape[4]
-    for s in range(b.shape[3]):
-        y = b[r, ax, slot, s, 0] * x + (z[r, ax, slot, s, 0] if M > 0 else 0.0)
+    ns = nsec[r, ax, slot]
+    if ns < 0:
+        return 0.0
+    for s in range(ns):
+        cb = ((ax * 6 + slot) * S + s) * (M + 1)
+        cz = ((ax * 6 + slot) * S + s) * M
+        y = b[r, cb] * x + (z[r, cz] if M > 0 else 0.0)
         for i in range(M - 1):
-            z[r, ax, slot, s, i] = b[r, ax, slot, s, i + 1] * x - a[r, ax, slot, s, i + 1] * y \
-                + z[r, ax, slot, s, i + 1]
+            z[r, cz + i] = b[r, cb + i + 1] * x - a[r, cb + i + 1] * y + z[r, cz + i + 1]
         if M > 0:
-            z[r, ax, slot, s, M - 1] = b[r, ax, slot, s, M] * x - a[r, ax, slot, s, M] * y
+            z[r, cz + M - 1] = b[r, cb + M] * x - a[r, cb + M] * y
         x = y
     return x
 
@@ -284,7 +291,7 @@ def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out, trig):
 
 def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                     dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                    states, scratch):
+                    states, scratch, nsec, S, M):
     n = x.shape[0]
     h = 0.5 * dt
     d6 = dt / 6.0
@@ -298,21 +305,28 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
         xt = scratch[r, 4]
         trig0 = scratch[r, 5, :6]
         trig = scratch[r, 5, 6:12]
+        # the next step of each periodic event (a counter, not a division per step)
+        ge, ae = gyro_every[r], att_every[r]
+        next_gyro = -(-k0 // ge) * ge if ge > 0 else k1
+        next_att = -(-k0 // ae) * ae
+        next_rec = -(-k0 // rec_every) * rec_every
+        next_state = -(-k0 // state_every) * state_every if state_every > 0 else k1
         for k in range(k0, k1):
-            ge = gyro_every[r]
-            if ge > 0 and k % ge == 0:
+            if k == next_gyro:
+                next_gyro += ge
                 for ax in range(2):
                     rate = xr[9 + ax]
-                    lat[r, ax, 0] = _filt(b, a, z, r, ax, 0, rate)
-                    lat[r, ax, 1] = _filt(b, a, z, r, ax, 1, rate)
-            if k % att_every[r] == 0:
+                    lat[r, ax, 0] = _filt(b, a, z, r, ax, 0, rate, nsec, S, M)
+                    lat[r, ax, 1] = _filt(b, a, z, r, ax, 1, rate, nsec, S, M)
+            if k == next_att:
+                next_att += ae
                 for ax in range(2):
                     ref = roll_d[r] if ax == 0 else pitch_d[r]
                     g = gains[r, ax]
-                    sp_ = _filt(b, a, z, r, ax, 2, ref)
-                    rr = _filt(b, a, z, r, ax, 3, sp_) - g[0] * xr[6 + ax]
-                    tf = _filt(b, a, z, r, ax, 4, rr)
-                    u = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0]) + g[1] * tf \
+                    sp_ = _filt(b, a, z, r, ax, 2, ref, nsec, S, M)
+                    rr = _filt(b, a, z, r, ax, 3, sp_, nsec, S, M) - g[0] * xr[6 + ax]
+                    tf = _filt(b, a, z, r, ax, 4, rr, nsec, S, M)
+                    u = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0], nsec, S, M) + g[1] * tf \
                         + g[2] * lat[r, ax, 1]
                     D = delay[r]
                     if D > 0:
@@ -331,9 +345,10 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
             om = omd[r]
             tx, ty, tz = dist[k, 0], dist[k, 1], dist[k, 2]
             fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-            for j in range(3):
-                trig0[2 * j] = math.sin(xr[6 + j])
-                trig0[2 * j + 1] = math.cos(xr[6 + j])
+            if k == k0:                  # exact at each position tick, carried between (see below)
+                for j in range(3):
+                    trig0[2 * j] = math.sin(xr[6 + j])
+                    trig0[2 * j + 1] = math.cos(xr[6 + j])
             _deriv(pr, xr, om, tx, ty, tz, fx, fy, fz, has_force, k1_, trig0)
             for i in range(16):
                 xt[i] = xr[i] + h * k1_[i]
@@ -352,7 +367,13 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
             _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k4_, trig)
             for i in range(16):
                 xr[i] = xr[i] + d6 * (((k1_[i] + 2 * k2_[i]) + 2 * k3_[i]) + k4_[i])
-            if k % rec_every == 0:
+            # sin and cos of the new angles from the old ones and the step's increment (as the stages
+            # do): between two position ticks no sin or cos is called unless an angle jumps by 0.1 rad
+            for j in range(3):
+                inc = d6 * (((k1_[6 + j] + 2 * k2_[6 + j]) + 2 * k3_[6 + j]) + k4_[6 + j])
+                trig0[2 * j], trig0[2 * j + 1] = _sincos_step(trig0[2 * j], trig0[2 * j + 1], inc, xr[6 + j])
+            if k == next_rec:
+                next_rec += rec_every
                 j = k // rec_every
                 rec[0, r, j], rec[1, r, j], rec[2, r, j] = xr[0], xr[1], xr[2]
                 rec[3, r, j], rec[4, r, j], rec[5, r, j] = refp[r, 0], refp[r, 1], refp[r, 2]
@@ -360,7 +381,8 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
                 rec[9, r, j], rec[10, r, j] = roll_d[r], pitch_d[r]
                 for i in range(4):
                     rec[11 + i, r, j] = U[r, i]
-            if state_every > 0 and k % state_every == 0:
+            if k == next_state:
+                next_state += state_every
                 j = k // state_every
                 for i in range(16):
                     states[r, j, i] = xr[i]
@@ -475,7 +497,7 @@ def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp
 
 # ---------------------------------------------------------------- the fuzzy controller's centre of area
 
-def _fuzzy_scalar(error, rate, es, rs, y, sets, shapes, rules, out):
+def _fuzzy_scalar(error, rate, es, rs, y, sets, shapes, span, rules, out):
     n_e, n_r = 5, 3
     ce = np.empty(n_e)
     me = np.empty(n_e)
@@ -508,9 +530,17 @@ def _fuzzy_scalar(error, rate, es, rs, y, sets, shapes, rules, out):
                 s = rules[i, q]
                 if w > per[s]:
                     per[s] = w
+        # only the grid points where a firing output set is nonzero: elsewhere every term is 0
+        # (adding +-0.0 changes neither sum, so the result is the same bit for bit)
+        lo = y.shape[0]
+        hi = 0
+        for s in range(5):
+            if per[s] > 0.0:
+                lo = min(lo, span[s, 0])
+                hi = max(hi, span[s, 1])
         area = 0.0
         mom = 0.0
-        for t in range(y.shape[0]):
+        for t in range(lo, hi):
             v = 0.0
             for c in range(sets.shape[1]):     # the (at most two) output sets nonzero at y[t]
                 w = min(per[sets[t, c]], shapes[t, c])
@@ -548,7 +578,13 @@ def _fuzzy_tables(f):
         nz = np.flatnonzero(shapes[t] > 0)
         sets[t, : nz.size] = nz
         vals[t, : nz.size] = shapes[t, nz]
-    return y, sets, vals
+    # each output set's support on the grid, [first, last + 1) (an empty set: (0, 0))
+    span = np.zeros((5, 2), dtype=np.int64)
+    for k in range(5):
+        nz = np.flatnonzero(shapes[:, k] > 0)
+        if nz.size:
+            span[k] = nz[0], nz[-1] + 1
+    return y, sets, vals, span
 
 
 if _numba is not None:
@@ -582,7 +618,7 @@ def fuzzy_eval(f, error, rate, tables=None) -> np.ndarray:
     e = np.ascontiguousarray(error, dtype=float).reshape(-1)
     d = np.ascontiguousarray(rate, dtype=float).reshape(-1)
     out = np.empty(e.size)
-    args = (float(f.error_step), float(f.rate_step), tabs[0], tabs[1], tabs[2], _RULES_INT)
+    args = (float(f.error_step), float(f.rate_step), tabs[0], tabs[1], tabs[2], tabs[3], _RULES_INT)
     threads = default_threads()
     if e.size < 512 or threads <= 1:
         _fuzzy_c(e, d, *args, out)
@@ -606,12 +642,40 @@ class CompiledFuzzy:
         return fuzzy_eval(self.f, error, rate, self.tables)
 
 
-#: Arguments of :func:`advance` with the row on axis 0 (``rec`` has it on axis 1); the rest are shared.
-_ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29})
+#: Arguments of the compiled kernel with the row on axis 0 (``rec`` has it on axis 1); the rest are shared.
+_ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29, 30})
 _REC_ARG = 26
 
 
-def advance(*args, threads: int = 1) -> None:
+def active_sections(b, a) -> np.ndarray:
+    """Per row, axis and filter slot the sections that act, for the compiled kernel; reorders ``b, a`` in place.
+
+    An identity section (``b = a = [1, 0, ...]``) passes its input exactly and keeps zero states, so
+    it is moved behind the others and not run; a cascade with a zero section (``b = 0``) outputs 0.
+
+    Parameters
+    ----------
+    b, a : ndarray, shape (n, 2, 6, S, M + 1)
+        As :class:`AttitudeArrays` (rewritten: the acting sections first, in their order).
+
+    Returns
+    -------
+    ndarray of int, shape (n, 2, 6)
+        How many sections to run (-1: the output is 0).
+    """
+    unit = np.zeros(b.shape[-1])
+    unit[0] = 1.0
+    ident = np.all(b == unit, axis=-1) & np.all(a == unit, axis=-1)          # (n, 2, 6, S)
+    zero = np.all(b == 0.0, axis=-1).any(axis=-1)
+    order = np.argsort(ident, axis=-1, kind="stable")                       # acting sections first
+    b[...] = np.take_along_axis(b, order[..., None], axis=-2)
+    a[...] = np.take_along_axis(a, order[..., None], axis=-2)
+    ns = (~ident).sum(axis=-1).astype(np.int64)
+    ns[zero] = -1
+    return ns
+
+
+def advance(*args, threads: int = 1, nsec: np.ndarray | None = None) -> None:
     """Advance every row from step ``k0`` to ``k1`` (exclusive): gyro samples, attitude ticks, RK4, records.
 
     Arguments (in place where they are state): ``k0, k1, dt, x (n, 16), par (n, 8), Minv (n, 4, 4),
@@ -622,11 +686,17 @@ def advance(*args, threads: int = 1) -> None:
     ``state_every``-th step; 0: none), ``scratch (n, 6, 16)`` (work space).  The compiled scalar
     loops when numba runs, else :func:`advance_numpy`.  ``threads > 1`` splits the rows between
     that many threads (the compiled kernel releases the GIL; every row's arithmetic is unchanged).
+    ``nsec``: :func:`active_sections` of ``b, a`` (computed, reordering them, when not given; a run
+    computes it once).
     """
     if not _USE["numba"]:
         advance_numpy(*args)
         return
-    n = args[3].shape[0]
+    b, a, z = args[12], args[13], args[14]
+    if nsec is None:
+        nsec = active_sections(b, a)
+    n, S, M1 = b.shape[0], b.shape[3], b.shape[4]
+    args = args[:12] + (b.reshape(n, -1), a.reshape(n, -1), z.reshape(n, -1)) + args[15:] + (nsec, S, M1 - 1)
     if threads <= 1 or n < 2 * threads:
         _advance_c(*args)
         return
@@ -760,6 +830,8 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
     targets = [g.scenario["target"] for g in groups]
     refs = [t(0.0, x[s]) for t, s in zip(targets, sl)]
     args_fixed = (par, Minv, wmax2)
+    b_att, a_att = atts.b.copy(), atts.a.copy()
+    nsec = active_sections(b_att, a_att)
     threads = default_threads() if threads is None else int(threads)
     next_progress = 0
     for k0 in range(0, steps, pos_every):
@@ -774,9 +846,9 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
             roll_d[s], pitch_d[s], U[s, 0] = rd, pd, U1
             refp[s, 0], refp[s, 1], refp[s, 2] = ref["xd"], ref["yd"], ref["zd"]
         k1 = min(k0 + pos_every, steps)
-        advance(k0, k1, dt, x, *args_fixed, U, omd, roll_d, pitch_d, refp, atts.b, atts.a, z, atts.gains, lat,
+        advance(k0, k1, dt, x, *args_fixed, U, omd, roll_d, pitch_d, refp, b_att, a_att, z, atts.gains, lat,
                 dline, dpos, atts.delay, atts.att_every, atts.gyro_every, dist, force, wind is not None, rec_every,
-                rec, int(state_every), states, scratch, threads=threads)
+                rec, int(state_every), states, scratch, threads=threads, nsec=nsec)
         if progress and k1 > next_progress:
             progress(k0 / steps)
             next_progress = (k1 // progress_every + 1) * progress_every
