@@ -38,7 +38,7 @@ import heapq
 import math
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any
 
 import numpy as np
@@ -217,6 +217,7 @@ class _Enclosure:
 
     def __init__(self, structure, realization, omega):
         self.structure = structure
+        self.realization = realization
         self.omega = omega
         fixed = 1.0 + 0j
         if realization is not None:
@@ -249,6 +250,60 @@ class _Enclosure:
             pm = 1e-12 * (1.0 + np.abs(m_lo) + np.abs(m_hi))
             pp = 1e-12 * (1.0 + np.abs(p_lo) + np.abs(p_hi))
         return m_lo - pm, m_hi + pm, p_lo - pp, p_hi + pp
+
+
+    def relative(self, box_lo, box_hi, w_star):
+        """Enclosure of ``log|C(jw)| - log|C(j w_star)|`` per frequency, and of ``log|C(j w_star)|``, unit gain.
+
+        For real zeros and poles (and lead/lag, integrators) each element's
+        term ``(1/2) ln(1 + w^2/z^2) - (1/2) ln(1 + w_star^2/z^2)`` is
+        monotone in ``z`` (its derivative in ``t = 1/z^2`` is
+        ``(w^2 - w_star^2) / (2 (1 + w^2 t)(1 + w_star^2 t))``, of one sign), so
+        its range over ``[z_lo, z_hi]`` is spanned by the two ends: exact, and
+        narrow where both frequencies sit on the same side of the corner.
+        Distinct elements have distinct parameters, so the sum of the ranges
+        is the range of the sum.  Other elements: the difference of their
+        polar enclosures (sound, looser).  Returns ``(r_lo, r_hi, s_lo, s_hi)``.
+        """
+        w = self.omega
+        ws = np.array([float(w_star)])
+        r_lo = self.fixed_logmag - self._fixed_at(w_star)
+        r_hi = r_lo.copy()
+        s_lo = s_hi = float(self._fixed_at(w_star))
+        for i, e in enumerate(self.structure.elements):
+            if e.kind == "gain":
+                continue                                        # a gain cancels (and the auto gain is g)
+            vals = []
+            for j, v in enumerate(e.values):
+                n = self.slots.get((i, j))
+                vals.append((10 ** box_lo[n], 10 ** box_hi[n]) if n is not None else (float(v), float(v)))
+            st = _element_polar(e.kind, vals, ws)
+            s_lo, s_hi = s_lo + float(st[0][0]), s_hi + float(st[1][0])
+            if e.kind in ("integrator", "differentiator"):
+                d = vals[0][0] * (np.log(w) - np.log(ws[0])) * (-1 if e.kind == "integrator" else 1)
+                r_lo, r_hi = r_lo + d, r_hi + d
+                continue
+            parts = [(vals[0], 1)] if e.kind == "real_zero" else [(vals[0], -1)] if e.kind == "real_pole" \
+                else [(vals[0], 1), (vals[1], -1)] if e.kind == "lead_lag" else None
+            if parts is None:
+                a = _element_polar(e.kind, vals, w)
+                r_lo, r_hi = r_lo + a[0] - st[1][0], r_hi + a[1] - st[0][0]
+                continue
+            for (lo, hi), sign in parts:
+                ends = [sign * 0.5 * (np.log1p((w / z) ** 2) - np.log1p((ws[0] / z) ** 2)) for z in (lo, hi)]
+                r_lo, r_hi = r_lo + np.minimum(*ends), r_hi + np.maximum(*ends)
+        pm = 1e-12 * (1.0 + np.abs(r_lo) + np.abs(r_hi))
+        ps = 1e-12 * (1.0 + abs(s_lo) + abs(s_hi))
+        return r_lo - pm, r_hi + pm, s_lo - ps, s_hi + ps
+
+    def _fixed_at(self, w_star):
+        """``log|fixed(j w_star)|`` of the realization's fixed factor (0 without one)."""
+        if self.realization is None:
+            return 0.0
+        from ..expr import Expression
+
+        return float(np.log(np.abs(self.realization.apply(Expression.parse("1")).freqresp(np.array([w_star])))[0]))
+
 
 
 class _Constraints:
@@ -582,6 +637,31 @@ class _Stability:
         return False
 
 
+def _merged(pieces):
+    """Sorted union of intervals ``(a, b)`` as disjoint ascending pieces."""
+    out: list = []
+    for a, b in sorted(pieces):
+        if out and a <= out[-1][1]:
+            out[-1] = (out[-1][0], max(out[-1][1], b))
+        else:
+            out.append((a, b))
+    return out
+
+
+def _intersect(p, q):
+    """Intersection of two lists of disjoint ascending closed intervals."""
+    out, i, j = [], 0, 0
+    while i < len(p) and j < len(q):
+        a, b = max(p[i][0], q[j][0]), min(p[i][1], q[j][1])
+        if a <= b:
+            out.append((a, b))
+        if p[i][1] < q[j][1]:
+            i += 1
+        else:
+            j += 1
+    return out
+
+
 class _Bounder:
     """The exclusion test and cost lower bound of a shape box (log10 of the free values).
 
@@ -600,8 +680,10 @@ class _Bounder:
 
     step = math.log(10 ** 0.05)                          # gain sub-intervals of the stability test (log)
 
-    def __init__(self, cons, enc, stab, c0, coef, k_lo, k_hi, hf_range):
+    def __init__(self, cons, enc, stab, c0, coef, k_lo, k_hi, hf_range, w_stars=()):
         self.cons, self.enc, self.stab = cons, enc, stab
+        #: reference frequencies (rad/s) of the relative-gain exclusions (see :meth:`lower`)
+        self.w_stars = tuple(w_stars)
         self.c0, self.coef = c0, coef
         self.k_lo, self.k_hi, self.hf_range = k_lo, k_hi, hf_range
 
@@ -638,12 +720,28 @@ class _Bounder:
         cons = self.cons
         m_lo, m_hi, p_lo, p_hi = self.enc.polar(blo, bhi)
         ln10 = math.log(10)
-        pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
-                                  p_hi + cons.phase_p0, k_lo * ln10, k_hi * ln10)
+        ph_lo, ph_hi = p_lo + cons.phase_p0, p_hi + cons.phase_p0
+        pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, ph_lo, ph_hi, k_lo * ln10,
+                                  k_hi * ln10)
+        g_cost = -math.inf
+        for w_star in self.w_stars:
+            if not pieces:
+                break
+            # the same rows with the loop gain at w_star, g = ln k + ln|C(j w_star)|, as the unknown: the
+            # magnitudes relative to w_star are far narrower over the box (see _Enclosure.relative); a
+            # point (x, k) the rows allow has g in the allowed g-pieces, so k in [g_a - s_hi, g_b - s_lo]
+            r_lo, r_hi, s_lo, s_hi = self.enc.relative(blo, bhi, w_star)
+            gp = cons.gain_pieces(r_lo + cons.logmag_p0, r_hi + cons.logmag_p0, ph_lo, ph_hi,
+                                  k_lo * ln10 + s_lo, k_hi * ln10 + s_hi)
+            gp = [(a, b) for a, b in gp if b >= a]
+            if gp:
+                # log10 hf = log10 k + log10 u >= (g_a - s_hi)/ln10 + u_lo
+                g_cost = max(g_cost, (gp[0][0] - s_hi) / ln10 + u_lo)
+            pieces = _intersect(pieces, _merged([(a - s_hi, b - s_lo) for a, b in gp]))
         k = self.least_gain(blo, bhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
         if k is None:
             return math.inf
-        cost = u_lo + k / ln10
+        cost = max(u_lo + k / ln10, g_cost)
         return cost if hf_range is None else max(cost, hf_range[0])
 
 
@@ -674,7 +772,7 @@ def _hf_affine(structure, realization, n_free):
     return c0, coef
 
 
-def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None):
+def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None, relative=True):
     """``(bounder, certified, lo0, hi0)``: the exclusion tests of a structure in a posing, and its log box.
 
     The rows are necessary conditions of passing the checker in this posing
@@ -708,7 +806,10 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
     lo0 = np.array([math.log10(f.lo) for _, _, f in free] + [math.log10(g_lo)])
     hi0 = np.array([math.log10(f.hi) for _, _, f in free] + [math.log10(g_hi)])
     stab = _Stability(structure, design.realization, problem.plant, n_plants=stability_plants)
-    return _Bounder(cons, enc, stab, c0, coef, lo0[-1], hi0[-1], hf_range), rows is not None, lo0, hi0
+    w = cons.omega
+    w_stars = ((float(w.max()),) if relative == "high" else (float(np.sqrt(w.min() * w.max())), float(w.max()))) \
+        if w.size and relative else ()
+    return _Bounder(cons, enc, stab, c0, coef, lo0[-1], hi0[-1], hf_range, w_stars), rows is not None, lo0, hi0
 
 
 def box_excluded(problem, design, values, gain, posing: str = "design-frequencies", rel: float = 0.0,
@@ -748,12 +849,41 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
 
 
 
+def _local_search(problem, design, structure, lo, hi, budget_s, seed, gain_margin_db, margin_db, points,
+                  tracking_share, posing_name):
+    """:func:`qft.shaping.design_controller` with the free ranges narrowed to ``[10^lo, 10^hi]``, or None.
+
+    The design keeps the full structure's values (a narrowed range is a
+    sub-box of the structure's, so the design is one of the structure).
+    """
+    from ..controller import Free, Structure
+    from ..shaping import design_controller
+
+    if budget_s < 0.5:
+        return None
+    elements = list(structure.elements)
+    for n, (i, j, _) in enumerate(structure.free):
+        vals = list(elements[i].values)
+        vals[j] = Free(float(10 ** lo[n]), float(10 ** hi[n]))
+        elements[i] = replace(elements[i], values=tuple(vals))
+    narrow = Structure(tuple(elements))
+    try:
+        found = design_controller(problem, design, narrow, time_budget_s=budget_s, seed=seed,
+                                  margin_db=gain_margin_db, spec_margin_db=margin_db, points=points,
+                                  tracking_share=tracking_share, posing=posing_name)
+    except (DesignNotFoundError, QFTError):
+        return None
+    return replace(found, structure=structure)
+
+
+
 def certify_structure(problem, design, structure=None, time_budget_s: float = 30.0, posing: str = "design-frequencies",
                       margin_db: float = 0.0, gain_margin_db: float = 0.0, tracking_share: float | None = None,
                       points: int = 1000, tolerance: float = 0.01, seed: int = 0, search_share: float = 0.3,
                       progress: Callable[[float], Any] | None = None,
                       max_boxes: int = 2_000_000, proof_points: int = 120,
-                      stability_plants: int = 4) -> StructureCertificate:
+                      stability_plants: int = 4, local_searches: tuple = (0.5, 0.7),
+                      local_s: float = 0.08, relative_gain: bool = False) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -778,6 +908,15 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         the exclusion tests (:func:`qft.certify.structure_rows.proof_rows`).
     stability_plants : int
         Sampled plants whose interval Routh test discards destabilizing gains.
+    local_searches, local_s : tuple of float, float
+        At these fractions of the budget, while no design is known, the
+        global search runs for ``local_s`` of the budget inside the open box
+        of least lower bound (when it is at most a decade wide; widened): a
+        design where the relaxed problem is feasible (budgets of 20 s or
+        more).
+    relative_gain : bool
+        Also exclude with the loop gain at reference frequencies as the
+        unknown (:meth:`_Enclosure.relative`): tighter boxes, 3 row passes.
 
     Returns
     -------
@@ -837,7 +976,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     if hf_rng != (0.0, math.inf) and hasattr(pre, "hf_range"):
         pre.hf_range = hf_rng
     bounder, certified, lo0, hi0 = _setup(problem, design, structure, posing_name, proof_points, stability_plants,
-                                          pre)
+                                          pre, relative_gain)
     cons = bounder.cons
     deadline = t0 + time_budget_s
     # an incumbent from the global search (a share of the budget)
@@ -888,10 +1027,28 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     counter = 1
     boxes = 1
     width0 = np.maximum(shi - slo, 1e-12)
-    stop_at = deadline - 0.15 * time_budget_s            # the verification's share
+    reserve = 0.15 * time_budget_s                       # the verification's share, kept while there is a candidate
+    local_at = [t0 + f * time_budget_s for f in local_searches]
     while heap and boxes < max_boxes:
-        if time.perf_counter() > stop_at:
+        now = time.perf_counter()
+        pending = any(c < best_cost - 1e-9 for c, _ in cand)
+        if now > deadline - (reserve if pending else max(0.02 * time_budget_s, 0.25)):
             break
+        if local_at and now >= local_at[0] and free and best is None and time_budget_s >= 20 and \
+                float(np.max(heap[0][3] - heap[0][2])) <= 1.0:
+            # no design yet: the global search run inside the open box of least lower bound (at most a
+            # decade wide, widened 4x in log, clipped to the structure's box), where the relaxed problem
+            # is feasible
+            local_at.pop(0)
+            lb_l, _, llo, lhi = heap[0]
+            mid, half = 0.5 * (llo + lhi), np.maximum(2.0 * (lhi - llo), 0.05)
+            nlo, nhi = np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1])
+            found_local = _local_search(problem, design, structure, nlo, nhi, min(local_s * time_budget_s,
+                                        deadline - reserve - now), seed, gain_margin_db, margin_db, points,
+                                        tracking_share, posing_name)
+            if found_local is not None and math.log10(abs(found_local.hf_gain)) < best_cost:
+                best, best_cost = found_local, math.log10(abs(found_local.hf_gain))
+            continue
         lb, _, blo, bhi = heap[0]
         if lb >= best_cost - math.log10(1 + tolerance):
             break                                        # every open box is within tolerance of a design
