@@ -186,3 +186,30 @@ def test_proof_rows_are_at_the_checkers_frequencies_without_margins():
     assert np.allclose(W, 0.5 * 10 ** (2e-6 / 20), rtol=1e-12, atol=0)      # no margin, the tolerance added
     assert every.tolist() == np.isin(omega, [1.0, 10.0]).tolist()
     assert proof_rows(problem, "design-frequencies").omega_all.tolist() == [1.0, 10.0]
+
+
+def test_relative_magnitude_enclosures_hold_every_sampled_point():
+    from qft.certify.structure import _Enclosure
+    from qft.controller import Element, Free, Structure
+
+    st = Structure((Element("gain", ("auto",)), Element("real_zero", (Free(0.1, 100.0),)),
+                    Element("lead_lag", (Free(1.0, 30.0), Free(2.0, 500.0))), Element("integrator", (1,)),
+                    Element("complex_pole", (Free(1.0, 10.0), Free(0.2, 0.8)))))
+    omega = np.geomspace(0.01, 1000, 41)
+    enc = _Enclosure(st, None, omega)
+    rng = np.random.default_rng(0)
+    base, span = np.log10([0.1, 1, 2, 1, 0.2]), np.log10([1000, 30, 250, 10, 4])
+    for _ in range(40):
+        lo = base + rng.random(5) * span * 0.6
+        hi = lo + rng.random(5) * 0.5
+        w_star = 10 ** rng.uniform(-2, 3)
+        r_lo, r_hi, s_lo, s_hi = enc.relative(lo, hi, w_star)
+        for _ in range(10):
+            e = st.expression(tuple(10 ** (lo + rng.random(5) * (hi - lo))), 1.0)
+            m, ms = np.log(np.abs(e.freqresp(omega))), float(np.log(np.abs(e.freqresp(np.array([w_star]))[0])))
+            assert np.all(m - ms >= r_lo) and np.all(m - ms <= r_hi) and s_lo <= ms <= s_hi
+    # the relative ranges are exact for real zeros and poles: the corners reach both ends
+    st2 = Structure((Element("gain", ("auto",)), Element("real_zero", (Free(1.0, 10.0),))))
+    r_lo, r_hi, _, _ = _Enclosure(st2, None, np.array([100.0])).relative(np.array([0.0]), np.array([1.0]), 0.5)
+    ends = [0.5 * (np.log1p((100 / z) ** 2) - np.log1p((0.5 / z) ** 2)) for z in (1.0, 10.0)]
+    assert r_lo[0] == pytest.approx(min(ends), abs=1e-9) and r_hi[0] == pytest.approx(max(ends), abs=1e-9)
