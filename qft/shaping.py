@@ -502,8 +502,10 @@ def _realized_rational(pre, shape_expr):
     return hit[1]
 
 
-def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None):
+def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None, pieces_out=None):
     pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage)
+    if pieces_out is not None:
+        pieces_out.extend(pieces)
     real = _realized_rational(pre, shape_expr)
     for a, b in pieces[:6]:
         k = a if a > 0 else None
@@ -745,23 +747,122 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     return list(uniq.values())
 
 
-def _check_time_estimate(problem, structure, design, points, n_sample=24):
-    """Seconds one full check of a loop of this structure should take: a check of a sample of
-    ``n_sample`` plants, timed, scaled by the family's size (the checker's cost grows with the plant count)."""
+def _check_time_estimate(problem, structure, design, points, sizes=(16, 64)):
+    """Seconds one full check of a loop of this structure should take.
+
+    A warm-up check of two plants (it pays the one-off imports and caches, which
+    must not be scaled), then timed checks of two evenly spread samples of
+    ``sizes`` plants; the cost is extrapolated affinely in the plant count (the
+    checker has per-frequency costs that do not grow with the family), never
+    below the larger sample's time.
+    """
     from dataclasses import replace
 
     n = problem.plant.n_plants
-    rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, n_sample)).astype(int)])
+    free = structure.free
     try:
-        sub = replace(problem, plant=problem.plant.select(rows)) if rows.size < n else problem
-        free = structure.free
         mid = structure.expression(tuple(math.sqrt(f.lo * f.hi) for _, _, f in free), 1.0) if free else \
             structure.expression((), 1.0)
-        t = time.perf_counter()
-        check_design(sub, ContinuousLoop(_realize(design.realization, mid)), points)
-        return (time.perf_counter() - t) * n / rows.size
+        loop = ContinuousLoop(_realize(design.realization, mid))
+
+        def timed(m):
+            rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, m)).astype(int)])
+            sub = replace(problem, plant=problem.plant.select(rows)) if rows.size < n else problem
+            t = time.perf_counter()
+            check_design(sub, loop, points)
+            return time.perf_counter() - t, rows.size
+
+        timed(2)
+        (t_a, n_a) = timed(sizes[0])
+        if n_a >= n:
+            return t_a
+        (t_b, n_b) = timed(sizes[1])
+        if n_b >= n:
+            return t_b
+        slope = max(0.0, (t_b - t_a) / max(1, n_b - n_a), 0.25 * t_b / n_b)
+        return max(t_b, t_b + slope * (n - n_b))
     except (QFTError, ValueError, ArithmeticError):
         return 0.0
+
+
+def _check_before(problem, loop, points, deadline, whole_axis=True):
+    """``check_design(problem, loop, points, whole_axis)``, abandoned at ``deadline`` (``time.perf_counter()``).
+
+    Where ``os.fork`` is available (Linux, and ``QFT_JOBS`` is not 1) the check
+    runs in a forked child that sends its pickled report through a pipe; the
+    parent kills the child when the deadline passes and returns None.  Elsewhere
+    (or when the child fails for any reason) the check runs in this process,
+    uninterruptibly.  The report is the same either way (the child computes it
+    from the same inherited data).
+    """
+    import os
+    import sys
+
+    def inline():
+        return check_design(problem, loop, points, whole_axis=whole_axis)
+
+    if not math.isfinite(deadline) or not (sys.platform.startswith("linux") and hasattr(os, "fork")) or \
+            os.environ.get("QFT_JOBS", "").strip() == "1":
+        return inline()
+    if deadline - time.perf_counter() <= 0:
+        return None
+    import pickle
+    import select
+    import signal
+
+    rfd, wfd = os.pipe()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(rfd)
+        os.close(wfd)
+        return inline()
+    if pid == 0:                                     # the child: check, send, exit without clean-up
+        code = 1
+        try:
+            os.close(rfd)
+            view = memoryview(pickle.dumps(inline(), protocol=pickle.HIGHEST_PROTOCOL))
+            while view:
+                view = view[os.write(wfd, view):]
+            code = 0
+        except BaseException:
+            code = 1
+        finally:
+            os._exit(code)
+    os.close(wfd)
+    chunks, timed_out = [], False
+    try:
+        while True:
+            left = deadline - time.perf_counter()
+            if left <= 0:
+                timed_out = True
+                break
+            ready, _, _ = select.select([rfd], [], [], min(left, 0.5))
+            if not ready:
+                continue
+            data = os.read(rfd, 1 << 20)
+            if not data:
+                break
+            chunks.append(data)
+    finally:
+        os.close(rfd)
+        if timed_out:
+            try:
+                os.kill(pid, signal.SIGKILL)
+            except ProcessLookupError:
+                pass
+        try:
+            _, status = os.waitpid(pid, 0)
+        except ChildProcessError:
+            status = 1
+    if timed_out:
+        return None
+    if status != 0 or not chunks:
+        return inline()                              # the child failed: the check here, as a serial run would
+    try:
+        return pickle.loads(b"".join(chunks))
+    except Exception:                                # noqa: BLE001 - an unreadable report: check here instead
+        return inline()
 
 
 def _low_discrepancy(d, n, seed):
@@ -894,7 +995,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         # posing keep 3 % of the corridor (in dB) as a margin, as the weight margin does for the others
         tracking_share = 0.8 if designs_prefilter else (0.97 if posing_name == "dense" else 1.0)
 
-    def make_pre(m_spec):
+    def make_pre(m_spec, dense=dense, dense_tracking=dense_tracking, dense_types=dense_types):
         pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
                        spec_margin_db=m_spec, realization=design.realization, dense_types=dense_types)
         if structure.gain_range != (0.0, math.inf):
@@ -909,22 +1010,34 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     pre_relaxed = make_pre(0.0).light() if relax and free else pre
     if relax and free:
         pre_relaxed.memo = pre.memo         # the same realized shapes
+    # continuation over the posings: the design-frequencies problem (margins 0) is far cheaper per shape
+    # and its feasible region is larger; its best shapes start the denser posing's search
+    stages = []
+    if free and dense:
+        stages.append(make_pre(0.0, False, False, None).light())
+        if posing_name == "dense":
+            stages.append(make_pre(0.0, True, False, {"stability"}).light())
+        for st_pre in stages:
+            st_pre.memo = pre.memo
     bounds = [(math.log10(f.lo), math.log10(f.hi)) for _, _, f in free]
     lo_b, hi_b = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
     count = [0]
     cut = [False]
     caches: dict[int, dict] = {id(pre): {}, id(pre_relaxed): {}}
+    for st_pre in stages:
+        caches[id(st_pre)] = {}
     best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
 
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
     # the explanation's check when nothing passes); later candidates are verified only while a check
     # as long as the first one still fits
     check_s = _check_time_estimate(problem, structure, design, points)
-    # the first candidate's checks: a screen and, in a dense posing, the full check (with slack: the
-    # sample underestimates the whole-axis step of large families)
-    reserve_s = min(0.6 * time_budget_s, max(0.1 * time_budget_s,
-                                             (3.0 if dense else 1.5) * check_s + 0.1))
+    # the first candidate's check (one full check; a screen without the whole-axis step in the
+    # design-frequencies posing), with slack for the estimate's error; the verification is abandoned at
+    # the hard deadline (the budget plus most of the allowed overrun, max(2 %, 0.5 s))
+    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (1.4 if dense else 1.0) * check_s + 0.2))
     search_end = t0 + time_budget_s - reserve_s
+    hard_deadline = t0 + time_budget_s + 0.8 * max(0.02 * time_budget_s, 0.5)
 
     def clip(x):
         return np.clip(np.asarray(x, dtype=float), lo_b, hi_b)
@@ -949,21 +1062,25 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         count[0] += 1
         shape = shape_of(x)
         m = margin_db if p is pre else 0.0
-        k = _solve_gain(p, problem, shape, m)
+        pieces: list = []
+        k = _solve_gain(p, problem, shape, m, pieces_out=pieces)
         if k is None:
-            pieces = admissible_gains(problem, shape, m, _pre=p)
             if pieces:
                 k = _stabilizing_pieces(p, _realized_rational(p, shape), pieces, m)
         if k is not None:
             val = math.log10(hf_of(shape, k))
         else:
             v, kv, _ = infeasibility_db(p, shape)
-            # bounds met at some gain but no stabilizing one: a small graded term, the unstable share
-            val = 1e3 + (v if v > 0 else 0.01)
+            # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
+            # meeting the bounds (a near-feasible stable ridge is a better place to refine from than a shape
+            # whose admissible gains all destabilize the loop)
+            val = 1e3 + (v if v > 0 else 0.5)
             if p is pre and val < best_infeasible[0]:
                 best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
         return val
+
+    evaluate.caches = caches                             # type: ignore[attr-defined]  (for the stages)
 
     def safe(fun):
         def f(x):
@@ -988,8 +1105,41 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         sob = _low_discrepancy(d, 1 << max(4, math.ceil(math.log2(n_sobol))), seed)
         starts += [lo_b + u * (hi_b - lo_b) for u in sob]
         scored = []
+        # the starts on the target posing first (a share of the time when a continuation could follow)
+        cap_end = time.perf_counter() + (0.3 * max(0.0, left()) if stages else math.inf)
         try:
             for x in starts:
+                if time.perf_counter() > cap_end:
+                    break
+                scored.append((evaluate(x), tuple(clip(x))))
+                n_starts += 1
+        except _BudgetSpentError:
+            pass
+        rest = starts[n_starts:]
+        if stages and left() > 0 and not any(v < 1e3 for v, _ in scored):
+            # no start meets the target's bounds: continuation from the cheaper posings
+            cont = _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, popsize, maxiter,
+                                        minimize, differential_evolution)
+            # its last step: from the denser stage's best shapes to the target posing (relaxed margins first
+            # when the shape does not meet them yet)
+            step_end = time.perf_counter() + 0.45 * max(0.0, left())
+            reached = []
+            for x in cont[:2]:
+                if time.perf_counter() > step_end:
+                    break
+                try:
+                    if evaluate(x) >= 1e3 and relax:
+                        x, _ = _local(lambda z: evaluate(z, pre_relaxed), clip(x), bounds, minimize, 30 * d, step_end)
+                    xs, fs = _local(evaluate, clip(x), bounds, minimize, 40 * d, step_end)
+                    if _DEBUG:
+                        print("continuation ->", 10 ** clip(xs), fs)
+                    if fs < 1e3:
+                        reached.append(clip(xs))
+                except _BudgetSpentError:
+                    break
+            rest = reached + cont + rest
+        try:
+            for x in rest:
                 scored.append((evaluate(x), tuple(clip(x))))
                 n_starts += 1
         except _BudgetSpentError:
@@ -998,6 +1148,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         scored.sort()
         res_x = np.array(scored[0][1]) if scored else (lo_b + hi_b) / 2
         res_f = scored[0][0] if scored else OVER_BUDGET
+
         n_pop = max(5, popsize * d)
         rounds = 3
         for rnd in range(rounds):
@@ -1068,12 +1219,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     if best_val is not None and pre is not pre_full:
         best_val += math.log10(2.0)      # the search's copy holds fewer plants: its gains can be lower
     found = verify_candidates(problem, design, structure, pre_full, [clip(x) if free else x for x in candidates],
-                              margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val)
+                              margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val,
+                              hard_deadline=hard_deadline)
     if found.result is None and not found.cut and best_val is not None and best_val < 1e3:
         # every candidate's exact gain was far above the search's: verify the best few at any cost
         again = verify_candidates(problem, design, structure, pre_full,
                                   [clip(x) if free else x for x in candidates[:5]], margin_db, posing_name, points,
-                                  t0 + time_budget_s, check_s, None)
+                                  t0 + time_budget_s, check_s, None, hard_deadline=hard_deadline)
         found = _Verified(again.result, again.cut, again.failed or found.failed)
     if found.cut:
         cut[0] = True
@@ -1111,6 +1263,110 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     raise DesignNotFoundError(msg)
 
 
+def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, popsize, maxiter, minimize,
+                         differential_evolution, share=0.25):
+    """Starting shapes for a dense posing from the cheaper posings of ``stages`` (least dense first).
+
+    The first stage (the bounds at the design frequencies only, no margins) is
+    searched by differential evolution from ``starts`` within ``share`` of the
+    time left; its best distinct feasible shapes then go through Nelder-Mead on
+    each further stage in turn (e.g. the stability margin dense), and the shapes
+    reached (each stage's best first) are returned for the target posing.  Uses
+    ``evaluate(x, stage)`` (a shape's exact least admissible gain on that stage,
+    or its graded infeasibility).
+    """
+    stage_end = time.perf_counter() + share * max(0.0, left())
+
+    def f0(x):
+        if time.perf_counter() > stage_end:
+            raise _BudgetSpentError
+        return evaluate(x, stages[0])
+
+    def safe0(x):
+        try:
+            return f0(x)
+        except _BudgetSpentError:
+            return OVER_BUDGET
+
+    d = len(bounds)
+    scored = []
+    try:
+        for x in starts:
+            scored.append((f0(x), tuple(clip(x))))
+    except _BudgetSpentError:
+        pass
+    scored.sort()
+    n_pop = max(5, popsize * d)
+    pool = []
+    for _, x in scored:
+        if all(np.max(np.abs(np.array(x) - q)) > 0.05 for q in pool):
+            pool.append(np.array(x))
+        if len(pool) >= n_pop:
+            break
+    if len(pool) >= 5 and time.perf_counter() < stage_end:
+        try:
+            differential_evolution(safe0, bounds, seed=seed, maxiter=maxiter, init=np.array(pool), polish=False,
+                                   tol=1e-4, atol=1e-6, updating="deferred",
+                                   callback=lambda xk, convergence=0.0: time.perf_counter() > stage_end)
+        except _BudgetSpentError:
+            pass
+    out: list = []
+    seeds: list = []
+    for st_i, st_pre in enumerate(stages):
+        if st_i == 0:
+            # the cheaper stage's cache holds every shape it evaluated: its best distinct feasible ones
+            cache = [(v, np.array(k)) for k, v in _stage_cache(evaluate, st_pre).items() if v < 1e3]
+            cache.sort(key=lambda t: t[0])
+            for _, x in cache:
+                if all(np.max(np.abs(x - q)) > 0.1 for q in seeds):
+                    seeds.append(x)
+                if len(seeds) >= 4:
+                    break
+        else:
+            moved = []
+            nm_end = time.perf_counter() + 0.5 * share * max(0.0, left())
+            for x in seeds[:2]:
+                if time.perf_counter() > nm_end:
+                    break
+                best_x, best_f = _local(lambda z, p=st_pre: evaluate(z, p), clip(x), bounds, minimize, 40 * d,
+                                        nm_end)
+                if best_f < 1e3:
+                    moved.append(clip(best_x))
+            seeds = moved + seeds
+        if _DEBUG:
+            print("stage", st_i, [(np.round(10 ** x, 4), evaluate(x, st_pre)) for x in seeds[:4]])
+        out = list(seeds) + out
+    return out
+
+
+_DEBUG = False
+
+
+def _local(fun, x0, bounds, minimize, maxfev, end):
+    """Nelder-Mead on ``fun`` from ``x0`` until ``maxfev`` evaluations or the time ``end``: ``(best x, best f)``
+    of every point it evaluated (so a cut run still returns its progress)."""
+    best = [np.asarray(x0, dtype=float), math.inf]
+
+    def f(z):
+        if time.perf_counter() > end:
+            raise _BudgetSpentError
+        v = fun(z)
+        if v < best[1]:
+            best[0], best[1] = np.array(z, dtype=float), v
+        return v
+
+    try:
+        minimize(f, x0, method="Nelder-Mead", bounds=bounds, options={"maxfev": maxfev, "xatol": 1e-4, "fatol": 1e-6})
+    except _BudgetSpentError:
+        pass
+    return best[0], best[1]
+
+
+def _stage_cache(evaluate, st_pre):
+    """The cache ``{rounded log10 shape: objective}`` that ``evaluate`` keeps for ``st_pre``."""
+    return evaluate.caches[id(st_pre)]
+
+
 def _mode_text(posing_name):
     return "dense" if posing_name == "dense" else \
         "design frequencies only" if posing_name == "design-frequencies" else posing_name
@@ -1124,7 +1380,7 @@ class _Verified:
 
 
 def verify_candidates(problem, design, structure, pre, candidates, margin_db, posing_name, points, deadline,
-                      check_s=0.0, best_val=None) -> _Verified:
+                      check_s=0.0, best_val=None, hard_deadline=None) -> _Verified:
     """The first candidate shape (log10 free values) whose least admissible gain passes the checker.
 
     Each candidate gets its exact least admissible stabilizing gain at the
@@ -1133,11 +1389,15 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
     objective ``best_val`` (log10) is skipped.  Only the first candidate is
     verified past ``deadline`` (a ``time.perf_counter()`` value, less the
     ``check_s`` one check is expected to take, raised to the longest check
-    seen).
+    seen); with ``hard_deadline`` every check is abandoned when it passes
+    (:func:`_check_before`) and the result says the budget cut it.  The first
+    check in a dense posing is the full one (no screen first: it is the one
+    the reserve was sized for).
     """
     dense = posing_name != "design-frequencies"
     free = structure.free
     failed = None
+    n_checks = 0
     for n_tried, x in enumerate(candidates):
         if n_tried and time.perf_counter() + check_s > deadline:
             return _Verified(None, True, failed)   # the best candidate is always verified; the others within budget
@@ -1146,9 +1406,9 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
         for m in (margin_db, margin_db + 0.05, margin_db + 0.1, margin_db + 0.2, margin_db + 0.4):
             if (n_tried or m != margin_db) and time.perf_counter() + check_s > deadline:
                 return _Verified(None, True, failed)
-            k = _solve_gain(pre, problem, shape, m)
+            pieces: list = []
+            k = _solve_gain(pre, problem, shape, m, pieces_out=pieces)
             if k is None:
-                pieces = admissible_gains(problem, shape, m, _pre=pre)
                 k = _stabilizing_pieces(pre, _realized_rational(pre, shape), pieces, m) if pieces else None
             if k is None or (best_val is not None and best_val < 1e3
                              and math.log10(k * hf_unit) > best_val + math.log10(1.5)):
@@ -1157,11 +1417,20 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
             realized = _realize(design.realization, expr)
             # screen on the dense grid (fast), then verify the accepted candidate beyond the grid too
             t_check = time.perf_counter()
-            report = check_design(problem, ContinuousLoop(realized), points, whole_axis=False)
-            ok = _acceptable(report, posing_name)
-            if ok and dense:
-                report = check_design(problem, ContinuousLoop(realized), points)
-                ok = _acceptable(report, posing_name)
+            loop = ContinuousLoop(realized)
+            stop = math.inf if hard_deadline is None else hard_deadline
+            if dense and n_checks == 0:
+                report = _check_before(problem, loop, points, stop)
+                ok = report is not None and _acceptable(report, posing_name)
+            else:
+                report = _check_before(problem, loop, points, stop, whole_axis=False)
+                ok = report is not None and _acceptable(report, posing_name)
+                if ok and dense:
+                    report = _check_before(problem, loop, points, stop)
+                    ok = report is not None and _acceptable(report, posing_name)
+            n_checks += 1
+            if report is None:
+                return _Verified(None, True, failed)     # the hard deadline passed during the check
             if ok:
                 return _Verified((x, k, m, expr, realized, report), False)
             check_s = max(check_s, time.perf_counter() - t_check)     # what the next one is expected to take
