@@ -1,35 +1,54 @@
 """Certified automatic design for small structures: interval branch and bound.
 
-Over the box of the structure's parameters (log10 of each free value, and
-of the gain), every sub-box gets
+Over the box of the structure's parameters (log10 of each free value; the
+gain is solved per box), every sub-box gets
 
-- an **exclusion test**: at each enforced frequency the element responses
-  are enclosed in polar form (a log-magnitude and a phase interval, exact
-  for real zeros and poles, from rectangles in the complex plane for complex
-  pairs, notches and PID terms), so ``L0 = k C(jw) P0(jw)`` lies in
-  ``l in [l0, l1]``, ``psi in [psi0, psi1]``; each plant's spec reads
-  ``f(l, psi) = a l^2 + 2 Re(z e^{j psi}) l + c >= 0`` (the bound
-  coefficients of :mod:`qft.spectypes`, tracking on the ordered pairs of the
-  hull vertices), and ``max f`` over the box is bounded exactly (the
-  cosine's range over the phase interval, then the quadratic's maximum over
-  the magnitude interval).  A negative maximum for one plant at one
-  frequency proves that no point of the box meets that bound: the box holds
-  no design;
+- an **exclusion test** on necessary conditions of passing the checker in
+  the posing (:mod:`qft.certify.structure_rows`: the checker's own
+  frequencies, every plant or the templates' hull vertices, no weight margin,
+  no tracking share, the checker's 1e-6 dB tolerance given away): at each
+  frequency the element responses are enclosed in polar form (a
+  log-magnitude and a phase interval; exact for real zeros and poles, whose
+  magnitude and phase are monotone in the parameter, so the box's ends give
+  the extremes; from rectangles in the complex plane for complex pairs,
+  notches and PID terms), so ``L0 = k C(jw) P0(jw)`` lies in ``l in [k e^m0,
+  k e^m1]``, ``psi in [psi0, psi1]``; each plant's spec reads ``f(l, psi) =
+  a l^2 + 2 Re(z e^{j psi}) l + c >= 0`` (the bound coefficients of
+  :mod:`qft.spectypes`; tracking on the ordered pairs of the hull vertices of
+  ``P0/P``), and ``max f`` over the phase interval is bounded exactly (the
+  cosine's range), which leaves an ``l``-set ``F`` where ``f < 0`` for every
+  phase of the box.  A gain ``k`` with ``k e^m`` in ``F`` for every ``m`` of
+  the interval fails that requirement at every point of the box;
+- a **stability test** on the gains left: the closed-loop characteristic
+  polynomial of a few sampled plants, with interval coefficients over the
+  box and a gain sub-interval, goes through the interval Routh array; a
+  first-column entry of the other sign than the leading coefficient at every
+  point proves every member unstable (every interval operation is widened by
+  a relative 1e-13, far above the rounding of the short sums involved);
 - a **cost lower bound**: ``log10`` of the high-frequency gain is affine in
-  the log-parameters (every element's leading coefficient is a monomial),
-  so its minimum over the box is at a corner.
+  the log-parameters (every element's leading coefficient is a monomial), so
+  its minimum over the box is at a corner, plus the least gain left.
 
-Boxes are processed best-first (least lower bound); a box whose lower bound
-reaches the incumbent (the cheapest design the global search and the box
-centres found, verified by the full checker) is dropped.  The result is the
-best design, a **certified lower bound** on the high-frequency gain of any
-controller of the structure that meets the posing's bounds (at the enforced
-frequencies, with the weight margin; stability and the gain margin are not
-used in the exclusion, so the bound holds a fortiori), and the gap.  When
-every box is excluded and no design was found, no controller of the
-structure meets the posing's bounds: the only claim of infeasibility qft
-makes.  A plain ``gain: auto`` is searched within
-[:data:`qft.limits.MIN_FREE`, :data:`qft.limits.MAX_FREE`].
+Proof sketch of "no controller of this structure exists".  A controller
+passing the checker meets every necessary condition (every frequency used is
+one the checker evaluates and fails at, every plant used is one it judges).
+Each discarded box holds only points that fail one: for every gain of the
+range, either some row's enclosure lies inside the forbidden set at every
+point of the box, or the interval Routh test proves a sampled plant's loop
+unstable.  The boxes partition the structure's box, so when every box is
+discarded and no design was found, no controller of the structure with the
+gain in its range passes: the only claim of infeasibility qft makes.  The
+enclosures are widened outward (1e-12 relative on log-magnitudes and phases,
+the checker's tolerance twice over on every limit, 1e-9 on the gain range).
+
+Boxes are processed best-first (least lower bound); the loop stops when the
+least open lower bound reaches the incumbent (the cheapest design the global
+search, the box centres and a search inside the most promising box found,
+verified by the full checker) within ``tolerance``.  The result is the best
+design, a **certified lower bound** on the high-frequency gain of any
+controller of the structure that passes the checker in the posing, and the
+gap.  A plain ``gain: auto`` is searched within [:data:`qft.limits.MIN_FREE`,
+:data:`qft.limits.MAX_FREE`]; a range on the high-frequency gain is honoured.
 """
 
 from __future__ import annotations
