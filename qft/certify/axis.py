@@ -749,6 +749,425 @@ def _value_limit(ev: _Evaluator, omega: float) -> tuple[float, float]:
 
 
 # --------------------------------------------------------------------------
+# the error-bounded float screen (many plants)
+#: the screen runs for families of at least this many plants (below, every test goes through Sturm:
+#: the cold ``qft check`` of a 37-plant spec is unchanged)
+SCREEN_MIN_PLANTS = 64
+#: per spec, this many tests with the lowest screened float margin are decided exactly as well, so the
+#: reported worst point comes from the same exact test and float search as without the screen
+SCREEN_WORST = 24
+_U = 2.0 ** -53                    # unit roundoff of binary64
+_TINY = 2.0 ** -1000               # products of two values whose moduli multiply to above this stay normal
+
+
+class _FPoly:
+    """Float polynomials in rows (lowest power first) with a rigorous bound on their rounding error.
+
+    ``v`` holds the computed coefficients, ``M`` the same computation on the moduli of the inputs
+    (every input is exact: a float coefficient scaled by powers of two), ``depth`` the largest number
+    of roundings any monomial of the inputs went through, ``unsafe`` the rows where a product might
+    have left the normal range.  Then (Higham, *Accuracy and Stability*, lemmas 3.1 and 3.3: each
+    exact monomial ``t`` of the inputs is computed as ``t (1 + theta)``, ``|theta| <= gamma_depth``;
+    additions never round on underflow) every exact coefficient lies within
+    ``gamma_depth / (1 - gamma_depth) * M`` of ``v`` on a row that is not unsafe.
+    """
+
+    __slots__ = ("v", "M", "depth", "unsafe")
+
+    def __init__(self, v, M, depth, unsafe):
+        self.v, self.M, self.depth, self.unsafe = v, M, depth, unsafe
+
+    @classmethod
+    def exact(cls, v):
+        v = np.atleast_2d(np.asarray(v, dtype=float))
+        return cls(v, np.abs(v), 0, ~np.all(np.isfinite(v), axis=1))
+
+    def __mul__(self, o):
+        a, b = (self, o) if self.v.shape[1] <= o.v.shape[1] else (o, self)
+        n = max(a.v.shape[0], b.v.shape[0])
+        la, lb = a.v.shape[1], b.v.shape[1]
+        v = np.zeros((n, la + lb - 1))
+        M = np.zeros((n, la + lb - 1))
+        for i in range(la):                  # each coefficient: at most la products, la - 1 additions
+            v[:, i:i + lb] += a.v[:, i:i + 1] * b.v
+            M[:, i:i + lb] += a.M[:, i:i + 1] * b.M
+        with np.errstate(invalid="ignore", over="ignore"):
+            small = (np.where(a.v != 0, np.abs(a.v), np.inf).min(axis=1)
+                     * np.where(b.v != 0, np.abs(b.v), np.inf).min(axis=1)) < _TINY
+        return _FPoly(v, M, a.depth + b.depth + la, a.unsafe | b.unsafe | small)
+
+    def _combine(self, o, sign):
+        w = max(self.v.shape[1], o.v.shape[1])
+        n = max(self.v.shape[0], o.v.shape[0])
+        v, M = np.zeros((n, w)), np.zeros((n, w))
+        v[:, :self.v.shape[1]] += self.v
+        M[:, :self.M.shape[1]] += self.M
+        v[:, :o.v.shape[1]] += sign * o.v
+        M[:, :o.M.shape[1]] += o.M
+        return _FPoly(v, M, max(self.depth, o.depth) + 1, self.unsafe | o.unsafe)
+
+    def __add__(self, o):
+        return self._combine(o, 1.0)
+
+    def __sub__(self, o):
+        return self._combine(o, -1.0)
+
+    def abs2_jw(self):
+        """``|p(j w)|^2`` in ``x = w^2`` (the float twin of :func:`_abs2_jw`)."""
+        k = np.arange(self.v.shape[1])
+        sg = np.where((k // 2) % 2 == 0, 1.0, -1.0)
+        ev = _FPoly((self.v * sg)[:, 0::2], self.M[:, 0::2], self.depth, self.unsafe)
+        od = _FPoly((self.v * sg)[:, 1::2], self.M[:, 1::2], self.depth, self.unsafe)
+        e2 = ev * ev
+        if od.v.shape[1] == 0:
+            return e2
+        o2 = od * od
+        shifted = _FPoly(np.c_[np.zeros(o2.v.shape[0]), o2.v], np.c_[np.zeros(o2.M.shape[0]), o2.M],
+                         o2.depth, o2.unsafe)
+        return e2 + shifted
+
+    def error(self):
+        """Rigorous bounds on ``|exact - v|`` per coefficient (valid on rows that are not unsafe)."""
+        g = self.depth * _U
+        if g >= 0.01:
+            return np.full(self.v.shape, np.inf)
+        return self.M * (1.0 + 1e-9) * (g / (1.0 - g)) / (1.0 - g)
+
+
+def _prod_f(ps):
+    out = ps[0]
+    for p in ps[1:]:
+        out = out * p
+    return out
+
+
+def _float_rows(num, den, m: int):
+    """Numerator and denominator rows (highest first, floats) as lowest-first :class:`_FPoly` in ``sigma``.
+
+    ``s = 2^m sigma`` multiplies the coefficient of ``s^k`` by ``2^(m k)``, and each row pair is
+    scaled by one power of two so its largest coefficient lies in [0.5, 1): both exact in binary
+    floating point (absent overflow, which the screen detects), and a common positive factor of a
+    pair changes no test polynomial's sign.
+    """
+    num = np.atleast_2d(np.asarray(num, dtype=float))[:, ::-1]
+    den = np.atleast_2d(np.asarray(den, dtype=float))[:, ::-1]
+    w = max(num.shape[1], den.shape[1])
+    num = np.c_[num, np.zeros((num.shape[0], w - num.shape[1]))]
+    den = np.c_[den, np.zeros((den.shape[0], w - den.shape[1]))]
+    orig_n, orig_d = num != 0, den != 0
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        powk = np.ldexp(1.0, m * np.arange(w))
+        num, den = num * powk, den * powk
+        big = np.maximum(np.abs(num).max(axis=1), np.abs(den).max(axis=1))
+        _, e = np.frexp(np.where(np.isfinite(big) & (big > 0), big, 1.0))
+        num, den = np.ldexp(num, -e[:, None]), np.ldexp(den, -e[:, None])
+        # a coefficient that left the normal range lost bits: those rows are not exact (the screen skips them)
+        lost = (np.any(orig_n & ~(np.abs(num) >= 2.0 ** -1000), axis=1)
+                | np.any(orig_d & ~(np.abs(den) >= 2.0 ** -1000), axis=1)
+                | ~np.isfinite(big) | ~np.all(np.isfinite(num) & np.isfinite(den), axis=1))
+    fn, fd = _FPoly.exact(np.nan_to_num(num)), _FPoly.exact(np.nan_to_num(den))
+    fn.unsafe = fn.unsafe | lost
+    fd.unsafe = fd.unsafe | lost
+    return fn, fd
+
+
+def _powers(t: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """``t^k`` for ``k = 0 .. d`` (``t`` in ``[0, 1]``): ``(lower, upper)`` stand-ins, shape ``(t.size, d + 1)``.
+
+    The float powers by repeated multiplication (relative error ``gamma_k`` while normal); a power
+    computed below ``2^-1000`` (so the exact one is below ``2^-1000 / (1 - gamma_k) < 2^-999``) is
+    replaced by 0 in ``lower`` and by ``2^-999`` in ``upper``, which bound the exact power from below
+    and above (and keep subnormal numbers, slow in hardware, out of the sums).
+    """
+    P = np.empty((t.size, d + 1))
+    P[:, 0] = 1.0
+    with np.errstate(under="ignore"):
+        for k in range(1, d + 1):
+            P[:, k] = np.maximum(P[:, k - 1], 2.0 ** -1000) * t if k > 1 else t
+    tiny = P < 2.0 ** -1000
+    return np.where(tiny, 0.0, P), np.where(tiny, 2.0 ** -999, P)
+
+
+def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14,
+                 max_pieces: int = 192) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``q`` (polynomials in ``x``) proven ``> 0`` on ``[x_lo, x_hi]``, and rows proven negative inside.
+
+    ``x_hi`` may be inf.  Returns ``(proven, refuted)`` boolean arrays over the rows; a row may be
+    neither (then only the exact test decides it).
+
+    Proof sketch.  Let ``q*`` be the exact polynomial; ``|q*_k - v_k| <= E_k`` (:meth:`_FPoly.error`).
+    ``[x_lo, x_hi]`` is covered by pieces of ``[0, 1]`` in ``t = x`` (up to ``x = 1``) and in
+    ``t = 1/x`` beyond (``q*(x) = x^d q*_rev(1/x)`` with ``x^d > 0``), the ends rounded outward.  On a
+    piece ``[ta, tb]``, ``t >= 0``, so each term ``q*_k t^k >= min(v_k ta^k, v_k tb^k) - E_k tb^k``; the
+    float evaluation of that sum is off by at most ``gamma_{3(d+2)} sum (|v_k| + E_k) tb^k`` plus
+    ``2^-1070 (d + 2) (1 + sum (|v_k| + E_k))`` for products that underflow (binary64, round to
+    nearest, gradual underflow).  A piece whose lower bound minus those errors is positive has
+    ``q* > 0`` on it; pieces that are not are split (geometrically) up to ``rounds`` times.  A row
+    is proven only when every piece is; never when it is unsafe or not finite.  Symmetrically,
+    ``q*(ta) <= sum v_k ta^k + sum E_k ta^k`` + the same rounding terms: where that is negative at
+    a piece end strictly inside the span (not one of the outward-rounded ends), ``q* < 0`` there
+    and the row is refuted (the exact test would find the same sign there).
+    """
+    n, width = q.v.shape
+    d = width - 1
+    E = q.error()
+    ok_row = ~q.unsafe & np.all(np.isfinite(q.v), axis=1) & np.all(np.isfinite(E), axis=1)
+    rho = 3 * (d + 2) * _U / (1 - 3 * (d + 2) * _U)
+    sides = []
+    if x_lo < 1.0:
+        sides.append((0, x_lo, min(x_hi, 1.0)))
+    if x_hi > 1.0:
+        t_lo = 0.0 if math.isinf(x_hi) else float(np.nextafter(1.0 / x_hi, 0.0))
+        t_hi = min(1.0, float(np.nextafter(1.0 / max(x_lo, 1.0), np.inf)))
+        sides.append((1, t_lo, t_hi))
+    proven = ok_row.copy()
+    refuted = np.zeros(n, dtype=bool)
+    if not sides:
+        return proven, refuted
+    V = np.stack([q.v, q.v[:, ::-1]])
+    Eb = np.stack([E, E[:, ::-1]])
+    A = np.abs(V) + Eb
+    with np.errstate(over="ignore", invalid="ignore"):
+        tau_row = 2.0 ** -1070 * (d + 2) * (1.0 + A[0].sum(axis=1))
+    # a piece end strictly inside the span (for refutations): away from the outward-rounded ends
+    inner_lo = np.array([1.0, 1.0])
+    inner_hi = np.array([0.0, 0.0])
+    live = np.flatnonzero(ok_row)
+    side_of, cuts_of = [], []
+    for s, t0, t1 in sides:
+        # x = 1, where the two sides meet, is inside the span when both sides are there
+        inner_lo[s] = max(t0 * (1 + 1e-9), 2.0 ** -1000)
+        inner_hi[s] = 1.5 if (t1 == 1.0 and len(sides) == 2) else t1 * (1 - 1e-9)
+        if t0 == 0.0:
+            cuts = np.r_[0.0, t1 * np.geomspace(2.0 ** -48, 1.0, 17)]
+        else:
+            cuts = np.geomspace(t0, t1, max(2, int(math.log2(t1 / t0) / 3) + 2)) if t1 > t0 else np.array([t0, t1])
+            cuts[0], cuts[-1] = t0, t1
+        side_of.append(s)
+        cuts_of.append(cuts)
+    # round 0: every row on the same cuts, so each bound is a sum over k of a column times a row of the
+    # cuts' powers (any summation order is within the gamma bound: each product passes through at most
+    # d + 2 roundings).  Plain numpy, no BLAS: a threaded matrix product is slow on a loaded machine.
+    Vp, Vm = np.maximum(V, 0.0), np.maximum(-V, 0.0)
+    slack = Eb + rho * A
+    r_parts, sd_parts, a_parts, b_parts = [], [], [], []
+    for s, cuts in zip(side_of, cuts_of):
+        p_lo, p_up = _powers(cuts, d)
+        pa_lo, pb_up = p_lo[:-1], p_up[1:]
+        vp, vm, sk = Vp[s, live], Vm[s, live], slack[s, live]
+        lb = np.zeros((live.size, cuts.size - 1))
+        ub = np.zeros((live.size, cuts.size))          # upper bounds of q* at every cut
+        with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+            for j in range(d + 1):
+                lb += vp[:, j:j + 1] * pa_lo[None, :, j] - vm[:, j:j + 1] * pb_up[None, :, j] \
+                    - (1.0 + 1e-9) * sk[:, j:j + 1] * pb_up[None, :, j]
+                ub += vp[:, j:j + 1] * p_up[None, :, j] - vm[:, j:j + 1] * p_lo[None, :, j] \
+                    + (1.0 + 1e-9) * sk[:, j:j + 1] * p_up[None, :, j]
+            lb -= tau_row[live, None]
+            ub += tau_row[live, None]
+        inner = (cuts > inner_lo[s]) & (cuts < inner_hi[s])
+        neg = (ub < 0) & inner[None, :]
+        refuted[live[neg.any(axis=1)]] = True
+        bad_r, bad_k = np.nonzero(~(lb > 0))
+        r_parts.append(live[bad_r])
+        sd_parts.append(np.full(bad_r.size, s))
+        a_parts.append(cuts[:-1][bad_k])
+        b_parts.append(cuts[1:][bad_k])
+    r, sd, a, b = (np.concatenate(x) for x in (r_parts, sd_parts, a_parts, b_parts))
+    keep = ~refuted[r]
+    r, sd, a, b = r[keep], sd[keep], a[keep], b[keep]
+    for _ in range(rounds):
+        if r.size == 0:
+            break
+        # too many pieces for one row: give it to the exact test
+        counts = np.bincount(r, minlength=n)
+        over = counts > max_pieces // 2
+        if over.any():
+            keep = ~over[r]
+            proven[over] = False
+            r, sd, a, b = r[keep], sd[keep], a[keep], b[keep]
+        mid = np.where(a == 0.0, b * 2.0 ** -24, np.sqrt(a) * np.sqrt(b))
+        r, sd = np.r_[r, r], np.r_[sd, sd]
+        a, b = np.r_[a, mid], np.r_[mid, b]
+        bad = np.zeros(r.size, dtype=bool)
+        neg = np.zeros(r.size, dtype=bool)
+        for c in range(0, r.size, 65536):
+            sl = slice(c, c + 65536)
+            vp, vm, sk = Vp[sd[sl], r[sl]], Vm[sd[sl], r[sl]], slack[sd[sl], r[sl]]
+            pa_lo, pa_up = _powers(a[sl], d)
+            _, pb_up = _powers(b[sl], d)
+            with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+                lb = (vp * pa_lo).sum(axis=1) - (vm * pb_up).sum(axis=1) - (1.0 + 1e-9) * (sk * pb_up).sum(axis=1) \
+                    - tau_row[r[sl]]
+                ub = (vp * pa_up).sum(axis=1) - (vm * pa_lo).sum(axis=1) + (1.0 + 1e-9) * (sk * pa_up).sum(axis=1) \
+                    + tau_row[r[sl]]
+            bad[sl] = ~(lb > 0)
+            neg[sl] = (ub < 0) & (a[sl] > inner_lo[sd[sl]]) & (a[sl] < inner_hi[sd[sl]])
+        if neg.any():
+            refuted[np.unique(r[neg])] = True
+        bad &= ~refuted[r]
+        r, sd, a, b = r[bad], sd[bad], a[bad], b[bad]
+    proven[np.unique(r)] = False
+    proven &= ~refuted
+    return proven, refuted
+
+
+def _log_ratio_rows(a: np.ndarray, b: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """``log2(a(x) / b(x))`` row-wise (coefficients lowest first, common width; ``x`` (rows, points) > 0).
+
+    Evaluated at ``x`` where ``x <= 1`` and through the reversed polynomials at ``1/x`` beyond, so no
+    power overflows.  A float estimate for ranking (never a decision).
+    """
+    rev = x > 1.0
+    t = np.where(rev, 1.0 / x, x)
+    ya = np.zeros(x.shape)
+    yb = np.zeros(x.shape)
+    w = a.shape[1]
+    for j in range(w):                               # Horner from the top in x, or from the bottom in 1/x
+        ca = np.where(rev, a[:, j:j + 1], a[:, w - 1 - j:w - j])
+        cb = np.where(rev, b[:, j:j + 1], b[:, w - 1 - j:w - j])
+        ya = ya * t + ca
+        yb = yb * t + cb
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out = np.log2(np.abs(ya)) - np.log2(np.abs(yb))
+    return np.nan_to_num(out, nan=-np.inf)
+
+
+def _screen_tests(spec, f, wparts):
+    """The float twins of one spec's tests for every plant: ``[(q, qa, qb, upper)]`` (one entry per test kind).
+
+    ``f``: the loop's float rows (:func:`_float_rows`): ``Nc, Dc`` (one row), ``Np, Dp`` (a row per
+    plant) and, for tracking, ``Fn, Fd``; ``wparts``: ``(Wn, Wd)`` of a weight, or ``(TLp, TUp)``.
+    The same factors, products and ``|.|^2`` as :func:`_tests_for` and :func:`_q`.
+    """
+    N, D = f["Nc"] * f["Np"], f["Dc"] * f["Dp"]
+    B = D + N
+    if spec.type in _WEIGHT_TYPES:
+        A = {"stability": [N], "output_disturbance": [D], "input_disturbance": [f["Np"], f["Dc"]],
+             "control_effort": [f["Nc"], f["Dp"]]}[spec.type]
+        Wn, Wd = wparts
+        kinds = [(A, [B], [Wn], [Wd], True)]
+    else:
+        (TLn, TLd), (TUn, TUd) = wparts
+        kinds = [([f["Fn"], N], [f["Fd"], B], [TUn], [TUd], True),
+                 ([f["Fn"], N], [f["Fd"], B], [TLn], [TLd], False)]
+    out = []
+    for vn, vd, ln, ld, upper in kinds:
+        a = _prod_f(ln).abs2_jw() * _prod_f(vd).abs2_jw()
+        b = _prod_f(ld).abs2_jw() * _prod_f(vn).abs2_jw()
+        out.append((a - b if upper else b - a, a, b, upper))
+    return out
+
+
+def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds: np.ndarray) -> np.ndarray:
+    """Float margins (dB) of every row, the least over ``x_grid`` (common) and ``x_seeds`` (per row).
+
+    For ranking the plants only (which tests the exact path re-decides for the reported worst
+    point): on the common grid one matrix product with the powers of ``x`` (``x <= 1``) or of
+    ``1/x`` with the reversed coefficients (``x > 1``), so no power overflows.
+    """
+    n = max(a.v.shape[0], b.v.shape[0])
+    w = max(a.v.shape[1], b.v.shape[1])
+    av = np.zeros((n, w))
+    bv = np.zeros((n, w))
+    av[:, :a.v.shape[1]] = a.v
+    bv[:, :b.v.shape[1]] = b.v
+    lo, hi = x_grid[x_grid <= 1.0], 1.0 / x_grid[x_grid > 1.0]
+    k = np.arange(w)
+    with np.errstate(divide="ignore", invalid="ignore", under="ignore", over="ignore"):
+        worst = np.full(n, np.inf if upper else -np.inf)   # the least (upper) or largest (lower) |a|/|b|
+        pick = np.fmin if upper else np.fmax
+        for t, rev in ((lo, False), (hi, True)):
+            if t.size:
+                ya = np.zeros((n, t.size))
+                yb = np.zeros((n, t.size))
+                for j in (k if rev else k[::-1]):            # Horner in x (from the top) or in 1/x
+                    ya = ya * t + av[:, j:j + 1]
+                    yb = yb * t + bv[:, j:j + 1]
+                ratio = np.abs(ya) / np.abs(yb)
+                worst = pick(worst, ratio.min(axis=1) if upper else ratio.max(axis=1))
+        lr = np.log2(worst)
+        lr_seeds = _log_ratio_rows(av, bv, x_seeds)
+        lr = np.fmin(lr, lr_seeds.min(axis=1)) if upper else np.fmax(lr, lr_seeds.max(axis=1))
+    m = 10.0 * _LOG10_2 * (lr if upper else -lr)
+    return np.nan_to_num(m, nan=-np.inf)
+
+
+def _closed_loop_seeds(f, n: int) -> np.ndarray:
+    """``x = |p|^2`` and ``Im(p)^2`` of every plant's closed-loop poles ``p`` (sigma units), rows padded with 1."""
+    N, D = f["Nc"] * f["Np"], f["Dc"] * f["Dp"]
+    B = (D + N).v
+    B = np.broadcast_to(B, (n, B.shape[1]))
+    nz = np.flatnonzero(np.any(B != 0, axis=0))
+    B = B[:, :nz[-1] + 1] if nz.size else B[:, :1]
+    deg = B.shape[1] - 1
+    out = np.ones((n, 2 * max(deg, 1)))
+    if deg < 1:
+        return out
+    good = (B[:, -1] != 0) & np.all(np.isfinite(B), axis=1)
+    if good.any():
+        Bg = B[good]
+        mats = np.zeros((Bg.shape[0], deg, deg))
+        mats[:, 0, :] = -Bg[:, -2::-1] / Bg[:, -1:]
+        if deg > 1:
+            mats[:, 1:, :-1] = np.eye(deg - 1)
+        ok = np.all(np.isfinite(mats), axis=(1, 2))
+        ev = np.ones((Bg.shape[0], deg), dtype=complex)
+        if ok.any():
+            ev[ok] = np.linalg.eigvals(mats[ok])
+        x = np.c_[np.abs(ev) ** 2, ev.imag ** 2]
+        out[good] = np.where(np.isfinite(x) & (x > 0), x, 1.0)
+    return out
+
+
+def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_grid, x_seeds):
+    """Decide one spec's tests for every plant: the screen, then the exact test where it must.
+
+    ``kinds``: :func:`_screen_tests`; ``exact_tests(i)``: plant ``i``'s exact tests (same order);
+    ``decide``: the exact decision of one test (:func:`_decide`).  Every test the screen does not
+    prove is decided exactly (unless the screen refuted one: the spec fails whatever they give),
+    and so are the :data:`SCREEN_WORST` tests of the lowest float margin, for the reported worst
+    point; when the screen refuted tests, those are decided exactly in margin order until one fails.
+
+    Why a PASS stays exact: the spec passes iff every test's polynomial is ``>= 0`` on the span;
+    a test proven by :func:`_positive_on` has it ``> 0`` there, every other test went through
+    :func:`sign_on_interval`.  Returns ``(results, n_screened)``.
+    """
+    proven, refuted, rank = [], [], []
+    for q, a, b, upper in kinds:
+        p, r = _positive_on(q, x_lo, x_hi)
+        proven.append(p)
+        refuted.append(r)
+        rank.append(_rank_margins(a, b, upper, x_grid, x_seeds))
+    P, R, K = np.stack(proven, axis=1), np.stack(refuted, axis=1), np.stack(rank, axis=1)
+    n, J = P.shape
+    order = np.argsort(K.ravel(), kind="stable")
+    chosen = set(int(t) for t in order[:SCREEN_WORST])
+    if not R.any():
+        chosen |= set(int(t) for t in np.flatnonzero(~P.ravel()))
+    cache: dict[int, list] = {}
+
+    def run(t):
+        i, j = divmod(t, J)
+        if i not in cache:
+            cache[i] = exact_tests(i)
+        return decide(cache[i][j])
+
+    rank_of = np.empty(order.size, dtype=np.intp)
+    rank_of[order] = np.arange(order.size)
+    results = [run(t) for t in sorted(chosen, key=lambda t: rank_of[t])]
+    if R.any() and all(r["passed"] for r in results):
+        for t in order[R.ravel()[order]]:
+            if int(t) in chosen:
+                continue
+            results.append(run(int(t)))
+            if not results[-1]["passed"]:
+                break
+    screened = int(np.count_nonzero(P.ravel())) - sum(1 for t in chosen if P.ravel()[t])
+    return results, screened
+
+
+# --------------------------------------------------------------------------
 # the loop's tests per spec
 def _rational(expr, what):
     r = expr.rational()
@@ -848,20 +1267,57 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
 
     C = _rational(loop.controller, "the controller")
     Nc, Dc = _exact_pair(C.num, C.den, m, "s")
-    plants = []
+    n_plants = problem.plant.n_plants
     br = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
-    if br is not None and not np.any(br.delay) and np.all(br.regular):
-        # every plant's rational form at once (the same coefficients as plant.rational(i))
-        for i in range(problem.plant.n_plants):
-            plants.append(_exact_pair(br.num[i], br.den[i], m, "s"))
-    else:
-        for i in range(problem.plant.n_plants):
-            P = _rational_plant(problem.plant.rational(i), i)
-            plants.append(_exact_pair(P.num, P.den, m, "s"))
+    batched = br is not None and not np.any(br.delay) and np.all(br.regular)
+    exact_plants: dict[int, tuple[list[int], list[int]]] = {}
+
+    def exact_plant(i):
+        p = exact_plants.get(i)
+        if p is None:
+            if br is not None and batched:
+                # every plant's rational form at once (the same coefficients as plant.rational(i))
+                p = _exact_pair(br.num[i], br.den[i], m, "s")
+            else:
+                P = _rational_plant(problem.plant.rational(i), i)
+                p = _exact_pair(P.num, P.den, m, "s")
+            exact_plants[i] = p
+        return p
+
     F = None
+    Fr = None
     if getattr(loop, "prefilter", None) is not None:
         Fr = _rational(loop.prefilter, "the prefilter")
         F = _exact_pair(Fr.num, Fr.den, m, "s")
+    screen = None
+    if br is not None and batched and n_plants >= SCREEN_MIN_PLANTS:
+        # the float rows of the error-bounded screen (the same coefficients, scaled exactly)
+        fNc, fDc = _float_rows(C.num, C.den, m)
+        fNp, fDp = _float_rows(br.num, br.den, m)
+        screen = {"Nc": fNc, "Dc": fDc, "Np": fNp, "Dp": fDp}
+        if Fr is not None:
+            screen["Fn"], screen["Fd"] = _float_rows(Fr.num, Fr.den, m)
+        seeds = _closed_loop_seeds(screen, n_plants)
+    else:
+        plants = [exact_plant(i) for i in range(n_plants)]
+
+    def screened(spec, wparts, tests_of, span, lo_x, hi_x):
+        x_lo = 0.0 if span[0] == 0 else float(np.nextafter((span[0] / scale) ** 2, 0.0))
+        x_hi = math.inf if not math.isfinite(span[1]) else float(np.nextafter((span[1] / scale) ** 2, math.inf))
+        g_lo = span[0] if span[0] > 0 else scale * 2.0 ** -20
+        g_hi = span[1] if math.isfinite(span[1]) else scale * 2.0 ** 20
+        omega = np.geomspace(g_lo, g_hi, int(12 * math.log10(g_hi / g_lo)) + 2) if g_hi > g_lo else np.array([g_lo])
+        x_grid = (omega / scale) ** 2
+        x_seeds = np.clip(seeds, x_grid[0], x_grid[-1])
+
+        def decide(t):
+            return _decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span)
+
+        kinds = _screen_tests(spec, screen, wparts)
+        results, n_screened = _screened_results(kinds, tests_of, decide, x_lo, x_hi, x_grid, x_seeds)
+        note = (f"; {n_screened} of {len(kinds) * n_plants} tests proven by the error-bounded float screen, "
+                f"{len(results)} by Sturm")
+        return results, note
 
     def x_of(omega):
         return (Fraction(omega) / Fraction(2) ** m) ** 2
@@ -880,24 +1336,37 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
         if spec.type in _WEIGHT_TYPES:
             W = _rational(spec.weight, f"the weight of {spec.label}")
             Wp = _exact_pair(W.num, W.den, m, "s")
-            for i, (Np, Dp) in enumerate(plants):
-                for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), Wp, None, None, None):
-                    results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span))
+            note = ""
+            if screen is not None:
+                results, note = screened(spec, _float_rows(W.num, W.den, m), lambda i, s=spec, w=Wp: _tests_for(
+                    s, (Nc, Dc, *exact_plant(i), i), w, None, None, None), span, lo_x, hi_x)
+            else:
+                for i, (Np, Dp) in enumerate(plants):
+                    for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), Wp, None, None, None):
+                        results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega,
+                                               span))
             method = (f"Sturm sequence of |Wn|^2|B|^2 - |Wd|^2|A|^2 in x = (w/w0)^2, w0 = 2^{m} rad/s, "
-                      f"exact integer arithmetic, {len(plants)} plants")
+                      f"exact integer arithmetic, {n_plants} plants{note}")
         elif spec.type == _TRACKING:
             TL = _rational(spec.lower, f"{spec.label}.lower")
             TU = _rational(spec.upper, f"{spec.label}.upper")
             TLp, TUp = _exact_pair(TL.num, TL.den, m, "s"), _exact_pair(TU.num, TU.den, m, "s")
             band_txt = "on the band [min, max] of its design frequencies" if tracking_band else "on (0, inf)"
             if F is not None:
-                for i, (Np, Dp) in enumerate(plants):
-                    for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), F, TLp, TUp, None):
-                        results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span))
+                note = ""
+                if screen is not None:
+                    wparts = (_float_rows(TL.num, TL.den, m), _float_rows(TU.num, TU.den, m))
+                    results, note = screened(spec, wparts, lambda i, s=spec, lo=TLp, up=TUp: _tests_for(
+                        s, (Nc, Dc, *exact_plant(i), i), F, lo, up, None), span, lo_x, hi_x)
+                else:
+                    for i, (Np, Dp) in enumerate(plants):
+                        for t in _tests_for(spec, (Nc, Dc, Np, Dp, i), F, TLp, TUp, None):
+                            results.append(_decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega,
+                                                   span))
                 method = (f"TL <= |F T| <= TU {band_txt}: Sturm sequences of two polynomials in "
-                          f"x = (w/w0)^2, w0 = 2^{m} rad/s, exact integer arithmetic, {len(plants)} plants")
+                          f"x = (w/w0)^2, w0 = 2^{m} rad/s, exact integer arithmetic, {n_plants} plants{note}")
             else:
-                n_pairs = len(plants) * (len(plants) - 1)
+                n_pairs = n_plants * (n_plants - 1)
                 if n_pairs > max_spread_pairs:
                     verdicts.append(AxisVerdict(spec.label, spec.type, False, False, math.nan, math.nan,
                                                 math.nan, math.nan, -1, span,
@@ -906,7 +1375,8 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
                     continue
                 TLn, TLd = TLp
                 TUn, TUd = TUp
-                NB = [(_mul(Nc, Np), _add(_mul(Dc, Dp), _mul(Nc, Np))) for Np, Dp in plants]
+                NB = [(_mul(Nc, Np), _add(_mul(Dc, Dp), _mul(Nc, Np)))
+                      for Np, Dp in (exact_plant(i) for i in range(n_plants))]
                 for i, (Ni, Bi) in enumerate(NB):
                     for k, (Nk, Bk) in enumerate(NB):
                         if i == k:

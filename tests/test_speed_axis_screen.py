@@ -1,0 +1,197 @@
+"""The whole-axis certificate's error-bounded float screen (qft.certify.axis) against the exact Sturm path.
+
+The screen decides most (plant, spec) tests of a large family by a rigorous float lower bound of the
+test polynomial; every other test, and the tests of the lowest margins, still go through the exact
+integer sign test.  Here the verdicts of families at and near the edge (margins of +-1e-6 dB, a
+plant exactly on the bound) are compared with the exact path (``SCREEN_MIN_PLANTS`` raised so that
+nothing is screened), in both directions, and the screen's polynomial test with the exact one.
+"""
+
+import math
+from fractions import Fraction
+
+import numpy as np
+import pytest
+
+import qft.certify.axis as ax
+from qft.certify import certify_whole_axis, sign_on_interval
+from qft.spec import parse
+
+
+def _problem(plant, controller, specs, parameters, frequencies=(0.1, 1.0, 10.0), prefilter=None):
+    data = {"qft": 1, "name": "screen test", "plant": {"expression": plant, "parameters": parameters},
+            "frequencies": list(frequencies), "specs": specs, "controller": controller}
+    if prefilter:
+        data["prefilter"] = prefilter
+    return parse(data)
+
+
+def _both(problem, loop, **kw):
+    """``(screened, exact)`` verdicts: the default path, and every test by Sturm (no screen)."""
+    screened = certify_whole_axis(problem, loop, **kw)
+    old = ax.SCREEN_MIN_PLANTS
+    ax.SCREEN_MIN_PLANTS = 10 ** 9
+    try:
+        exact = certify_whole_axis(problem, loop, **kw)
+    finally:
+        ax.SCREEN_MIN_PLANTS = old
+    return screened, exact
+
+
+def _agree(screened, exact, margin_abs=1e-6):
+    for s, e in zip(screened, exact):
+        assert (s.passed, s.equality, s.certified) == (e.passed, e.equality, e.certified), (s, e)
+        assert s.worst_margin_db == pytest.approx(e.worst_margin_db, abs=margin_abs), (s, e)
+        if s.passed:
+            assert "float screen" in s.method
+        if not s.passed:
+            assert s.violations and s.worst_margin_db <= 0
+
+
+# a 9 x 9 family (81 plants, >= SCREEN_MIN_PLANTS) with a resonance that moves with the parameters
+PARAMS = {"k": {"nominal": 1.0, "range": [0.7, 1.4], "points": 9},
+          "z": {"nominal": 0.8, "range": [0.7, 1.2], "points": 9}}
+PLANT = "k*4/(s*(s^2 + 2*z*2*s + 4))"
+CONTROLLER = "0.9*(s/0.8 + 1)/(s/20 + 1)"
+
+
+def _stability_peak():
+    """The exact path's worst |T| margin at W = 1 (dB) on the family."""
+    problem = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": 1.0}], PARAMS)[0]
+    loop = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": 1.0}], PARAMS)[1].loop()
+    old = ax.SCREEN_MIN_PLANTS
+    ax.SCREEN_MIN_PLANTS = 10 ** 9
+    try:
+        (v,) = certify_whole_axis(problem, loop)
+    finally:
+        ax.SCREEN_MIN_PLANTS = old
+    return v
+
+
+def test_screen_runs_on_the_family_and_agrees():
+    problem, design = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": 2.5},
+                                                  {"type": "input_disturbance", "weight": 1.5},
+                                                  {"type": "output_disturbance", "weight": 3.0},
+                                                  {"type": "control_effort", "weight": 4.0}], PARAMS)
+    assert problem.plant.n_plants >= ax.SCREEN_MIN_PLANTS
+    s, e = _both(problem, design.loop())
+    _agree(s, e)
+    assert any("float screen" in v.method for v in s)
+
+
+@pytest.mark.parametrize("offset_db", [1e-6, -1e-6, 1e-3, -1e-3])
+def test_margin_a_hair_either_side_of_the_bound(offset_db):
+    """The weight set to the family's peak |T| times 10^(offset/20): PASS at +1e-6 dB, FAIL at -1e-6 dB, as exact."""
+    v = _stability_peak()
+    peak = v.worst_value
+    W = peak * 10 ** (offset_db / 20)
+    problem, design = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": repr(W)}], PARAMS)
+    s, e = _both(problem, design.loop())
+    _agree(s, e, margin_abs=1e-7)
+    assert s[0].passed == (offset_db > 0)
+    assert s[0].worst_plant == e[0].worst_plant == v.worst_plant
+
+
+def test_a_plant_exactly_on_the_bound_at_dc():
+    """|T(0)| = 1 = W for every plant (an integrator): equality at DC, which the screen can never prove."""
+    problem, design = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": 1.0}],
+                               {"k": {"nominal": 0.07, "range": [0.05, 0.1], "points": 9},
+                                "z": {"nominal": 2.5, "range": [2.0, 3.0], "points": 9}})
+    s, e = _both(problem, design.loop())
+    _agree(s, e)
+    assert s[0].passed and s[0].equality and s[0].worst_omega == 0.0
+    assert f"0 of {problem.plant.n_plants} tests proven" in s[0].method
+
+
+def test_tracking_with_a_prefilter_near_its_corridor():
+    """TL <= |F T| <= TU on the band (passes) and on (0, inf) (the corridor closes at DC; |F T| falls
+    below TL at the tail: fails)."""
+    spec = {"type": "tracking", "lower": "1/(s/0.1 + 1)^2", "upper": "1.5/(s/6 + 1)"}
+    problem, design = _problem(PLANT, CONTROLLER, [spec], PARAMS, prefilter="1/(s/3 + 1)")
+    verdicts = []
+    for band in (True, False):
+        s, e = _both(problem, design.loop(), tracking_band=band)
+        _agree(s, e)
+        verdicts.append(s[0])
+    assert verdicts[0].passed and "float screen" in verdicts[0].method
+    assert not verdicts[1].passed and verdicts[1].violations[-1][1] == math.inf
+
+
+def test_failing_family_is_refuted_and_reported_like_the_exact_path():
+    """Most plants fail (a weight below the peak): the screen refutes them; the verdict and worst point match."""
+    v = _stability_peak()
+    W = v.worst_value * 0.8
+    problem, design = _problem(PLANT, CONTROLLER, [{"type": "stability", "weight": repr(W)}], PARAMS)
+    s, e = _both(problem, design.loop())
+    _agree(s, e)
+    assert not s[0].passed and s[0].worst_plant == e[0].worst_plant
+    flat = [x for iv in s[0].violations for x in iv]
+    assert flat == pytest.approx([x for iv in e[0].violations for x in iv], rel=1e-9)
+
+
+def _fpoly(coeffs):
+    return ax._FPoly.exact(np.array([coeffs], dtype=float))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_positive_on_never_contradicts_the_exact_sign_test(seed):
+    """Random integer polynomials with roots placed near (and inside) the span: a proof agrees with Sturm.
+
+    Built as c + prod (x - r_i)^2 (1 +- ...) so many sit within 1e-9 (relative) of touching zero.
+    """
+    rng = np.random.default_rng(seed)
+    n_proven = n_refuted = 0
+    for _ in range(60):
+        deg = int(rng.integers(2, 7))
+        roots = [Fraction(int(rng.integers(1, 2 ** 20)), 2 ** int(rng.integers(10, 30))) for _ in range(deg // 2)]
+        p = [1]
+        for r in roots:
+            p = ax._mul(p, [r.denominator ** 2 * 0 + r.numerator ** 2, -2 * r.numerator * r.denominator,
+                            r.denominator ** 2])            # (den x - num)^2, lowest first
+        if deg % 2:
+            p = ax._mul(p, [int(rng.integers(1, 2 ** 10)), int(rng.integers(1, 2 ** 10))])
+        big = max(abs(c) for c in p)
+        shift = int(rng.choice([-1, 1])) * int(rng.integers(0, 3)) * (big >> int(rng.integers(2, 52)))
+        p = ax._add(p, [shift])
+        if max(abs(c) for c in p).bit_length() > 52:      # keep the coefficients exact in binary64
+            continue
+        lo = Fraction(0) if rng.random() < 0.5 else Fraction(int(rng.integers(1, 100)), 2 ** 20)
+        hi = None if rng.random() < 0.5 else Fraction(int(rng.integers(1, 2 ** 20)), 2 ** 10)
+        exact = sign_on_interval(p, lo, hi)
+        proven, refuted = ax._positive_on(_fpoly(p), float(lo), math.inf if hi is None else float(hi))
+        if proven[0]:
+            n_proven += 1
+            assert exact.nonnegative and not exact.touching, (p, lo, hi)
+        if refuted[0]:
+            n_refuted += 1
+            assert not exact.nonnegative, (p, lo, hi)
+    assert n_proven > 0 and n_refuted > 0
+
+
+def test_positive_on_hand_cases():
+    # (x - 1)^2 + 2^-10: positive; + 2^-40: positive, but too close to touching for the screen (left to
+    # Sturm); (x - 1)^2: touching (never proven); (x - 1)^2 - 2^-30: negative near x = 1
+    proven, refuted = ax._positive_on(_fpoly([1 + 2 ** -10, -2, 1]), 0.0, math.inf)
+    assert proven[0] and not refuted[0]
+    proven, refuted = ax._positive_on(_fpoly([1 + 2 ** -40, -2, 1]), 0.0, math.inf)
+    assert not proven[0] and not refuted[0]
+    proven, refuted = ax._positive_on(_fpoly([1, -2, 1]), 0.0, math.inf)
+    assert not proven[0] and not refuted[0]
+    proven, refuted = ax._positive_on(_fpoly([1 - 2 ** -30, -2, 1]), 0.0, math.inf)     # negative at x = 1
+    assert not proven[0] and refuted[0]
+    # negative only outside the span [2, 3]: proven on it; x - 1 on [0, 0.5] refuted, on [1, 2] not proven
+    assert ax._positive_on(_fpoly([1 - 2 ** -30, -2, 1]), 2.0, 3.0)[0][0]
+    assert ax._positive_on(_fpoly([-1, 1]), 0.0, 0.5)[1][0]
+    assert not ax._positive_on(_fpoly([-1, 1]), 1.0, 2.0)[0][0]
+
+
+def test_float_error_bound_covers_the_exact_product():
+    """The running error bound of a product chain against the exact integer product."""
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        polys = [rng.integers(-2 ** 26, 2 ** 26, size=int(rng.integers(1, 6))) for _ in range(4)]
+        f = ax._prod_f([ax._FPoly.exact(p.astype(float)) for p in polys]).abs2_jw()
+        exact = ax._abs2_jw(ax._prod([[int(c) for c in p] for p in polys]))
+        err = f.error()[0]
+        for k, c in enumerate(exact):
+            assert abs(Fraction(float(f.v[0, k])) - c) <= Fraction(float(err[k])), k
