@@ -12,8 +12,9 @@ proof of infeasibility hold for the checker's verdict in that posing
 
 ``--oracle`` instead checks, for every problem, that QFTbx's own controller
 (``qftbx_results.yaml``: it passes qft's design-frequency check on all 27) is
-never excluded by the prover in the design-frequency posing: the box around
-its parameters must survive (a soundness test of the exclusion, not timed).
+never excluded by the prover in the design-frequency posing (the point, and a
+box 1e-6 around it), and, where it passes qft's full check, never in the
+dense posing either (a soundness test of the exclusion, not timed).
 
 Run::
 
@@ -36,7 +37,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 sys.path.insert(0, str(HERE.parent))
 
-from bench_literature import problems  # noqa: E402
+from bench_literature import controller_text, problems  # noqa: E402
 
 import qft  # noqa: E402
 
@@ -95,10 +96,14 @@ def run(names, budget, posing, seed):
 def oracle(names):
     """QFTbx's controllers are never excluded at the design frequencies (the prover's soundness)."""
     from qft.certify.structure import box_excluded
+    from qft.check import check_design
+    from qft.expr import Expression
+    from qft.loop import ContinuousLoop
 
     bad = 0
-    print("| problem | QFTbx k | excluded (design frequencies)? | excluded with a 1e-6 box? |")
-    print("|---|---|---|---|")
+    print("| problem | QFTbx k | excluded (design frequencies)? | excluded with a 1e-6 box? | full check | "
+          "excluded (dense)? |")
+    print("|---|---|---|---|---|---|")
     for p in problems():
         if names and p.name not in names:
             continue
@@ -107,9 +112,13 @@ def oracle(names):
         values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
         ex = box_excluded(problem, design, values, gain, "design-frequencies", rel=0.0)
         ex6 = box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6)
-        bad += ex or ex6
+        # where QFTbx's design passes the full check, the dense posing must keep it too
+        passed = check_design(problem, ContinuousLoop(Expression.parse(controller_text(p.qftbx_controller)))).passed
+        exd = box_excluded(problem, design, values, gain, "dense") if passed else None
+        bad += ex or ex6 or bool(exd)
+        dense = "-" if exd is None else ("EXCLUDED: UNSOUND" if exd else "no")
         print(f"| {p.name} | {p.qftbx_gain:.6g} | {'EXCLUDED: UNSOUND' if ex else 'no'} | "
-              f"{'EXCLUDED: UNSOUND' if ex6 else 'no'} |", flush=True)
+              f"{'EXCLUDED: UNSOUND' if ex6 else 'no'} | {'PASS' if passed else 'FAIL'} | {dense} |", flush=True)
     print("sound on every problem" if not bad else f"UNSOUND on {bad} problem(s)")
     return 1 if bad else 0
 
