@@ -195,3 +195,19 @@ def test_float_error_bound_covers_the_exact_product():
         err = f.error()[0]
         for k, c in enumerate(exact):
             assert abs(Fraction(float(f.v[0, k])) - c) <= Fraction(float(err[k])), k
+
+
+def test_flexible_mode_family_agrees_and_is_screened():
+    """A lightly damped mode at a high frequency (large terms of opposite signs): the centered bound proves it."""
+    import os
+
+    from conftest import SPECS
+
+    import qft
+
+    problem, design = qft.load(os.path.join(SPECS, "flexible_mode.yaml"))
+    assert problem.plant.n_plants >= ax.SCREEN_MIN_PLANTS
+    s, e = _both(problem, design.loop())
+    _agree(s, e)
+    n_proven = int(s[0].method.split("; ")[-1].split(" of ")[0])
+    assert n_proven + ax.SCREEN_WORST >= problem.plant.n_plants

@@ -888,12 +888,51 @@ def _powers(t: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
     return np.where(tiny, 0.0, P), np.where(tiny, 2.0 ** -999, P)
 
 
-def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14,
-                 max_pieces: int = 192) -> tuple[np.ndarray, np.ndarray]:
+def _taylor_shift(p: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """Coefficients (lowest first) of ``p(c + delta)`` in ``delta``, row-wise, by repeated synthetic division."""
+    a = p.copy()
+    d = a.shape[1] - 1
+    for i in range(d):
+        for k in range(d - 1, i - 1, -1):
+            a[:, k] += c * a[:, k + 1]
+    return a
+
+
+def _centered_lower(v: np.ndarray, E: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """A rigorous lower bound of the exact polynomial on each piece ``[ta, tb]`` from its Taylor form.
+
+    Proof sketch.  With ``c`` the (rounded) middle and ``h >= max(c - ta, tb - c)``,
+    ``q*(c + delta) = sum_j T*_j delta^j`` for ``|delta| <= h``, so
+    ``q* >= T*_0 - sum_{j>=1} |T*_j| h^j``.  The shift of the float coefficients ``v`` computes
+    ``T_j`` with each monomial ``v_k c^(k-j)`` through at most ``2 d`` roundings, so
+    ``|T~_j - T*_j| <= gamma_{2d} T_j(|v|) + T_j(E)`` (``T_j(.)`` the shift of those nonnegative
+    coefficients, computed in float from below by at most a factor ``1 - gamma_{2d}``).  The final
+    sum's rounding is bounded as in :func:`_positive_on`.  Unlike the monotone split it converges
+    where large terms of opposite signs cancel (a lightly damped mode at a high frequency).
+    """
+    d = v.shape[1] - 1
+    g = 2 * d * _U / (1 - 2 * d * _U)
+    rho = 3 * (d + 2) * _U / (1 - 3 * (d + 2) * _U)
+    with np.errstate(over="ignore", invalid="ignore", under="ignore"):
+        c = 0.5 * ta + 0.5 * tb
+        h = np.nextafter(np.maximum(c - ta, tb - c), np.inf)
+        T = _taylor_shift(v, c)
+        S = _taylor_shift(g * np.abs(v) + E, c) * ((1.0 + 1e-9) / (1.0 - g))
+        hp = _powers(np.minimum(h, 1.0), d)[1] if d else np.ones((v.shape[0], 1))
+        hp = np.where(h[:, None] <= 1.0, hp, np.inf)
+        rest = ((np.abs(T[:, 1:]) + S[:, 1:]) * hp[:, 1:]).sum(axis=1)
+        tot = np.abs(T[:, 0]) + S[:, 0] + rest
+        lb = T[:, 0] - S[:, 0] - rest - rho * tot - 2.0 ** -1070 * (d + 2) * (1.0 + tot)
+    return np.where(np.isfinite(lb), lb, -np.inf)
+
+
+def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_pieces: int = 192,
+                 stop_on_refuted: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Rows of ``q`` (polynomials in ``x``) proven ``> 0`` on ``[x_lo, x_hi]``, and rows proven negative inside.
 
     ``x_hi`` may be inf.  Returns ``(proven, refuted)`` boolean arrays over the rows; a row may be
-    neither (then only the exact test decides it).
+    neither (then only the exact test decides it).  ``stop_on_refuted``: stop refining once a row is
+    refuted (the caller's spec fails whatever the others give; they stay unproven).
 
     Proof sketch.  Let ``q*`` be the exact polynomial; ``|q*_k - v_k| <= E_k`` (:meth:`_FPoly.error`).
     ``[x_lo, x_hi]`` is covered by pieces of ``[0, 1]`` in ``t = x`` (up to ``x = 1``) and in
@@ -977,7 +1016,7 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14,
     keep = ~refuted[r]
     r, sd, a, b = r[keep], sd[keep], a[keep], b[keep]
     for _ in range(rounds):
-        if r.size == 0:
+        if r.size == 0 or (stop_on_refuted and refuted.any()):
             break
         # too many pieces for one row: give it to the exact test
         counts = np.bincount(r, minlength=n)
@@ -999,6 +1038,7 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14,
             with np.errstate(over="ignore", invalid="ignore", under="ignore"):
                 lb = (vp * pa_lo).sum(axis=1) - (vm * pb_up).sum(axis=1) - (1.0 + 1e-9) * (sk * pb_up).sum(axis=1) \
                     - tau_row[r[sl]]
+                lb = np.fmax(lb, _centered_lower(V[sd[sl], r[sl]], Eb[sd[sl], r[sl]], a[sl], b[sl]))
                 ub = (vp * pa_up).sum(axis=1) - (vm * pa_lo).sum(axis=1) + (1.0 + 1e-9) * (sk * pa_up).sum(axis=1) \
                     + tau_row[r[sl]]
             bad[sl] = ~(lb > 0)
@@ -1131,11 +1171,11 @@ def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_gr
 
     Why a PASS stays exact: the spec passes iff every test's polynomial is ``>= 0`` on the span;
     a test proven by :func:`_positive_on` has it ``> 0`` there, every other test went through
-    :func:`sign_on_interval`.  Returns ``(results, n_screened)``.
+    :func:`sign_on_interval`.  Returns ``(results, n_screened, n_refuted)``.
     """
     proven, refuted, rank = [], [], []
     for q, a, b, upper in kinds:
-        p, r = _positive_on(q, x_lo, x_hi)
+        p, r = _positive_on(q, x_lo, x_hi, stop_on_refuted=True)
         proven.append(p)
         refuted.append(r)
         rank.append(_rank_margins(a, b, upper, x_grid, x_seeds))
@@ -1164,7 +1204,7 @@ def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_gr
             if not results[-1]["passed"]:
                 break
     screened = int(np.count_nonzero(P.ravel())) - sum(1 for t in chosen if P.ravel()[t])
-    return results, screened
+    return results, screened, int(np.count_nonzero(R))
 
 
 # --------------------------------------------------------------------------
@@ -1314,9 +1354,11 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
             return _decide(t, _Evaluator(t, point, freq_of), _abs2_jw, lo_x, hi_x, to_omega, span)
 
         kinds = _screen_tests(spec, screen, wparts)
-        results, n_screened = _screened_results(kinds, tests_of, decide, x_lo, x_hi, x_grid, x_seeds)
+        results, n_screened, n_refuted = _screened_results(kinds, tests_of, decide, x_lo, x_hi, x_grid, x_seeds)
         note = (f"; {n_screened} of {len(kinds) * n_plants} tests proven by the error-bounded float screen, "
                 f"{len(results)} by Sturm")
+        if n_refuted:
+            note += f" ({n_refuted} shown negative by the screen)"
         return results, note
 
     def x_of(omega):
