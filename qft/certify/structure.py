@@ -39,7 +39,8 @@ unstable.  The boxes partition the structure's box, so when every box is
 discarded and no design was found, no controller of the structure with the
 gain in its range passes: the only claim of infeasibility qft makes.  The
 enclosures are widened outward (1e-12 relative on log-magnitudes and phases,
-the checker's tolerance twice over on every limit, 1e-9 on the gain range).
+the checker's tolerance twice over on every limit, 1e-6 in log10 on a
+high-frequency gain range).
 
 Boxes are processed best-first (least lower bound); the loop stops when the
 least open lower bound reaches the incumbent (the cheapest design the global
@@ -356,18 +357,26 @@ class _Constraints:
                     coeffs = SPEC_TABLE[spec.type].coefficients
                     assert coeffs is not None
                     A, B, C, D = (np.broadcast_to(np.asarray(x, dtype=complex), r.shape) for x in coeffs(p, p0, r))
+                # a and c raised by a bound of their rounding (a difference of two products: 1e-14 of their
+                # magnitudes is ~45 units of the last place), and b = 2 |z| cos by twice |z|'s (ez, in
+                # gain_pieces): raising a, b, c only allows more
                 a = w ** 2 * np.abs(D) ** 2 - np.abs(B) ** 2
                 z = w ** 2 * np.conj(C) * D - np.conj(A) * B
                 c = w ** 2 * np.abs(C) ** 2 - np.abs(A) ** 2
-                blocks.append((np.full(a.size, idx[j]), a, z, c))
+                a = a + 1e-14 * (w ** 2 * np.abs(D) ** 2 + np.abs(B) ** 2)
+                c = c + 1e-14 * (w ** 2 * np.abs(C) ** 2 + np.abs(A) ** 2)
+                ez = 1e-14 * (w ** 2 * np.abs(C) * np.abs(D) + np.abs(A) * np.abs(B))
+                blocks.append((np.full(a.size, idx[j]), a, z, c, ez))
         if blocks:
             self.row_omega = np.concatenate([b[0] for b in blocks])
             self.a = np.concatenate([b[1] for b in blocks])
             self.z = np.concatenate([b[2] for b in blocks])
             self.c = np.concatenate([b[3] for b in blocks])
+            self.ez = np.concatenate([b[4] for b in blocks])
         else:
             self.row_omega, self.a, self.z, self.c = (np.zeros(0, dtype=int), np.zeros(0), np.zeros(0, dtype=complex),
                                                       np.zeros(0))
+            self.ez = np.zeros(0)
         self.abs_z = np.abs(self.z)
         self.arg_z = np.angle(self.z)
         self.logmag_p0 = np.log(np.abs(self.P0))
@@ -392,7 +401,7 @@ class _Constraints:
             has_peak = ~np.isfinite(width) | (width >= 2 * np.pi) | (2 * np.pi * kk <= t1)
             cmax = np.where(has_peak, 1.0, np.maximum(np.cos(t0), np.cos(t1)))
         b = 2 * self.abs_z * cmax
-        b = b + 1e-12 * (np.abs(b) + np.abs(self.a) + np.abs(self.c))     # rounding: only less forbidden
+        b = b + 2 * self.ez + 1e-12 * (np.abs(b) + np.abs(self.a) + np.abs(self.c))   # rounding: only less forbidden
         a, c = self.a, self.c
         c = c + 1e-12 * (np.abs(self.a) + np.abs(c) + 2 * self.abs_z)
         lo_l, hi_l = [], []                                # forbidden l-intervals (log l), per row
@@ -732,8 +741,8 @@ class _Bounder:
         # the gains the box may use: the gain box, and a range on the high-frequency gain divided by the
         # unit shape's over the box (a superset of every point's own range: sound)
         k_lo, k_hi = (self.k_lo, self.k_hi) if k_box is None else k_box
-        if hf_range is not None:          # 1e-9 outward (log10): the affine form of log10 |hf| is rounded
-            k_lo, k_hi = max(k_lo, hf_range[0] - u_hi - 1e-9), min(k_hi, hf_range[1] - u_lo + 1e-9)
+        if hf_range is not None:          # 1e-6 outward (log10): the affine form's own check tolerance
+            k_lo, k_hi = max(k_lo, hf_range[0] - u_hi - 1e-6), min(k_hi, hf_range[1] - u_lo + 1e-6)
         if k_hi < k_lo:
             return math.inf
         cons = self.cons
