@@ -81,6 +81,12 @@ class Vehicle6DOF:
         tiled: list[Any] = [np.tile(a, (times,) + (1,) * (a.ndim - 1)) for a in arrays]
         return Vehicle6DOF(tiled[0], tiled[1], tiled[2], tiled[3], tiled[4], tiled[5], self.omega_max)
 
+    def select(self, index) -> Vehicle6DOF:
+        """The cases ``index`` (an int keeps one case as a family of one; a slice or index array several)."""
+        idx = np.atleast_1d(np.arange(self.n)[index])
+        return Vehicle6DOF(self.m[idx], self.l[idx], self.kT[idx], self.kQ[idx], self.I[idx], self.km[idx],
+                           self.omega_max)
+
     def mixer(self) -> np.ndarray:
         """``(n, 4, 4)``: ``[U1, U2, U3, U4] = M @ Omega^2`` (eq. 9, yaw row as eq. 2b).
 
