@@ -404,10 +404,14 @@ def _has_delay(problem, loop) -> bool:
     exprs += [e for s in problem.specs for e in (s.weight, s.lower, s.upper) if e is not None]
     if any(e.rational().delay > 0 for e in exprs):
         return True
-    return any(problem.plant.rational(i).delay > 0 for i in range(problem.plant.n_plants))
+    return _has_delay_plants(problem)
 
 
 def _has_delay_plants(problem) -> bool:
+    br = problem.plant.batch_rational() if hasattr(problem.plant, "batch_rational") else None
+    if br is not None:
+        # every plant's dead time at once (the same as plant.rational(i).delay: 9 s at 10^4 plants one by one)
+        return bool(np.any(br.delay > 0))
     return any(problem.plant.rational(i).delay > 0 for i in range(problem.plant.n_plants))
 
 
