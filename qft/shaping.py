@@ -217,8 +217,23 @@ class _Problem:
         return np.unique(np.r_[faces, hull])
 
     def unstable_count(self, num, den):
-        """How many model plants ``den Dp + num Np`` leaves with a root in the closed right half-plane."""
-        return sum(0 if self._stable_rows(num, den, slice(i, i + 1)) else 1 for i in range(self.Np.shape[0]))
+        """How many model plants ``den Dp + num Np`` leaves with a root in the closed right half-plane
+        (a degree drop counts as unstable), in one batched eigenvalue computation."""
+        n = self.Np.shape[0]
+        if n == 0:
+            return 0
+        polys = self._closed_loop_polys(num, den)
+        drop = polys[:, 0] == 0
+        deg = polys.shape[1] - 1
+        if deg == 0:
+            return int(drop.sum())
+        ok = ~drop
+        mats = np.zeros((int(ok.sum()), deg, deg))
+        mats[:, 0, :] = -polys[ok, 1:] / polys[ok, :1]
+        mats[:, 1:, :-1] = np.eye(deg - 1)
+        ev = np.linalg.eigvals(mats)
+        bad = np.any(ev.real >= -1e-9 * np.maximum(1.0, np.abs(ev)), axis=1)
+        return int(drop.sum() + bad.sum())
 
     def _stable_rows(self, num, den, rows):
         save = self.Np, self.Dp
@@ -258,6 +273,55 @@ class _Problem:
                 return False
         return True
 
+    def instability(self, num, den, n_rows=16):
+        """A graded instability of the loop of ``num/den``: ``max Re(p)/|p|`` over the closed-loop poles ``p`` of
+        the nominal and ``n_rows - 1`` spread model plants, clipped below at 0 (0: that sample is stable; 1: a
+        real pole in the right half-plane).  A guide for the search, not a verdict."""
+        n = self.Np.shape[0]
+        if n == 0:
+            return 0.0
+        rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, n_rows)).astype(int)])
+        ev = self._closed_loop_poles(num, den, rows)
+        if ev is None:
+            return 1.0
+        if ev.size == 0:
+            return 0.0
+        with np.errstate(all="ignore"):
+            r = ev.real / np.maximum(np.abs(ev), 1e-300)
+        return float(np.clip(np.nanmax(r), 0.0, 1.0))
+
+    def _closed_loop_poles(self, num, den, rows):
+        """The roots of ``den Dp + num Np`` for the model plants ``rows``; None on a degree drop."""
+        save = self.Np, self.Dp
+        try:
+            self.Np, self.Dp = self.Np[rows], self.Dp[rows]
+            polys = self._closed_loop_polys(num, den)
+        finally:
+            self.Np, self.Dp = save
+        if np.any(polys[:, 0] == 0):
+            return None
+        deg = polys.shape[1] - 1
+        if deg == 0:
+            return np.zeros(0)
+        mats = np.zeros((polys.shape[0], deg, deg))
+        mats[:, 0, :] = -polys[:, 1:] / polys[:, :1]
+        mats[:, 1:, :-1] = np.eye(deg - 1)
+        return np.linalg.eigvals(mats).ravel()
+
+    def _closed_loop_polys(self, num, den):
+        num, den = np.atleast_1d(num), np.atleast_1d(den)
+        lc = max(num.size, den.size)
+        num, den = np.r_[np.zeros(lc - num.size), num], np.r_[np.zeros(lc - den.size), den]
+        L = self.Np.shape[1]
+        M = np.zeros((lc + L - 1, L))
+        Mn = np.zeros((lc + L - 1, L))
+        for j in range(L):
+            M[j:j + lc, j] = den
+            Mn[j:j + lc, j] = num
+        polys = self.Dp @ M.T + self.Np @ Mn.T
+        lead = np.argmax(np.abs(polys).max(axis=0) > 0)
+        return polys[:, lead:]
+
     def _stable_models(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every model plant?"""
         num, den = np.atleast_1d(num), np.atleast_1d(den)
@@ -288,7 +352,8 @@ class _Problem:
 def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float = 0.0, dense: bool = True,
                      realization: Realization | None = None, _pre: _Problem | None = None,
                      coverage: list[float] | None = None,
-                     gain_range: tuple[float, float] | None = None) -> list[tuple[float, float]]:
+                     gain_range: tuple[float, float] | None = None,
+                     depth: list[float] | None = None) -> list[tuple[float, float]]:
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
@@ -319,6 +384,11 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     gain_range : (float, float), optional
         The allowed gains ``[lo, hi]`` (a ``gain: {auto: [lo, hi]}``): the
         pieces are intersected with it (after the margin shrink).
+    depth : list of float, optional
+        When given, :func:`_forbidden_depth_db` of the forbidden intervals
+        (widened by the margin, with the gain range's outside) is appended:
+        0 when some gain is admissible, else how deep in dB (of the gain) the
+        least-forbidden gain sits inside the interval that forbids it most.
 
     Returns
     -------
@@ -367,7 +437,59 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     if gain_range is not None:
         starts, ends = np.maximum(starts, gain_range[0]), np.minimum(ends, gain_range[1])
     keep = (ends > starts) & (ends > 0)
+    if depth is not None:
+        if keep.any():
+            depth.append(0.0)
+        else:
+            flo, fhi = np.concatenate(los) / f, np.concatenate(his) * f
+            if gain_range is not None:
+                flo, fhi = np.r_[flo, 0.0, gain_range[1]], np.r_[fhi, gain_range[0], np.inf]
+            depth.append(_forbidden_depth_db(flo, fhi))
     return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
+
+
+def _forbidden_depth_db(lo, hi, n_grid=256):
+    """``min over k > 0`` of ``max_i`` the depth of ``k`` inside the forbidden interval ``(lo_i, hi_i)``, in dB.
+
+    The depth of ``k`` in ``(lo, hi)`` is ``min(log(k/lo), log(hi/k))`` (0 outside it; an end at 0 or inf
+    is infinitely far).  0 when some gain lies outside every interval; ``inf`` when one interval is all of
+    ``(0, inf)`` (some plant allows no gain: no graded answer here).  Exact for the intervals given (every
+    plant and frequency of the posing, unlike the sampled :func:`infeasibility_db`): the least worst
+    depth over a log grid of the intervals' span, refined by golden-section search around the best point
+    (the envelope is piecewise linear in ``log k``).
+    """
+    keep = hi > lo
+    lo, hi = lo[keep], hi[keep]
+    if lo.size == 0:
+        return 0.0
+    if np.any((lo <= 0) & ~np.isfinite(hi)):
+        return math.inf
+    with np.errstate(divide="ignore"):
+        llo, lhi = np.log(lo), np.log(hi)
+    ends = np.r_[llo[np.isfinite(llo)], lhi[np.isfinite(lhi)]]
+    a, b = float(ends.min()), float(ends.max())
+
+    def env(x):
+        x = np.atleast_1d(x)[:, None]
+        d = np.minimum(x - llo[None, :], lhi[None, :] - x)
+        return np.maximum(d, 0.0).max(axis=1)
+
+    xs = np.linspace(a, b, n_grid) if b > a else np.array([a])
+    v = env(xs)
+    i = int(np.argmin(v))
+    best = float(v[i])
+    if best > 0 and xs.size > 2:
+        u, w = xs[max(i - 1, 0)], xs[min(i + 1, xs.size - 1)]
+        g = (math.sqrt(5) - 1) / 2
+        for _ in range(30):
+            c, e = w - g * (w - u), u + g * (w - u)
+            vc, ve = env(np.array([c, e]))
+            best = min(best, float(vc), float(ve))
+            if vc < ve:
+                w = e
+            else:
+                u = c
+    return 20 / math.log(10) * best
 
 
 def _shape_gain_range(pre, shape_expr):
@@ -502,8 +624,8 @@ def _realized_rational(pre, shape_expr):
     return hit[1]
 
 
-def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None, pieces_out=None):
-    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage)
+def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None, pieces_out=None, depth=None):
+    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage, depth=depth)
     if pieces_out is not None:
         pieces_out.extend(pieces)
     real = _realized_rational(pre, shape_expr)
@@ -695,7 +817,8 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     ``wc/sqrt(a)``, poles at ``wc sqrt(a)``), a lag (poles a further factor
     ``a`` below the zeros), and PID/PIDD^2 terms from the crossover
     (``ki = kp wc/5``, ``kd = kp/wc``); several zeros or poles are spread
-    by factors of 3 around their place; dampings at 0.7 (a notch's zero
+    by factors of 3 around their place, and also placed together (optima of
+    two-pole structures often have nearly coincident poles); dampings at 0.7 (a notch's zero
     damping 0.1); every value is clipped to its range.
     """
     free = structure.free
@@ -715,15 +838,17 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     out = []
     for wc in cands:
         for a in ratios:
-            for variant in ("lead", "lag"):
+            for variant, spread in (("lead", 3.0), ("lag", 3.0), ("lead", 1.0), ("lag", 1.0)):
+                if spread == 1.0 and nz < 2 and npl < 2:
+                    continue                   # coincident corners: only with several zeros or poles
                 x, iz, ip = [], 0, 0
                 for kd in kinds:
                     if kd == "zero":
-                        v = wc / math.sqrt(a) * 3.0 ** (-(iz - (nz - 1) / 2))
+                        v = wc / math.sqrt(a) * spread ** (-(iz - (nz - 1) / 2))
                         iz += 1
                     elif kd == "pole":
                         base = wc * math.sqrt(a) if variant == "lead" else wc / (a * math.sqrt(a))
-                        v = base * 3.0 ** (ip - (npl - 1) / 2)
+                        v = base * spread ** (ip - (npl - 1) / 2)
                         ip += 1
                     elif kd == "zeta_zero":
                         v = 0.1
@@ -747,14 +872,17 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     return list(uniq.values())
 
 
-def _check_time_estimate(problem, structure, design, points, sizes=(16, 64)):
+def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap_s=math.inf):
     """Seconds one full check of a loop of this structure should take.
 
     A warm-up check of two plants (it pays the one-off imports and caches, which
-    must not be scaled), then timed checks of two evenly spread samples of
-    ``sizes`` plants; the cost is extrapolated affinely in the plant count (the
-    checker has per-frequency costs that do not grow with the family), never
-    below the larger sample's time.
+    must not be scaled), then a timed check of the whole family when it has at
+    most ``sizes[1]`` plants, else of two evenly spread samples of ``sizes``
+    plants, extrapolated affinely in the plant count (the checker has
+    per-frequency costs that do not grow with the family), never below the
+    larger sample's time.  Each check is abandoned after ``cap_s``
+    (:func:`_check_before`; a sample's whole-axis step can be far slower than the
+    family's): the estimate is then that cap scaled by the plant count.
     """
     from dataclasses import replace
 
@@ -769,16 +897,20 @@ def _check_time_estimate(problem, structure, design, points, sizes=(16, 64)):
             rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, m)).astype(int)])
             sub = replace(problem, plant=problem.plant.select(rows)) if rows.size < n else problem
             t = time.perf_counter()
-            check_design(sub, loop, points)
-            return time.perf_counter() - t, rows.size
+            done = _check_before(sub, loop, points, t + cap_s)
+            elapsed = time.perf_counter() - t
+            return (elapsed if done is not None else math.inf), rows.size
 
-        timed(2)
+        t_w, n_w = timed(2)
+        if not math.isfinite(t_w):
+            return cap_s * n / n_w
+        if n <= sizes[1]:
+            t_n, _ = timed(n)
+            return t_n if math.isfinite(t_n) else cap_s
         (t_a, n_a) = timed(sizes[0])
-        if n_a >= n:
-            return t_a
         (t_b, n_b) = timed(sizes[1])
-        if n_b >= n:
-            return t_b
+        if not math.isfinite(t_a) or not math.isfinite(t_b):
+            return cap_s * n / (n_b if math.isfinite(t_a) else n_a)
         slope = max(0.0, (t_b - t_a) / max(1, n_b - n_a), 0.25 * t_b / n_b)
         return max(t_b, t_b + slope * (n - n_b))
     except (QFTError, ValueError, ArithmeticError):
@@ -979,6 +1111,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     >>> d.gain, d.to_yaml(), d.report.passed
     (1.0, [{'gain': 1.0}], True)
     """
+    t0 = time.perf_counter()            # the budget counts everything from here, scipy's import included
     from scipy.optimize import differential_evolution, minimize
 
     structure = structure or design.controller_structure
@@ -987,7 +1120,6 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
     posing_name, dense, dense_tracking, dense_types = _posing_of(posing, dense, dense_tracking)
     free = structure.free
-    t0 = time.perf_counter()
     if tracking_share is None:
         designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
                                                                 and not design.prefilter_structure.is_fixed))
@@ -1031,11 +1163,11 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
     # the explanation's check when nothing passes); later candidates are verified only while a check
     # as long as the first one still fits
-    check_s = _check_time_estimate(problem, structure, design, points)
+    check_s = _check_time_estimate(problem, structure, design, points, cap_s=0.08 * time_budget_s)
     # the first candidate's check (one full check; a screen without the whole-axis step in the
     # design-frequencies posing), with slack for the estimate's error; the verification is abandoned at
     # the hard deadline (the budget plus most of the allowed overrun, max(2 %, 0.5 s))
-    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (1.4 if dense else 1.0) * check_s + 0.2))
+    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (1.4 if dense else 1.0) * check_s + 0.3))
     search_end = t0 + time_budget_s - reserve_s
     hard_deadline = t0 + time_budget_s + 0.8 * max(0.02 * time_budget_s, 0.5)
 
@@ -1063,18 +1195,30 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         shape = shape_of(x)
         m = margin_db if p is pre else 0.0
         pieces: list = []
-        k = _solve_gain(p, problem, shape, m, pieces_out=pieces)
+        depth: list = []
+        k = _solve_gain(p, problem, shape, m, pieces_out=pieces, depth=depth)
         if k is None:
             if pieces:
                 k = _stabilizing_pieces(p, _realized_rational(p, shape), pieces, m)
         if k is not None:
             val = math.log10(hf_of(shape, k))
+        elif depth and 0 < depth[0] < math.inf:
+            # no admissible gain: how deep the least-forbidden gain is in its worst forbidden interval (dB,
+            # every plant and frequency of the posing)
+            val = 1e3 + depth[0]
         else:
             v, kv, _ = infeasibility_db(p, shape)
-            # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
-            # meeting the bounds (a near-feasible stable ridge is a better place to refine from than a shape
-            # whose admissible gains all destabilize the loop)
-            val = 1e3 + (v if v > 0 else 0.5)
+            if v > 0:
+                val = 1e3 + v
+            else:
+                # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
+                # meeting the bounds, graded by how unstable the least unstable admissible gain leaves a
+                # sample of the plants (so that the search can move towards the stabilizing shapes)
+                real = _realized_rational(p, shape)
+                gains = [a * 10 ** (m / 20) for a, _ in pieces[:3] if a > 0] + \
+                    [math.sqrt(a * b) for a, b in pieces[:3] if a > 0 and math.isfinite(b)] + ([kv] if kv > 0 else [])
+                worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
+                val = 1e3 + 0.5 + 0.5 * worst
             if p is pre and val < best_infeasible[0]:
                 best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
