@@ -1056,6 +1056,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     boxes = 1
     width0 = np.maximum(shi - slo, 1e-12)
     reserve = 0.15 * time_budget_s                       # the verification's share, kept while there is a candidate
+    t_bnb, centre_s = time.perf_counter(), [0.0]
     local_at = [t0 + f * time_budget_s for f in local_searches]
     while heap and boxes < max_boxes:
         now = time.perf_counter()
@@ -1085,7 +1086,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             heap.append((lb, counter, blo, bhi))         # nothing to split: the gain set is exact
             break
         if boxes % 64 == 1:
-            try_centre(blo, bhi)
+            # box centres as candidates, at most a tenth of the branch and bound's time (each solves the
+            # exact admissible gain of one shape: ~0.1-0.3 s in a dense posing)
+            if centre_s[0] <= 0.1 * (now - t_bnb):
+                tc = time.perf_counter()
+                try_centre(blo, bhi)
+                centre_s[0] += time.perf_counter() - tc
             if progress:
                 progress(min(1.0, (time.perf_counter() - t0) / time_budget_s))
         if not np.max(bhi - blo) > 1e-9:
