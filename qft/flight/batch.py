@@ -589,9 +589,9 @@ def _fuzzy_tables(f):
 
 if _numba is not None:
     # the scalar helpers are rebound to their compiled forms, which the compiled kernel then calls
-    _filt = _numba.njit(cache=True, nogil=True)(_filt)
-    _deriv = _numba.njit(cache=True, nogil=True)(_deriv)
-    _sincos_step = _numba.njit(cache=True, nogil=True)(_sincos_step)
+    _filt = _numba.njit(cache=True, nogil=True, inline="always")(_filt)
+    _deriv = _numba.njit(cache=True, nogil=True, inline="always")(_deriv)
+    _sincos_step = _numba.njit(cache=True, nogil=True, inline="always")(_sincos_step)
     _advance_c = _numba.njit(cache=True, nogil=True)(_advance_scalar)
     _fuzzy_c = _numba.njit(cache=True, nogil=True)(_fuzzy_scalar)
 else:                                  # pragma: no cover
