@@ -42,7 +42,12 @@ def median_time(fn, repeats):
     return statistics.median(times)
 
 
+def load() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+
 def main():
+    print("uptime before:", load())
     problem = qft.load_spec(os.path.join(ROOT, "specs", "pitch.yaml"))
     tpl = qft.compute_templates(problem)
     qft.compute_bounds(problem, 1.0, templates=tpl)  # warm-up
@@ -81,6 +86,7 @@ def main():
     print(f"qft --help                           : {t_help * 1e3:8.1f} ms   (bare python start-up {t_python * 1e3:.1f} ms,"
           f" ratio {t_help / t_python:.2f}); target <= {TARGET_HELP_S * 1e3:.0f} ms: "
           f"{'met' if t_help <= TARGET_HELP_S else 'NOT met'}")
+    print("uptime after:", load())
 
 
 if __name__ == "__main__":

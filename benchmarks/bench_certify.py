@@ -46,7 +46,14 @@ def certify_all(problem, loop, labels, budget):
     return v, s
 
 
+def load() -> str:
+    import subprocess
+
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+
 def main(repeats=3):
+    print("uptime before:", load())
     check_design(*qft.load(os.path.join(ROOT, "specs", "pitch_handshaped.yaml")))   # warm-up (imports)
     rows = []
 
@@ -76,6 +83,7 @@ def main(repeats=3):
     s = v.specs[0]
     print(f"pitch_handshaped tracking alone over the box: {s.status} in {t_track:.3f} s (the corridor closes at "
           f"DC; worst margin found {s.worst_margin_db:.3g} dB on {s.omega_span[0]:g} to {s.omega_span[1]:g} rad/s)")
+    print("uptime after:", load())
 
 
 if __name__ == "__main__":

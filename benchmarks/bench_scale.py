@@ -20,8 +20,18 @@ resident memory.  Columns (s):
   every plant on the whole grid and its refinement, per-plant rational forms
   and roots with the exact Fraction count), up to 2501 plants;
 - guidance: ``qft.guidance.admissible_gain`` (the report's exact admissible
-  gain set; another module's work, part of every ``check_design``), up to 401 plants;
-- axis: the certified whole-axis check (``qft.certify.axis.certify_whole_axis``), up to 401 plants.
+  gain set, part of every ``check_design``: every plant's stabilizing pieces in
+  one batched eigenvalue call);
+- guidance naive: the previous path of the same set (one family test between
+  consecutive crossing gains of all plants, ``_stabilizing_gains_reference``),
+  up to 401 plants, checked equal;
+- axis: the certified whole-axis check (``qft.certify.axis.certify_whole_axis``:
+  the error-bounded float screen, Sturm for the rest);
+- axis exact: the same with every test by Sturm (``SCREEN_MIN_PLANTS`` raised),
+  up to 401 plants, checked to give the same verdicts;
+- full check: ``check_design`` with everything (dense, whole axis, guidance).
+
+The machine's ``uptime`` load is printed before and after the table.
 """
 
 from __future__ import annotations
@@ -88,14 +98,31 @@ if design.controller is not None:
         t, rep0 = clock(lambda: qc.check_design(problem, loop, whole_axis=False))
         out["dense_naive"], out["same_verdict"] = t, bool(rep0.passed == rep.passed)
         qc.FAST_DENSE_MIN_PLANTS, rt.BATCH_STABILITY_MIN = 256, 64
+    t = time.perf_counter(); g = guidance(problem, loop); out["guidance"] = time.perf_counter() - t
     if problem.plant.n_plants <= 401:
-        t = time.perf_counter(); guidance(problem, loop); out["guidance"] = time.perf_counter() - t
-    qc.admissible_gain = guidance
-    if axis:
-        from qft.certify.axis import certify_whole_axis
+        import qft.guidance as gd
         t = time.perf_counter()
-        v = certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
-        out["axis"], out["axis_passed"] = time.perf_counter() - t, bool(all(x.passed for x in v))
+        plants = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
+        ref = gd.intersect_intervals(gd.design_frequency_gains(problem, loop),
+                                     gd._stabilizing_gains_reference(plants, loop.controller.rational()))
+        out["guidance_naive"] = time.perf_counter() - t
+        out["guidance_same"] = len(ref) == len(g.intervals) and all(
+            abs(a - b) <= 1e-9 * max(abs(a), abs(b)) or a == b for x, y in zip(ref, g.intervals) for a, b in zip(x, y))
+    qc.admissible_gain = guidance
+    import qft.certify.axis as ax
+    t = time.perf_counter()
+    v = ax.certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
+    out["axis"], out["axis_passed"] = time.perf_counter() - t, bool(all(x.passed for x in v))
+    out["rss_after_axis_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    if axis:
+        ax.SCREEN_MIN_PLANTS, keep = 10 ** 9, ax.SCREEN_MIN_PLANTS
+        t = time.perf_counter()
+        v0 = ax.certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
+        out["axis_exact"] = time.perf_counter() - t
+        ax.SCREEN_MIN_PLANTS = keep
+        out["axis_same"] = all((a.passed, a.equality) == (b.passed, b.equality) for a, b in zip(v, v0))
+    t = time.perf_counter(); rep = qc.check_design(problem, loop); out["full_check"] = time.perf_counter() - t
+    out["full_passed"] = bool(rep.passed)
 out["rss_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 print(json.dumps(out))
 '''
@@ -116,8 +143,13 @@ def fmt(x):
     return f"{x * 1e3:.1f} ms" if x < 1 else f"{x:.2f} s"
 
 
+def load() -> str:
+    return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
+
+
 def main():
     quick = "--quick" in sys.argv
+    print("uptime before:", load())
     gate = os.path.join(ROOT, "specs", "pitch_handshaped.yaml")
     cases = [(gate, 6), (gate, 20), (gate, 50), (gate, 100)]
     if quick:
@@ -127,21 +159,27 @@ def main():
         rows.append(("pitch", run(path, pts, naive_check=pts <= 50, axis=pts <= 20)))
     rows.append(("pitch_5param", run(os.path.join(ROOT, "specs", "pitch_5param.yaml"), 0, False, False)))
     head = ("| problem | plants | templates | bounds | bounds naive | ratio | identical | dense check | "
-            "dense naive | ratio | guidance | whole axis | peak RSS |")
+            "dense naive | ratio | guidance | guidance naive | same | whole axis | axis exact | same | full check | "
+            "peak RSS |")
     print(head)
     print("|" + "---|" * (head.count("|") - 1))
+
+    def ratio(a, b):
+        return "-" if a is None or b is None else f"{b / a:.1f} x"
+
     for name, r in rows:
         if "error" in r:
             print(f"| {name} | error: {r['error']} |")
             continue
-        ratio_b = r["bounds_naive"] / r["bounds"]
-        ratio_c = (r["dense_naive"] / r["dense"]) if "dense_naive" in r else None
         print(f"| {name} | {r['plants']} | {fmt(r['templates'])} | {fmt(r['bounds'])} | {fmt(r['bounds_naive'])} | "
-              f"{ratio_b:.1f} x | {r['bounds_identical']} | {fmt(r.get('dense'))} | {fmt(r.get('dense_naive'))} | "
-              f"{'-' if ratio_c is None else f'{ratio_c:.1f} x'} | {fmt(r.get('guidance'))} | {fmt(r.get('axis'))} | "
-              f"{r['rss_mb']:.0f} MB |")
+              f"{ratio(r['bounds'], r['bounds_naive'])} | {r['bounds_identical']} | {fmt(r.get('dense'))} | "
+              f"{fmt(r.get('dense_naive'))} | {ratio(r.get('dense'), r.get('dense_naive'))} | "
+              f"{fmt(r.get('guidance'))} | {fmt(r.get('guidance_naive'))} | {r.get('guidance_same', '-')} | "
+              f"{fmt(r.get('axis'))} | {fmt(r.get('axis_exact'))} | {r.get('axis_same', '-')} | "
+              f"{fmt(r.get('full_check'))} | {r['rss_mb']:.0f} MB |")
     print("targets: bounds 37 plants <= 10 ms, 2501 <= 0.3 s, 10001 <= 1 s; dense check 10^4 <= 1 s; "
-          "whole axis 10^4 <= 3 s; peak memory 10^4 <= 1 GB")
+          "whole axis 10^4 <= 3 s; guidance at 10^4 about 1 s; peak memory 10^4 <= 1 GB")
+    print("uptime after:", load())
 
 
 if __name__ == "__main__":
