@@ -71,6 +71,18 @@ def _thesis(label: str) -> dict:
     return {}
 
 
+def _at_bounds(r) -> str:
+    """The tuned parameters within 5 % of the log-scale range from a bound of the search space."""
+    import math
+
+    near = []
+    for (name, lo, hi), v in zip(SPACES[r.position], r.best):
+        u = (math.log10(v) - math.log10(lo)) / (math.log10(hi) - math.log10(lo))
+        if u < 0.05 or u > 0.95:
+            near.append(f"{name} ({'lower' if u < 0.05 else 'upper'})")
+    return ", ".join(near) or "none"
+
+
 def _fmt(v: float) -> str:
     return f"{v:.4g}"
 
@@ -147,53 +159,71 @@ def main(argv=None):
                   + "\n".join(stayed))
     print(table)
 
-    def xy(r):
+    def xy(r, stayed=False):
+        if stayed:
+            return 0.5 * (r.stayed_mean("x_m") + r.stayed_mean("y_m"))
         return 0.5 * (r.mse_mean["x_m"] + r.mse_mean["y_m"])
+
+    def att(r, stayed=False):
+        if stayed:
+            return r.stayed_mean("roll_deg") + r.stayed_mean("pitch_deg")
+        return r.mse_mean["roll_deg"] + r.mse_mean["pitch_deg"]
     by = {r.label: r for r in rows}
     fz, cq, ca = (by["qft + fuzzy (tuned)"], by["qft + ardupilot position (tuned)"],
                   by["ardupilot + ardupilot (position tuned)"])
-    th_ratio = (_mean(TABLE5["qft-fuzzy"]["x_m"] + TABLE5["qft-fuzzy"]["y_m"])
-                / _mean(TABLE5["arducopter"]["x_m"] + TABLE5["arducopter"]["y_m"]))
-    r_same, r_full = xy(fz) / xy(cq), xy(fz) / xy(ca)
-    xy_stay = 0.5 * (ca.stayed_mean("x_m") + ca.stayed_mean("y_m"))
-    att_stay = ((cq.mse_mean["roll_deg"] + cq.mse_mean["pitch_deg"])
-                / (ca.stayed_mean("roll_deg") + ca.stayed_mean("pitch_deg")))
-    att_ratio = ((cq.mse_mean["roll_deg"] + cq.mse_mean["pitch_deg"])
-                 / (ca.mse_mean["roll_deg"] + ca.mse_mean["pitch_deg"]))
+    th_fz = _mean(TABLE5["qft-fuzzy"]["x_m"] + TABLE5["qft-fuzzy"]["y_m"])
+    th_ac = _mean(TABLE5["arducopter"]["x_m"] + TABLE5["arducopter"]["y_m"])
+    jf, jq, ja = (tunings[k].best_objective for k in ("fuzzy/qft", "ardupilot/qft", "ardupilot/ardupilot"))
+    # the verdict: fuzzy better than the baseline on the objective both were tuned for AND on the family's
+    # cases that the baseline keeps on the square (a case that leaves the square is counted apart)
+    better_nominal = jf < jq and jf < ja
+    better_family = xy(fz, True) < xy(cq, True) and xy(fz, True) < xy(ca, True)
+    if better_nominal and better_family:
+        verdict5 = "reproduces"
+    elif not better_nominal and not better_family:
+        verdict5 = "does NOT reproduce"
+    else:
+        verdict5 = "reproduces only in part"
+    pq, pa = by["qft + ardupilot position (spec's gains)"], by["ardupilot + ardupilot (spec's gains)"]
+    f0 = by["qft + fuzzy (spec's scalings)"]
     th_att = (_mean(TABLE4["qft"]["roll_deg"] + TABLE4["qft"]["pitch_deg"])
               / _mean(TABLE4["arducopter"]["roll_deg"] + TABLE4["arducopter"]["pitch_deg"]))
-    r_stay = xy(fz) / xy_stay
-    if r_same < 1 and r_stay < 1:
-        verdict5 = "reproduces"
-    elif r_same < 1:
-        verdict5 = "reproduces against the same attitude loop, but not against the ArduCopter cases that stay on the square"
-    elif r_full < 1:
-        verdict5 = ("does NOT reproduce: the fuzzy loop is better only on the mean over all cases, which the "
-                    "ArduCopter cases that leave the square dominate; against the same attitude loop and against the "
-                    "ArduCopter cases that stay, the tuned cascade tracks better")
-    else:
-        verdict5 = "does NOT reproduce"
     concl = [
-        f"- Position (Table 5): the thesis's QFT-Fuzzy / ArduCopter average MSE ratio is {th_ratio:.3f} "
-        f"({_mean(TABLE5['qft-fuzzy']['x_m'] + TABLE5['qft-fuzzy']['y_m']):.4g} / "
-        f"{_mean(TABLE5['arducopter']['x_m'] + TABLE5['arducopter']['y_m']):.4g} m^2). Here, both tuned the same way, "
-        f"the mean of the X and Y MSE over the {n_cases} cases is {xy(fz):.4g} m^2 for QFT + fuzzy, {xy(cq):.4g} m^2 "
-        f"for QFT + the ArduCopter-style cascade (ratio {r_same:.3f}: the position controllers alone) and "
-        f"{xy(ca):.4g} m^2 for ArduCopter attitude + cascade (ratio {r_full:.3f}; {ca.diverged} of {ca.cases} cases "
-        f"left the square; over the {ca.cases - ca.diverged} that stayed {xy_stay:.4g} m^2, ratio {xy(fz) / xy_stay:.3f}). "
-        f"The thesis's position improvement (fuzzy better than the baseline) **{verdict5}**.",
-        f"- Attitude (Table 4, both under the tuned cascade): roll + pitch MSE ratio QFT / ArduCopter {att_ratio:.3f} "
-        f"here ({att_stay:.3f} over the ArduCopter cases that stayed on the square) against {th_att:.3f} in the "
-        f"thesis (lower is better for QFT)."]
+        f"- **Position (Table 5)**: the thesis reports QFT-Fuzzy / ArduCopter = {th_fz:.4g} / {th_ac:.4g} m^2 "
+        f"(ratio {th_fz / th_ac:.3f}). On the objective both were tuned for (nominal vehicle) the tuned fuzzy "
+        f"controller scores {jf:.4g} m^2, the tuned cascade {jq:.4g} m^2 under the same QFT attitude loop "
+        f"(ratio fuzzy / cascade {jf / jq:.3f}) and {ja:.4g} m^2 under ArduCopter's attitude loop "
+        f"(ratio {jf / ja:.3f}). On the {n_cases}-case family the tuned fuzzy controller keeps "
+        f"{fz.cases - fz.diverged} of {fz.cases} cases on the square with a mean X/Y MSE of {xy(fz):.4g} m^2; "
+        f"the tuned cascade keeps {cq.cases - cq.diverged} under the QFT attitude loop ({xy(cq, True):.4g} m^2 over "
+        f"those; ratio of the means over the kept cases {xy(fz, True) / xy(cq, True):.3f}) and "
+        f"{ca.cases - ca.diverged} under ArduCopter's ({xy(ca, True):.4g} m^2 over those, ratio "
+        f"{xy(fz, True) / xy(ca, True):.3f}). The thesis's improvement (fuzzy tracks better than the baseline) "
+        f"**{verdict5}**: " + ("the fuzzy controller tracks better." if verdict5 == "reproduces" else
+                               "tuned the same way, the ArduCopter-style cascade tracks the square better"
+                               + ("" if not better_nominal else " on the family")
+                               + f"; cases that left the square: fuzzy {fz.diverged}, cascades {cq.diverged} (QFT "
+                               f"attitude) and {ca.diverged} (ArduCopter attitude) of {n_cases}; every gain was "
+                               "tuned on the nominal vehicle only."),
+        f"- **Attitude (Table 4**, QFT vs ArduCopter attitude under the same, spec's, ArduCopter-style position "
+        f"gains): roll + pitch MSE {att(pq):.4g} deg^2 for QFT against {att(pa, True):.4g} deg^2 for ArduCopter over "
+        f"the {pa.cases - pa.diverged} cases it keeps on the square ({pa.diverged} left), ratio "
+        f"{att(pq) / att(pa, True):.3f}; the thesis reports {th_att:.3f} (QFT 80 % better): "
+        + ("reproduced." if att(pq) / att(pa, True) < 1 else "not reproduced on the cases ArduCopter keeps; "
+           "the QFT loop's advantage here is that it keeps every case on the square."),
+        f"- Attitude tracking under the tuned fuzzy controller (roll / pitch MSE {fz.mse_mean['roll_deg']:.4g} / "
+        f"{fz.mse_mean['pitch_deg']:.4g} deg^2 against {f0.mse_mean['roll_deg']:.4g} / {f0.mse_mean['pitch_deg']:.4g} "
+        "with the spec's scalings): the objective, like Table 5, weighs position only, so the tuner is free to make "
+        "the lean commands as busy as the position error rewards."]
     print("\n" + "\n".join(concl))
     print(f"\ntotal {total_s:.1f} s; uptime at the end: {_uptime()}")
     if out:
-        spaces = "\n".join(f"- `{pos}`: " + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in sp)
+        spaces = "\n".join(f"  - `{pos}`: " + ", ".join(f"{n} in [{lo:g}, {hi:g}]" for n, lo, hi in sp)
                            for pos, sp in SPACES.items())
         tune_lines = "\n".join(
             f"| {k} | {dict(zip(r.names, r.start))} | {r.start_objective:.4g} | "
             f"{ {n: round(v, 4) for n, v in r.parameters.items()} } | {r.best_objective:.4g} | {r.flights} | "
-            f"{r.generations} | {r.elapsed_s:.1f} | {'yes' if r.budget_exhausted else 'no'} |"
+            f"{r.generations} | {r.elapsed_s:.1f} | {'yes' if r.budget_exhausted else 'no'} | {_at_bounds(r)} |"
             for k, r in tunings.items())
         text = f"""# The thesis comparison, fairly (issue 12, part 6)
 
@@ -217,8 +247,8 @@ every number below comes from that run. Machine: 2 cores shared with other work;
   the objective.
 - Flights per tuning: {counts} ({'the same for every controller' if same else 'NOT the same'}).
 
-| tuning (position / attitude) | start | objective (m^2) | tuned | objective (m^2) | flights | generations | time (s) | budget hit |
-|---|---|---|---|---|---|---|---|---|
+| tuning (position / attitude) | start | objective (m^2) | tuned | objective (m^2) | flights | generations | time (s) | budget hit | near a bound (within 5 % on the log scale) |
+|---|---|---|---|---|---|---|---|---|---|
 {tune_lines}
 
 ## The {n_cases}-case family on the square
