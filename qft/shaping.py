@@ -872,17 +872,24 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
     return list(uniq.values())
 
 
+#: A full check (with the whole-axis certificate) against the dense-grid check alone: about 1.7-2.2 on the
+#: pitch problem and the 625-plant literature problems; the samples are timed without the whole-axis step,
+#: whose cost on a subset of plants can be far from its cost on the family.
+WHOLE_AXIS_FACTOR = 2.2
+
+
 def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap_s=math.inf):
     """Seconds one full check of a loop of this structure should take.
 
     A warm-up check of two plants (it pays the one-off imports and caches, which
-    must not be scaled), then a timed check of the whole family when it has at
-    most ``sizes[1]`` plants, else of two evenly spread samples of ``sizes``
-    plants, extrapolated affinely in the plant count (the checker has
+    must not be scaled), then a timed dense-grid check of the whole family when
+    it has at most ``sizes[1]`` plants, else of two evenly spread samples of
+    ``sizes`` plants, extrapolated affinely in the plant count (the checker has
     per-frequency costs that do not grow with the family), never below the
-    larger sample's time.  Each check is abandoned after ``cap_s``
-    (:func:`_check_before`; a sample's whole-axis step can be far slower than the
-    family's): the estimate is then that cap scaled by the plant count.
+    larger sample's time; times :data:`WHOLE_AXIS_FACTOR` for the whole-axis
+    step.  Each check is abandoned after ``cap_s`` (:func:`_check_before`): the
+    estimate is then ``cap_s``.  A guide for the reserve: the verification's
+    checks are themselves abandoned at the hard deadline.
     """
     from dataclasses import replace
 
@@ -897,22 +904,22 @@ def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap
             rows = np.unique(np.r_[0, np.linspace(0, n - 1, min(n, m)).astype(int)])
             sub = replace(problem, plant=problem.plant.select(rows)) if rows.size < n else problem
             t = time.perf_counter()
-            done = _check_before(sub, loop, points, t + cap_s)
+            done = _check_before(sub, loop, points, t + cap_s, whole_axis=False)
             elapsed = time.perf_counter() - t
             return (elapsed if done is not None else math.inf), rows.size
 
         t_w, n_w = timed(2)
         if not math.isfinite(t_w):
-            return cap_s * n / n_w
+            return cap_s
         if n <= sizes[1]:
             t_n, _ = timed(n)
-            return t_n if math.isfinite(t_n) else cap_s
+            return WHOLE_AXIS_FACTOR * t_n if math.isfinite(t_n) else cap_s
         (t_a, n_a) = timed(sizes[0])
         (t_b, n_b) = timed(sizes[1])
         if not math.isfinite(t_a) or not math.isfinite(t_b):
-            return cap_s * n / (n_b if math.isfinite(t_a) else n_a)
+            return cap_s
         slope = max(0.0, (t_b - t_a) / max(1, n_b - n_a), 0.25 * t_b / n_b)
-        return max(t_b, t_b + slope * (n - n_b))
+        return WHOLE_AXIS_FACTOR * max(t_b, t_b + slope * (n - n_b))
     except (QFTError, ValueError, ArithmeticError):
         return 0.0
 
@@ -1206,21 +1213,22 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
             # no admissible gain: how deep the least-forbidden gain is in its worst forbidden interval (dB,
             # every plant and frequency of the posing)
             val = 1e3 + depth[0]
+        elif pieces:
+            # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
+            # meeting the bounds, graded by how unstable the least unstable admissible gain leaves a sample of
+            # the plants (so that the search can move towards the stabilizing shapes)
+            real = _realized_rational(p, shape)
+            gains = [a * 10 ** (m / 20) for a, _ in pieces[:3] if a > 0] + \
+                [math.sqrt(a * b) for a, b in pieces[:3] if a > 0 and math.isfinite(b)] + \
+                [2 * a for a, b in pieces[:1] if a > 0 and not math.isfinite(b)]
+            worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
+            val = 1e3 + 0.5 + 0.5 * worst
         else:
-            v, kv, _ = infeasibility_db(p, shape)
-            if v > 0:
-                val = 1e3 + v
-            else:
-                # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
-                # meeting the bounds, graded by how unstable the least unstable admissible gain leaves a
-                # sample of the plants (so that the search can move towards the stabilizing shapes)
-                real = _realized_rational(p, shape)
-                gains = [a * 10 ** (m / 20) for a, _ in pieces[:3] if a > 0] + \
-                    [math.sqrt(a * b) for a, b in pieces[:3] if a > 0 and math.isfinite(b)] + ([kv] if kv > 0 else [])
-                worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
-                val = 1e3 + 0.5 + 0.5 * worst
-            if p is pre and val < best_infeasible[0]:
-                best_infeasible[0], best_infeasible[1] = val, x
+            # some (spec, frequency) forbids every gain: the sampled closed-loop measure grades it
+            v, _, _ = infeasibility_db(p, shape)
+            val = 1e3 + (v if v > 0 else 0.5)
+        if val >= 1e3 and p is pre and val < best_infeasible[0]:
+            best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
         return val
 
