@@ -950,7 +950,7 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_piec
     n, width = q.v.shape
     d = width - 1
     E = q.error()
-    ok_row = ~q.unsafe & np.all(np.isfinite(q.v), axis=1) & np.all(np.isfinite(E), axis=1)
+    ok_row = ~np.broadcast_to(q.unsafe, (n,)) & np.all(np.isfinite(q.v), axis=1) & np.all(np.isfinite(E), axis=1)
     rho = 3 * (d + 2) * _U / (1 - 3 * (d + 2) * _U)
     sides = []
     if x_lo < 1.0:
@@ -1099,12 +1099,15 @@ def _screen_tests(spec, f, wparts):
     return out
 
 
-def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds: np.ndarray) -> np.ndarray:
-    """Float margins (dB) of every row, the least over ``x_grid`` (common) and ``x_seeds`` (per row).
+def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds: np.ndarray,
+                  refine: int = 256) -> np.ndarray:
+    """Float margins (dB) of every row: the least over ``x_grid`` (common) and ``x_seeds`` (per row).
 
     For ranking the plants only (which tests the exact path re-decides for the reported worst
-    point): on the common grid one matrix product with the powers of ``x`` (``x <= 1``) or of
-    ``1/x`` with the reversed coefficients (``x > 1``), so no power overflows.
+    point).  On the common grid by Horner in ``x`` (``x <= 1``) or in ``1/x`` with the reversed
+    coefficients (``x > 1``), so no power overflows; then the ``refine`` lowest rows are zoomed in
+    around their grid minimum (3 rounds of 17 points), so that plants whose margins differ by less
+    than the grid's resolution are ranked by their refined minimum.
     """
     n = max(a.v.shape[0], b.v.shape[0])
     w = max(a.v.shape[1], b.v.shape[1])
@@ -1114,9 +1117,9 @@ def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds
     bv[:, :b.v.shape[1]] = b.v
     lo, hi = x_grid[x_grid <= 1.0], 1.0 / x_grid[x_grid > 1.0]
     k = np.arange(w)
+    sign = 1.0 if upper else -1.0
     with np.errstate(divide="ignore", invalid="ignore", under="ignore", over="ignore"):
-        worst = np.full(n, np.inf if upper else -np.inf)   # the least (upper) or largest (lower) |a|/|b|
-        pick = np.fmin if upper else np.fmax
+        parts, xs = [], []
         for t, rev in ((lo, False), (hi, True)):
             if t.size:
                 ya = np.zeros((n, t.size))
@@ -1124,13 +1127,28 @@ def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds
                 for j in (k if rev else k[::-1]):            # Horner in x (from the top) or in 1/x
                     ya = ya * t + av[:, j:j + 1]
                     yb = yb * t + bv[:, j:j + 1]
-                ratio = np.abs(ya) / np.abs(yb)
-                worst = pick(worst, ratio.min(axis=1) if upper else ratio.max(axis=1))
-        lr = np.log2(worst)
-        lr_seeds = _log_ratio_rows(av, bv, x_seeds)
-        lr = np.fmin(lr, lr_seeds.min(axis=1)) if upper else np.fmax(lr, lr_seeds.max(axis=1))
-    m = 10.0 * _LOG10_2 * (lr if upper else -lr)
-    return np.nan_to_num(m, nan=-np.inf)
+                parts.append(sign * (np.log2(np.abs(ya)) - np.log2(np.abs(yb))))
+                xs.append(np.broadcast_to(1.0 / t if rev else t, (n, t.size)))
+        parts.append(sign * _log_ratio_rows(av, bv, x_seeds))
+        xs.append(x_seeds)
+        lr = np.nan_to_num(np.concatenate(parts, axis=1), nan=-np.inf)
+        x_all = np.concatenate(xs, axis=1)
+        j_min = np.argmin(lr, axis=1)
+        m = lr[np.arange(n), j_min]
+        x0 = x_all[np.arange(n), j_min]
+        step = float(np.max(x_grid[1:] / x_grid[:-1])) if x_grid.size > 1 else 2.0
+        rows = np.argsort(m, kind="stable")[:refine]
+        lo_x, hi_x = x0[rows] / step, x0[rows] * step
+        u = np.linspace(0.0, 1.0, 17)
+        for _ in range(3):
+            pts = np.exp(np.log(lo_x)[:, None] + (np.log(hi_x) - np.log(lo_x))[:, None] * u[None, :])
+            pts = np.clip(pts, x_grid[0], x_grid[-1])
+            mm = np.nan_to_num(sign * _log_ratio_rows(av[rows], bv[rows], pts), nan=-np.inf)
+            kk = np.argmin(mm, axis=1)
+            r_ = np.arange(rows.size)
+            m[rows] = np.fmin(m[rows], mm[r_, kk])
+            lo_x, hi_x = pts[r_, np.maximum(kk - 1, 0)], pts[r_, np.minimum(kk + 1, u.size - 1)]
+    return np.nan_to_num(10.0 * _LOG10_2 * m, nan=-np.inf)
 
 
 def _closed_loop_seeds(f, n: int) -> np.ndarray:
