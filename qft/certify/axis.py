@@ -31,6 +31,18 @@ The sign of ``q`` is decided exactly:
    interval has the same sign at both ends is a touching (even-multiplicity)
    root: equality.
 
+Large families (at least :data:`SCREEN_MIN_PLANTS` plants with a batched
+rational form): every test polynomial is first formed for all plants at once in
+binary64 with a rigorous running bound on its rounding error
+(:class:`_FPoly`), and :func:`_positive_on` proves it positive on the span by
+lower bounds on pieces of ``x`` (monotone split, then a centered Taylor form)
+that account for every rounding.  A test so proven satisfies the exact sign
+test (a PASS never rests on an unproven float); every other test, and the
+:data:`SCREEN_WORST` tests of the lowest float margin (for the reported worst
+point), go through steps 1-4.  A value proven negative at an interior point
+refutes a test: the spec fails, and the exact test of the failing plants
+supplies the report.
+
 Only the *reported* worst point (margin, frequency, plant) uses floats: a
 search of the margin seeded at a log grid, at the moduli and imaginary parts of
 every pole and zero involved and at the isolated roots of ``q``, refined by
