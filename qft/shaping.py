@@ -73,6 +73,12 @@ def _realize(realization, expr):
     return realization.apply(expr) if realization is not None else expr
 
 
+#: Up to this many plants the search's copy keeps every plant at the design frequencies; a larger family
+#: (e.g. five parameters at 6 points, 7777 plants) is searched there too on the faces and template hulls,
+#: and every candidate gets its exact gain on the whole family before the full check.
+LIGHT_ALL_PLANTS_MAX = 2000
+
+
 class _Problem:
     """Everything precomputed for fast gain solving."""
 
@@ -177,7 +183,8 @@ class _Problem:
     def light(self, max_plants=400):
         """A copy for the search: on a dense grid, every spec but tracking on the template hulls' plants
         and the parameter box's faces (at most ``max_plants``); tracking, the groups at the design
-        frequencies only and the stability test keep every plant.
+        frequencies only (up to :data:`LIGHT_ALL_PLANTS_MAX` plants; beyond, they too on the faces and
+        hulls) and the stability test keep every plant.
         Candidates are then verified on the full problem."""
         if self.problem.plant.n_plants <= max_plants:
             return self
@@ -187,12 +194,17 @@ class _Problem:
         out.groups = []
         n_design = self.problem.frequencies.size
         for gi, (spec, omega, P, W, hulls) in enumerate(self.groups):
-            if omega.size <= 2 * n_design or spec.type == "tracking":
+            if P.shape[0] <= LIGHT_ALL_PLANTS_MAX and (spec.type == "tracking" or omega.size <= 2 * n_design):
                 # design frequencies: every plant; tracking: every plant (its engine prunes to the
                 # hull pairs itself; a subset's recomputed hulls gave other bounds)
                 out.groups.append((spec, omega, P, W, hulls))
                 continue
-            out.groups.append((spec, omega, P[self._guide_index(gi)], W, None))
+            sub = P[self._guide_index(gi)]
+            # beyond LIGHT_ALL_PLANTS_MAX plants tracking too is searched on the subset (its own hulls): a
+            # guide only, every candidate's gain is recomputed on the whole family before the full check
+            sub_hulls = [hull_vertices(1.0 / (sub[:, j] / sub[0, j])) for j in range(omega.size)] \
+                if spec.type == "tracking" else None
+            out.groups.append((spec, omega, sub, W, sub_hulls))
         out.__dict__["_guide"] = {}
         out.__dict__["_guide_cols"] = {}
         return out
@@ -1174,9 +1186,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the first candidate's check (one full check; a screen without the whole-axis step in the
     # design-frequencies posing), with slack for the estimate's error; the verification is abandoned at
     # the hard deadline (the budget plus most of the allowed overrun, max(2 %, 0.5 s))
-    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (1.4 if dense else 1.0) * check_s + 0.3))
+    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (2.0 if dense else 1.2) * check_s + 0.3))
     search_end = t0 + time_budget_s - reserve_s
-    hard_deadline = t0 + time_budget_s + 0.8 * max(0.02 * time_budget_s, 0.5)
+    hard_deadline = t0 + time_budget_s + max(0.02 * time_budget_s, 0.5) - 0.05
 
     def clip(x):
         return np.clip(np.asarray(x, dtype=float), lo_b, hi_b)
@@ -1392,7 +1404,10 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     x_best = candidates[0] if candidates and (best_val is not None and best_val < 1e3) else \
         (best_infeasible[1] if best_infeasible[1] is not None else (candidates[0] if candidates else None))
     elapsed = time.perf_counter() - t0
-    msg = _why(pre_full, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
+    # the explanation on the whole family, or on the search's copy when the family is too large to explain
+    # within the budget's slack
+    pre_why = pre_full if problem.plant.n_plants <= LIGHT_ALL_PLANTS_MAX else pre
+    msg = _why(pre_why, problem, design, x_best, shape_of if free else (lambda x: structure.expression((), 1.0)),
                points, count[0], elapsed)
     if found.failed is not None:
         k_f, rep = found.failed
