@@ -1112,7 +1112,7 @@ def _screen_tests(spec, f, wparts):
 
 
 def _rank_margins(a: _FPoly, b: _FPoly, upper: bool, x_grid: np.ndarray, x_seeds: np.ndarray,
-                  refine: int = 256) -> np.ndarray:
+                  refine: int = 2048) -> np.ndarray:
     """Float margins (dB) of every row: the least over ``x_grid`` (common) and ``x_seeds`` (per row).
 
     For ranking the plants only (which tests the exact path re-decides for the reported worst
