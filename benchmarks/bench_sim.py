@@ -107,9 +107,17 @@ def main(argv=None):
           f"{'met' if new_s <= 15 else 'NOT met'})")
     print(f"  batched / reference = {new_s / ref_full:.4f} (speed-up {ref_full / new_s:.1f}x)")
     if ref_duration == duration:
-        worst = max(float(np.max(np.abs(ref[r][0][k] - new[r][0][k]))) for r in SQUARE_RUNS for k in ("x", "y", "z",
-                                                                                                       "roll", "pitch"))
-        print(f"  largest difference of a recorded position or angle over the flight: {worst:.3g}")
+        # the cases that stay on the square, and apart those that leave it (a diverging flight amplifies
+        # rounding: any two orders of the same arithmetic part there)
+        stay, left = 0.0, 0.0
+        for r in SQUARE_RUNS:
+            d = np.max([np.max(np.abs(ref[r][0][k] - new[r][0][k]), axis=1) for k in ("x", "y", "z", "roll", "pitch")],
+                       axis=0)
+            off = np.array([not np.isfinite(c["x_m_mse"]) or c["x_m_mse"] > 100.0 for c in ref[r][1]["cases"]])
+            stay = max(stay, float(d[~off].max()) if (~off).any() else 0.0)
+            left = max(left, float(d[off].max()) if off.any() else 0.0)
+        print(f"  largest difference of a recorded position or angle over the flight: {stay:.3g} (cases on the "
+              f"square), {left:.3g} (cases that leave it)")
 
     # 2. the Monte-Carlo campaign
     rng = np.random.default_rng(0)

@@ -345,10 +345,9 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
             om = omd[r]
             tx, ty, tz = dist[k, 0], dist[k, 1], dist[k, 2]
             fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
-            if k == k0:                  # exact at each position tick, carried between (see below)
-                for j in range(3):
-                    trig0[2 * j] = math.sin(xr[6 + j])
-                    trig0[2 * j + 1] = math.cos(xr[6 + j])
+            for j in range(3):
+                trig0[2 * j] = math.sin(xr[6 + j])
+                trig0[2 * j + 1] = math.cos(xr[6 + j])
             _deriv(pr, xr, om, tx, ty, tz, fx, fy, fz, has_force, k1_, trig0)
             for i in range(16):
                 xt[i] = xr[i] + h * k1_[i]
@@ -367,11 +366,6 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
             _deriv(pr, xt, om, tx, ty, tz, fx, fy, fz, has_force, k4_, trig)
             for i in range(16):
                 xr[i] = xr[i] + d6 * (((k1_[i] + 2 * k2_[i]) + 2 * k3_[i]) + k4_[i])
-            # sin and cos of the new angles from the old ones and the step's increment (as the stages
-            # do): between two position ticks no sin or cos is called unless an angle jumps by 0.1 rad
-            for j in range(3):
-                inc = d6 * (((k1_[6 + j] + 2 * k2_[6 + j]) + 2 * k3_[6 + j]) + k4_[6 + j])
-                trig0[2 * j], trig0[2 * j + 1] = _sincos_step(trig0[2 * j], trig0[2 * j + 1], inc, xr[6 + j])
             if k == next_rec:
                 next_rec += rec_every
                 j = k // rec_every
