@@ -213,3 +213,19 @@ def test_relative_magnitude_enclosures_hold_every_sampled_point():
     r_lo, r_hi, _, _ = _Enclosure(st2, None, np.array([100.0])).relative(np.array([0.0]), np.array([1.0]), 0.5)
     ends = [0.5 * (np.log1p((100 / z) ** 2) - np.log1p((0.5 / z) ** 2)) for z in (1.0, 10.0)]
     assert r_lo[0] == pytest.approx(min(ends), abs=1e-9) and r_hi[0] == pytest.approx(max(ends), abs=1e-9)
+
+
+def test_cut_frequencies_are_checker_grid_points_where_a_controller_fails():
+    from qft.certify.structure_rows import worst_grid_points
+    from qft.check import _spec_grid
+
+    problem, _ = parse(dict(LEAD, frequencies=[1, 10]))
+    grid = _spec_grid(problem, problem.specs[0], 1000, 1.0)
+    # |1/(1 + L)| <= 0.5 with C = 0.5: |1 + 0.5 g/(1 + j w/100)| < 2 everywhere, worst at high frequency
+    worst = worst_grid_points(problem, "dense", Expression.parse("0.5"))
+    assert set(worst) == {problem.specs[0].label} and np.all(np.isin(worst[problem.specs[0].label], grid))
+    assert worst_grid_points(problem, "dense", Expression.parse("100")) == {}       # |S| <= 1/99: passes
+    assert worst_grid_points(problem, "design-frequencies", Expression.parse("0.5")) == {}
+    off = float(grid[10]) * 1.0001                                                  # not a grid point: dropped
+    r = proof_rows(problem, "dense", pool_points=7, extra={problem.specs[0].label: [float(grid[500]), off]})
+    assert float(grid[500]) in r.omega_all and off not in r.omega_all

@@ -67,7 +67,7 @@ from ..bounds import hull_vertices
 from ..errors import DesignNotFoundError, QFTError
 from ..limits import MAX_FREE, MIN_FREE
 from ..spectypes import SPEC_TABLE
-from .structure_rows import TOLERANCE_DB, proof_rows
+from .structure_rows import TOLERANCE_DB, proof_rows, worst_grid_points
 
 __all__ = ["StructureCertificate", "certify_structure", "box_excluded", "MAX_CERTIFIED_PARAMETERS"]
 
@@ -800,7 +800,8 @@ def _hf_affine(structure, realization, n_free):
     return c0, coef
 
 
-def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None, relative=True):
+def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None, relative=True,
+           extra=None):
     """``(bounder, certified, lo0, hi0)``: the exclusion tests of a structure in a posing, and its log box.
 
     The rows are necessary conditions of passing the checker in this posing
@@ -826,7 +827,7 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
                        "parameters (every element of the language has one; an expression element has not)")
     c0, coef = affine
     coef = np.r_[coef, 1.0]                       # the gain coordinate, log10 k
-    rows = proof_rows(problem, posing_name, pool_points=proof_points)
+    rows = proof_rows(problem, posing_name, pool_points=proof_points, extra=extra)
     if rows is None and pre is None:
         raise QFTError("controller: the certified search makes no claim for measured plant members")
     cons = _Constraints(rows if rows is not None else pre, shrink_db=TOLERANCE_DB)
@@ -911,7 +912,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                       progress: Callable[[float], Any] | None = None,
                       max_boxes: int = 2_000_000, proof_points: int = 120,
                       stability_plants: int = 4, local_searches: tuple = (0.5, 0.7),
-                      local_s: float = 0.08, relative_gain: bool = False) -> StructureCertificate:
+                      local_s: float = 0.08, relative_gain: bool = False,
+                      cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -945,6 +947,11 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     relative_gain : bool
         Also exclude with the loop gain at reference frequencies as the
         unknown (:meth:`_Enclosure.relative`): tighter boxes, 3 row passes.
+    cut_times : tuple of float
+        Fractions of the budget at which the controller at the centre of the
+        open box of least lower bound (with the least gain the rows allow) is
+        evaluated on the checker's grids; the grid points where it fails most
+        become rows too (:func:`qft.certify.structure_rows.worst_grid_points`).
 
     Returns
     -------
@@ -1057,12 +1064,44 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     width0 = np.maximum(shi - slo, 1e-12)
     reserve = 0.15 * time_budget_s                       # the verification's share, kept while there is a candidate
     t_bnb, centre_s = time.perf_counter(), [0.0]
+    cut_at = [t0 + f * time_budget_s for f in cut_times]
+    extra: dict = {}
+    cuts = 0
+    cut_rng = np.random.default_rng(seed)
     local_at = [t0 + f * time_budget_s for f in local_searches]
     while heap and boxes < max_boxes:
         now = time.perf_counter()
         pending = any(c < best_cost - 1e-9 for c, _ in cand)
         if now > deadline - (reserve if pending else max(0.02 * time_budget_s, 0.25)):
             break
+        if cut_at and now >= cut_at[0] and certified and heap:
+            # cutting planes: at the open box of least lower bound, its centre (or a sampled point) with the
+            # least gain the rows allow; where that controller fails the checker's grid, those grid points
+            # become rows too
+            cut_at.pop(0)
+            _, _, clo, chi = heap[0]
+            xc = 0.5 * (clo + chi)
+            lb_c = lower(xc, xc)
+            for _ in range(12):                 # the centre, else sampled points of the box: one the rows allow
+                if math.isfinite(lb_c):
+                    break
+                xc = clo + cut_rng.random(clo.size) * (chi - clo)
+                lb_c = lower(xc, xc)
+            if math.isfinite(lb_c):
+                kc = 10 ** (lb_c - bounder.c0 - float(bounder.coef[:-1] @ xc))
+                ce = structure.expression(tuple(10 ** xc), kc)
+                ce = design.realization.apply(ce) if design.realization is not None else ce
+                added = 0
+                for label, ws in worst_grid_points(problem, posing_name, ce).items():
+                    new_w = [w for w in ws if w not in extra.get(label, ())]
+                    extra[label] = tuple(extra.get(label, ())) + tuple(new_w)
+                    added += len(new_w)
+                if added:
+                    bounder = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre,
+                                     relative_gain, extra)[0]
+                    cons, lower = bounder.cons, bounder.lower
+                    cuts += added
+            continue
         if local_at and now >= local_at[0] and free and best is None and time_budget_s >= 20 and \
                 float(np.max(heap[0][3] - heap[0][2])) <= 1.0:
             # no design yet: the global search run inside the open box of least lower bound (at most a

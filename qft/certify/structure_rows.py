@@ -81,7 +81,8 @@ def _subsample(grid: np.ndarray, keep: np.ndarray, n: int) -> np.ndarray:
 
 
 def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
-               decades: float = 1.0, all_plants_max: int = 1000) -> ProofRows | None:
+               decades: float = 1.0, all_plants_max: int = 1000, extra: dict | None = None,
+               every_frequency: bool = False) -> ProofRows | None:
     """Necessary conditions of passing the checker in ``posing`` (see the module docstring).
 
     Parameters
@@ -96,6 +97,12 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
     all_plants_max : int
         Up to this many plants, every plant is a row at the design
         frequencies (else the hull vertices, as at the other frequencies).
+    every_frequency : bool
+        Every plant a row at every frequency (not only the design ones).
+    extra : dict, optional
+        ``{spec label: frequencies}`` added to a densely judged spec: points
+        of that spec's checker grid (others are dropped), e.g. where a
+        candidate violates it (:func:`worst_grid_points`).
 
     Returns
     -------
@@ -123,8 +130,10 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
     for spec in problem.specs:
         omega = w[spec.applies(w)]
         if dense_types is None or spec.type in dense_types:
-            grid = _spec_grid(problem, spec, points, decades)
-            omega = _subsample(np.asarray(grid, dtype=float), omega, pool_points)
+            grid = np.asarray(_spec_grid(problem, spec, points, decades), dtype=float)
+            omega = _subsample(grid, omega, pool_points)
+            if extra and spec.label in extra:
+                omega = np.union1d(omega, np.intersect1d(np.asarray(extra[spec.label], dtype=float), grid))
         if omega.size == 0:
             continue
         P = problem.plant.freqresp(omega)
@@ -137,7 +146,57 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
             if spec.type == "tracking" else None
         # every plant at the design frequencies (where the optimum is decided); elsewhere each template's
         # hull vertices and the nominal (tracking: the hull vertices' pairs, exact for the spread)
-        every = np.isin(omega, w) & (P.shape[0] <= all_plants_max)
+        every = (np.isin(omega, w) | every_frequency) & (P.shape[0] <= all_plants_max)
         groups.append((spec, omega, P, W, hulls, every))
     omega_all = np.unique(np.concatenate([g[1] for g in groups])) if groups else np.zeros(0)
     return ProofRows(problem, omega_all, groups, posing, pool_points)
+
+
+def worst_grid_points(problem, posing: str, controller, per_spec: int = 2, window: int = 4, points: int = 1000,
+                      decades: float = 1.0) -> dict:
+    """``{spec label: frequencies}``: the checker-grid points where ``controller`` violates each dense spec most.
+
+    For every spec the posing judges densely, the closed loops of every
+    plant on the spec's checker grid (tracking: the spread ``max|T| /
+    min|T|``), and up to ``per_spec`` local maxima of the violation above the
+    limit, each with ``window`` grid points either side (rad/s, grid
+    points).  Used to add, as rows, the frequencies where
+    a point the rows allow still fails (a cutting plane: any checker grid
+    point is a necessary condition).
+
+    Parameters
+    ----------
+    problem : qft.spec.Problem
+    posing : str
+    controller : qft.expr.Expression
+        The realized controller.
+
+    Returns
+    -------
+    dict
+    """
+    from ..check import closed_loop_values
+
+    dense_types = DENSE_TYPES[posing]
+    out: dict = {}
+    for spec in problem.specs:
+        if not (dense_types is None or spec.type in dense_types):
+            continue
+        grid = np.asarray(_spec_grid(problem, spec, points, decades), dtype=float)
+        P = problem.plant.freqresp(grid)
+        C = controller.freqresp(grid)
+        W = np.asarray(spec.limit(grid), dtype=float)
+        with np.errstate(all="ignore"):
+            if spec.type == "tracking":
+                T = np.abs(P * C / (1 + P * C))
+                v = T.max(axis=0) / T.min(axis=0) / W
+            else:
+                v = np.max(closed_loop_values(spec.type, P, C), axis=0) / W
+        v = np.where(np.isfinite(v), v, np.inf)
+        peak = np.flatnonzero((v > 1) & (v >= np.r_[-np.inf, v[:-1]]) & (v >= np.r_[v[1:], -np.inf]))
+        if peak.size:
+            top = peak[np.argsort(-v[peak])][:per_spec]
+            # each peak with its neighbours: a resonance moves a little from one point of a ridge to the next
+            near = np.unique(np.clip(top[:, None] + np.arange(-window, window + 1)[None, :], 0, grid.size - 1))
+            out[spec.label] = grid[near]
+    return out
