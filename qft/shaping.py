@@ -100,7 +100,12 @@ class _Problem:
         for _, data in self.measured:
             band_lo, band_hi = max(band_lo, data.band[0]), min(band_hi, data.band[1])
         if dense:
-            extra = dense_grid(problem, dense_points, 1.0)
+            # the checker's dense grid (a decade beyond the design frequencies) and, since its whole-axis
+            # certificate judges every frequency, a coarse tail three decades further up: a cheap shape's
+            # crossover can sit past the dense grid (dcm-ka-w5's and maglev-upper's dense candidates met every
+            # bound on it and failed the whole-axis stability margin above it)
+            extra = np.union1d(dense_grid(problem, dense_points, 1.0),
+                               np.geomspace(w.max() * 10, w.max() * 1e4, 41)[1:])
             band = np.geomspace(w.min(), w.max(), tracking_points)
         for spec in problem.specs:
             omega = w[spec.applies(w)]
