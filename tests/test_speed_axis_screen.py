@@ -211,3 +211,75 @@ def test_flexible_mode_family_agrees_and_is_screened():
     _agree(s, e)
     n_proven = int(s[0].method.split("; ")[-1].split(" of ")[0])
     assert n_proven + ax.SCREEN_WORST >= problem.plant.n_plants
+
+
+# --- regressions found by review: the screen's premise (exact inputs) and its control flow --------------
+def test_a_coefficient_scaled_into_the_subnormal_range_flags_its_row():
+    """``s = 2^m sigma`` with ``m < 0`` can push a coefficient below 2^-1022 (bits lost) before the
+    pair's normalisation lifts it back: the row is not exact and must not be screened."""
+    from fractions import Fraction as Fr
+
+    from qft.certify import axis as ax
+
+    c10 = 1.2345678901234567e-10                             # full mantissa
+    den = np.array([c10] + [0.0] * 8 + [1.0, 0.0])           # c10 s^10 + s (highest first)
+    fn, fd = ax._float_rows(np.array([1.0, 0.0]), den, -100)
+    assert fd.unsafe.all() and fn.unsafe.all()
+    # and the float ratio is indeed not the exact one (so a zero error bound would have been false)
+    ratio = Fr(float(fd.v[0, 10])) / Fr(float(fd.v[0, 1]))
+    assert ratio != Fr(c10) * Fr(2) ** (-100 * 10) / Fr(2) ** -100
+
+
+def test_lost_bits_family_is_not_a_pass():
+    """128 plants whose s^3 coefficients land among subnormals after the scaling: |T(inf)| = 0.50952 > 0.505
+    for r = 1; the screened check must FAIL like the all-Sturm path (it said PASS before the fix)."""
+    from fractions import Fraction as Fr
+
+    from qft.certify import axis as ax
+    from qft.certify import certify_whole_axis
+    from qft.spec import parse
+
+    m = -19
+    A = float(Fr(214, 10) * Fr(2) ** (-1074 - 3 * m))
+    D = float(Fr(206, 10) * Fr(2) ** (-1074 - 3 * m))
+    B, E = 2.0 ** -580, 2.0 ** -578
+    data = {"qft": 1, "name": "lost bits", "frequencies": [2.0 ** m],
+            "plant": {"expression": f"(r*{A!r}*s^3 + (1.1 - r)*k*{B!r})/({D!r}*s^3 + {E!r})",
+                      "parameters": {"k": {"nominal": 1.0, "range": [0.5, 1.0], "points": 64},
+                                     "r": {"nominal": 0.9, "range": [0.9, 1.0], "points": 2}}},
+            "specs": [{"type": "stability", "weight": 0.505}], "controller": "1"}
+    problem, design = parse(data)
+    assert problem.plant.n_plants >= ax.SCREEN_MIN_PLANTS
+    (v,) = certify_whole_axis(problem, design.loop())
+    assert v.passed is False
+    assert v.worst_margin_db == pytest.approx(20 * np.log10(0.505 / (214 / 420)), abs=1e-6)
+
+
+def test_refutations_contradicted_by_the_exact_test_leave_nothing_undecided():
+    """A float refutation that the exact test contradicts must not let the unproven tests go undecided."""
+    import math
+
+    from qft.certify import axis as ax
+
+    n = 40
+    V = np.tile(np.array([2.0, 0.0, 1.0]), (n, 1))           # 2 + x^2: provable
+    V[30] = [1.0, -2.0, 0.9]                                 # negative near x = 1: refuted by the screen
+    V[35] = [1.0, -2.0, 1.0]                                 # (x - 1)^2: touching, neither proven nor refuted
+    kinds = [(ax._FPoly.exact(V), ax._FPoly.exact(np.tile([1.0, 0.0, 1.0], (n, 1))),
+              ax._FPoly.exact(np.tile([0.5], (n, 1))), True)]
+    exact_pass = {i: i != 35 for i in range(n)}             # mocked exact decisions: row 30's refutation is wrong
+    decided = []
+
+    def decide(i):
+        decided.append(i)
+        return {"passed": exact_pass[i], "plant": i}
+
+    results, _, n_refuted = ax._screened_results(kinds, lambda i: [i], decide, 0.0, math.inf,
+                                                 np.geomspace(1e-4, 1e4, 50), np.ones((n, 2)))
+    assert n_refuted == 1 and 35 in decided
+    assert not all(r["passed"] for r in results)
+
+
+def test_a_root_beyond_the_float_range_is_decided_not_a_crash():
+    r = sign_on_interval([2 ** 1100, -1], Fraction(0), None)       # 2^1100 - x: negative beyond 2^1100
+    assert r.nonnegative is False and r.n_roots == 1

@@ -328,6 +328,14 @@ class SignResult:
     n_roots: int
 
 
+def _float_or_inf(x: Fraction) -> float:
+    """``float(x)``, or +-inf where ``x`` lies beyond the float range (a reported point, not a decision)."""
+    try:
+        return float(x)
+    except OverflowError:
+        return math.inf if x > 0 else -math.inf
+
+
 def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth: int = 4000,
                      rel_width: Fraction = Fraction(1, 1 << 44)) -> SignResult:
     """Decide exactly whether the integer polynomial ``p`` (lowest power first) is ``>= 0`` on ``[lo, hi]``.
@@ -352,20 +360,20 @@ def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth:
         p = _divide_root(p, lo)
         edge_lo += 1
     if edge_lo:
-        touching.append(float(lo))
+        touching.append(_float_or_inf(lo))
     if hi is not None:
         edge_hi = 0
         while len(p) > 1 and _sign_at(p, hi) == 0:
             p = [-c for c in _divide_root(p, hi)]        # divide by (hi - x) > 0 inside
             edge_hi += 1
         if edge_hi:
-            touching.append(float(hi))
+            touching.append(_float_or_inf(hi))
         top = hi
     else:
         top = max(_root_bound(p), lo + 1)
     if len(p) == 1:
         ok = p[0] > 0
-        neg = () if ok else ((float(lo), float(top) if hi is not None else math.inf),)
+        neg = () if ok else ((_float_or_inf(lo), _float_or_inf(top) if hi is not None else math.inf),)
         return SignResult(ok, False, tuple(touching), neg, (), 0)
     seq = _sturm(p)
     stack = [(lo, top, _variations(seq, lo), _variations(seq, top), 0)]
@@ -400,13 +408,13 @@ def sign_on_interval(p: list[int], lo: Fraction, hi: Fraction | None, max_depth:
         s0, s1 = signs[t0], signs[t1]
         if t0 in inside and inside[t0] == t1:
             if s0 == s1 > 0:
-                touching.append(float((t0 + t1) / 2))
+                touching.append(_float_or_inf((t0 + t1) / 2))
         if s0 < 0 or s1 < 0:
-            negative.append((float(t0), float(t1)))
+            negative.append((_float_or_inf(t0), _float_or_inf(t1)))
     if hi is None and signs[top] < 0:
-        negative.append((float(top), math.inf))
+        negative.append((_float_or_inf(top), math.inf))
     ok = all(s > 0 for s in signs.values()) and not unresolved
-    brackets = tuple((float(a), float(b)) for a, b in isolated)
+    brackets = tuple((_float_or_inf(a), _float_or_inf(b)) for a, b in isolated)
     return SignResult(ok, False, tuple(touching), tuple(_merge(negative)), brackets, len(isolated))
 
 
@@ -858,7 +866,7 @@ def _float_rows(num, den, m: int):
 
     ``s = 2^m sigma`` multiplies the coefficient of ``s^k`` by ``2^(m k)``, and each row pair is
     scaled by one power of two so its largest coefficient lies in [0.5, 1): both exact in binary
-    floating point (absent overflow, which the screen detects), and a common positive factor of a
+    floating point (absent overflow and underflow below 2^-1022 in either step, which flag the row), and a common positive factor of a
     pair changes no test polynomial's sign.
     """
     num = np.atleast_2d(np.asarray(num, dtype=float))[:, ::-1]
@@ -870,11 +878,15 @@ def _float_rows(num, den, m: int):
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         powk = np.ldexp(1.0, m * np.arange(w))
         num, den = num * powk, den * powk
+        # the first scaling is exact only while it stays in the normal range: a coefficient it pushed
+        # below 2^-1022 (subnormal, or flushed to 0) lost bits that the second scaling cannot restore
+        first_lost = (np.any(orig_n & ~(np.abs(num) >= np.finfo(float).tiny), axis=1)
+                      | np.any(orig_d & ~(np.abs(den) >= np.finfo(float).tiny), axis=1))
         big = np.maximum(np.abs(num).max(axis=1), np.abs(den).max(axis=1))
         _, e = np.frexp(np.where(np.isfinite(big) & (big > 0), big, 1.0))
         num, den = np.ldexp(num, -e[:, None]), np.ldexp(den, -e[:, None])
         # a coefficient that left the normal range lost bits: those rows are not exact (the screen skips them)
-        lost = (np.any(orig_n & ~(np.abs(num) >= 2.0 ** -1000), axis=1)
+        lost = (first_lost | np.any(orig_n & ~(np.abs(num) >= 2.0 ** -1000), axis=1)
                 | np.any(orig_d & ~(np.abs(den) >= 2.0 ** -1000), axis=1)
                 | ~np.isfinite(big) | ~np.all(np.isfinite(num) & np.isfinite(den), axis=1))
     fn, fd = _FPoly.exact(np.nan_to_num(num)), _FPoly.exact(np.nan_to_num(den))
@@ -1197,7 +1209,8 @@ def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_gr
     ``decide``: the exact decision of one test (:func:`_decide`).  Every test the screen does not
     prove is decided exactly (unless the screen refuted one: the spec fails whatever they give),
     and so are the :data:`SCREEN_WORST` tests of the lowest float margin, for the reported worst
-    point; when the screen refuted tests, those are decided exactly in margin order until one fails.
+    point; when the screen refuted tests, those are decided exactly in margin order until one fails
+    (and if none fails, every test the screen did not prove is decided exactly after all).
 
     Why a PASS stays exact: the spec passes iff every test's polynomial is ``>= 0`` on the span;
     a test proven by :func:`_positive_on` has it ``> 0`` there, every other test went through
@@ -1226,13 +1239,24 @@ def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_gr
     rank_of = np.empty(order.size, dtype=np.intp)
     rank_of[order] = np.arange(order.size)
     results = [run(t) for t in sorted(chosen, key=lambda t: rank_of[t])]
+    done = set(chosen)
     if R.any() and all(r["passed"] for r in results):
+        failed = False
         for t in order[R.ravel()[order]]:
-            if int(t) in chosen:
+            if int(t) in done:
                 continue
+            done.add(int(t))
             results.append(run(int(t)))
             if not results[-1]["passed"]:
+                failed = True
                 break
+        if not failed:
+            # every refutation was contradicted by the exact test: the FAIL the refutations promised is
+            # not there, so the tests the screen did not prove are all decided exactly, as without them
+            for t in order:
+                if int(t) not in done and not P.ravel()[t]:
+                    done.add(int(t))
+                    results.append(run(int(t)))
     screened = int(np.count_nonzero(P.ravel())) - sum(1 for t in chosen if P.ravel()[t])
     return results, screened, int(np.count_nonzero(R))
 
