@@ -866,8 +866,8 @@ def _float_rows(num, den, m: int):
 
     ``s = 2^m sigma`` multiplies the coefficient of ``s^k`` by ``2^(m k)``, and each row pair is
     scaled by one power of two so its largest coefficient lies in [0.5, 1): both exact in binary
-    floating point (absent overflow and underflow below 2^-1022 in either step, which flag the row), and a common positive factor of a
-    pair changes no test polynomial's sign.
+    floating point (absent overflow and underflow below 2^-1022 in either step, which flag the
+    row), and a common positive factor of a pair changes no test polynomial's sign.
     """
     num = np.atleast_2d(np.asarray(num, dtype=float))[:, ::-1]
     den = np.atleast_2d(np.asarray(den, dtype=float))[:, ::-1]
