@@ -1249,7 +1249,6 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         cache[key] = val
         return val
 
-    evaluate.caches = caches                             # type: ignore[attr-defined]  (for the stages)
 
     def safe(fun):
         def f(x):
@@ -1287,8 +1286,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         rest = starts[n_starts:]
         if stages and left() > 0 and not any(v < 1e3 for v, _ in scored):
             # no start meets the target's bounds: continuation from the cheaper posings
-            cont = _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, popsize, maxiter,
-                                        minimize, differential_evolution)
+            cont = _continuation_starts(stages, starts, evaluate, caches, bounds, clip, left, seed, popsize,
+                                        maxiter, minimize, differential_evolution)
             # its last step: from the denser stage's best shapes to the target posing (relaxed margins first
             # when the shape does not meet them yet)
             step_end = time.perf_counter() + 0.45 * max(0.0, left())
@@ -1300,8 +1299,6 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                     if evaluate(x) >= 1e3 and relax:
                         x, _ = _local(lambda z: evaluate(z, pre_relaxed), clip(x), bounds, minimize, 30 * d, step_end)
                     xs, fs = _local(evaluate, clip(x), bounds, minimize, 40 * d, step_end)
-                    if _DEBUG:
-                        print("continuation ->", 10 ** clip(xs), fs)
                     if fs < 1e3:
                         reached.append(clip(xs))
                 except _BudgetSpentError:
@@ -1435,7 +1432,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     raise DesignNotFoundError(msg)
 
 
-def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, popsize, maxiter, minimize,
+def _continuation_starts(stages, starts, evaluate, caches, bounds, clip, left, seed, popsize, maxiter, minimize,
                          differential_evolution, share=0.25):
     """Starting shapes for a dense posing from the cheaper posings of ``stages`` (least dense first).
 
@@ -1445,7 +1442,7 @@ def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, pop
     each further stage in turn (e.g. the stability margin dense), and the shapes
     reached (each stage's best first) are returned for the target posing.  Uses
     ``evaluate(x, stage)`` (a shape's exact least admissible gain on that stage,
-    or its graded infeasibility).
+    or its graded infeasibility) and the cache it keeps per stage, ``caches[id(stage)]``.
     """
     stage_end = time.perf_counter() + share * max(0.0, left())
 
@@ -1469,7 +1466,7 @@ def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, pop
         pass
     scored.sort()
     n_pop = max(5, popsize * d)
-    pool = []
+    pool: list = []
     for _, x in scored:
         if all(np.max(np.abs(np.array(x) - q)) > 0.05 for q in pool):
             pool.append(np.array(x))
@@ -1487,7 +1484,7 @@ def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, pop
     for st_i, st_pre in enumerate(stages):
         if st_i == 0:
             # the cheaper stage's cache holds every shape it evaluated: its best distinct feasible ones
-            cache = [(v, np.array(k)) for k, v in _stage_cache(evaluate, st_pre).items() if v < 1e3]
+            cache = [(v, np.array(k)) for k, v in caches[id(st_pre)].items() if v < 1e3]
             cache.sort(key=lambda t: t[0])
             for _, x in cache:
                 if all(np.max(np.abs(x - q)) > 0.1 for q in seeds):
@@ -1505,13 +1502,8 @@ def _continuation_starts(stages, starts, evaluate, bounds, clip, left, seed, pop
                 if best_f < 1e3:
                     moved.append(clip(best_x))
             seeds = moved + seeds
-        if _DEBUG:
-            print("stage", st_i, [(np.round(10 ** x, 4), evaluate(x, st_pre)) for x in seeds[:4]])
         out = list(seeds) + out
     return out
-
-
-_DEBUG = False
 
 
 def _local(fun, x0, bounds, minimize, maxfev, end):
@@ -1532,11 +1524,6 @@ def _local(fun, x0, bounds, minimize, maxfev, end):
     except _BudgetSpentError:
         pass
     return best[0], best[1]
-
-
-def _stage_cache(evaluate, st_pre):
-    """The cache ``{rounded log10 shape: objective}`` that ``evaluate`` keeps for ``st_pre``."""
-    return evaluate.caches[id(st_pre)]
 
 
 def _mode_text(posing_name):
