@@ -139,20 +139,27 @@ def literature(argv):
                                  + ("" if c.upper_bound is None else f", design {c.upper_bound:.6g}"))
                 except QFTError as exc:
                     notes.append(f"certified {posing}: {exc}")
-        if args.structure and gain_qp is not None:
-            richer = _richer(p.spec, problem)
-            if richer is not None:
-                label, loaded = richer
+        richer = _richer(p.spec, problem) if args.structure else None
+        if richer is not None:
+            # the same two posings with the richer structure: the design-frequencies posing can be gamed by
+            # lightly damped zeros placed at design frequencies, so the dense posing (full check) is the
+            # comparison that means something
+            label, loaded = richer
+            for posing, base, kw in (("design-frequencies", gain_qp, {"margin_db": 0.0, "gain_margin_db": 0.0}),
+                                     ("dense", gain_d, {})):
                 t = time.perf_counter()
                 try:
-                    ad = auto_design(*loaded, time_budget_s=args.budget, seed=args.seed, posing="design-frequencies",
-                                     margin_db=0.0, gain_margin_db=0.0)
+                    ad = auto_design(*loaded, time_budget_s=args.budget, seed=args.seed, posing=posing, **kw)
                     g = ad.info["hf_gain"]
-                    verdict = "lowers" if g < gain_qp * (1 - 1e-3) else "does not lower"
-                    notes.append(f"richer structure ({label}): {g:.6g}, {verdict} the gain ({g / gain_qp:.3f} x) "
-                                 f"in {time.perf_counter() - t:.1f} s")
+                    if base is None:
+                        verdict = "a design where the original structure found none"
+                    else:
+                        verdict = ("lowers" if g < base * (1 - 1e-3) else "does not lower") + \
+                            f" the gain ({g / base:.3f} x)"
+                    notes.append(f"richer structure ({label}), {posing}: {g:.6g}, {verdict} in "
+                                 f"{time.perf_counter() - t:.1f} s")
                 except (DesignNotFoundError, QFTError) as exc:
-                    notes.append(f"richer structure ({label}): no design ({str(exc)[:80]})")
+                    notes.append(f"richer structure ({label}), {posing}: no design ({str(exc)[:80]})")
         row.append("; ".join(notes).replace("|", "/"))
         print("| " + " | ".join(row) + " |", flush=True)
         _ = math
@@ -160,9 +167,13 @@ def literature(argv):
 
 
 def _richer(spec_path, problem):
-    """The spec with a richer controller structure: the first two free real zeros as one complex pair
-    (zeta in [0.2, 3] holds every pair of real zeros, so the structure contains the original), else an
-    extra lead/lag (zero = pole is the identity).  None when the controller is not an element list."""
+    """The spec with a richer controller structure: the first two free real zeros as one complex pair, else an
+    extra lead/lag (zero = pole is the identity).  None when the controller is not an element list.
+
+    Two real zeros ``z1, z2`` in ``[lo, hi]`` are the pair ``wn = sqrt(z1 z2)`` in ``[lo, hi]``,
+    ``zeta = (z1 + z2)/(2 wn)`` up to ``(lo + hi)/(2 sqrt(lo hi))`` (158 for [0.01, 1000]): with zeta in
+    ``[0.05, that]`` the structure contains the original (an earlier zeta range [0.2, 3] did not: QFTbx's
+    dcm-AC optimum has zeros 1.67 and 1000, zeta 12.3)."""
     with open(spec_path) as fh:
         data = yaml.safe_load(fh)
     ctrl = data.get("controller")
@@ -174,7 +185,8 @@ def _richer(spec_path, problem):
         lo = min(ctrl[i]["real_zero"]["free"][0] for i in zeros[:2])
         hi = max(ctrl[i]["real_zero"]["free"][1] for i in zeros[:2])
         new = [e for i, e in enumerate(ctrl) if i not in zeros[:2]]
-        new.insert(zeros[0], {"complex_zero": {"wn": {"free": [lo, hi]}, "zeta": {"free": [0.2, 3.0]}}})
+        zeta_hi = (lo + hi) / (2 * (lo * hi) ** 0.5)
+        new.insert(zeros[0], {"complex_zero": {"wn": {"free": [lo, hi]}, "zeta": {"free": [0.05, max(zeta_hi, 1.0)]}}})
         label = "two real zeros -> a complex zero pair"
     else:
         band = [float(w.min()) / 10, float(w.max()) * 10]
