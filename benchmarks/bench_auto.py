@@ -25,7 +25,7 @@ passes the result.
    at most 4 parameters and the global search missed a target, and prints its
    lower bound and gap (or its proof of infeasibility).  ``--structure`` adds a
    richer structure (a complex zero pair in place of two real zeros, or an extra
-   lead) on the same posing and reports whether it lowers the gain.
+   lead) in both posings and reports whether it lowers the gain.
 """
 
 from __future__ import annotations
