@@ -22,16 +22,26 @@ fewer than two jobs or cores, or with ``QFT_JOBS=1`` in the environment.
 from __future__ import annotations
 
 import json
+import math
 import os
 import select
 import sys
 import time
 from collections.abc import Callable, Sequence
+from typing import Any, TypeVar
 
-__all__ = ["run_jobs", "worker_count"]
+__all__ = ["run_jobs", "call_before", "can_fork", "worker_count"]
+
+T = TypeVar("T")
 
 #: Seconds the parent waits for a child's report before running the job itself.
 CHILD_TIMEOUT_S = 120.0
+
+
+def can_fork() -> bool:
+    """Whether jobs may run in forked children here (Linux, and ``QFT_JOBS`` is not 1)."""
+    return (sys.platform.startswith("linux") and hasattr(os, "fork")
+            and os.environ.get("QFT_JOBS", "").strip() != "1")
 
 
 def worker_count(n_jobs: int) -> int:
@@ -39,7 +49,7 @@ def worker_count(n_jobs: int) -> int:
 
     ``QFT_JOBS`` (a positive integer) caps the count; 1 makes every run serial.
     """
-    if n_jobs < 2 or not sys.platform.startswith("linux") or not hasattr(os, "fork"):
+    if n_jobs < 2 or not can_fork():
         return 1
     try:
         cores = len(os.sched_getaffinity(0))
@@ -54,13 +64,11 @@ def worker_count(n_jobs: int) -> int:
     return max(1, min(n_jobs, cores))
 
 
-def _child(job: Callable[[], list[str]], wfd: int) -> None:
-    """Run ``job`` in the child and exit it without running the parent's clean-up (never returns)."""
+def _child(job: Callable[[], Any], wfd: int, encode: Callable[[Any], bytes]) -> None:
+    """Run ``job`` in the child, send ``encode(result)``, exit without the parent's clean-up (never returns)."""
     code = 1
     try:
-        names = job()
-        data = json.dumps([str(n) for n in names]).encode("utf-8")
-        view = memoryview(data)
+        view = memoryview(encode(job()))
         while view:
             view = view[os.write(wfd, view):]
         code = 0
@@ -70,9 +78,29 @@ def _child(job: Callable[[], list[str]], wfd: int) -> None:
         os._exit(code)
 
 
-def _collect(pid: int, rfd: int, deadline: float) -> list[str] | None:
-    """The names a child reports, or None when it failed, timed out or is gone."""
+def _fork(job: Callable[[], Any], encode: Callable[[Any], bytes]) -> tuple[int, int] | None:
+    """Start ``job`` in a forked child: ``(pid, read end of its pipe)``, or None when the fork fails."""
+    rfd, wfd = os.pipe()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    try:
+        pid = os.fork()
+    except OSError:
+        os.close(rfd)
+        os.close(wfd)
+        return None
+    if pid == 0:                                       # pragma: no cover  (the child; exits in _child)
+        os.close(rfd)
+        _child(job, wfd, encode)
+    os.close(wfd)
+    return pid, rfd
+
+
+def _read(pid: int, rfd: int, deadline: float) -> tuple[bytes | None, bool]:
+    """``(report, timed_out)``: the child's bytes when it exited 0, else None; past ``deadline``
+    (``time.monotonic()``) the child is killed."""
     chunks = []
+    timed_out = False
     try:
         while True:
             left = deadline - time.monotonic()
@@ -85,24 +113,22 @@ def _collect(pid: int, rfd: int, deadline: float) -> list[str] | None:
             if not chunk:
                 break
             chunks.append(chunk)
-    except (TimeoutError, OSError):
-        _kill(pid)
-        return None
+    except TimeoutError:
+        timed_out = True
+    except OSError:
+        pass
     finally:
         os.close(rfd)
+    if timed_out:
+        _kill(pid)
+        return None, True
     try:
         _, status = os.waitpid(pid, 0)
     except ChildProcessError:
-        return None
+        return None, False
     if not os.WIFEXITED(status) or os.WEXITSTATUS(status) != 0:
-        return None
-    try:
-        names = json.loads(b"".join(chunks).decode("utf-8"))
-    except (UnicodeDecodeError, ValueError):
-        return None
-    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
-        return None
-    return names
+        return None, False
+    return b"".join(chunks), False
 
 
 def _kill(pid: int) -> None:
@@ -111,6 +137,60 @@ def _kill(pid: int) -> None:
         os.waitpid(pid, 0)
     except (ProcessLookupError, ChildProcessError, OSError):
         pass
+
+
+def _encode_names(names: list[str]) -> bytes:
+    return json.dumps([str(n) for n in names]).encode("utf-8")
+
+
+def _collect(pid: int, rfd: int, deadline: float) -> list[str] | None:
+    """The names a child reports, or None when it failed, timed out or is gone."""
+    data, _ = _read(pid, rfd, deadline)
+    if data is None:
+        return None
+    try:
+        names = json.loads(data.decode("utf-8"))
+    except (UnicodeDecodeError, ValueError):
+        return None
+    if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+        return None
+    return names
+
+
+def call_before(fn: Callable[[], T], deadline: float) -> T | None:
+    """``fn()``, abandoned at ``deadline`` (a ``time.perf_counter()`` value): None when abandoned.
+
+    Where forking is possible (:func:`can_fork`) ``fn`` runs in a forked child that sends its
+    pickled result through a pipe, and the parent kills the child when the deadline passes.
+    Elsewhere, with an infinite deadline, or when the child fails for any other reason (it raised,
+    was killed by something else, its result does not unpickle), ``fn`` runs in this process,
+    uninterruptibly, as a serial run would: its result, or its own exception.
+
+    Example
+    -------
+    >>> import time
+    >>> call_before(lambda: 6 * 7, time.perf_counter() + 60)
+    42
+    """
+    import pickle
+
+    if not math.isfinite(deadline) or not can_fork():
+        return fn()
+    left = deadline - time.perf_counter()
+    if left <= 0:
+        return None
+    started = _fork(fn, lambda r: pickle.dumps(r, protocol=pickle.HIGHEST_PROTOCOL))
+    if started is None:
+        return fn()
+    data, timed_out = _read(*started, time.monotonic() + left)
+    if timed_out:
+        return None
+    if data:
+        try:
+            return pickle.loads(data)
+        except Exception:                              # noqa: BLE001 - an unreadable result: run it here instead
+            pass
+    return fn()
 
 
 def run_jobs(jobs: Sequence[Callable[[], list[str]]], workers: int | None = None,
@@ -148,15 +228,9 @@ def run_jobs(jobs: Sequence[Callable[[], list[str]]], workers: int | None = None
         # could not take) runs here
         pending = list(range(1, n))
         for i in pending[:workers - 1]:
-            rfd, wfd = os.pipe()
-            sys.stdout.flush()
-            sys.stderr.flush()
-            pid = os.fork()
-            if pid == 0:                               # pragma: no cover  (the child; exits in _child)
-                os.close(rfd)
-                _child(jobs[i], wfd)
-            os.close(wfd)
-            children[i] = (pid, rfd)
+            started = _fork(jobs[i], _encode_names)
+            if started is not None:
+                children[i] = started
         results[0] = list(jobs[0]())
         deadline = time.monotonic() + timeout_s
         for i, (pid, rfd) in list(children.items()):

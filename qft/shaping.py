@@ -944,81 +944,15 @@ def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap
 def _check_before(problem, loop, points, deadline, whole_axis=True):
     """``check_design(problem, loop, points, whole_axis)``, abandoned at ``deadline`` (``time.perf_counter()``).
 
-    Where ``os.fork`` is available (Linux, and ``QFT_JOBS`` is not 1) the check
-    runs in a forked child that sends its pickled report through a pipe; the
-    parent kills the child when the deadline passes and returns None.  Elsewhere
-    (or when the child fails for any reason) the check runs in this process,
-    uninterruptibly.  The report is the same either way (the child computes it
+    Where ``os.fork`` is available (Linux, and ``QFT_JOBS`` is not 1) the check runs in a forked
+    child (:func:`qft.forkjobs.call_before`) that the parent kills when the deadline passes
+    (None is returned).  Elsewhere, or when the child fails for any other reason, the check runs
+    in this process, uninterruptibly.  The report is the same either way (the child computes it
     from the same inherited data).
     """
-    import os
-    import sys
+    from .forkjobs import call_before
 
-    def inline():
-        return check_design(problem, loop, points, whole_axis=whole_axis)
-
-    if not math.isfinite(deadline) or not (sys.platform.startswith("linux") and hasattr(os, "fork")) or \
-            os.environ.get("QFT_JOBS", "").strip() == "1":
-        return inline()
-    if deadline - time.perf_counter() <= 0:
-        return None
-    import pickle
-    import select
-    import signal
-
-    rfd, wfd = os.pipe()
-    try:
-        pid = os.fork()
-    except OSError:
-        os.close(rfd)
-        os.close(wfd)
-        return inline()
-    if pid == 0:                                     # the child: check, send, exit without clean-up
-        code = 1
-        try:
-            os.close(rfd)
-            view = memoryview(pickle.dumps(inline(), protocol=pickle.HIGHEST_PROTOCOL))
-            while view:
-                view = view[os.write(wfd, view):]
-            code = 0
-        except BaseException:
-            code = 1
-        finally:
-            os._exit(code)
-    os.close(wfd)
-    chunks, timed_out = [], False
-    try:
-        while True:
-            left = deadline - time.perf_counter()
-            if left <= 0:
-                timed_out = True
-                break
-            ready, _, _ = select.select([rfd], [], [], min(left, 0.5))
-            if not ready:
-                continue
-            data = os.read(rfd, 1 << 20)
-            if not data:
-                break
-            chunks.append(data)
-    finally:
-        os.close(rfd)
-        if timed_out:
-            try:
-                os.kill(pid, signal.SIGKILL)
-            except ProcessLookupError:
-                pass
-        try:
-            _, status = os.waitpid(pid, 0)
-        except ChildProcessError:
-            status = 1
-    if timed_out:
-        return None
-    if status != 0 or not chunks:
-        return inline()                              # the child failed: the check here, as a serial run would
-    try:
-        return pickle.loads(b"".join(chunks))
-    except Exception:                                # noqa: BLE001 - an unreadable report: check here instead
-        return inline()
+    return call_before(lambda: check_design(problem, loop, points, whole_axis=whole_axis), deadline)
 
 
 def _low_discrepancy(d, n, seed):

@@ -101,3 +101,43 @@ def test_design_charts_drawn_side_by_side_equal_the_serial_ones(tmp_path, monkey
     for name in outs["1"]:
         if name != "summary.json":          # it records the elapsed time
             assert outs["1"][name] == outs["2"][name], name
+
+
+@linux
+def test_call_before_returns_the_childs_result_or_none_at_the_deadline():
+    from qft.forkjobs import call_before
+
+    parent = os.getpid()
+    assert call_before(lambda: {"pid": os.getpid(), "x": [1.5, None]}, time.perf_counter() + 30)["pid"] != parent
+    t = time.perf_counter()
+    assert call_before(lambda: time.sleep(30), time.perf_counter() + 0.5) is None
+    assert time.perf_counter() - t < 5
+    assert call_before(lambda: 1, time.perf_counter() - 1) is None          # already past
+
+
+@linux
+def test_call_before_runs_here_when_the_child_fails():
+    from qft.forkjobs import call_before
+
+    parent = os.getpid()
+
+    def fn():
+        if os.getpid() != parent:
+            os.kill(os.getpid(), 9)
+        return "here"
+
+    assert call_before(fn, time.perf_counter() + 30) == "here"
+
+    def bad():
+        raise ValueError("its own error")
+
+    with pytest.raises(ValueError, match="own error"):
+        call_before(bad, time.perf_counter() + 30)
+
+
+def test_call_before_without_fork_is_a_plain_call(monkeypatch):
+    from qft.forkjobs import call_before
+
+    monkeypatch.setenv("QFT_JOBS", "1")
+    assert call_before(os.getpid, time.perf_counter() + 30) == os.getpid()
+    assert call_before(os.getpid, float("inf")) == os.getpid()
