@@ -60,6 +60,8 @@ def test_companion_roots_match_np_roots():
     ("specs/pitch.yaml", 12, None),
     ("specs/pitch_handshaped.yaml", 12, "60*(s/6 + 1)^2*(s + 1)/s/(s/300 + 1)^2"),    # unstable family
     ("specs/toolbox_ex2_auto.yaml", None, None),
+    ("specs/pitch.yaml", None, None),                                                   # 37 plants
+    ("specs/pitch_handshaped.yaml", 3, "60*(s/6 + 1)^2*(s + 1)/s/(s/300 + 1)^2"),      # 10 plants, unstable
 ])
 def test_batched_stability_equals_per_plant(monkeypatch, path, points, controller):
     if points is None:
