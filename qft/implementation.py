@@ -475,7 +475,8 @@ def w_plane_note(impl: Implementation, nu_max: float) -> str:
     """What a report of a w-plane problem must say about its frequencies and verdict (one line)."""
     real = float(real_omega(nu_max, impl))
     return (f"sampled-data design ({impl.describe()}): the loop is judged exactly at the sample instants, in the "
-            f"w-plane; every omega above (and in templates.csv and bounds.csv) is nu = K tan(omega T/2) with K = {impl.k:.6g} 1/s (real omega = "
+            f"w-plane; every omega above (and in templates.csv and bounds.csv) is nu = K tan(omega T/2) "
+            f"with K = {impl.k:.6g} 1/s (real omega = "
             f"(2/T) atan(nu/K): {nu_max:g} rad/s is {real:.6g} rad/s; the axis ends at the Nyquist frequency "
             f"{impl.nyquist_rad_s:.6g} rad/s); frequency-dependent weights are judged as their Tustin "
             "equivalents")
