@@ -328,6 +328,20 @@ def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None, row_phase=False):
     return low.ravel(), high.ravel(), holes
 
 
+def _segment_order(ph, lo):
+    """Indices sorting by ``(segment, lo)``: ``lo`` first, then a stable sort by segment.
+
+    The segment sort is a radix sort (numpy's stable sort of 16-bit integers) when the
+    segment indices fit, about 3x faster than a comparison sort of the pairs; the order
+    within equal ``(segment, lo)`` pairs is immaterial to a union.
+    """
+    order = np.argsort(lo)
+    seg = ph[order]
+    if seg.size and 0 <= seg.min() and seg.max() <= np.iinfo(np.int16).max:
+        seg = seg.astype(np.int16)
+    return order[np.argsort(seg, kind="stable")]
+
+
 def _merge(ph, lo, hi, presorted=False):
     """Union of intervals per segment: sorted, disjoint ``(segment, lo, hi)``.
 
@@ -339,7 +353,7 @@ def _merge(ph, lo, hi, presorted=False):
     if lo.size == 0:
         return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0)
     if not presorted:
-        order = np.argsort(_lexi(ph, lo), kind="stable")
+        order = _segment_order(ph, lo)
         ph, lo, hi = ph[order], lo[order], hi[order]
     run = np.maximum.accumulate(_lexi(ph, hi))
     start = np.ones(ph.size, dtype=bool)
@@ -359,8 +373,7 @@ def _assemble(low, high, holes):
     ph, lo, hi = holes
     keep = (hi > low[ph]) & (lo < high[ph]) & (hi > lo)
     ph, lo, hi = ph[keep], lo[keep], hi[keep]
-    order = np.argsort(lo)
-    order = order[np.argsort(ph[order], kind="stable")]       # by segment, then lo
+    order = _segment_order(ph, lo)                              # by segment, then lo
     ph, lo, hi = ph[order], lo[order], hi[order]
     n = low.size
     counts = np.bincount(ph, minlength=n)
