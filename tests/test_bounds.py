@@ -257,3 +257,20 @@ def test_hull_vertices_chain_equals_qhull():
         qhull = np.unique(ConvexHull(np.c_[pts.real, pts.imag]).vertices)
         assert chain.tolist() == qhull.tolist()
     assert qb.HULL_QHULL_MIN <= 1024               # large families still take Qhull
+
+
+@pytest.mark.parametrize("n_seg", [50, 40000])          # 16-bit radix path and the wide-index path
+def test_segment_order_sorts_by_segment_then_lo(n_seg):
+    from qft.bounds import _lexi, _merge, _segment_order
+
+    rng = np.random.default_rng(7)
+    ph = rng.integers(0, n_seg, 5000).astype(np.intp)
+    lo = np.round(rng.random(5000) * 20, 1)              # many ties
+    hi = lo + rng.random(5000) * 3
+    o = _segment_order(ph, lo)
+    key = _lexi(ph, lo)[o]
+    assert np.all(key[1:] >= key[:-1])
+    ref = np.argsort(_lexi(ph, lo), kind="stable")
+    a, b = _merge(ph, lo, hi), _merge(ph[ref], lo[ref], hi[ref], presorted=True)
+    for x, y in zip(a, b):
+        np.testing.assert_array_equal(x, y)
