@@ -121,7 +121,7 @@ def hull_vertices(points: ArrayLike) -> np.ndarray:
         except (QhullError, ValueError):
             pass                                   # collinear or degenerate: the monotone chain below
     order = np.lexsort((pts.imag, pts.real))
-    xs, ys = pts.real[order], pts.imag[order]
+    xs, ys = pts.real[order].tolist(), pts.imag[order].tolist()    # Python floats: the same IEEE arithmetic, faster
     if pts.size <= 2:
         return np.unique(order)
 
