@@ -22,6 +22,8 @@ Run::
     python benchmarks/bench_certify_structure.py --budget 20 dcm-k fopdt
     python benchmarks/bench_certify_structure.py --posing design-frequencies toolbox-2
     python benchmarks/bench_certify_structure.py --oracle
+    python benchmarks/bench_certify_structure.py --pair 0,1 dcm-k                # zero/pole ratio coordinates
+    python benchmarks/bench_certify_structure.py --oracle --pair auto
 """
 
 from __future__ import annotations
@@ -60,12 +62,13 @@ def _outcome(c) -> str:
     return f"inconclusive: no design, lower bound {c.lower_bound:.6g}, gap inf"
 
 
-def run(names, budget, posing, seed):
+def run(names, budget, posing, seed, pair=None, proof_points=120):
     from qft.certify.structure import certify_structure
     from qft.errors import QFTError
 
     chosen = [p for p in problems() if not names or p.name in names]
-    print(f"load at start: {_load()}; posing {posing}; budget {budget:g} s per problem; seed {seed}")
+    print(f"load at start: {_load()}; posing {posing}; budget {budget:g} s per problem; seed {seed}; "
+          f"ratio pair {pair}; proof points {proof_points}")
     print("| problem | posing | params | result | QFTbx k | time s | overrun s | rows | boxes (open) | "
           "least-bound open box | load |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -76,7 +79,8 @@ def run(names, budget, posing, seed):
         n_par = len(st.free) + 1 if st is not None else 0
         t = time.perf_counter()
         try:
-            c = certify_structure(problem, design, time_budget_s=budget, posing=posing, seed=seed)
+            c = certify_structure(problem, design, time_budget_s=budget, posing=posing, seed=seed, pair=pair,
+                                  proof_points=proof_points)
         except QFTError as exc:
             print(f"| {p.name} | {posing} | {n_par} | error: {str(exc)[:120]} | {p.qftbx_gain:.6g} | "
                   f"{time.perf_counter() - t:.1f} | - | - | - | - | {_load()} |", flush=True)
@@ -93,7 +97,7 @@ def run(names, budget, posing, seed):
     return 0
 
 
-def oracle(names):
+def oracle(names, pair=None):
     """QFTbx's controllers are never excluded at the design frequencies (the prover's soundness)."""
     from qft.certify.structure import box_excluded
     from qft.check import check_design
@@ -110,11 +114,11 @@ def oracle(names):
         problem, design = qft.load(str(p.spec))
         gain = [float(v) for el in p.qftbx_controller for k, v in el.items() if k == "gain"][0]
         values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
-        ex = box_excluded(problem, design, values, gain, "design-frequencies", rel=0.0)
-        ex6 = box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6)
+        ex = box_excluded(problem, design, values, gain, "design-frequencies", rel=0.0, pair=pair)
+        ex6 = box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6, pair=pair)
         # where QFTbx's design passes the full check, the dense posing must keep it too
         passed = check_design(problem, ContinuousLoop(Expression.parse(controller_text(p.qftbx_controller)))).passed
-        exd = box_excluded(problem, design, values, gain, "dense") if passed else None
+        exd = box_excluded(problem, design, values, gain, "dense", pair=pair) if passed else None
         bad += ex or ex6 or bool(exd)
         dense = "-" if exd is None else ("EXCLUDED: UNSOUND" if exd else "no")
         print(f"| {p.name} | {p.qftbx_gain:.6g} | {'EXCLUDED: UNSOUND' if ex else 'no'} | "
@@ -130,10 +134,14 @@ def main(argv=None):
     ap.add_argument("--posing", default="dense", choices=("design-frequencies", "stability-dense", "dense"))
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--oracle", action="store_true", help="check QFTbx's designs are never excluded")
+    ap.add_argument("--pair", default=None,
+                    help="branch on a zero-pole pair in ratio coordinates: 'auto' or 'iz,ip' (free indices)")
+    ap.add_argument("--proof-points", type=int, default=120, help="checker-grid points per dense spec as rows")
     args = ap.parse_args(argv)
+    pair = None if args.pair is None else "auto" if args.pair == "auto" else tuple(int(v) for v in args.pair.split(","))
     if args.oracle:
-        return oracle(args.names)
-    return run(args.names, args.budget, args.posing, args.seed)
+        return oracle(args.names, pair)
+    return run(args.names, args.budget, args.posing, args.seed, pair, args.proof_points)
 
 
 if __name__ == "__main__":

@@ -34,3 +34,63 @@ def test_pair_enclosure_tight_near_cancellation():
     omega = np.logspace(-2, 3, 30)
     m_lo, m_hi, f_lo, f_hi = pair_polar(0.1, 100.0, 1 - 1e-4, 1 + 1e-4, omega)
     assert np.max(m_hi - m_lo) < 3e-4 and np.max(f_hi - f_lo) < 3e-4
+
+
+def _literature(names):
+    import sys
+    from pathlib import Path
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from bench_literature import problems
+
+    from qft.spec import load
+
+    for p in problems():
+        if p.name in names:
+            problem, design = load(str(p.spec))
+            gain = [float(v) for el in p.qftbx_controller for k, v in el.items() if k == "gain"][0]
+            values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
+            yield p.name, problem, design, values, gain
+
+
+def test_shape_enclosure_with_a_ratio_pair_holds_sampled_controllers():
+    """The whole shape's polar enclosure over a (p, r) box holds the response of sampled points of the box."""
+    from qft.certify.structure import _Enclosure, _ratio_pair
+
+    (_, problem, design, _, _), = _literature({"dcm-k"})
+    st = design.controller_structure
+    omega = np.logspace(-2, 3, 40)
+    enc = _Enclosure(st, design.realization, omega)
+    rng = np.random.default_rng(3)
+    for iz, ip in ((0, 1), (0, 2)):
+        _, _, ez, ep = _ratio_pair(st, (iz, ip))
+        for trial in range(60):
+            c = rng.uniform(-1.5, 2.5, 3)
+            w = rng.uniform(0, 1, 3) * rng.random()
+            if trial % 2:
+                c[iz], w[iz] = rng.uniform(-1e-3, 1e-3), rng.uniform(0, 1e-3) * rng.random()   # near-cancelling
+            ylo, yhi = c, c + w
+            xlo, xhi = ylo.copy(), yhi.copy()
+            xlo[iz], xhi[iz] = ylo[iz] + ylo[ip], yhi[iz] + yhi[ip]
+            m_lo, m_hi, f_lo, f_hi = enc.polar(xlo, xhi, (ez, ep, (10 ** ylo[ip], 10 ** yhi[ip]),
+                                                         (10 ** ylo[iz], 10 ** yhi[iz])))
+            for _ in range(8):
+                y = ylo + rng.random(3) * (yhi - ylo)
+                x = y.copy()
+                x[iz] = y[iz] + y[ip]
+                h = st.expression(tuple(10 ** x), 1.0).freqresp(omega)
+                m, f = np.log(np.abs(h)), np.angle(h)
+                assert np.all(m >= m_lo - 1e-9) and np.all(m <= m_hi + 1e-9), trial
+                inside = ((f - f_lo) % (2 * np.pi)) <= (f_hi - f_lo) + 1e-9
+                assert np.all(inside | (f_hi - f_lo >= 2 * np.pi)), trial
+
+
+def test_qftbx_designs_are_never_discarded_in_ratio_coordinates():
+    from qft.certify.structure import box_excluded
+
+    for name, problem, design, values, gain in _literature({"acc90", "dcm-T33", "msf-extended", "dcm-k",
+                                                            "maglev-upper", "fopdt"}):
+        for rel in (0.0, 1e-6):
+            assert not box_excluded(problem, design, values, gain, "design-frequencies", rel=rel, pair="auto"), name
+        if name in ("acc90", "dcm-T33", "msf-extended"):           # these pass the dense check too
+            assert not box_excluded(problem, design, values, gain, "dense", pair="auto"), name

@@ -67,6 +67,7 @@ from ..bounds import hull_vertices
 from ..errors import DesignNotFoundError, QFTError
 from ..limits import MAX_FREE, MIN_FREE
 from ..spectypes import SPEC_TABLE
+from .structure_pair import pair_polar
 from .structure_rows import TOLERANCE_DB, proof_rows, worst_grid_points
 
 __all__ = ["StructureCertificate", "certify_structure", "box_excluded", "MAX_CERTIFIED_PARAMETERS"]
@@ -248,13 +249,24 @@ class _Enclosure:
         self.fixed_phase = np.angle(fixed) * np.ones_like(omega)
         self.slots = {(i, j): n for n, (i, j, _) in enumerate(structure.free)}
 
-    def polar(self, box_lo, box_hi):
-        """(log-mag lo, hi, phase lo, hi) of the shape at unit gain, ``box`` in log10 of the free values."""
+    def polar(self, box_lo, box_hi, pair=None):
+        """(log-mag lo, hi, phase lo, hi) of the shape at unit gain, ``box`` in log10 of the free values.
+
+        ``pair``: ``(zero element, pole element, (p_lo, p_hi), (r_lo, r_hi))``:
+        those two elements enclosed jointly over the pole and the ratio
+        ``r = z/p`` (:func:`qft.certify.structure_pair.pair_polar`, exact) instead of
+        from ``box`` (which must then hold a superset of their values).
+        """
         m_lo, m_hi = self.fixed_logmag.copy(), self.fixed_logmag.copy()
         p_lo, p_hi = self.fixed_phase.copy(), self.fixed_phase.copy()
+        if pair is not None:
+            r = pair_polar(pair[2][0], pair[2][1], pair[3][0], pair[3][1], self.omega)
+            m_lo, m_hi, p_lo, p_hi = m_lo + r[0], m_hi + r[1], p_lo + r[2], p_hi + r[3]
         for i, e in enumerate(self.structure.elements):
             if e.kind == "gain" and not isinstance(e.values[0], (int, float)):
                 continue                                        # the auto gain is the k coordinate
+            if pair is not None and i in (pair[0], pair[1]):
+                continue                                        # enclosed jointly above
             vals = []
             for j, v in enumerate(e.values):
                 n = self.slots.get((i, j))
@@ -708,8 +720,12 @@ class _Bounder:
 
     step = math.log(10 ** 0.05)                          # gain sub-intervals of the stability test (log)
 
-    def __init__(self, cons, enc, stab, c0, coef, k_lo, k_hi, hf_range, w_stars=()):
+    def __init__(self, cons, enc, stab, c0, coef, k_lo, k_hi, hf_range, w_stars=(), pair=None, shape_box=None):
         self.cons, self.enc, self.stab = cons, enc, stab
+        #: ``(iz, ip, ez, ep)``: free indices and element indices of a real zero and a real pole branched on
+        #: in ratio coordinates (box coordinate ``iz`` holds ``log10 (z/p)``; see :meth:`to_x`), or None
+        self.pair = pair
+        self.shape_box = shape_box
         #: reference frequencies (rad/s) of the relative-gain exclusions (see :meth:`lower`)
         self.w_stars = tuple(w_stars)
         self.c0, self.coef = c0, coef
@@ -733,9 +749,42 @@ class _Bounder:
                 return k                                 # the test gave up inside the piece: no claim beyond
         return None
 
+    def to_x(self, blo, bhi):
+        """The box of log10 free values holding the search box's points, clipped to the structure's; None if empty.
+
+        With a ratio pair, search coordinate ``iz`` is ``log10 r = log10 z - log10 p``,
+        so ``log10 z`` spans ``[blo_iz + blo_ip, bhi_iz + bhi_ip]`` (the enclosing box).
+        """
+        if self.pair is None:
+            return blo, bhi
+        iz, ip = self.pair[0], self.pair[1]
+        xlo, xhi = blo.copy(), bhi.copy()
+        # the sums rounded outward (1e-12 in log10 is far above their ulps), so a point on the structure's
+        # boundary is never clipped away
+        xlo[iz] = blo[iz] + blo[ip] - 1e-12 * (1 + abs(blo[iz]) + abs(blo[ip]))
+        xhi[iz] = bhi[iz] + bhi[ip] + 1e-12 * (1 + abs(bhi[iz]) + abs(bhi[ip]))
+        if self.shape_box is not None:
+            s_lo, s_hi = self.shape_box
+            if np.any(xlo > s_hi) or np.any(xhi < s_lo):
+                return None                              # no value of the structure's box in this one
+            xlo, xhi = np.maximum(xlo, s_lo), np.minimum(xhi, s_hi)
+        return xlo, xhi
+
+    def point_x(self, y):
+        """Search coordinates of one point to log10 free values."""
+        if self.pair is None:
+            return y
+        x = np.array(y, dtype=float)
+        x[self.pair[0]] = y[self.pair[0]] + y[self.pair[1]]
+        return x
+
     def lower(self, blo, bhi, k_box=None):
         """Least log10 cost over the box (inf: the box holds no design); ``k_box``: a log10 gain range."""
         coef, c0, hf_range = self.coef, self.c0, self.hf_range
+        xb = self.to_x(blo, bhi)
+        if xb is None:
+            return math.inf
+        xlo, xhi = xb
         u_lo = c0 + float(np.sum(np.minimum(coef[:-1] * blo, coef[:-1] * bhi)))   # log10 |hf| of the unit shape
         u_hi = c0 + float(np.sum(np.maximum(coef[:-1] * blo, coef[:-1] * bhi)))
         # the gains the box may use: the gain box, and a range on the high-frequency gain divided by the
@@ -746,7 +795,12 @@ class _Bounder:
         if k_hi < k_lo:
             return math.inf
         cons = self.cons
-        m_lo, m_hi, p_lo, p_hi = self.enc.polar(blo, bhi)
+        if self.pair is None:
+            m_lo, m_hi, p_lo, p_hi = self.enc.polar(blo, bhi)
+        else:
+            iz, ip, ez, ep = self.pair
+            m_lo, m_hi, p_lo, p_hi = self.enc.polar(xlo, xhi, (ez, ep, (10 ** blo[ip], 10 ** bhi[ip]),
+                                                              (10 ** blo[iz], 10 ** bhi[iz])))
         ln10 = math.log(10)
         ph_lo, ph_hi = p_lo + cons.phase_p0, p_hi + cons.phase_p0
         pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, ph_lo, ph_hi, k_lo * ln10,
@@ -758,7 +812,7 @@ class _Bounder:
             # the same rows with the loop gain at w_star, g = ln k + ln|C(j w_star)|, as the unknown: the
             # magnitudes relative to w_star are far narrower over the box (see _Enclosure.relative); a
             # point (x, k) the rows allow has g in the allowed g-pieces, so k in [g_a - s_hi, g_b - s_lo]
-            r_lo, r_hi, s_lo, s_hi = self.enc.relative(blo, bhi, w_star)
+            r_lo, r_hi, s_lo, s_hi = self.enc.relative(xlo, xhi, w_star)
             gp = cons.gain_pieces(r_lo + cons.logmag_p0, r_hi + cons.logmag_p0, ph_lo, ph_hi,
                                   k_lo * ln10 + s_lo, k_hi * ln10 + s_hi)
             gp = [(a, b) for a, b in gp if b >= a]
@@ -766,7 +820,7 @@ class _Bounder:
                 # log10 hf = log10 k + log10 u >= (g_a - s_hi)/ln10 + u_lo
                 g_cost = max(g_cost, (gp[0][0] - s_hi) / ln10 + u_lo)
             pieces = _intersect(pieces, _merged([(a - s_hi, b - s_lo) for a, b in gp]))
-        k = self.least_gain(blo, bhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
+        k = self.least_gain(xlo, xhi, [(a, b) for a, b in pieces if math.isfinite(a)]) if pieces else None
         if k is None:
             return math.inf
         cost = max(u_lo + k / ln10, g_cost)
@@ -800,8 +854,33 @@ def _hf_affine(structure, realization, n_free):
     return c0, coef
 
 
+def _ratio_pair(structure, pair):
+    """``(iz, ip, ez, ep)`` for ``pair``: None, ``"auto"`` or ``(zero free index, pole free index)``.
+
+    ``auto``: the first free real zero and the free real pole nearest it in
+    the structure's order (separate ``real_zero``/``real_pole`` elements with
+    one free value each); None when the structure has no such pair.
+    """
+    if pair is None:
+        return None
+    free = structure.free
+    kinds = [structure.elements[i].kind for i, _, _ in free]
+    if pair == "auto":
+        zeros = [n for n, k in enumerate(kinds) if k == "real_zero"]
+        poles = [n for n, k in enumerate(kinds) if k == "real_pole"]
+        if not zeros or not poles:
+            return None
+        iz = zeros[0]
+        ip = min(poles, key=lambda n: abs(n - iz))
+    else:
+        iz, ip = (int(v) for v in pair)
+        if kinds[iz] != "real_zero" or kinds[ip] != "real_pole":
+            raise QFTError("certified search: a ratio pair is (a free real_zero's index, a free real_pole's index)")
+    return iz, ip, free[iz][0], free[ip][0]
+
+
 def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None, relative=True,
-           extra=None):
+           extra=None, pair=None):
     """``(bounder, certified, lo0, hi0)``: the exclusion tests of a structure in a posing, and its log box.
 
     The rows are necessary conditions of passing the checker in this posing
@@ -809,7 +888,9 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
     tolerance: :func:`qft.certify.structure_rows.proof_rows`), so a lower
     bound and a proof of infeasibility hold for the checker's verdict itself.
     ``certified`` is False for measured members (then ``pre``'s rows serve as
-    a guide and nothing is claimed).
+    a guide and nothing is claimed).  With a ratio ``pair``
+    (:func:`_ratio_pair`), ``lo0, hi0`` and the cost's coefficients are in the
+    search coordinates (the zero's coordinate is ``log10 z/p``).
     """
     free = structure.free
     g_lo, g_hi = structure.gain_range
@@ -838,11 +919,21 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
     w = cons.omega
     w_stars = ((float(w.max()),) if relative == "high" else (float(np.sqrt(w.min() * w.max())), float(w.max()))) \
         if w.size and relative else ()
-    return _Bounder(cons, enc, stab, c0, coef, lo0[-1], hi0[-1], hf_range, w_stars), rows is not None, lo0, hi0
+    rp = _ratio_pair(structure, pair)
+    shape_box = (lo0[:-1].copy(), hi0[:-1].copy())
+    if rp is not None:
+        iz, ip = rp[0], rp[1]
+        # log10 z = y_iz + y_ip: the cost c . x is (c with c_ip + c_iz) . y, and y_iz spans z's range over p's
+        coef = coef.copy()
+        coef[ip] += coef[iz]
+        lo0, hi0 = lo0.copy(), hi0.copy()
+        lo0[iz], hi0[iz] = shape_box[0][iz] - shape_box[1][ip], shape_box[1][iz] - shape_box[0][ip]
+    return (_Bounder(cons, enc, stab, c0, coef, lo0[-1], hi0[-1], hf_range, w_stars, rp, shape_box),
+            rows is not None, lo0, hi0)
 
 
 def box_excluded(problem, design, values, gain, posing: str = "design-frequencies", rel: float = 0.0,
-                 proof_points: int = 120, stability_plants: int = 4) -> bool:
+                 proof_points: int = 120, stability_plants: int = 4, pair=None) -> bool:
     """Does the prover discard the box around one controller of the structure?
 
     The box holds the free ``values`` (in the order of ``structure.free``)
@@ -850,7 +941,9 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
     ``rel`` (0: the point itself).  ``True`` claims that no controller of the
     box passes the checker in ``posing``; for a controller that passes, it
     must be ``False`` (the soundness oracle of the tests and of
-    ``benchmarks/bench_certify_structure.py --oracle``).
+    ``benchmarks/bench_certify_structure.py --oracle``).  ``pair``: the
+    ratio coordinates of :func:`certify_structure` (the box then holds the
+    point box, ``log10 z/p`` widened by both sides).
 
     Example
     -------
@@ -870,11 +963,15 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
 
     structure = design.controller_structure
     posing_name = _posing_of(posing, True, True)[0]
-    bounder, _, _, _ = _setup(problem, design, structure, posing_name, proof_points, stability_plants)
+    bounder, _, _, _ = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pair=pair)
     x = np.log10(np.asarray(values, dtype=float)).reshape(-1)
     d = math.log10(1 + rel) if rel > 0 else 0.0
     kg = math.log10(gain)
-    return math.isinf(bounder.lower(x - d, x + d, (kg - d, kg + d)))
+    lo, hi = x - d, x + d
+    if bounder.pair is not None:
+        iz, ip = bounder.pair[0], bounder.pair[1]
+        lo[iz], hi[iz] = x[iz] - x[ip] - 2 * d, x[iz] - x[ip] + 2 * d
+    return math.isinf(bounder.lower(lo, hi, (kg - d, kg + d)))
 
 
 
@@ -913,7 +1010,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                       max_boxes: int = 2_000_000, proof_points: int = 120,
                       stability_plants: int = 4, local_searches: tuple = (0.5, 0.7),
                       local_s: float = 0.08, relative_gain: bool = False,
-                      cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8)) -> StructureCertificate:
+                      cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8), pair=None) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -952,6 +1049,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         open box of least lower bound (with the least gain the rows allow) is
         evaluated on the checker's grids; the grid points where it fails most
         become rows too (:func:`qft.certify.structure_rows.worst_grid_points`).
+    pair : None, "auto" or tuple of int
+        Branch on a free real zero and real pole as ``(p, r = z/p)``
+        (free indices ``(zero, pole)``; ``auto``: :func:`_ratio_pair`): boxes
+        thin across a nearly cancelling pair, enclosed exactly
+        (:mod:`qft.certify.structure_pair`); every other test works on the
+        enclosing box of free values (a superset: sound).
 
     Returns
     -------
@@ -1011,7 +1114,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     if hf_rng != (0.0, math.inf) and hasattr(pre, "hf_range"):
         pre.hf_range = hf_rng
     bounder, certified, lo0, hi0 = _setup(problem, design, structure, posing_name, proof_points, stability_plants,
-                                          pre, relative_gain)
+                                          pre, relative_gain, pair=pair)
+    to_x, point_x = bounder.to_x, bounder.point_x
     cons = bounder.cons
     deadline = t0 + time_budget_s
     # an incumbent from the global search (a share of the budget)
@@ -1042,7 +1146,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     tried: set = set()
 
     def try_centre(blo, bhi):
-        x = 0.5 * (blo + bhi)
+        x = point_x(0.5 * (blo + bhi))
         key = tuple(np.round(x, 4))
         if key in tried or not free:
             return
@@ -1089,7 +1193,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                 lb_c = lower(xc, xc)
             if math.isfinite(lb_c):
                 kc = 10 ** (lb_c - bounder.c0 - float(bounder.coef[:-1] @ xc))
-                ce = structure.expression(tuple(10 ** xc), kc)
+                ce = structure.expression(tuple(10 ** point_x(xc)), kc)
                 ce = design.realization.apply(ce) if design.realization is not None else ce
                 added = 0
                 for label, ws in worst_grid_points(problem, posing_name, ce).items():
@@ -1098,7 +1202,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                     added += len(new_w)
                 if added:
                     bounder = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre,
-                                     relative_gain, extra)[0]
+                                     relative_gain, extra, pair)[0]
                     cons, lower = bounder.cons, bounder.lower
                     cuts += added
             continue
@@ -1111,6 +1215,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             lb_l, _, llo, lhi = heap[0]
             mid, half = 0.5 * (llo + lhi), np.maximum(2.0 * (lhi - llo), 0.05)
             nlo, nhi = np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1])
+            xb = to_x(nlo, nhi)
+            nlo, nhi = xb if xb is not None else (bounder.shape_box[0], bounder.shape_box[1])
             found_local = _local_search(problem, design, structure, nlo, nhi, min(local_s * time_budget_s,
                                         deadline - reserve - now), seed, gain_margin_db, margin_db, points,
                                         tracking_share, posing_name)
@@ -1189,6 +1295,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     open_box = None
     if heap:
         _, _, blo, bhi = min(heap, key=lambda h: h[0])
+        xb = to_x(blo, bhi)
+        blo, bhi = xb if xb is not None else (blo, bhi)
         open_box = tuple((float(10 ** a), float(10 ** b)) for a, b in zip(blo, bhi))
     return StructureCertificate(status, best, float(lower_bound), None if best is None else float(abs(best.hf_gain)),
                                 boxes, len(heap), time.perf_counter() - t0, posing_name, margin_db, (g_lo, g_hi),
