@@ -94,3 +94,20 @@ def test_qftbx_designs_are_never_discarded_in_ratio_coordinates():
             assert not box_excluded(problem, design, values, gain, "design-frequencies", rel=rel, pair="auto"), name
         if name in ("acc90", "dcm-T33", "msf-extended"):           # these pass the dense check too
             assert not box_excluded(problem, design, values, gain, "dense", pair="auto"), name
+
+
+def test_ratio_coordinates_give_a_lower_bound_below_every_design():
+    """A lead plus a free pole: with and without ratio coordinates, each certified bound is below each design."""
+    from qft.certify.structure import certify_structure
+    from qft.spec import parse
+    from tests.test_search import LEAD
+
+    problem, design = parse(dict(LEAD, controller=LEAD["controller"] + [{"real_pole": {"free": [1, 1000]}}]))
+    plain = certify_structure(problem, design, time_budget_s=3.0, posing="design-frequencies")
+    ratio = certify_structure(problem, design, time_budget_s=3.0, posing="design-frequencies", pair="auto")
+    assert plain.status == ratio.status == "optimal"
+    for c in (plain, ratio):
+        for d in (plain, ratio):
+            if d.upper_bound is not None:
+                assert c.lower_bound <= d.upper_bound * (1 + 1e-9)
+    assert ratio.open_box is None or all(lo <= hi for lo, hi in ratio.open_box)

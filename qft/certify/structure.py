@@ -42,6 +42,18 @@ enclosures are widened outward (1e-12 relative on log-magnitudes and phases,
 the checker's tolerance twice over on every limit, 1e-6 in log10 on a
 high-frequency gain range).
 
+Ratio coordinates (``pair``).  A free real zero ``z`` and real pole ``p``
+may be branched on as ``(log p, log r)``, ``r = z/p``: boxes thin across a
+nearly cancelling pair, whose factor is enclosed exactly over the box
+(:mod:`qft.certify.structure_pair`, with its proof).  Every other test (the
+other elements, the Routh test, the relative-gain rows) uses the box of free
+values enclosing the ratio box (``log z`` in ``[lo_r + lo_p, hi_r + hi_p]``,
+rounded outward, clipped to the structure's ranges; a box with no point in
+them holds no controller of the structure and is dropped): a superset, so
+each exclusion still holds for every point.  The cost is affine in the new
+coordinates too (``log z = log r + log p``).  The boxes still partition the
+structure's box (mapped), so the infeasibility argument above is unchanged.
+
 Boxes are processed best-first (least lower bound); the loop stops when the
 least open lower bound reaches the incumbent (the cheapest design the global
 search, the box centres and a search inside the most promising box found,
