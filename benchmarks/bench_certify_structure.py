@@ -51,7 +51,7 @@ def _load() -> str:
 
 def _outcome(c) -> str:
     if c.status == "infeasible":
-        return "PROVED INFEASIBLE"
+        return "PROVED INFEASIBLE" + (" (conditional: whole-axis rows)" if c.conditional else "")
     gap = c.gap
     gap_text = "inf" if gap is None or math.isinf(gap) else f"{100 * gap:.2f} %"
     if c.design is not None:
@@ -62,13 +62,13 @@ def _outcome(c) -> str:
     return f"inconclusive: no design, lower bound {c.lower_bound:.6g}, gap inf"
 
 
-def run(names, budget, posing, seed, pair=None, proof_points=120):
+def run(names, budget, posing, seed, pair=None, proof_points=120, whole_axis_decades=0.0):
     from qft.certify.structure import certify_structure
     from qft.errors import QFTError
 
     chosen = [p for p in problems() if not names or p.name in names]
     print(f"load at start: {_load()}; posing {posing}; budget {budget:g} s per problem; seed {seed}; "
-          f"ratio pair {pair}; proof points {proof_points}")
+          f"ratio pair {pair}; proof points {proof_points}; whole-axis decades {whole_axis_decades:g}")
     print("| problem | posing | params | result | QFTbx k | time s | overrun s | rows | boxes (open) | "
           "least-bound open box | load |")
     print("|---|---|---|---|---|---|---|---|---|---|---|")
@@ -80,7 +80,7 @@ def run(names, budget, posing, seed, pair=None, proof_points=120):
         t = time.perf_counter()
         try:
             c = certify_structure(problem, design, time_budget_s=budget, posing=posing, seed=seed, pair=pair,
-                                  proof_points=proof_points)
+                                  proof_points=proof_points, whole_axis_decades=whole_axis_decades)
         except QFTError as exc:
             print(f"| {p.name} | {posing} | {n_par} | error: {str(exc)[:120]} | {p.qftbx_gain:.6g} | "
                   f"{time.perf_counter() - t:.1f} | - | - | - | - | {_load()} |", flush=True)
@@ -97,7 +97,7 @@ def run(names, budget, posing, seed, pair=None, proof_points=120):
     return 0
 
 
-def oracle(names, pair=None):
+def oracle(names, pair=None, whole_axis_decades=0.0):
     """QFTbx's controllers are never excluded at the design frequencies (the prover's soundness)."""
     from qft.certify.structure import box_excluded
     from qft.check import check_design
@@ -118,7 +118,8 @@ def oracle(names, pair=None):
         ex6 = box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6, pair=pair)
         # where QFTbx's design passes the full check, the dense posing must keep it too
         passed = check_design(problem, ContinuousLoop(Expression.parse(controller_text(p.qftbx_controller)))).passed
-        exd = box_excluded(problem, design, values, gain, "dense", pair=pair) if passed else None
+        exd = box_excluded(problem, design, values, gain, "dense", pair=pair,
+                           whole_axis_decades=whole_axis_decades) if passed else None
         bad += ex or ex6 or bool(exd)
         dense = "-" if exd is None else ("EXCLUDED: UNSOUND" if exd else "no")
         print(f"| {p.name} | {p.qftbx_gain:.6g} | {'EXCLUDED: UNSOUND' if ex else 'no'} | "
@@ -137,11 +138,13 @@ def main(argv=None):
     ap.add_argument("--pair", default=None,
                     help="branch on a zero-pole pair in ratio coordinates: 'auto' or 'iz,ip' (free indices)")
     ap.add_argument("--proof-points", type=int, default=120, help="checker-grid points per dense spec as rows")
+    ap.add_argument("--whole-axis-decades", type=float, default=0.0,
+                    help="opt-in rows beyond the dense grid (conditional on the whole-axis certificate)")
     args = ap.parse_args(argv)
     pair = None if args.pair is None else "auto" if args.pair == "auto" else tuple(int(v) for v in args.pair.split(","))
     if args.oracle:
-        return oracle(args.names, pair)
-    return run(args.names, args.budget, args.posing, args.seed, pair, args.proof_points)
+        return oracle(args.names, pair, args.whole_axis_decades)
+    return run(args.names, args.budget, args.posing, args.seed, pair, args.proof_points, args.whole_axis_decades)
 
 
 if __name__ == "__main__":

@@ -111,3 +111,24 @@ def test_ratio_coordinates_give_a_lower_bound_below_every_design():
             if d.upper_bound is not None:
                 assert c.lower_bound <= d.upper_bound * (1 + 1e-9)
     assert ratio.open_box is None or all(lo <= hi for lo, hi in ratio.open_box)
+
+
+def test_whole_axis_rows_are_opt_in_beyond_the_grid_for_weight_specs_only():
+    from qft.certify.structure_rows import proof_rows
+    from qft.check import _spec_grid
+
+    (_, problem, design, values, gain), = _literature({"msf-extended"})
+    plain = proof_rows(problem, "dense")
+    wide = proof_rows(problem, "dense", whole_axis_decades=2.0)
+    assert plain.omega_all.size < wide.omega_all.size
+    for (spec, om, *_), (_, om_w, *_) in zip(plain.groups, wide.groups):
+        grid = np.asarray(_spec_grid(problem, spec, 1000, 1.0))
+        assert om.min() >= grid.min() and om.max() <= grid.max()
+        if spec.type == "tracking":
+            assert np.array_equal(om, om_w)
+        else:
+            assert om_w.max() > 10 * grid.max() and om_w.min() < grid.min() / 10
+    # QFTbx's design passes the full check (whole axis included): never discarded with these rows either
+    from qft.certify.structure import box_excluded
+
+    assert not box_excluded(problem, design, values, gain, "dense", whole_axis_decades=2.0)

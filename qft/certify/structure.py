@@ -125,6 +125,10 @@ class StructureCertificate:
     rows : int
         Necessary conditions (plant or plant pair, spec, frequency) the
         exclusion tests used.
+    conditional : bool
+        Rows beyond the dense grid were used (``whole_axis_decades``): the
+        lower bound and an infeasibility claim hold provided the checker's
+        whole-axis certificate decides for every controller of the box.
     """
 
     status: str
@@ -140,6 +144,7 @@ class StructureCertificate:
     tolerance: float
     open_box: tuple | None = None
     rows: int = 0
+    conditional: bool = False
 
     @property
     def gap(self) -> float | None:
@@ -152,6 +157,8 @@ class StructureCertificate:
         """One line: what was proved."""
         where = (f"posing {self.posing}, weight margin {self.weight_margin_db:g} dB, gain in "
                  f"[{self.gain_box[0]:g}, {self.gain_box[1]:g}]")
+        if self.conditional:
+            where += "; rows beyond the dense grid: conditional on the checker's whole-axis certificate deciding"
         head = f"certified search ({self.boxes} boxes in {self.elapsed_s:.1f} s; {where})"
         if self.status == "infeasible":
             return (f"{head}: no controller of this structure exists that passes the check in this posing "
@@ -174,7 +181,8 @@ class StructureCertificate:
                 "open_boxes": self.open_boxes, "elapsed_s": round(self.elapsed_s, 2), "posing": self.posing,
                 "weight_margin_db": self.weight_margin_db, "gain_box": list(self.gain_box),
                 "tolerance": self.tolerance, "open_box": None if self.open_box is None else
-                [list(b) for b in self.open_box], "rows": self.rows, "text": self.text()}
+                [list(b) for b in self.open_box], "rows": self.rows, "conditional": self.conditional,
+                "text": self.text()}
 
     def require_design(self):
         """The design, else :class:`qft.errors.DesignNotFoundError` with :meth:`text`."""
@@ -892,7 +900,7 @@ def _ratio_pair(structure, pair):
 
 
 def _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre=None, relative=True,
-           extra=None, pair=None):
+           extra=None, pair=None, whole_axis_decades=0.0):
     """``(bounder, certified, lo0, hi0)``: the exclusion tests of a structure in a posing, and its log box.
 
     The rows are necessary conditions of passing the checker in this posing
@@ -920,7 +928,8 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
                        "parameters (every element of the language has one; an expression element has not)")
     c0, coef = affine
     coef = np.r_[coef, 1.0]                       # the gain coordinate, log10 k
-    rows = proof_rows(problem, posing_name, pool_points=proof_points, extra=extra)
+    rows = proof_rows(problem, posing_name, pool_points=proof_points, extra=extra,
+                      whole_axis_decades=whole_axis_decades)
     if rows is None and pre is None:
         raise QFTError("controller: the certified search makes no claim for measured plant members")
     cons = _Constraints(rows if rows is not None else pre, shrink_db=TOLERANCE_DB)
@@ -945,7 +954,8 @@ def _setup(problem, design, structure, posing_name, proof_points, stability_plan
 
 
 def box_excluded(problem, design, values, gain, posing: str = "design-frequencies", rel: float = 0.0,
-                 proof_points: int = 120, stability_plants: int = 4, pair=None) -> bool:
+                 proof_points: int = 120, stability_plants: int = 4, pair=None,
+                 whole_axis_decades: float = 0.0) -> bool:
     """Does the prover discard the box around one controller of the structure?
 
     The box holds the free ``values`` (in the order of ``structure.free``)
@@ -975,7 +985,8 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
 
     structure = design.controller_structure
     posing_name = _posing_of(posing, True, True)[0]
-    bounder, _, _, _ = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pair=pair)
+    bounder, _, _, _ = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pair=pair,
+                              whole_axis_decades=whole_axis_decades)
     x = np.log10(np.asarray(values, dtype=float)).reshape(-1)
     d = math.log10(1 + rel) if rel > 0 else 0.0
     kg = math.log10(gain)
@@ -1022,7 +1033,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                       max_boxes: int = 2_000_000, proof_points: int = 120,
                       stability_plants: int = 4, local_searches: tuple = (0.5, 0.7),
                       local_s: float = 0.08, relative_gain: bool = False,
-                      cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8), pair=None) -> StructureCertificate:
+                      cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8), pair=None,
+                      whole_axis_decades: float = 0.0) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -1067,6 +1079,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         thin across a nearly cancelling pair, enclosed exactly
         (:mod:`qft.certify.structure_pair`); every other test works on the
         enclosing box of free values (a superset: sound).
+    whole_axis_decades : float
+        Opt-in (default 0): rows for weight specs up to this many decades
+        beyond the checker's dense grid, which the checker's whole-axis
+        certificate judges (:func:`qft.certify.structure_rows.proof_rows`).
+        A result using them is conditional on that certificate deciding for
+        every point (its text says so).
 
     Returns
     -------
@@ -1126,7 +1144,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     if hf_rng != (0.0, math.inf) and hasattr(pre, "hf_range"):
         pre.hf_range = hf_rng
     bounder, certified, lo0, hi0 = _setup(problem, design, structure, posing_name, proof_points, stability_plants,
-                                          pre, relative_gain, pair=pair)
+                                          pre, relative_gain, pair=pair, whole_axis_decades=whole_axis_decades)
     to_x, point_x = bounder.to_x, bounder.point_x
     cons = bounder.cons
     deadline = t0 + time_budget_s
@@ -1214,7 +1232,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                     added += len(new_w)
                 if added:
                     bounder = _setup(problem, design, structure, posing_name, proof_points, stability_plants, pre,
-                                     relative_gain, extra, pair)[0]
+                                     relative_gain, extra, pair, whole_axis_decades)[0]
                     cons, lower = bounder.cons, bounder.lower
                     cuts += added
             continue
@@ -1312,5 +1330,5 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         open_box = tuple((float(10 ** a), float(10 ** b)) for a, b in zip(blo, bhi))
     return StructureCertificate(status, best, float(lower_bound), None if best is None else float(abs(best.hf_gain)),
                                 boxes, len(heap), time.perf_counter() - t0, posing_name, margin_db, (g_lo, g_hi),
-                                tolerance, open_box, int(cons.a.size))
+                                tolerance, open_box, int(cons.a.size), whole_axis_decades > 0)
 

@@ -32,6 +32,18 @@ Why each requirement is necessary
   and the search shrinks every forbidden magnitude interval by as much, so a
   design the checker passes within its tolerance is never discarded.
 
+Beyond the dense grid (opt-in, ``whole_axis_decades > 0``): the checker
+also decides every weight spec on the whole axis (``(0, inf)``) for a
+rational continuous loop, by an exact polynomial sign test
+(:func:`qft.check._whole_axis`), and a spec that certificate refutes fails.
+Rows at frequencies beyond the grid (weight specs without a frequency
+restriction, no dead time in the plants) are then necessary conditions
+**provided the certificate decides**: it reports ``certified=False`` and the
+spec falls back to the dense grid only when its exact arithmetic raises
+(overflow, a zero division).  That has not been ruled out for every point of
+a structure's box, so a proof using these rows is conditional on it, and the
+option is off by default.
+
 Measured (FRD) members are judged by the checker at their own frequencies
 only; :func:`proof_rows` returns None for such plants (no certified claim).
 """
@@ -43,7 +55,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..bounds import hull_vertices
-from ..check import EQUALITY_TOL_DB, _spec_grid
+from ..check import EQUALITY_TOL_DB, _has_delay_plants, _spec_grid
 
 __all__ = ["ProofRows", "proof_rows", "TOLERANCE_DB", "DENSE_TYPES"]
 
@@ -82,7 +94,8 @@ def _subsample(grid: np.ndarray, keep: np.ndarray, n: int) -> np.ndarray:
 
 def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
                decades: float = 1.0, all_plants_max: int = 1000, extra: dict | None = None,
-               every_frequency: bool = False) -> ProofRows | None:
+               every_frequency: bool = False, whole_axis_decades: float = 0.0,
+               whole_axis_points: int = 60) -> ProofRows | None:
     """Necessary conditions of passing the checker in ``posing`` (see the module docstring).
 
     Parameters
@@ -103,6 +116,12 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
         ``{spec label: frequencies}`` added to a densely judged spec: points
         of that spec's checker grid (others are dropped), e.g. where a
         candidate violates it (:func:`worst_grid_points`).
+    whole_axis_decades, whole_axis_points : float, int
+        When positive: ``whole_axis_points`` log-spaced frequencies on each
+        side beyond the dense grid, over that many decades, for weight specs
+        without a frequency restriction and plants without a dead time (see
+        the module docstring: conditional on the checker's whole-axis
+        certificate deciding).
 
     Returns
     -------
@@ -132,6 +151,12 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
         if dense_types is None or spec.type in dense_types:
             grid = np.asarray(_spec_grid(problem, spec, points, decades), dtype=float)
             omega = _subsample(grid, omega, pool_points)
+            if whole_axis_decades > 0 and spec.type != "tracking" and spec.frequencies is None and \
+                    not _has_delay_plants(problem):
+                lo_w, hi_w = float(grid.min()), float(grid.max())
+                beyond = np.r_[np.geomspace(lo_w * 10 ** -whole_axis_decades, lo_w, whole_axis_points)[:-1],
+                               np.geomspace(hi_w, hi_w * 10 ** whole_axis_decades, whole_axis_points)[1:]]
+                omega = np.union1d(omega, beyond)
             if extra and spec.label in extra:
                 omega = np.union1d(omega, np.intersect1d(np.asarray(extra[spec.label], dtype=float), grid))
         if omega.size == 0:
