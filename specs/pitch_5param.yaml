@@ -6,8 +6,8 @@
 #        60 .. 250 rad/s (ArduCopter's INS_GYRO_FILTER default is 20 Hz = 126 rad/s);
 # - wb, zb: frequency (rad/s) and damping of a lightly damped arm-bending mode,
 #        700 .. 1400 rad/s (110 .. 220 Hz) and 0.02 .. 0.1.
-# Specs, design frequencies and the search structure are those of specs/pitch_search.yaml
-# (the thesis problem): `qft design specs/pitch_5param.yaml --auto --out DIR`.
+# Specs and design frequencies are those of specs/pitch_search.yaml (the thesis problem); the
+# search structure adds two elements (see below): `qft design specs/pitch_5param.yaml --auto --out DIR`.
 # A dead time is not among the parameters: with one the checker decides each
 # plant's stability by its own Nyquist count (no batched path), minutes at this size.
 qft: 1
@@ -33,6 +33,20 @@ controller:
   - real_zero: {free: [0.1, 100]}
   - real_zero: {free: [0.1, 100]}
   - real_zero: {free: [0.1, 100]}
+  # Beyond pitch_search.yaml's structure (issue 12): a second-order lead (a notch element
+  # with zeta_zero > zeta_pole) and a real pole. With the three zeros alone the best shape
+  # found on the 33-plant corner family (2 points per parameter + nominal; differential
+  # evolution over the shape, every stabilizing gain) still misses tracking at 400 rad/s by
+  # 0.45 dB: there the plant spread (22.64 dB) exceeds |TU|/|TL| (22.24 dB), so |L0(j400)|
+  # must stay above about -38 dB, which the 3-zero shape cannot do while stable. With these
+  # two elements,
+  #   C = 0.5986 (s/10.332+1)(s/2.1596+1)(s/0.92396+1)/s
+  #       * (s^2/453.44^2 + 2*5.569 s/453.44 + 1)/(s^2/453.44^2 + 2*0.457 s/453.44 + 1)/(s/93.006+1)
+  # (found on the corners) passes `qft design specs/pitch_5param.yaml --controller ...` on all
+  # 7777 plants (margins +0.00 dB stability and tracking, +0.68 dB input disturbance, no
+  # prefilter). The requirements (specs, weights, frequencies, ranges) are unchanged.
+  - notch: {wn: {free: [100, 1000]}, zeta_zero: {free: [0.1, 10]}, zeta_pole: {free: [0.05, 1]}}
+  - real_pole: {free: [10, 1000]}
 prefilter:
   synthesize: {numerator_degree: 2, denominator_degree: 3}
 realization: {rolloff: double_pole, wf_rad_s: 300}
