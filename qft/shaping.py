@@ -326,6 +326,7 @@ class _Problem:
         return np.linalg.eigvals(mats).ravel()
 
     def _closed_loop_polys(self, num, den):
+        """``den Dp + num Np`` of every model plant, leading zero columns dropped: one Toeplitz product."""
         num, den = np.atleast_1d(num), np.atleast_1d(den)
         lc = max(num.size, den.size)
         num, den = np.r_[np.zeros(lc - num.size), num], np.r_[np.zeros(lc - den.size), den]
@@ -341,19 +342,7 @@ class _Problem:
 
     def _stable_models(self, num, den):
         """Do ``den Dp + num Np`` have all roots in the open left half-plane, for every model plant?"""
-        num, den = np.atleast_1d(num), np.atleast_1d(den)
-        lc = max(num.size, den.size)
-        num, den = np.r_[np.zeros(lc - num.size), num], np.r_[np.zeros(lc - den.size), den]
-        # convolution with every plant at once: a Toeplitz matrix times the stacked polynomials
-        L = self.Np.shape[1]
-        M = np.zeros((lc + L - 1, L))
-        Mn = np.zeros((lc + L - 1, L))
-        for j in range(L):
-            M[j:j + lc, j] = den
-            Mn[j:j + lc, j] = num
-        polys = self.Dp @ M.T + self.Np @ Mn.T                 # (n_plants, lc + L - 1)
-        lead = np.argmax(np.abs(polys).max(axis=0) > 0)
-        polys = polys[:, lead:]
+        polys = self._closed_loop_polys(num, den)              # (n_plants, degree + 1)
         if np.any(polys[:, 0] == 0):
             return False                                       # a degree drop for some plant
         deg = polys.shape[1] - 1
