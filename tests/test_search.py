@@ -15,8 +15,8 @@ import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import LEAD
 
-from cli.main import cli
 from qft.controller import AutoRange, Element, Structure
 from qft.errors import DesignNotFoundError, SpecError
 from qft.expr import Expression
@@ -31,14 +31,7 @@ from qft.shaping import (
     infeasibility_db,
 )
 from qft.spec import Problem, Spec, parse
-
-LEAD = {
-    "qft": 1, "name": "one-zero lead",
-    "plant": {"expression": "g/(s/100 + 1)", "parameters": {"g": {"nominal": 1, "range": [1, 1.2], "points": 2}}},
-    "frequencies": [1],
-    "specs": [{"type": "output_disturbance", "weight": 0.5}],
-    "controller": [{"gain": "auto"}, {"real_zero": {"free": [1, 100]}}],
-}
+from qft_cli.main import cli
 
 
 def _static(weight=0.5):

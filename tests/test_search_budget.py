@@ -12,20 +12,13 @@ import time
 
 import numpy as np
 import pytest
+from conftest import LEAD
 
 import qft
 from qft.check import check_design
 from qft.loop import ContinuousLoop
 from qft.shaping import _check_before, _forbidden_depth_db, admissible_gains, design_controller
 from qft.spec import parse
-
-LEAD = {
-    "qft": 1, "name": "one-zero lead",
-    "plant": {"expression": "g/(s/100 + 1)", "parameters": {"g": {"nominal": 1, "range": [1, 1.2], "points": 2}}},
-    "frequencies": [1],
-    "specs": [{"type": "output_disturbance", "weight": 0.5}],
-    "controller": [{"gain": "auto"}, {"real_zero": {"free": [1, 100]}}],
-}
 
 
 def test_forbidden_depth_by_hand():

@@ -22,23 +22,21 @@ never discard them.
 from __future__ import annotations
 
 import math
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
 import yaml
 from click.testing import CliRunner
+from conftest import LEAD, qftbx_designs
 
-from cli.main import cli
 from qft.certify.structure import _element_polar, box_excluded, certify_structure
 from qft.certify.structure_rows import proof_rows
 from qft.errors import QFTError
 from qft.expr import Expression
 from qft.shaping import design_controller
 from qft.spec import parse
-from tests.test_search import LEAD
+from qft_cli.main import cli
 
 INFEASIBLE = {
     "qft": 1, "name": "no controller meets both",
@@ -146,29 +144,16 @@ def test_a_tiny_budget_gives_an_inconclusive_answer_with_its_gap_and_is_honoured
                                   {"real_pole": {"free": [100, 1000]}}])
     problem, design = parse(data)
     t = time.perf_counter()
-    c = certify_structure(problem, design, time_budget_s=0.4, posing="design-frequencies", tolerance=1e-6)
+    # a relative gap of 1e-12 cannot close in 0.4 s however warm the caches (1e-6 sometimes did: "optimal")
+    c = certify_structure(problem, design, time_budget_s=0.4, posing="design-frequencies", tolerance=1e-12)
     elapsed = time.perf_counter() - t
     assert c.status == "inconclusive" and c.open_boxes > 0 and c.open_box is not None
     assert elapsed <= 0.4 + 0.5
     assert c.lower_bound > 0 and (c.gap is None or c.gap > 0) and "inconclusive" in c.text()
 
 
-def _qftbx(names):
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_literature import problems
-
-    from qft.spec import load
-
-    for p in problems():
-        if p.name in names:
-            problem, design = load(str(p.spec))
-            gain = [float(v) for el in p.qftbx_controller for k, v in el.items() if k == "gain"][0]
-            values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
-            yield p.name, problem, design, values, gain
-
-
 def test_qftbx_designs_that_pass_are_never_discarded():
-    for name, problem, design, values, gain in _qftbx({"toolbox-2", "dcm-k", "fopdt", "unstable", "maglev-upper",
+    for name, problem, design, values, gain in qftbx_designs({"toolbox-2", "dcm-k", "fopdt", "unstable", "maglev-upper",
                                                        "acc90-extended", "dcm-T33", "msf-extended"}):
         assert not box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6), name
         if name in ("acc90-extended", "dcm-T33", "msf-extended"):       # these pass the dense check too

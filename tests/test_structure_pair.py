@@ -1,6 +1,7 @@
 """The ratio-coordinate enclosure of a real zero-pole pair holds every sampled point (qft.certify.structure_pair)."""
 
 import numpy as np
+from conftest import LEAD, qftbx_designs
 
 from qft.certify.structure_pair import pair_polar
 
@@ -36,28 +37,11 @@ def test_pair_enclosure_tight_near_cancellation():
     assert np.max(m_hi - m_lo) < 3e-4 and np.max(f_hi - f_lo) < 3e-4
 
 
-def _literature(names):
-    import sys
-    from pathlib import Path
-
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from bench_literature import problems
-
-    from qft.spec import load
-
-    for p in problems():
-        if p.name in names:
-            problem, design = load(str(p.spec))
-            gain = [float(v) for el in p.qftbx_controller for k, v in el.items() if k == "gain"][0]
-            values = [float(v) for el in p.qftbx_controller for k, v in el.items() if k != "gain"]
-            yield p.name, problem, design, values, gain
-
-
 def test_shape_enclosure_with_a_ratio_pair_holds_sampled_controllers():
     """The whole shape's polar enclosure over a (p, r) box holds the response of sampled points of the box."""
     from qft.certify.structure import _Enclosure, _ratio_pair
 
-    (_, problem, design, _, _), = _literature({"dcm-k"})
+    (_, problem, design, _, _), = qftbx_designs({"dcm-k"})
     st = design.controller_structure
     omega = np.logspace(-2, 3, 40)
     enc = _Enclosure(st, design.realization, omega)
@@ -88,7 +72,7 @@ def test_shape_enclosure_with_a_ratio_pair_holds_sampled_controllers():
 def test_qftbx_designs_are_never_discarded_in_ratio_coordinates():
     from qft.certify.structure import box_excluded
 
-    for name, problem, design, values, gain in _literature({"acc90", "dcm-T33", "msf-extended", "dcm-k",
+    for name, problem, design, values, gain in qftbx_designs({"acc90", "dcm-T33", "msf-extended", "dcm-k",
                                                             "maglev-upper", "fopdt"}):
         for rel in (0.0, 1e-6):
             assert not box_excluded(problem, design, values, gain, "design-frequencies", rel=rel, pair="auto"), name
@@ -100,7 +84,7 @@ def test_ratio_coordinates_give_a_lower_bound_below_every_design():
     """A lead plus a free pole: with and without ratio coordinates, each certified bound is below each design."""
     from qft.certify.structure import certify_structure
     from qft.spec import parse
-    from tests.test_search import LEAD
+
 
     problem, design = parse(dict(LEAD, controller=LEAD["controller"] + [{"real_pole": {"free": [1, 1000]}}]))
     plain = certify_structure(problem, design, time_budget_s=3.0, posing="design-frequencies")
@@ -117,7 +101,7 @@ def test_whole_axis_rows_are_opt_in_beyond_the_grid_for_weight_specs_only():
     from qft.certify.structure_rows import proof_rows
     from qft.check import _spec_grid
 
-    (_, problem, design, values, gain), = _literature({"msf-extended"})
+    (_, problem, design, values, gain), = qftbx_designs({"msf-extended"})
     plain = proof_rows(problem, "dense")
     wide = proof_rows(problem, "dense", whole_axis_decades=2.0)
     assert plain.omega_all.size < wide.omega_all.size
