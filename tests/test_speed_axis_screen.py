@@ -283,3 +283,33 @@ def test_refutations_contradicted_by_the_exact_test_leave_nothing_undecided():
 def test_a_root_beyond_the_float_range_is_decided_not_a_crash():
     r = sign_on_interval([2 ** 1100, -1], Fraction(0), None)       # 2^1100 - x: negative beyond 2^1100
     assert r.nonnegative is False and r.n_roots == 1
+
+
+# --- an improper controller: its padded denominator rows end in structural zeros ------------------------
+def test_positive_on_a_row_padded_with_zero_top_coefficients():
+    """(x - 1)^2 + 2^-10 with two exactly-zero columns above its degree (a row of a wider family): proven,
+    as without the padding (the reversal is about the row's own degree), and still refuted when negative."""
+    proven, refuted = ax._positive_on(_fpoly([1 + 2 ** -10, -2, 1, 0, 0]), 0.0, math.inf)
+    assert proven[0] and not refuted[0]
+    proven, refuted = ax._positive_on(_fpoly([1 - 2 ** -30, -2, 1, 0, 0]), 0.0, math.inf)
+    assert not proven[0] and refuted[0]
+    # rows of different degrees in one array: each reversed about its own degree
+    q = ax._FPoly.exact(np.array([[1 + 2 ** -10, -2, 1, 0], [1.0, 0, 0, 1], [-1.0, 1, 0, 0]]))
+    proven, refuted = ax._positive_on(q, 0.0, math.inf)
+    assert proven.tolist() == [True, True, False] and refuted.tolist() == [False, False, True]
+    assert ax._reversed_rows(q.v, q.v, q.error()).tolist() == [[1, -2, 1 + 2 ** -10, 0], [1, 0, 0, 1],
+                                                               [1, -1, 0, 0]]
+
+
+def test_improper_controller_family_is_screened_and_agrees():
+    """An improper controller (the ideal loop of a design with a roll-off, say): its denominator row is
+    padded to the numerator's width, so every test polynomial's top float coefficient is an exact 0.
+    The screen proved none of these before (every test went to Sturm); now it proves most, and agrees."""
+    controller = "0.9*(s/0.8 + 1)*(s/6 + 1)/(s/20 + 1)"              # numerator degree 2, denominator 1
+    problem, design = _problem(PLANT, controller, [{"type": "stability", "weight": 2.5},
+                                                  {"type": "input_disturbance", "weight": 1.5}], PARAMS)
+    s, e = _both(problem, design.loop())
+    _agree(s, e)
+    for v in s:
+        n_proven = int(v.method.split("; ")[-1].split(" of ")[0])
+        assert n_proven + ax.SCREEN_WORST >= problem.plant.n_plants, v.method

@@ -950,6 +950,25 @@ def _centered_lower(v: np.ndarray, E: np.ndarray, ta: np.ndarray, tb: np.ndarray
     return np.where(np.isfinite(lb), lb, -np.inf)
 
 
+def _reversed_rows(a: np.ndarray, v: np.ndarray, E: np.ndarray) -> np.ndarray:
+    """Each row of ``a`` reversed about its own row's degree in ``(v, E)``: ``out[r, j] = a[r, d_r - j]``.
+
+    ``d_r`` is the highest power whose coefficient is not exactly zero (``v != 0`` or ``E != 0``:
+    with ``v = E = 0`` the exact coefficient is 0, ``|q*_k - v_k| <= E_k``).  Then ``q*(x) = x^d_r
+    q*_rev(1/x)`` with the true leading coefficient at ``t = 1/x = 0``; the reversal about the
+    padded width instead would put a structural zero there (an improper controller's padded
+    denominator, say) and no piece touching ``t = 0`` could ever be proven positive.
+    Columns beyond ``d_r`` are 0.
+    """
+    n, w = a.shape
+    live = (v != 0) | (E != 0)
+    d_r = np.where(live.any(axis=1), w - 1 - np.argmax(live[:, ::-1], axis=1), 0)
+    j = np.arange(w)
+    src = d_r[:, None] - j[None, :]
+    out = np.take_along_axis(a, np.clip(src, 0, w - 1), axis=1)
+    return np.where(src >= 0, out, 0.0)
+
+
 def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_pieces: int = 192,
                  stop_on_refuted: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Rows of ``q`` (polynomials in ``x``) proven ``> 0`` on ``[x_lo, x_hi]``, and rows proven negative inside.
@@ -960,7 +979,8 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_piec
 
     Proof sketch.  Let ``q*`` be the exact polynomial; ``|q*_k - v_k| <= E_k`` (:meth:`_FPoly.error`).
     ``[x_lo, x_hi]`` is covered by pieces of ``[0, 1]`` in ``t = x`` (up to ``x = 1``) and in
-    ``t = 1/x`` beyond (``q*(x) = x^d q*_rev(1/x)`` with ``x^d > 0``), the ends rounded outward.  On a
+    ``t = 1/x`` beyond (``q*(x) = x^d_r q*_rev(1/x)`` with ``x^d_r > 0``, ``d_r`` the row's own degree:
+    :func:`_reversed_rows`), the ends rounded outward.  On a
     piece ``[ta, tb]``, ``t >= 0``, so each term ``q*_k t^k >= min(v_k ta^k, v_k tb^k) - E_k tb^k``; the
     float evaluation of that sum is off by at most ``gamma_{3(d+2)} sum (|v_k| + E_k) tb^k`` plus
     ``2^-1070 (d + 2) (1 + sum (|v_k| + E_k))`` for products that underflow (binary64, round to
@@ -987,8 +1007,8 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_piec
     refuted = np.zeros(n, dtype=bool)
     if not sides:
         return proven, refuted
-    V = np.stack([q.v, q.v[:, ::-1]])
-    Eb = np.stack([E, E[:, ::-1]])
+    V = np.stack([q.v, _reversed_rows(q.v, q.v, E)])
+    Eb = np.stack([E, _reversed_rows(E, q.v, E)])
     A = np.abs(V) + Eb
     with np.errstate(over="ignore", invalid="ignore"):
         tau_row = 2.0 ** -1070 * (d + 2) * (1.0 + A[0].sum(axis=1))
