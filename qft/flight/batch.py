@@ -37,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import SpecError
+from .mixer import ardupilot_mix, ardupilot_mix_rows, mixer_parameters
 from .model import G, Vehicle6DOF
 
 _numba: Any
@@ -53,8 +54,8 @@ HAVE_NUMBA = _numba is not None
 _USE = {"numba": HAVE_NUMBA}
 
 #: Filter slots of :class:`AttitudeArrays`, per axis.
-RATE, ACCEL, SETPOINT, SHAPER, TARGET, ERROR = range(6)
-_SLOTS = 6
+RATE, ACCEL, SETPOINT, SHAPER, TARGET, ERROR, REST = range(7)
+_SLOTS = 7
 #: Recorded signals (the reference loop's history keys after ``t``), rows of the record array.
 REC_KEYS = ("x", "y", "z", "xd", "yd", "zd", "roll", "pitch", "yaw", "roll_d", "pitch_d", "U1", "U2", "U3", "U4")
 #: Yaw PD (as :mod:`qft.flight.run`).
@@ -76,16 +77,19 @@ def use_numba(flag: bool | None = None) -> bool:
 class AttitudeArrays:
     """Attitude loops of ``n`` rows in one structure (roll axis 0, pitch axis 1).
 
-    Each of the six filter slots (:data:`RATE`, :data:`ACCEL`, :data:`SETPOINT`, :data:`SHAPER`,
-    :data:`TARGET`, :data:`ERROR`) is a cascade of ``S`` transposed-direct-form-II sections of order
-    ``M`` (padded: an identity section is ``b = [1, 0, ...]``, an absent output ``b = 0``).  A tick is
-    ``r = SHAPER(SETPOINT(ref)) - ka theta; t = TARGET(r); u = ERROR(t - q_f) + ff t + kacc a_f``,
-    delayed ``delay`` ticks, times ``tpu``; the raw gyro samples run ``q_f = RATE(rate)``,
-    ``a_f = ACCEL(rate)``.
+    Each of the seven filter slots (:data:`RATE`, :data:`ACCEL`, :data:`SETPOINT`, :data:`SHAPER`,
+    :data:`TARGET`, :data:`ERROR`, :data:`REST`) is a cascade of ``S`` transposed-direct-form-II
+    sections of order ``M`` (padded: an identity section is ``b = [1, 0, ...]``, an absent output
+    ``b = 0``).  A tick is ``r = SHAPER(SETPOINT(ref)) - ka theta; t = TARGET(r); e = ERROR(t - q_f);``
+    ``I = windup(I, e); u = (REST(e) + I) + ff t + kacc a_f``, delayed ``delay`` ticks, times
+    ``tpu``; the raw gyro samples run ``q_f = RATE(rate)``, ``a_f = ACCEL(rate)``.  A loop without a
+    :class:`~qft.stack.firmware.Windup` has its whole error path in ERROR, REST the identity and
+    ``integ`` 0 (so ``I`` stays 0); with one, ERROR is its error filter, REST the P and D chain,
+    ``I`` the clamped, freezing integrator (:func:`qft.stack.stepper.windup_step`).
 
     Attributes
     ----------
-    b, a : ndarray, shape (n, 2, 6, S, M + 1)
+    b, a : ndarray, shape (n, 2, 7, S, M + 1)
         Numerators and denominators (``a[..., 0]`` is 1 and not used).
     gains : ndarray, shape (n, 2, 4)
         ``ka`` (1), ``ff`` (1), ``kacc`` (s), ``tpu`` (N m per unit).
@@ -93,6 +97,11 @@ class AttitudeArrays:
         Ticks of delay.
     att_every, gyro_every : ndarray of int, shape (n,)
         Attitude tick and raw gyro sample periods in RK4 steps (``gyro_every`` 0: no gyro filters).
+    integ : ndarray, shape (n, 2, 2)
+        The integrator's ``ki dt`` and IMAX per axis (0, 0: none).
+    mixer : ndarray of int, shape (n,)
+        1: ArduCopter's mixer (:mod:`qft.flight.mixer`, its limit flag read by the integrator);
+        0: the vehicle's matrix, each motor clamped.
     """
 
     b: np.ndarray
@@ -101,6 +110,8 @@ class AttitudeArrays:
     delay: np.ndarray
     att_every: np.ndarray
     gyro_every: np.ndarray
+    integ: np.ndarray
+    mixer: np.ndarray
 
     @property
     def n(self) -> int:
@@ -122,7 +133,8 @@ class AttitudeArrays:
                               np.concatenate([pad(p.a, True) for p in parts]),
                               np.concatenate([p.gains for p in parts]), np.concatenate([p.delay for p in parts]),
                               np.concatenate([p.att_every for p in parts]),
-                              np.concatenate([p.gyro_every for p in parts]))
+                              np.concatenate([p.gyro_every for p in parts]),
+                              np.concatenate([p.integ for p in parts]), np.concatenate([p.mixer for p in parts]))
 
 
 def _sections(sections: Sequence[tuple[np.ndarray, np.ndarray]]):
@@ -162,16 +174,22 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
     from .controllers import FirmwareAttitude
 
     axes = []
+    integ = np.zeros((2, 2))
+    mixer = 0
     identity = (np.array([1.0]), np.array([1.0]))
     zero = (np.array([0.0]), np.array([1.0]))
     if isinstance(att, FirmwareAttitude):
         gyro_every = _every(att.gyro_hz, dt, "gyro")
-        for ax in ("roll", "pitch"):
+        mixer = 1 if att.mixer == "ardupilot" else 0
+        for i_ax, ax in enumerate(("roll", "pitch")):
             s = att.axes[ax]
             c = s.loop.controller
             slots = [[(s.rate.b, s.rate.a)], [zero if s.accel is None else (s.accel.b, s.accel.a)],
                      [identity if s.setpoint is None else (s.setpoint.b, s.setpoint.a)],
-                     [(s.shaper.b, s.shaper.a)], [(s.target.b, s.target.a)], [(s.error.b, s.error.a)]]
+                     [(s.shaper.b, s.shaper.a)], [(s.target.b, s.target.a)], [(s.error.b, s.error.a)],
+                     [identity if s.rest is None else (s.rest.b, s.rest.a)]]
+            if c.windup is not None:
+                integ[i_ax] = c.windup.ki * s.loop.dt, c.windup.imax
             axes.append((slots, (float(c.ka), float(c.ff), float(c.accel), float(s.loop.torque_per_unit_nm))))
         delay = int(att.axes["pitch"].loop.delay_samples)
         if int(att.axes["roll"].loop.delay_samples) != delay:
@@ -187,7 +205,7 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
         pre = [identity] if fsos is None else [(np.asarray(r[:3], dtype=float),
                                                 np.r_[1.0, np.asarray(r[4:6], dtype=float)]) for r in fsos]
         for _ in range(2):
-            axes.append(([[identity], [zero], [identity], pre, [identity], ctrl], (1.0, 0.0, 0.0, 1.0)))
+            axes.append(([[identity], [zero], [identity], pre, [identity], ctrl, [identity]], (1.0, 0.0, 0.0, 1.0)))
     att_every = _every(float(att.rate_hz), dt, "attitude loop")
     per_slot = [[_sections(sl) for sl in slots] for slots, _ in axes]
     S = max(b.shape[0] for axis_slots in per_slot for b, _ in axis_slots)
@@ -206,7 +224,8 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
     gains = np.array([g for _, g in axes])
     return AttitudeArrays(np.broadcast_to(B, (n,) + B.shape).copy(), np.broadcast_to(A, (n,) + A.shape).copy(),
                           np.broadcast_to(gains, (n, 2, 4)).copy(), np.full(n, delay, dtype=np.int64),
-                          np.full(n, att_every, dtype=np.int64), np.full(n, gyro_every, dtype=np.int64))
+                          np.full(n, att_every, dtype=np.int64), np.full(n, gyro_every, dtype=np.int64),
+                          np.broadcast_to(integ, (n, 2, 2)).copy(), np.full(n, mixer, dtype=np.int64))
 
 
 # ---------------------------------------------------------------- the kernel, scalar form (compiled by numba)
@@ -214,8 +233,8 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
 def _filt(b, a, z, r, ax, slot, x, nsec, S, M):
     """One sample through row ``r``'s cascade ``(ax, slot)`` of TDF2 sections (flat per-row layout, see below).
 
-    ``b, a: (n, 2 * 6 * S * (M + 1))`` and ``z: (n, 2 * 6 * S * M)`` hold section ``s`` of
-    ``(ax, slot)`` at ``((ax * 6 + slot) * S + s) * (M + 1)`` (states ``* M``); only the first
+    ``b, a: (n, 2 * 7 * S * (M + 1))`` and ``z: (n, 2 * 7 * S * M)`` hold section ``s`` of
+    ``(ax, slot)`` at ``((ax * 7 + slot) * S + s) * (M + 1)`` (states ``* M``); only the first
     ``nsec[r, ax, slot]`` sections run (the rest are identities, which pass their input exactly),
     and ``nsec`` -1 marks a cascade whose output is 0 (a zero section).  Indexed in place (no
     array views: a view per call cost as much as the filter).
@@ -224,8 +243,8 @@ def _filt(b, a, z, r, ax, slot, x, nsec, S, M):
     if ns < 0:
         return 0.0
     for s in range(ns):
-        cb = ((ax * 6 + slot) * S + s) * (M + 1)
-        cz = ((ax * 6 + slot) * S + s) * M
+        cb = ((ax * 7 + slot) * S + s) * (M + 1)
+        cz = ((ax * 7 + slot) * S + s) * M
         y = b[r, cb] * x + (z[r, cz] if M > 0 else 0.0)
         for i in range(M - 1):
             z[r, cz + i] = b[r, cb + i + 1] * x - a[r, cb + i + 1] * y + z[r, cz + i + 1]
@@ -291,7 +310,7 @@ def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out, trig):
 
 def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                     dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                    states, scratch, nsec, S, M):
+                    states, scratch, integ, istate, limit, mixk, mixp, mixf, nsec, S, M):
     n = x.shape[0]
     h = 0.5 * dt
     d6 = dt / 6.0
@@ -326,8 +345,13 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
                     sp_ = _filt(b, a, z, r, ax, 2, ref, nsec, S, M)
                     rr = _filt(b, a, z, r, ax, 3, sp_, nsec, S, M) - g[0] * xr[6 + ax]
                     tf = _filt(b, a, z, r, ax, 4, rr, nsec, S, M)
-                    u = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0], nsec, S, M) + g[1] * tf \
-                        + g[2] * lat[r, ax, 1]
+                    e = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0], nsec, S, M)
+                    I = istate[r, ax]
+                    if limit[r] < 0.5 or (I > 0.0 and e < 0.0) or (I < 0.0 and e > 0.0):
+                        im = integ[r, ax, 1]
+                        I = min(max(I + e * integ[r, ax, 0], -im), im)
+                        istate[r, ax] = I
+                    u = (_filt(b, a, z, r, ax, 6, e, nsec, S, M) + I) + g[1] * tf + g[2] * lat[r, ax, 1]
                     D = delay[r]
                     if D > 0:
                         j = dpos[r]
@@ -338,10 +362,15 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
                 if delay[r] > 0:
                     dpos[r] = (dpos[r] + 1) % delay[r]
                 U[r, 3] = pr[6] * (YAW_KP * (0.0 - xr[8]) - YAW_KD * xr[11])
-                for i in range(4):
-                    v = ((Minv[r, i, 0] * U[r, 0] + Minv[r, i, 1] * U[r, 1]) + Minv[r, i, 2] * U[r, 2]) \
-                        + Minv[r, i, 3] * U[r, 3]
-                    omd[r, i] = math.sqrt(min(max(v, 0.0), wmax2))
+                if mixk[r] == 1:
+                    limit[r] = _ap_mix(U[r, 0], U[r, 1], U[r, 2], U[r, 3], mixp[r], mixf[r], omd[r])
+                    for i in range(4):
+                        omd[r, i] = math.sqrt(omd[r, i])
+                else:
+                    for i in range(4):
+                        v = ((Minv[r, i, 0] * U[r, 0] + Minv[r, i, 1] * U[r, 1]) + Minv[r, i, 2] * U[r, 2]) \
+                            + Minv[r, i, 3] * U[r, 3]
+                        omd[r, i] = math.sqrt(min(max(v, 0.0), wmax2))
             om = omd[r]
             tx, ty, tz = dist[k, 0], dist[k, 1], dist[k, 2]
             fx, fy, fz = force[k, 0], force[k, 1], force[k, 2]
@@ -430,7 +459,7 @@ def _deriv_rows(p, x, omd, d, f, has_force):
 
 def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                   dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                  states, scratch):
+                  states, scratch, integ, istate, limit, mixk, mixp, mixf):
     """:func:`advance` in numpy, vectorized over rows (the fallback without numba; same arguments)."""
     h, d6 = 0.5 * dt, dt / 6.0
     for k in range(k0, k1):
@@ -456,7 +485,13 @@ def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp
                 sp_ = run(SETPOINT, ref)
                 rr = run(SHAPER, sp_) - g[:, 0] * x[tk, 6 + ax]
                 tf = run(TARGET, rr)
-                u = run(ERROR, tf - lat[tk, ax, 0]) + g[:, 1] * tf + g[:, 2] * lat[tk, ax, 1]
+                e = run(ERROR, tf - lat[tk, ax, 0])
+                I0 = istate[tk, ax]
+                grow = (limit[tk] < 0.5) | ((I0 > 0.0) & (e < 0.0)) | ((I0 < 0.0) & (e > 0.0))
+                im = integ[tk, ax, 1]
+                I = np.where(grow, np.minimum(np.maximum(I0 + e * integ[tk, ax, 0], -im), im), I0)
+                istate[tk, ax] = I
+                u = (run(REST, e) + I) + g[:, 1] * tf + g[:, 2] * lat[tk, ax, 1]
                 dl = tk[delay[tk] > 0]
                 if dl.size:
                     sel = delay[tk] > 0
@@ -472,6 +507,10 @@ def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp
             v = ((Mi[:, :, 0] * Ut[:, 0, None] + Mi[:, :, 1] * Ut[:, 1, None]) + Mi[:, :, 2] * Ut[:, 2, None]) \
                 + Mi[:, :, 3] * Ut[:, 3, None]
             omd[tk] = np.sqrt(np.minimum(np.maximum(v, 0.0), wmax2))
+            ap = tk[mixk[tk] == 1]
+            if ap.size:
+                omd[ap], lim = ardupilot_mix_rows(U, mixp, mixf, ap)
+                limit[ap] = lim.astype(float)
         d, f = dist[k], force[k]
         k1_ = _deriv_rows(par, x, omd, d, f, has_force)
         k2_ = _deriv_rows(par, x + h * k1_, omd, d, f, has_force)
@@ -581,8 +620,11 @@ def _fuzzy_tables(f):
     return y, sets, vals, span
 
 
+_ap_mix = ardupilot_mix
+
 if _numba is not None:
     # the scalar helpers are rebound to their compiled forms, which the compiled kernel then calls
+    _ap_mix = _numba.njit(cache=True, nogil=True, inline="always")(ardupilot_mix)
     _filt = _numba.njit(cache=True, nogil=True, inline="always")(_filt)
     _deriv = _numba.njit(cache=True, nogil=True, inline="always")(_deriv)
     _sincos_step = _numba.njit(cache=True, nogil=True, inline="always")(_sincos_step)
@@ -637,7 +679,8 @@ class CompiledFuzzy:
 
 
 #: Arguments of the compiled kernel with the row on axis 0 (``rec`` has it on axis 1); the rest are shared.
-_ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29, 30})
+_ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29, 30, 31, 32, 33,
+                       34, 35, 36})
 _REC_ARG = 26
 
 
@@ -649,17 +692,17 @@ def active_sections(b, a) -> np.ndarray:
 
     Parameters
     ----------
-    b, a : ndarray, shape (n, 2, 6, S, M + 1)
+    b, a : ndarray, shape (n, 2, 7, S, M + 1)
         As :class:`AttitudeArrays` (rewritten: the acting sections first, in their order).
 
     Returns
     -------
-    ndarray of int, shape (n, 2, 6)
+    ndarray of int, shape (n, 2, 7)
         How many sections to run (-1: the output is 0).
     """
     unit = np.zeros(b.shape[-1])
     unit[0] = 1.0
-    ident = np.all(b == unit, axis=-1) & np.all(a == unit, axis=-1)          # (n, 2, 6, S)
+    ident = np.all(b == unit, axis=-1) & np.all(a == unit, axis=-1)          # (n, 2, 7, S)
     zero = np.all(b == 0.0, axis=-1).any(axis=-1)
     order = np.argsort(ident, axis=-1, kind="stable")                       # acting sections first
     b[...] = np.take_along_axis(b, order[..., None], axis=-2)
@@ -673,11 +716,13 @@ def advance(*args, threads: int = 1, nsec: np.ndarray | None = None) -> None:
     """Advance every row from step ``k0`` to ``k1`` (exclusive): gyro samples, attitude ticks, RK4, records.
 
     Arguments (in place where they are state): ``k0, k1, dt, x (n, 16), par (n, 8), Minv (n, 4, 4),
-    wmax2, U (n, 4), omd (n, 4), roll_d (n,), pitch_d (n,), refp (n, 3), b, a (n, 2, 6, S, M + 1),
-    z (n, 2, 6, S, M), gains (n, 2, 4), lat (n, 2, 2), dline (n, 2, D), dpos (n,), delay (n,),
+    wmax2, U (n, 4), omd (n, 4), roll_d (n,), pitch_d (n,), refp (n, 3), b, a (n, 2, 7, S, M + 1),
+    z (n, 2, 7, S, M), gains (n, 2, 4), lat (n, 2, 2), dline (n, 2, D), dpos (n,), delay (n,),
     att_every (n,), gyro_every (n,), dist (steps, 3), force (steps, 3), has_force, rec_every,
     rec (15, n, n_rec), state_every, states (n, n_states, 16)`` (the whole state after every
-    ``state_every``-th step; 0: none), ``scratch (n, 6, 16)`` (work space).  The compiled scalar
+    ``state_every``-th step; 0: none), ``scratch (n, 6, 16)`` (work space), ``integ (n, 2, 2)``,
+    ``istate (n, 2)`` (the integrators), ``limit (n,)`` (the mixer's flag), ``mixk (n,)``, ``mixp (n, 8)``,
+    ``mixf (n, 4, 3)`` (:func:`qft.flight.mixer.mixer_parameters`).  The compiled scalar
     loops when numba runs, else :func:`advance_numpy`.  ``threads > 1`` splits the rows between
     that many threads (the compiled kernel releases the GIL; every row's arithmetic is unchanged).
     ``nsec``: :func:`active_sections` of ``b, a`` (computed, reordering them, when not given; a run
@@ -801,6 +846,10 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
         raise ValueError("batched flight: the groups' largest motor speeds differ")
     wmax2 = float(next(iter(wmax))) ** 2
     Minv = np.ascontiguousarray(np.concatenate([np.linalg.inv(g.vehicle.mixer()) for g in groups]))
+    mixp, mixf = mixer_parameters(Minv, par[:, 2], par[:, 0], float(next(iter(wmax))), G)
+    mixp, mixf = np.ascontiguousarray(mixp), np.ascontiguousarray(mixf)
+    istate = np.zeros((n, 2))
+    limit = np.zeros(n)
     x = np.zeros((n, 16))
     x[:, 2] = sc0.get("altitude_m", 5.0)
     x[:, 12:16] = np.sqrt(par[:, 0] * G / (4 * par[:, 2]))[:, None]
@@ -842,7 +891,8 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
         k1 = min(k0 + pos_every, steps)
         advance(k0, k1, dt, x, *args_fixed, U, omd, roll_d, pitch_d, refp, b_att, a_att, z, atts.gains, lat,
                 dline, dpos, atts.delay, atts.att_every, atts.gyro_every, dist, force, wind is not None, rec_every,
-                rec, int(state_every), states, scratch, threads=threads, nsec=nsec)
+                rec, int(state_every), states, scratch, atts.integ, istate, limit, atts.mixer, mixp, mixf,
+                threads=threads, nsec=nsec)
         if progress and k1 > next_progress:
             progress(k0 / steps)
             next_progress = (k1 // progress_every + 1) * progress_every

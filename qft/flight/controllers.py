@@ -183,13 +183,20 @@ class FirmwareAttitude:
         self.axes = {ax: FirmwareStepper(stack.on_axis(ax).loop(), n) for ax in ("roll", "pitch")}
         self.rate_hz = self.axes["pitch"].rate_hz
         self.gyro_hz = self.axes["pitch"].gyro_hz
+        #: the motor mixer the stack runs in flight: ``ardupilot`` (:mod:`qft.flight.mixer`, which sets
+        #: :attr:`limit`) or ``linear`` (the vehicle's matrix, each motor clamped: PX4's allocator is
+        #: not modelled)
+        self.mixer = "ardupilot" if stack.name == "ardupilot" else "linear"
+        #: the mixer's roll/pitch limit flag of the previous output, per case (read by the rate PIDs)
+        self.limit = np.zeros(n, dtype=bool)
 
     def sample_gyro(self, p, q) -> None:
         self.axes["roll"].sample_gyro(p)
         self.axes["pitch"].sample_gyro(q)
 
     def __call__(self, ref_roll, ref_pitch, roll, pitch, p, q):
-        return [self.axes["roll"].tick(ref_roll, roll), self.axes["pitch"].tick(ref_pitch, pitch)]
+        lim = self.limit
+        return [self.axes["roll"].tick(ref_roll, roll, lim), self.axes["pitch"].tick(ref_pitch, pitch, lim)]
 
 
 class RatedAttitude:

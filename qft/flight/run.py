@@ -108,6 +108,11 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
                             "(the loops run on the steps)")
     last_tick = last_gyro = -1
     Minv = np.linalg.inv(v.mixer())
+    ap_mixer = getattr(att_step, "mixer", "linear") == "ardupilot"
+    if ap_mixer:
+        from .mixer import ardupilot_mix_rows, mixer_parameters
+
+        mix_p, mix_f = mixer_parameters(Minv, v.kT, v.m, v.omega_max, G)
     x = np.zeros((n, 16))
     x[:, 2] = scenario.get("altitude_m", 5.0)
     x[:, 12:16] = np.sqrt(v.m * G / (4 * v.kT))[:, None]
@@ -154,7 +159,10 @@ def run_scenario(name: str, vehicle, att_step: Callable, pos_ctrl: Callable, sce
                 r_inj = injection(t)
                 U[:, inj_col] = U[:, inj_col] + r_inj
             U[:, 3] = v.I[:, 2] * (YAW_KP * (0.0 - x[:, 8]) - YAW_KD * x[:, 11])
-            om_d = np.sqrt(np.clip(np.einsum("nij,nj->ni", Minv, U), 0.0, v.omega_max ** 2))
+            if ap_mixer:
+                om_d, att_step.limit = ardupilot_mix_rows(U, mix_p, mix_f)  # type: ignore[attr-defined]
+            else:
+                om_d = np.sqrt(np.clip(np.einsum("nij,nj->ni", Minv, U), 0.0, v.omega_max ** 2))
             if chirp_log is not None:
                 for key, val in zip(_CHIRP_KEYS, (np.full(n, t), np.full(n, r_inj if injection else 0.0),
                                                   U[:, inj_col], rates[:, inj_col - 1], angles[:, inj_col - 1])):

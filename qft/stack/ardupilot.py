@@ -39,7 +39,7 @@ from __future__ import annotations
 import math
 
 from .filters import Filter, difference, gain, integrator, lowpass1p, lowpass2p, parallel, series, unit_delay
-from .firmware import FirmwareLoop, GyroPath, RateController
+from .firmware import FirmwareLoop, GyroPath, RateController, Windup
 from .params import Param
 from .thrust import motors_gain
 
@@ -58,7 +58,7 @@ PARAMS: tuple[Param, ...] = (
     Param("ATC_RAT_{A}_I", 0.135, 0.01, 2.0, "1/rad", _AC, "rate I", designable=True),
     Param("ATC_RAT_{A}_D", 0.0036, 0.0, 0.05, "s^2/rad", _AC, "rate D (on the filtered error)", designable=True),
     Param("ATC_RAT_{A}_FF", 0.0, 0.0, 0.5, "s/rad", _AC, "rate feed-forward on the filtered target"),
-    Param("ATC_RAT_{A}_IMAX", 0.5, 0.0, 1.0, "", _AC, "integrator limit (not active in the linear model)"),
+    Param("ATC_RAT_{A}_IMAX", 0.5, 0.0, 1.0, "", _AC, "integrator limit (flight simulation; not in the linear model)"),
     Param("ATC_RAT_{A}_FLTT", 20.0, 5.0, 100.0, "Hz", _AC, "rate-target low-pass (1 pole)"),
     Param("ATC_RAT_{A}_FLTE", 0.0, 0.0, 100.0, "Hz", _AC, "rate-error low-pass (1 pole; 0 = off)"),
     Param("ATC_RAT_{A}_FLTD", 20.0, 5.0, 100.0, "Hz", _AC, "D-term low-pass (1 pole)"),
@@ -114,7 +114,12 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
     # AC_PID on the error: (Kp + Ki dt/(1 - z^-1) + Kd LPF_D (1 - z^-1)/dt) LPF_E
     pid = parallel(gain(kp, dt), integrator(ki, fs), series(gain(kd, dt), difference(fs),
                                                             lowpass1p(v[f"ATC_RAT_{a}_FLTD"], fs, "FLTD")))
-    error_path = series(pid, lowpass1p(v[f"ATC_RAT_{a}_FLTE"], fs, "FLTE"), label="AC_PID P+I+D")
+    flte = lowpass1p(v[f"ATC_RAT_{a}_FLTE"], fs, "FLTE")
+    error_path = series(pid, flte, label="AC_PID P+I+D")
+    # in flight the integrator is AC_PID::update_i's: clamped at IMAX, frozen while the mixer limits
+    windup = Windup(flte, parallel(gain(kp, dt), series(gain(kd, dt), difference(fs),
+                                                        lowpass1p(v[f"ATC_RAT_{a}_FLTD"], fs, "FLTD"))),
+                    ki, v[f"ATC_RAT_{a}_IMAX"])
     # the rate command reaches the PID one loop late (the attitude controller runs after the outputs)
     target = series(unit_delay(dt, "attitude controller one loop earlier"),
                     lowpass1p(v[f"ATC_RAT_{a}_FLTT"], fs, "FLTT"))
@@ -130,7 +135,7 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
     gyro = GyroPath(1.0 / fs_raw, (lowpass2p(v["INS_GYRO_FILTER"], fs_raw, "INS_GYRO_FILTER"),))
     expo = v.get("MOT_THST_EXPO", 0.65)
     g, thrust_text = motors_gain(expo, motors, "MOT_THST_EXPO")
-    return FirmwareLoop("ardupilot", gyro, RateController(dt, ka, shaper, target, error_path, ff=ff),
+    return FirmwareLoop("ardupilot", gyro, RateController(dt, ka, shaper, target, error_path, ff=ff, windup=windup),
                         g * torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter, dict(v),
                         (RELEASE, "angle P in the sqrt_controller's linear region (|error| <= 0.47 rad)",
                          "attitude estimate exact; compute and ESC latency not modelled", thrust_text))

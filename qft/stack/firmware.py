@@ -54,7 +54,7 @@ if TYPE_CHECKING:
     from ..expr import Expression
     from ..plant import Plant
 
-__all__ = ["GyroPath", "RateController", "FirmwareLoop", "STABILITY_TOL"]
+__all__ = ["GyroPath", "RateController", "Windup", "FirmwareLoop", "STABILITY_TOL"]
 
 #: a closed-loop pole counts as stable when ``|z| < 1 - STABILITY_TOL`` (eigenvalue noise ~1e-12)
 STABILITY_TOL = 1e-9
@@ -97,6 +97,39 @@ class GyroPath:
 
 
 @dataclass(frozen=True)
+class Windup:
+    """The rate PID's integrator as the firmware runs it in flight: clamped, and frozen while the mixer saturates.
+
+    ArduPilot's ``AC_PID::update_i`` (libraries/AC_PID/AC_PID.cpp): with the
+    mixer's limit flag of the previous output set, the integrator may only
+    shrink; otherwise ``I += (e_f ki) dt``; then ``I = constrain(I, -IMAX, IMAX)``.
+    In the linear model (every frequency-domain analysis) it is the plain
+    ``ki dt/(1 - z^-1)`` of :attr:`RateController.error_path`; the flight
+    simulation steps it as written here, so that::
+
+        error_path == series(parallel(rest, ki dt/(1 - z^-1)), error_filter)
+
+    while no limit acts.
+
+    Attributes
+    ----------
+    error_filter : Filter
+        ``e -> e_f`` (FLTE; the identity when off), ahead of P, I and D.
+    rest : Filter
+        The error path without its integrator, on ``e_f`` (P and the D chain).
+    ki : float
+        Integrator gain (1/rad; the increment per tick is ``(e_f ki) dt``).
+    imax : float
+        The clamp, in units of the normalized command.
+    """
+
+    error_filter: Filter
+    rest: Filter
+    ki: float
+    imax: float
+
+
+@dataclass(frozen=True)
 class RateController:
     """The cascade at period ``dt``: rate command, rate-target path, error path, feed-forwards.
 
@@ -110,6 +143,9 @@ class RateController:
     ``shaper`` acts on the setpoint only (input shaping); every block is a
     :class:`~qft.stack.filters.Filter` at ``dt``.  One realization holds each
     block's states once (so the firmware's single integrator is one state).
+    ``windup`` (optional) splits the integrator out of ``error_path`` for the
+    flight simulation, which clamps and freezes it as the firmware does
+    (:class:`Windup`); the frequency-domain analyses use ``error_path``.
     """
 
     dt: float
@@ -119,6 +155,7 @@ class RateController:
     error_path: Filter
     ff: float = 0.0
     accel: float = 0.0
+    windup: Windup | None = None
 
     def channels(self, omega) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(K_r, K_theta, K_q, K_a)`` at ``omega``: ``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f``."""

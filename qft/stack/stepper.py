@@ -15,7 +15,23 @@ import numpy as np
 from .filters import Filter, gain, series
 from .firmware import FirmwareLoop
 
-__all__ = ["FilterBank", "FirmwareStepper"]
+__all__ = ["FilterBank", "FirmwareStepper", "windup_step"]
+
+
+def windup_step(integral: np.ndarray, error: np.ndarray, ki_dt: float, imax: float,
+                limit: np.ndarray) -> np.ndarray:
+    """``AC_PID::update_i`` for every case: ``I += e ki dt`` unless ``limit`` and it would grow, then clamped.
+
+    ``(e ki) dt`` in the firmware; here ``e (ki dt)`` (the same to rounding).
+
+    Example
+    -------
+    >>> windup_step(np.array([0.4, 0.4, 0.4]), np.array([1.0, 1.0, -1.0]), 0.2, 0.5,
+    ...             np.array([False, True, True])).tolist()
+    [0.5, 0.4, 0.2]
+    """
+    grow = ~limit | ((integral > 0) & (error < 0)) | ((integral < 0) & (error > 0))
+    return np.where(grow, np.clip(integral + error * ki_dt, -imax, imax), integral)
 
 
 class FilterBank:
@@ -72,7 +88,14 @@ class FirmwareStepper:
             self.setpoint = FilterBank(Filter(tuple(num), tuple(d.den), loop.dt), n)
         self.shaper = FilterBank(c.shaper, n)
         self.target = FilterBank(c.target, n)
-        self.error = FilterBank(c.error_path, n)
+        w = c.windup
+        if w is None:
+            self.error = FilterBank(c.error_path, n)
+            self.rest = None
+        else:                      # the integrator apart, clamped and frozen as the firmware runs it
+            self.error = FilterBank(w.error_filter, n)
+            self.rest = FilterBank(w.rest, n)
+        self.integral = np.zeros(n)
         self.q_f = np.zeros(n)
         self.a_f = np.zeros(n)
         self.delayed = [np.zeros(n) for _ in range(loop.delay_samples)]
@@ -92,15 +115,25 @@ class FirmwareStepper:
         if self.accel is not None:
             self.a_f = self.accel.step(q)
 
-    def tick(self, theta_ref: np.ndarray, theta: np.ndarray) -> np.ndarray:
-        """One loop tick: torque (N m) from the setpoint and the angle (rad) and the latched gyro outputs."""
+    def tick(self, theta_ref: np.ndarray, theta: np.ndarray, limit: np.ndarray | None = None) -> np.ndarray:
+        """One loop tick: torque (N m) from the setpoint and the angle (rad) and the latched gyro outputs.
+
+        ``limit`` (bool per case): the mixer saturated at the previous output, so an integrator
+        split out by :class:`~qft.stack.firmware.Windup` may only shrink (None: no limit).
+        """
         c = self.loop.controller
         ref = np.asarray(theta_ref, dtype=float)
         if self.setpoint is not None:
             ref = self.setpoint.step(ref)
         r = self.shaper.step(ref) - c.ka * np.asarray(theta, dtype=float)
         t_f = self.target.step(r)
-        u = self.error.step(t_f - self.q_f) + c.ff * t_f + c.accel * self.a_f
+        e = self.error.step(t_f - self.q_f)
+        w = c.windup
+        if w is not None and self.rest is not None:
+            self.integral = windup_step(self.integral, e, w.ki * self.loop.dt, w.imax,
+                                        np.zeros(e.shape, dtype=bool) if limit is None else limit)
+            e = self.rest.step(e) + self.integral
+        u = e + c.ff * t_f + c.accel * self.a_f
         if self.delayed:
             self.delayed.append(u)
             u = self.delayed.pop(0)
