@@ -51,7 +51,8 @@ def _load() -> str:
 
 def _outcome(c) -> str:
     if c.status == "infeasible":
-        return "PROVED INFEASIBLE" + (" (conditional: whole-axis rows)" if c.conditional else "")
+        return "PROVED INFEASIBLE" + (" (no controller passes the check with its weight specs met at every "
+                                      "frequency: whole-axis rows)" if c.whole_axis_rows else "")
     gap = c.gap
     gap_text = "inf" if gap is None or math.isinf(gap) else f"{100 * gap:.2f} %"
     if c.design is not None:
@@ -139,7 +140,8 @@ def main(argv=None):
                     help="branch on a zero-pole pair in ratio coordinates: 'auto' or 'iz,ip' (free indices)")
     ap.add_argument("--proof-points", type=int, default=120, help="checker-grid points per dense spec as rows")
     ap.add_argument("--whole-axis-decades", type=float, default=0.0,
-                    help="opt-in rows beyond the dense grid (conditional on the whole-axis certificate)")
+                    help="opt-in rows beyond the dense grid (the claim is then about controllers meeting "
+                         "the weight specs at every frequency)")
     args = ap.parse_args(argv)
     pair = None if args.pair is None else "auto" if args.pair == "auto" else tuple(int(v) for v in args.pair.split(","))
     if args.oracle:

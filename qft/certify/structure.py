@@ -24,7 +24,11 @@ gain is solved per box), every sub-box gets
   box and a gain sub-interval, goes through the interval Routh array; a
   first-column entry of the other sign than the leading coefficient at every
   point proves every member unstable (every interval operation is widened by
-  a relative 1e-13, far above the rounding of the short sums involved);
+  a relative 1e-13, far above the rounding of the short sums involved); where
+  that gives no claim, the zero-exclusion test
+  (:mod:`qft.certify.structure_stability`: one member proved unstable, no
+  member with a root on the imaginary axis, the degree fixed) proves the same
+  for the same interval family;
 - a **cost lower bound**: ``log10`` of the high-frequency gain is affine in
   the log-parameters (every element's leading coefficient is a monomial), so
   its minimum over the box is at a corner, plus the least gain left.
@@ -34,13 +38,25 @@ passing the checker meets every necessary condition (every frequency used is
 one the checker evaluates and fails at, every plant used is one it judges).
 Each discarded box holds only points that fail one: for every gain of the
 range, either some row's enclosure lies inside the forbidden set at every
-point of the box, or the interval Routh test proves a sampled plant's loop
-unstable.  The boxes partition the structure's box, so when every box is
+point of the box, or the interval Routh or zero-exclusion test proves a
+sampled plant's loop unstable.  The boxes partition the structure's box, so when every box is
 discarded and no design was found, no controller of the structure with the
 gain in its range passes: the only claim of infeasibility qft makes.  The
 enclosures are widened outward (1e-12 relative on log-magnitudes and phases,
 the checker's tolerance twice over on every limit, 1e-6 in log10 on a
 high-frequency gain range).
+
+Rows beyond the dense grid (``whole_axis_decades``, opt-in).  A weight spec
+without a frequency restriction applies at every frequency, so its rows beyond
+the checker's dense grid are necessary conditions of *meeting the spec*, not of
+the checker's verdict (the checker judges there only through its whole-axis
+certificate, which falls back to the grid when its exact arithmetic raises).
+The argument above then proves: no controller of the structure passes the
+check **and** meets every weight spec at every frequency (within the checker's
+1e-6 dB tolerance).  That is unconditional; a check PASS for a controller of
+such a structure could only be one resting on the dense grid with the
+certificate undecided (the report's evidence says so).  The result's
+:attr:`StructureCertificate.claim` and text state which set is meant.
 
 Ratio coordinates (``pair``).  A free real zero ``z`` and real pole ``p``
 may be branched on as ``(log p, log r)``, ``r = z/p``: boxes thin across a
@@ -81,6 +97,7 @@ from ..limits import MAX_FREE, MIN_FREE
 from ..spectypes import SPEC_TABLE
 from .structure_pair import pair_polar
 from .structure_rows import TOLERANCE_DB, proof_rows, worst_grid_points
+from .structure_stability import zero_exclusion_unstable
 
 __all__ = ["StructureCertificate", "certify_structure", "box_excluded", "MAX_CERTIFIED_PARAMETERS"]
 
@@ -125,10 +142,13 @@ class StructureCertificate:
     rows : int
         Necessary conditions (plant or plant pair, spec, frequency) the
         exclusion tests used.
-    conditional : bool
-        Rows beyond the dense grid were used (``whole_axis_decades``): the
-        lower bound and an infeasibility claim hold provided the checker's
-        whole-axis certificate decides for every controller of the box.
+    whole_axis_rows : bool
+        Rows beyond the checker's dense grid were used (``whole_axis_decades``
+        > 0): the lower bound and "no controller exists" then hold for the
+        controllers that pass the check **and** meet every weight spec at
+        every frequency (within the checker's 1e-6 dB tolerance), see
+        :attr:`claim`: unconditionally, whatever the checker's whole-axis
+        certificate does.
     """
 
     status: str
@@ -144,7 +164,16 @@ class StructureCertificate:
     tolerance: float
     open_box: tuple | None = None
     rows: int = 0
-    conditional: bool = False
+    whole_axis_rows: bool = False
+
+    @property
+    def claim(self) -> str:
+        """The set of controllers the lower bound (and an infeasibility proof) is about."""
+        if self.whole_axis_rows:
+            return ("the controllers of this structure, gain in its range, that pass the check in this posing and "
+                    "meet every weight spec at every frequency where it applies (within the checker's 1e-6 dB "
+                    "tolerance)")
+        return "the controllers of this structure, gain in its range, that pass the check in this posing"
 
     @property
     def gap(self) -> float | None:
@@ -157,13 +186,21 @@ class StructureCertificate:
         """One line: what was proved."""
         where = (f"posing {self.posing}, weight margin {self.weight_margin_db:g} dB, gain in "
                  f"[{self.gain_box[0]:g}, {self.gain_box[1]:g}]")
-        if self.conditional:
-            where += "; rows beyond the dense grid: conditional on the checker's whole-axis certificate deciding"
+        if self.whole_axis_rows:
+            where += "; weight specs also required beyond the checker's dense grid"
         head = f"certified search ({self.boxes} boxes in {self.elapsed_s:.1f} s; {where})"
         if self.status == "infeasible":
+            if self.whole_axis_rows:
+                return (f"{head}: no controller of this structure passes the check in this posing and meets "
+                        "every weight spec at every frequency (proved: every parameter box excluded at the "
+                        "checker's own frequencies and at frequencies beyond its dense grid, where the weight "
+                        "specs apply too; a check PASS for a controller of this structure could rest only on the "
+                        "dense grid, the whole-axis certificate undecided)")
             return (f"{head}: no controller of this structure exists that passes the check in this posing "
                     "(proved: every parameter box excluded at the checker's own frequencies)")
         lb = f"certified lower bound on the high-frequency gain {self.lower_bound:.6g}"
+        if self.whole_axis_rows:
+            lb += " (of the controllers passing the check with every weight spec met at every frequency)"
         if self.upper_bound is None:
             return f"{head}: inconclusive: no design found; {lb}; {self.open_boxes} boxes left"
         gap = self.gap
@@ -181,7 +218,8 @@ class StructureCertificate:
                 "open_boxes": self.open_boxes, "elapsed_s": round(self.elapsed_s, 2), "posing": self.posing,
                 "weight_margin_db": self.weight_margin_db, "gain_box": list(self.gain_box),
                 "tolerance": self.tolerance, "open_box": None if self.open_box is None else
-                [list(b) for b in self.open_box], "rows": self.rows, "conditional": self.conditional,
+                [list(b) for b in self.open_box], "rows": self.rows, "whole_axis_rows": self.whole_axis_rows,
+                "claim": self.claim,
                 "text": self.text()}
 
     def require_design(self):
@@ -640,6 +678,11 @@ def _routh_unstable(lo, hi) -> bool:
     return False
 
 
+def _point_unstable(c) -> bool:
+    """The point polynomial ``c`` (descending) proved not Hurwitz (the interval Routh test on ``[c, c]``)."""
+    return _routh_unstable(c, c)
+
+
 class _Stability:
     """Interval closed-loop characteristic polynomials of a few plants over a box and a gain interval."""
 
@@ -689,12 +732,20 @@ class _Stability:
 
     @staticmethod
     def unstable(prepared, k_lo, k_hi) -> bool:
-        """Proved: for every point of the prepared box and gain in [k_lo, k_hi] some plant is unstable."""
+        """Proved: for every point of the prepared box and gain in [k_lo, k_hi] some plant is unstable.
+
+        Each plant's interval family goes through the interval Routh test, then (where that gives no
+        claim) the zero-exclusion test (:func:`qft.certify.structure_stability.zero_exclusion_unstable`:
+        one member proved unstable and no member with a root on the imaginary axis).
+        """
+        fams = []
         for a_lo, a_hi, b_lo, b_hi in prepared:
             kb = _imul(b_lo, b_hi, np.array(k_lo), np.array(k_hi))
-            if _routh_unstable(a_lo + kb[0], a_hi + kb[1]):
+            lo, hi = a_lo + kb[0], a_hi + kb[1]
+            if _routh_unstable(lo, hi):
                 return True
-        return False
+            fams.append((lo, hi))
+        return any(zero_exclusion_unstable(lo, hi, _point_unstable) for lo, hi in fams)
 
 
 def _merged(pieces):
@@ -998,6 +1049,12 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
 
 
 
+def _weight_specs_whole_axis(report) -> bool:
+    """Every weight spec of a check report decided and passed on the whole axis (its whole-axis certificate)."""
+    return all(r.whole_axis is not None and r.whole_axis.certified and r.whole_axis.passed
+               for r in report.specs if r.type != "tracking")
+
+
 def _local_search(problem, design, structure, lo, hi, budget_s, seed, gain_margin_db, margin_db, points,
                   tracking_share, posing_name):
     """:func:`qft.shaping.design_controller` with the free ranges narrowed to ``[10^lo, 10^hi]``, or None.
@@ -1083,8 +1140,13 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         Opt-in (default 0): rows for weight specs up to this many decades
         beyond the checker's dense grid, which the checker's whole-axis
         certificate judges (:func:`qft.certify.structure_rows.proof_rows`).
-        A result using them is conditional on that certificate deciding for
-        every point (its text says so).
+        Weight specs apply at every frequency, so these rows are necessary
+        conditions of meeting them; a result using them is about the
+        controllers that pass the check *and* meet every weight spec at
+        every frequency (:attr:`StructureCertificate.claim`), which holds
+        whatever the checker's whole-axis certificate does (it may fall back
+        to the grid).  ``optimal`` then also needs the design's weight specs
+        decided and passed on the whole axis by the checker.
 
     Returns
     -------
@@ -1316,7 +1378,10 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         status = "inconclusive"
     elif not heap and best is None:
         status = "infeasible"
-    elif best is not None and lb_log >= best_cost - math.log10(1 + tolerance) - 1e-12:
+    elif best is not None and lb_log >= best_cost - math.log10(1 + tolerance) - 1e-12 and \
+            (whole_axis_decades <= 0 or _weight_specs_whole_axis(best.report)):
+        # with rows beyond the grid the bound is about controllers meeting the weight specs at every
+        # frequency: the design must be one of them (its whole-axis certificate decided and passed)
         status = "optimal"
     else:
         status = "inconclusive"

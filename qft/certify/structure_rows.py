@@ -32,17 +32,17 @@ Why each requirement is necessary
   and the search shrinks every forbidden magnitude interval by as much, so a
   design the checker passes within its tolerance is never discarded.
 
-Beyond the dense grid (opt-in, ``whole_axis_decades > 0``): the checker
-also decides every weight spec on the whole axis (``(0, inf)``) for a
-rational continuous loop, by an exact polynomial sign test
-(:func:`qft.check._whole_axis`), and a spec that certificate refutes fails.
-Rows at frequencies beyond the grid (weight specs without a frequency
-restriction, no dead time in the plants) are then necessary conditions
-**provided the certificate decides**: it reports ``certified=False`` and the
-spec falls back to the dense grid only when its exact arithmetic raises
-(overflow, a zero division).  That has not been ruled out for every point of
-a structure's box, so a proof using these rows is conditional on it, and the
-option is off by default.
+Beyond the dense grid (opt-in, ``whole_axis_decades > 0``): a weight spec
+without a frequency restriction applies at every frequency ``w > 0``, so rows
+at frequencies beyond the checker's grid (weight specs without a frequency
+restriction, no dead time in the plants) are necessary conditions of **meeting
+the spec** there (within the checker's tolerance, as every row).  They are not
+necessary conditions of the checker's verdict as such: the checker decides
+beyond its grid by its exact whole-axis test (:func:`qft.check._whole_axis`),
+which falls back to the dense grid when its exact arithmetic raises.  A proof
+using these rows is therefore about the controllers that pass the check *and*
+meet every weight spec at every frequency (unconditionally; see
+:attr:`qft.certify.structure.StructureCertificate.claim`).
 
 Measured (FRD) members are judged by the checker at their own frequencies
 only; :func:`proof_rows` returns None for such plants (no certified claim).
@@ -120,8 +120,8 @@ def proof_rows(problem, posing: str, pool_points: int = 120, points: int = 1000,
         When positive: ``whole_axis_points`` log-spaced frequencies on each
         side beyond the dense grid, over that many decades, for weight specs
         without a frequency restriction and plants without a dead time (see
-        the module docstring: conditional on the checker's whole-axis
-        certificate deciding).
+        the module docstring: necessary conditions of meeting the weight
+        specs at every frequency).
 
     Returns
     -------
