@@ -110,3 +110,12 @@ def test_family_rows_match_the_simulate_comparison(short):
         assert row.cases == 2 and row.diverged == 0
         for axis, s in ref[run][1]["summary"].items():    # no corner in 1.5 s: shared and own set points agree
             assert row.mse_mean[axis] == pytest.approx(s["mse_mean"], rel=1e-12, abs=1e-15)
+
+
+def test_a_case_that_falls_away_has_left_the_square():
+    from qft.flight.tune import LEFT_MSE_M2, _left
+
+    x = np.array([0.1, 0.1, 200.0, np.nan, 0.1])
+    y = np.array([0.1, 0.1, 0.1, 0.1, 0.1])
+    z = np.array([1e-4, 2 * LEFT_MSE_M2, 1e-4, 1e-4, LEFT_MSE_M2])
+    assert _left(x, y, z).tolist() == [False, True, True, True, False]

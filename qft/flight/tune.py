@@ -332,6 +332,16 @@ def tune_position(flight: Mapping, export_data: Mapping, position: str, settings
 
 # ---------------------------------------------------------------- the family
 
+#: A case whose X, Y or Z tracking MSE (eq. 22a) exceeds this, or is not finite, has left the square (m^2).
+LEFT_MSE_M2 = 100.0
+
+
+def _left(x, y, z) -> np.ndarray:
+    """Per case: left the square (an MSE above :data:`LEFT_MSE_M2` or not finite on any position axis)."""
+    mse = np.stack([np.asarray(v, dtype=float) for v in (x, y, z)])
+    return ~np.all(np.isfinite(mse) & (mse <= LEFT_MSE_M2), axis=0)
+
+
 @dataclass(frozen=True)
 class FamilyRow:
     """One configuration flown on the whole family: per axis the MSE (eq. 22a) mean and worst over the cases.
@@ -347,7 +357,8 @@ class FamilyRow:
     avg_dev_mean : dict
         Error average deviation (eq. 22b) per axis, mean over the cases.
     diverged : int
-        Cases whose X or Y MSE exceeds 100 m^2 or is not finite (left the square).
+        Cases whose X, Y or Z MSE exceeds :data:`LEFT_MSE_M2` or is not finite (left the square: a case
+        that falls or climbs away has left it as surely as one that drifts off sideways).
     cases : int
     per_case : dict
         Axis -> the MSE of every case (the family's order).
@@ -366,8 +377,7 @@ class FamilyRow:
 
     def stayed_mean(self, axis: str) -> float:
         """The MSE of ``axis`` averaged over the cases that did not leave the square (nan if none did not)."""
-        x, y = np.asarray(self.per_case["x_m"]), np.asarray(self.per_case["y_m"])
-        ok = np.isfinite(x) & np.isfinite(y) & (np.maximum(x, y) <= 100.0)
+        ok = ~_left(*(np.asarray(self.per_case[k]) for k in ("x_m", "y_m", "z_m")))
         return float(np.mean(np.asarray(self.per_case[axis])[ok])) if ok.any() else math.nan
 
     def to_dict(self) -> dict:
@@ -429,8 +439,7 @@ def fly_family(flight: Mapping, export_data: Mapping,
         per = m["cases"]
         keys = ("x_m", "y_m", "z_m", "roll_deg", "pitch_deg")
         worst = {k: float(max(c[f"{k}_mse"] for c in per)) for k in keys}
-        bad = sum(1 for c in per if not (np.isfinite(c["x_m_mse"]) and np.isfinite(c["y_m_mse"]))
-                  or max(c["x_m_mse"], c["y_m_mse"]) > 100.0)
+        bad = int(np.sum(_left(*(np.array([c[f"{k}_mse"] for c in per]) for k in ("x_m", "y_m", "z_m")))))
         params = {} if values is None else dict(zip((k for k, _, _ in _space(pos_name)), map(float, values)))
         rows.append(FamilyRow(label, att_name, pos_name, params,
                               {k: m["summary"][k]["mse_mean"] for k in keys}, worst,

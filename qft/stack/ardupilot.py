@@ -27,11 +27,15 @@ Every element cites the file it models (commits in ``docs/flight_stacks.md``):
   MOT_THST_EXPO inverts the motors' curve, battery compensation off
   (MOT_BAT_VOLT_MAX = 0) (AP_Motors_Thrust_Linearization.cpp).
 
+In the flight simulation only (the frequency-domain analyses are linear):
+the integrator clamped at IMAX and frozen while the mixer's limit flag of the
+previous output is set (``AC_PID::update_i``; :class:`qft.stack.firmware.Windup`),
+and ArduCopter's mixer, attitude before throttle (:mod:`qft.flight.mixer`).
+
 Not modelled (state where the linear model holds): the sqrt_controller and
 input-shaping acceleration limits (linear for errors below 0.47 rad and
 shaper steps below 0.43 rad), SMAX slew limiting (off by default), PDMX,
-the integrator clamp (IMAX), motor saturation, the EKF (the angle is taken as
-exact), compute and ESC latency.
+the EKF (the angle is taken as exact), compute and ESC latency.
 """
 
 from __future__ import annotations
