@@ -237,6 +237,13 @@ def _upper_envelope_rows(q, psi):
     return ~never & (np.maximum(lower, 0.0) <= upper + slack * (1.0 + np.abs(upper))) & (upper > -slack)
 
 
+def _nonzero2(mask):
+    """``np.nonzero`` of a 2-D mask, the same row-major pairs, through ``flatnonzero`` (several times faster)."""
+    idx = np.flatnonzero(mask)
+    i = idx // mask.shape[1]
+    return i, idx - i * mask.shape[1]
+
+
 def _lexi(real, imag):
     """Complex keys ``real + j imag`` (numpy orders complex numbers lexicographically)."""
     z = np.empty(np.shape(real), dtype=complex)
@@ -298,7 +305,7 @@ def _pieces(A, B, C, D, W, psi, group, n_groups, mask=None, row_phase=False):
             cand = b < -2.0 * np.sqrt(ar * cr)
             if mask is not None:
                 cand &= mask[rows]
-            i, k = np.nonzero(cand)
+            i, k = _nonzero2(cand)
             bb, aa, cc = b[i, k], ar[i, 0], cr[i, 0]
             q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
             x1, x2 = q / aa, cc / q
@@ -587,7 +594,7 @@ def _own_phase_pieces(spec_type, P, P0, W, psi, hulls):
         kpad = np.array([np.r_[k, np.full(H - k.size, k[0])] for k in ks])          # (G, H)
         valid = np.arange(H)[None, :] < np.array([k.size for k in ks])[:, None]
         env = _upper_envelope_rows(Q[kpad, np.arange(G)[:, None]], psi) & valid    # (G, H)
-        gg, hh = np.nonzero(env)                         # group major, then hull order: the loop's order
+        gg, hh = _nonzero2(env)                         # group major, then hull order: the loop's order
         kk = kpad[gg, hh]
         cnt = np.bincount(gg, minlength=G)
         # rows (i, k) of group g: i major, k minor
@@ -697,6 +704,11 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
     nearest plant by a k-d tree and the hull vertices) and the gaps found
     forbidden are added.  The result is the unpruned one.
     """
+    if spec_type == TRACKING and P.shape[0] < DEEP_MIN_SITES:
+        # no deep sites below DEEP_MIN_SITES plants: the same rows, every frequency in one batch
+        from ._bounds_track import tracking_pieces_small
+
+        return tracking_pieces_small(P, P0, W, psi, hulls)
     from .raycells import covered_beyond, disc_rays, ray_cells_many
     from .raycells import neighbours as knn
 
@@ -809,7 +821,7 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
             i = it["first"][it["kept"][site]]
             env = _upper_envelope_mask(q[k], psi)                      # (H, m)
             # every (i, phase) with every envelope k at that phase
-            pk, kk = np.nonzero(env.T)                                 # sorted by phase
+            pk, kk = _nonzero2(env.T)                                 # sorted by phase
             cnt = np.bincount(pk, minlength=m)
             start = np.cumsum(cnt) - cnt
             rep = cnt[ph]

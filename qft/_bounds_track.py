@@ -1,0 +1,126 @@
+"""The pruned tracking bound of a small template, every frequency in one batch.
+
+:func:`qft.bounds._pruned_pieces` evaluates, frequency by frequency, the
+tracking rows ``(i, k)`` that can matter at each phase (its docstring has the
+proof): ``i`` over the plants whose Voronoi cell (sites ``-q``, ``q = P0/P``)
+meets the ray ``L0 = l e^{j psi}``, ``k`` over the hull vertices of ``q`` on
+the upper envelope of ``|q_k + L0|^2 - l^2`` (lines in ``l``) there.  Below
+:data:`qft.bounds.DEEP_MIN_SITES` plants no site is deep, and the cost is a few
+dozen numpy calls per frequency on small arrays.  Here:
+
+- both sides come from one batch of diagrams (:func:`qft._bounds_cells.ray_cells_flat`):
+  the Voronoi diagram of the ``-q_i`` as before, and for the ``k`` side the
+  *farthest-point* diagram of the ``-q_k``: ``k`` attains
+  ``max_k |q_k + L0| = max_k |L0 - (-q_k)|`` on the ray for some ``l > 0`` iff
+  its farthest-point cell meets the ray, which is exactly "line ``k`` on the
+  upper envelope for some ``l > 0``".  The farthest-point diagram of points
+  ``z`` is the power diagram of ``2t - z`` with weights ``2 |z - t|^2`` (any
+  ``t``): ``|x - (2t - z)|^2 - 2|z - t|^2 = 2|x - t|^2 - |x - z|^2``, and the
+  first term is common to all sites.  The cells' arcs carry the margins of
+  :mod:`qft.raycells` (a degenerate diagram keeps every ``k`` at every
+  phase), so the kept ``k`` include every maximizer; extra ``k`` only add
+  pairs whose forbidden set lies inside the bound.
+- the coefficients ``a, c, K`` depend on the pair ``(i, k)`` and the
+  frequency, not on the phase: they are computed once per pair, by the same
+  formulas as :func:`qft.bounds.spec_coefficients`, and gathered per row;
+- every row of every frequency is evaluated by one call of
+  :func:`qft.bounds._sparse_pieces` (the same root formulas as the dense engine).
+
+The rows are those of the per-frequency engine except where the slack of
+:func:`qft.bounds._upper_envelope_mask` and the margins of the cells keep
+different near-ties (pairs that forbid the same set up to rounding): the
+tests compare the bounds with the unpruned engine and all-pairs brute force.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["tracking_pieces_small"]
+
+
+def tracking_pieces_small(P, P0, W, psi, hulls=None):
+    """``(low, high, holes)`` of the tracking spec on a phase grid, the rows of every frequency at once.
+
+    Parameters
+    ----------
+    P : np.ndarray of complex, shape (n_plants, n_freqs)
+        Plant responses, fewer than :data:`qft.bounds.DEEP_MIN_SITES` plants.
+    P0 : np.ndarray of complex, shape (n_freqs,)
+        The nominal plant's response per frequency.
+    W : np.ndarray of float, shape (n_freqs,)
+        ``|TU|/|TL|`` per frequency (a ratio).
+    psi : np.ndarray of float, shape (m,)
+        Phases of L0 in radians.
+    hulls : sequence of np.ndarray, optional
+        Hull vertices of ``P0/P`` per frequency.
+
+    Returns
+    -------
+    low, high, holes
+        As :func:`qft.bounds.spec_pieces` (segments ``freq * m + phase``).
+    """
+    from ._bounds_cells import ray_cells_flat
+    from .bounds import BLOCK_VALUES, _sparse_pieces, hull_vertices
+
+    n, G = P.shape
+    m = psi.size
+    R = P / P0[None, :]
+    Q = 1.0 / R
+    ks, firsts = [], []
+    for g in range(G):
+        q = Q[:, g]
+        ks.append(hull_vertices(q) if hulls is None else np.asarray(hulls[g]))
+        firsts.append(np.unique(q, return_index=True)[1])
+    # the farthest-point cells of the sites -q_k (k over the hull vertices) met by each ray: the k on the
+    # upper envelope there; the farthest-point diagram of z is the power diagram of 2t - z with weights
+    # 2|z - t|^2 (t the centroid: power |x - (2t - z)|^2 - 2|z - t|^2 = 2|x - t|^2 - |x - z|^2 + const)
+    far = []
+    for g, k in enumerate(ks):
+        z = -Q[k, g]
+        t = z.mean()
+        far.append((2.0 * t - z, 2.0 * np.abs(z - t) ** 2))
+    # with the Voronoi cells of the (distinct) sites -q met by each ray, one batch of diagrams
+    ga, sa, pa = ray_cells_flat([(-Q[f, g], np.zeros(f.size)) for g, f in enumerate(firsts)] + far, psi)
+    vor = ga < G
+    gi, site, pi = ga[vor], sa[vor], pa[vor]
+    gk, hh, pk = ga[~vor] - G, sa[~vor], pa[~vor]
+    fpad = np.zeros((G, max(f.size for f in firsts)), dtype=np.intp)
+    for g, f in enumerate(firsts):
+        fpad[g, :f.size] = f
+    ii = fpad[gi, site]
+    sizes = np.array([k.size for k in ks])
+    H = int(sizes.max())
+    kpad = np.array([np.r_[k, np.full(H - k.size, k[0])] for k in ks], dtype=np.intp)   # (G, H)
+    seg_e = gk * m + pk
+    order = np.argsort(seg_e.astype(np.int16) if G * m <= np.iinfo(np.int16).max else seg_e, kind="stable")
+    seg_e, hh = seg_e[order], hh[order]                                                  # segment major
+    cnt = np.bincount(seg_e, minlength=G * m)
+    start = np.cumsum(cnt) - cnt
+    # the coefficients of every pair (g, i, k), k over the hull vertices: they do not depend on the phase
+    ri = R.T[:, :, None]                                                # (G, n, 1)
+    kr = np.take_along_axis(R.T, kpad, axis=1)[:, None, :]             # (G, 1, H)
+    W2 = np.array([float(w) ** 2 for w in W])[:, None, None]
+    Bv = ri * kr                        # A = ri, B = D = ri rk, C = rk
+    a_p = (W2 * np.abs(Bv) ** 2 - np.abs(Bv) ** 2).ravel()
+    c_p = (W2 * np.abs(kr) ** 2 - np.abs(ri) ** 2).ravel()
+    K_p = (W2 * np.conj(kr) * Bv - np.conj(ri) * Bv).ravel()
+    # every Voronoi (i, phase) with every envelope k of its segment
+    seg_i = gi * m + pi
+    rep = cnt[seg_i]
+    seg = np.repeat(seg_i, rep)
+    off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
+    g = seg // m
+    pair = (np.repeat(gi * n + ii, rep)) * H + hh[start[seg] + off]
+    a, c, K = a_p[pair], c_p[pair], K_p[pair]
+    ph = seg - g * m
+    if seg.size <= BLOCK_VALUES:
+        return _sparse_pieces(a, c, K, psi[ph], seg, G * m)
+    low, high, holes = np.zeros(G * m), np.full(G * m, np.inf), []
+    for j0 in range(0, seg.size, BLOCK_VALUES):      # max, min and union: blocking changes no endpoint
+        sl = slice(j0, j0 + BLOCK_VALUES)
+        lo_, hi_, h = _sparse_pieces(a[sl], c[sl], K[sl], psi[ph[sl]], seg[sl], G * m)
+        np.maximum(low, lo_, out=low)
+        np.minimum(high, hi_, out=high)
+        holes.append(h)
+    return low, high, tuple(np.concatenate(x) for x in zip(*holes))
