@@ -17,13 +17,15 @@ back to :meth:`qft.expr.Expression.rational` plant by plant.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from . import expr as _e
 
-__all__ = ["BatchRational", "BatchUnsupportedError", "batch_rational", "polymul_rows", "polyval_rows"]
+__all__ = ["BatchRational", "BatchUnsupportedError", "batch_rational", "polymul_rows", "polyval_rows",
+           "rows_to_validate"]
 
 
 class BatchUnsupportedError(Exception):
@@ -199,3 +201,208 @@ def batch_rational(expression: _e.Expression, values: np.ndarray, names: tuple[s
     if not (np.all(np.isfinite(num)) and np.all(np.isfinite(den)) and np.all(np.isfinite(delay))):
         raise BatchUnsupportedError("a non-finite coefficient")
     return BatchRational(num, den, np.asarray(delay, dtype=float))
+
+
+# --------------------------------------------------------------------------
+# which plants the per-plant rational form could refuse (spec validation)
+_U = 2.0 ** -53                 # unit roundoff of binary64
+_SMALL, _LARGE = 2.0 ** -500, 2.0 ** 500
+
+
+class _DeclinedError(Exception):
+    """The expression is outside what :func:`rows_to_validate` can reason about: validate every plant."""
+
+
+class _Node:
+    """One subexpression for every plant: ``num / den`` rows (highest power first) with error bounds.
+
+    ``nM``, ``dM``: the same products and sums on the moduli of the inputs; ``nd``, ``dd``: the most
+    roundings any monomial went through; ``same``: the values are bit for bit the scalar walk's
+    (every product had a one-coefficient factor, every sum two aligned terms, every input a float
+    both walks share), so the node is an exact input of what follows (depth 0).
+    """
+
+    __slots__ = ("nv", "nM", "nd", "dv", "dM", "dd", "same")
+
+    def __init__(self, nv, nM, nd, dv, dM, dd, same):
+        self.nv, self.nM, self.nd, self.dv, self.dM, self.dd, self.same = nv, nM, nd, dv, dM, dd, same
+        if same:
+            self.nM, self.dM, self.nd, self.dd = np.abs(nv), np.abs(dv), 0, 0
+
+    @property
+    def is_const(self):
+        return self.nv.shape[1] == 1 and self.dv.shape[1] == 1
+
+
+def _gamma(depth):
+    g = depth * _U
+    return g / (1.0 - g) * (1.0 + 1e-9)
+
+
+def _leading_zeros(v):
+    """Per row, how many leading (highest-power) coefficients are exactly zero."""
+    nz = v != 0
+    return np.where(nz.any(axis=1), np.argmax(nz, axis=1), v.shape[1] - 1)
+
+
+def rows_to_validate(expression: _e.Expression, values: np.ndarray, names: tuple[str, ...]) -> np.ndarray | None:
+    """The plants whose :meth:`~qft.expr.Expression.rational` might raise; None: possibly any of them.
+
+    Every other row is proven to pass the per-plant walk (:func:`qft.expr._rational` and the checks of
+    :meth:`~qft.expr.Expression.rational`) without building it: so a spec's plant validation needs the
+    per-plant walk on the returned rows only, with the same first error in row order.
+
+    Proof sketch.  The batch walk does the scalar walk's operations on rows; the two differ only in
+    the order of the sums inside a polynomial product (and in dropping leading zero columns common to
+    all rows, which changes no value).  For every coefficient both computed values lie within
+    ``gamma_depth M`` of the exact one (``M`` the same computation on moduli; Higham, lemma 3.1, any
+    summation order) as long as no product leaves the normal range.  A row is returned when any
+    coefficient of any subexpression is not clearly nonzero (``M > 0`` and ``|v| <= 4 gamma M``) or
+    lies outside ``[2^-500, 2^500]``: on the other rows both walks have the same zero pattern (so the
+    same degrees, trims and divisions by zero), each coefficient within a factor 1/4 of the exact one
+    and every product normal and finite.  Constants (one coefficient) that the walk folds (``exp``,
+    powers of constants, exponents) are bit for bit the scalar walk's, or the function declines
+    (None).  The checks then decided per row, as the scalar walk would: a parameter not finite, a
+    division by zero (all-zero numerator), ``0^b`` with ``b < 0``, a non-finite power or ``exp``, a
+    non-integer or too large exponent, an intermediate degree above ``MAX_DEGREE``, and the final
+    ``MAX_COEFFICIENT`` (a row within the two walks' difference of it is returned).  A sum with an
+    all-zero term (the scalar walk returns the other term unchanged: another representation) returns
+    the row.  Dead times (``exp`` of a non-constant), missing names and anything else decline.
+
+    Example
+    -------
+    >>> e = _e.Expression.parse("k/(s*(s + a))")
+    >>> rows_to_validate(e, np.array([[1.0, 2.0], [1.0, 0.0], [np.inf, 1.0]]), ("k", "a")).tolist()
+    [1, 2]
+
+    (row 1: ``s + 0`` has an all-zero term, so it is left to the per-plant walk, which accepts it;
+    row 2: ``k = inf``, which it refuses.)
+    """
+    from .limits import MAX_COEFFICIENT, MAX_DEGREE, MAX_EXPONENT
+
+    values = np.asarray(values, dtype=float)
+    n = values.shape[0]
+    env = {name: values[:, i] for i, name in enumerate(names)}
+    bad = np.zeros(n, dtype=bool)
+
+    def leaf(v):
+        v = np.asarray(v, dtype=float)[:, None]
+        return _Node(v, None, 0, np.ones((n, 1)), None, 0, True)
+
+    def check(node):
+        """Flag rows with a coefficient not clearly nonzero or outside the safe range; per-row degree."""
+        for v, M, d in ((node.nv, node.nM, node.nd), (node.dv, node.dM, node.dd)):
+            a = np.abs(v)
+            unclear = (M > 0) & ~(a > 4.0 * _gamma(d) * M)
+            out_of_range = ((a != 0) & ((a < _SMALL) | (a > _LARGE))) | (M > _LARGE)
+            bad[...] |= np.any(unclear | out_of_range | ~np.isfinite(v) | ~np.isfinite(M), axis=1)
+        deg = np.maximum(node.nv.shape[1] - 1 - _leading_zeros(node.nv), node.dv.shape[1] - 1 - _leading_zeros(node.dv))
+        bad[...] |= deg > MAX_DEGREE
+
+    def mul(x, y):
+        def one(a, aM, ad, b, bM, bd):
+            v = polymul_rows(a, b)
+            M = polymul_rows(aM, bM)
+            return v, M, ad + bd + min(a.shape[1], b.shape[1])
+        nv, nM, nd = one(x.nv, x.nM, x.nd, y.nv, y.nM, y.nd)
+        dv, dM, dd = one(x.dv, x.dM, x.dd, y.dv, y.dM, y.dd)
+        same = x.same and y.same and min(x.nv.shape[1], y.nv.shape[1]) == 1 and min(x.dv.shape[1], y.dv.shape[1]) == 1
+        lz = min(int(_leading_zeros(nv).min()), nv.shape[1] - 1), min(int(_leading_zeros(dv).min()), dv.shape[1] - 1)
+        return _Node(nv[:, lz[0]:], nM[:, lz[0]:], nd, dv[:, lz[1]:], dM[:, lz[1]:], dd, same)
+
+    def add(x, y):
+        # the scalar walk returns the other term when one numerator is all zero (another representation)
+        bad[...] |= ~np.any(x.nv != 0, axis=1) | ~np.any(y.nv != 0, axis=1)
+        a, aM = polymul_rows(x.nv, y.dv), polymul_rows(x.nM, y.dM)
+        b, bM = polymul_rows(y.nv, x.dv), polymul_rows(y.nM, x.dM)
+        w = max(a.shape[1], b.shape[1])
+        nv, nM = _pad(a, w) + _pad(b, w), _pad(aM, w) + _pad(bM, w)
+        nd = max(x.nd + y.dd + min(x.nv.shape[1], y.dv.shape[1]), y.nd + x.dd + min(y.nv.shape[1], x.dv.shape[1])) + 1
+        dv, dM = polymul_rows(x.dv, y.dv), polymul_rows(x.dM, y.dM)
+        dd = x.dd + y.dd + min(x.dv.shape[1], y.dv.shape[1])
+        same = (x.same and y.same and min(x.nv.shape[1], y.dv.shape[1]) == 1 and min(y.nv.shape[1], x.dv.shape[1]) == 1
+                and min(x.dv.shape[1], y.dv.shape[1]) == 1 and a.shape[1] == b.shape[1])
+        lzn = min(int(_leading_zeros(nv).min()), nv.shape[1] - 1)
+        lzd = min(int(_leading_zeros(dv).min()), dv.shape[1] - 1)
+        return _Node(nv[:, lzn:], nM[:, lzn:], nd, dv[:, lzd:], dM[:, lzd:], dd, same)
+
+    def inv(x):
+        bad[...] |= ~np.any(x.nv != 0, axis=1)                  # division by zero
+        return _Node(x.dv, x.dM, x.dd, x.nv, x.nM, x.nd, x.same)
+
+    def const_value(x):
+        if not (x.is_const and x.same):
+            raise _DeclinedError("a folded constant the two walks may round differently")
+        return x.nv[:, 0] / x.dv[:, 0]
+
+    def walk(node):
+        if isinstance(node, _e._Num):
+            return leaf(np.full(n, node.value))
+        if isinstance(node, _e._Name):
+            if node.name == "s":
+                return _Node(np.tile([[1.0, 0.0]], (n, 1)), None, 0, np.ones((n, 1)), None, 0, True)
+            if node.name not in env:
+                raise _DeclinedError(f"no value for {node.name}")
+            v = env[node.name]
+            bad[...] |= ~np.isfinite(v)
+            return leaf(np.where(np.isfinite(v), v, 1.0))
+        if isinstance(node, _e._Neg):
+            x = walk(node.arg)
+            return _Node(-x.nv, x.nM, x.nd, x.dv, x.dM, x.dd, x.same)
+        if isinstance(node, _e._Exp):
+            x = walk(node.arg)
+            if not x.is_const:
+                raise _DeclinedError("a dead time")
+            v = np.exp(const_value(x))
+            bad[...] |= ~np.isfinite(v)
+            return leaf(np.where(np.isfinite(v), v, 1.0))
+        if isinstance(node, _e._Chain):
+            out = walk(node.first)
+            for op, sub in node.rest:
+                right = walk(sub)
+                if op == "+":
+                    out = add(out, right)
+                elif op == "-":
+                    out = add(out, _Node(-right.nv, right.nM, right.nd, right.dv, right.dM, right.dd, right.same))
+                elif op == "*":
+                    out = mul(out, right)
+                else:
+                    out = mul(out, inv(right))
+                check(out)
+            return out
+        if isinstance(node, _e._Bin):
+            left, right = walk(node.left), walk(node.right)
+            if not right.is_const:
+                raise _DeclinedError("a non-constant exponent")
+            b = const_value(right)
+            if left.is_const:
+                a = const_value(left)
+                v = np.power(a, b)
+                bad[...] |= ((a == 0) & (b < 0)) | ~np.isfinite(v)
+                return leaf(np.where(np.isfinite(v), v, 1.0))
+            # one exponent for the batch (the most common); rows with another go to the per-plant walk
+            vals, counts = np.unique(b, return_counts=True)
+            b0 = float(vals[np.argmax(counts)]) if vals.size else 1.0
+            bad[...] |= b != b0
+            if not (math.isfinite(b0) and b0 == round(b0)) or abs(b0) > MAX_EXPONENT:
+                bad[...] = True
+                return left
+            out = leaf(np.ones(n))
+            for _ in range(abs(int(b0))):
+                out = mul(out, left)
+                check(out)
+            return out if b0 >= 0 else inv(out)
+        raise _DeclinedError(f"node {type(node).__name__}")
+
+    try:
+        with np.errstate(all="ignore"):
+            top = walk(expression.tree)
+            check(top)
+            near = np.zeros(n, dtype=bool)
+            for v, M, d in ((top.nv, top.nM, top.nd), (top.dv, top.dM, top.dd)):
+                slack = 2.0 * _gamma(d) * M
+                near |= np.any(np.abs(v) + slack >= MAX_COEFFICIENT, axis=1)
+            bad |= near
+    except _DeclinedError:
+        return None
+    return np.flatnonzero(bad)

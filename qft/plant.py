@@ -557,6 +557,23 @@ class Plant:
             return {}              # a measured member of a parametric family: no parameter values
         return {n: float(v) for n, v in zip(self.names, row)}
 
+    def rows_to_validate(self) -> np.ndarray:
+        """The rows whose :meth:`rational` might raise (ascending): the others are proven not to.
+
+        Grid rows by :func:`qft.batchrational.rows_to_validate` (every grid row when it declines),
+        and every explicit member.  A spec's validation calls :meth:`rational` on these rows only:
+        the first error in row order is the one the walk over every row would meet first.
+        """
+        n = self.n_grid
+        grid = None
+        if n and self.expression is not NO_GRID:
+            from .batchrational import rows_to_validate
+
+            grid = rows_to_validate(self.expression, self.values[:n], self.names)
+        if grid is None:
+            grid = np.arange(n)
+        return np.r_[grid, np.arange(n, self.n_plants)].astype(np.intp)
+
     def rational(self, index: int) -> Rational:
         """Plant ``index`` as a :class:`qft.expr.Rational`.
 

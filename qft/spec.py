@@ -703,7 +703,8 @@ def _check_plant(plant, freqs, col):
     """Every plant is a rational function (with at most a dead time) and finite, non-zero at the design frequencies."""
     measured = set(plant.measured_rows)
     try:
-        for i in range(plant.n_plants):
+        # only the rows the batch walk could not prove (every row when it declines): the others cannot raise
+        for i in plant.rows_to_validate().tolist():
             if i not in measured:
                 plant.rational(i)
     except ExpressionError as exc:

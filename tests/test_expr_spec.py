@@ -154,3 +154,96 @@ def test_every_problem_reported_at_once():
     text = "\n".join(info.value.problems)
     for key in ("qft", "frequencies[1]", "specs[0].type", "controller"):
         assert key in text
+
+
+# --- the spec's plant validation: only the rows the batch walk cannot prove go through the per-plant walk ----
+def _scalar_failures(e, values, names):
+    out = []
+    for i, row in enumerate(values):
+        try:
+            e.rational({k: float(v) for k, v in zip(names, row)})
+        except ExpressionError:
+            out.append(i)
+    return out
+
+
+# expressions and parameter values placed on (and a few ulps either side of) every refusal of the walk:
+# a non-finite parameter, a division by zero, 0^-1, exp() overflow, a non-integer exponent, the largest
+# coefficient (1e100), an intermediate overflow, an exact cancellation, the degree limit
+_EDGE_CASES = [
+    ("k/(s*(s + a))", {"k": [1.0, np.inf, np.nan, 2.0], "a": [2.0, 0.0, 1.0, -0.0]}),
+    ("1/(a*s + b)", {"a": [0.0, 1.0, 0.0, -0.0], "b": [0.0, 0.0, 1.0, 0.0]}),
+    ("(a - 1)^-1*s/(s + 1)", {"a": [1.0, np.nextafter(1.0, 2.0), 2.0, 0.0]}),
+    ("exp(a)/(s + 1)", {"a": [709.78, 709.79, 1.0, -1e4, 709.782712893384, 709.7827128933841]}),
+    ("1/(s + 1)^a", {"a": [2.0, 2.5, 64.0, 65.0, -3.0, np.nextafter(2.0, 3.0)]}),
+    ("k*1e99*s/(s + 1)", {"k": [1.0, 10.0, np.nextafter(10.0, 0.0), np.nextafter(10.0, 20.0), 9.999999999, 11.0]}),
+    ("(k*1e200*s + 1)*(k*1e200*s + 1)/(s + 1)", {"k": [1e-200, 1.0, 1e-150, 1e-50]}),
+    ("(a*s - b*s + 1)/(s^2 + c*s + 1)", {"a": [1.0, 1.0, 0.3, 0.1 + 0.2], "b": [1.0, 0.5, 0.1 + 0.2, 0.3],
+                                         "c": [1.0, 0.0, 2.0, 1e-300]}),
+    ("(a*s^60 + 1)*s^60*s^60*(b*s^30 + 1)/(s + 1)", {"a": [1.0, 0.0, 1.0, 0.0], "b": [1.0, 1.0, 0.0, 0.0]}),
+    ("1/(Iyy*s^2*(km*s + 1)*(s/wg + 1)*(s^2/wb^2 + 2*zb*s/wb + 1))",
+     {"Iyy": [0.012, 1e-160, 0.0], "km": [0.1, 0.0, 0.1], "wg": [126.0, 0.0, 1e300], "wb": [1e3, 1e3, 1e-300],
+      "zb": [0.05, 0.0, 0.05]}),
+]
+
+
+@pytest.mark.parametrize("text,params", _EDGE_CASES)
+def test_rows_to_validate_holds_every_row_the_walk_refuses(text, params):
+    """Oracle: the per-plant walk on every row (the old validation); each row it refuses must be returned."""
+    from qft.batchrational import rows_to_validate
+
+    e = Expression.parse(text)
+    names = tuple(params)
+    rng = np.random.default_rng(3)
+    cols = [np.asarray(params[k], dtype=float) for k in names]
+    # every combination of the listed values (each column's values mixed with the others')
+    grids = np.meshgrid(*cols, indexing="ij")
+    values = np.stack([g.ravel() for g in grids], axis=1)
+    values = np.r_[values, values[rng.permutation(values.shape[0])]]
+    failures = _scalar_failures(e, values, names)
+    rows = rows_to_validate(e, values, names)
+    assert rows is not None
+    assert set(failures) <= set(rows.tolist()), (text, sorted(set(failures) - set(rows.tolist())))
+    assert failures or "a*s - b*s" in text, "each case but the cancellation one has a refused row"
+
+
+def test_rows_to_validate_is_empty_on_ordinary_families_and_declines_on_dead_times():
+    """Benign families prove every row (so the validation is fast, not vacuous); a dead time declines."""
+    from qft.batchrational import rows_to_validate
+
+    rng = np.random.default_rng(5)
+    v = rng.uniform(0.5, 2.0, size=(500, 5))
+    e = Expression.parse("1/(Iyy*s^2*(km*s + 1)*(s/wg + 1)*(s^2/wb^2 + 2*zb*s/wb + 1))")
+    assert rows_to_validate(e, v * [0.0123, 0.1, 126, 1000, 0.05], ("Iyy", "km", "wg", "wb", "zb")).size == 0
+    e2 = Expression.parse("k*(s/z + 1)^2/((s + p)*(s^2 + 2*zeta*wn*s + wn^2))")
+    assert rows_to_validate(e2, v, ("k", "z", "p", "zeta", "wn")).size == 0
+    assert rows_to_validate(Expression.parse("k*exp(-tau*s)/(s + 1)"), v[:, :2], ("k", "tau")) is None
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_rows_to_validate_random_families_against_the_walk(seed):
+    """Random coefficients spread over 600 decades (many rows overflow, underflow or pass 1e100)."""
+    from qft.batchrational import rows_to_validate
+
+    rng = np.random.default_rng(seed)
+    e = Expression.parse("(a*s + b)^2/((c*s^2 + d*s + 1)*(s + a/c))")
+    values = 10.0 ** rng.uniform(-300, 300, size=(400, 4)) * rng.choice([-1.0, 1.0], size=(400, 4))
+    values[::7, 0] = values[::7, 2]                    # a = c: exact cancellations
+    failures = _scalar_failures(e, values, ("a", "b", "c", "d"))
+    rows = rows_to_validate(e, values, ("a", "b", "c", "d"))
+    assert rows is not None and set(failures) <= set(rows.tolist())
+    assert failures and rows.size < values.shape[0]
+
+
+def test_spec_validation_reports_the_first_refused_plant_as_before():
+    """The same first error (row order) as the walk over every plant: a coefficient above 1e100 at k = 3."""
+    data = {"qft": 1, "name": "v", "frequencies": [1.0],
+            "plant": {"expression": "k*4e99*s/(s + 1)", "parameters": {"k": {"nominal": 0.1, "range": [0.1, 3.0],
+                                                                            "points": 30}}},
+            "specs": [{"type": "stability", "weight": 1.2}]}
+    with pytest.raises(SpecError) as exc:
+        parse_spec(data)
+    e = Expression.parse("k*4e99*s/(s + 1)")
+    ks = np.r_[np.linspace(0.1, 3.0, 30), 0.1]
+    first = _scalar_failures(e, ks[:, None], ("k",))[0]
+    assert f"k = {ks[first]:.6g}" in str(exc.value) and "above 1e+100" in str(exc.value)
