@@ -1238,7 +1238,35 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     tried: set = set()
 
     def try_centre(blo, bhi):
-        x = point_x(0.5 * (blo + bhi))
+        try_point(point_x(0.5 * (blo + bhi)))
+
+    def sample_points(blo, bhi, n, keep=3):
+        # points of a box the B&B's own point test allows (rows and stability: ~10 ms each), each also
+        # snapped to the structure's limits it is near (optima often sit on a face of the box, where
+        # random points never are); the cheapest few become candidates (their exact least gain)
+        d = blo.size
+        found = []
+        near_lo, near_hi = blo <= lo0[:-1] + 1e-12, bhi >= hi0[:-1] - 1e-12
+        for _ in range(n):
+            y = blo + cut_rng.random(d) * (bhi - blo)
+            variants = [y]
+            for i in range(d):
+                for flag, lim in ((near_lo, lo0), (near_hi, hi0)):
+                    if flag[i]:
+                        v = y.copy()
+                        v[i] = lim[i]
+                        variants.append(v)
+            snap = np.where(near_hi, hi0[:-1], np.where(near_lo, lo0[:-1], y))
+            if np.any(snap != y):
+                variants.append(snap)
+            for v in variants:
+                c = lower(v, v)
+                if math.isfinite(c):
+                    found.append((c, tuple(v)))
+        for _, v in sorted(found)[:keep]:
+            try_point(point_x(np.array(v)))
+
+    def try_point(x):
         key = tuple(np.round(x, 4))
         if key in tried or not free:
             return
@@ -1276,6 +1304,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             # become rows too
             cut_at.pop(0)
             _, _, clo, chi = heap[0]
+            if free:
+                # candidates near the open box of least lower bound (widened 4x in log, clipped)
+                mid, half = 0.5 * (clo + chi), np.maximum(2.0 * (chi - clo), 0.05)
+                tc = time.perf_counter()
+                sample_points(np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1]), 12)
+                centre_s[0] += time.perf_counter() - tc
             xc = 0.5 * (clo + chi)
             lb_c = lower(xc, xc)
             for _ in range(12):                 # the centre, else sampled points of the box: one the rows allow
@@ -1307,6 +1341,9 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             lb_l, _, llo, lhi = heap[0]
             mid, half = 0.5 * (llo + lhi), np.maximum(2.0 * (lhi - llo), 0.05)
             nlo, nhi = np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1])
+            tc = time.perf_counter()
+            sample_points(nlo, nhi, 24)
+            centre_s[0] += time.perf_counter() - tc
             xb = to_x(nlo, nhi)
             nlo, nhi = xb if xb is not None else (bounder.shape_box[0], bounder.shape_box[1])
             found_local = _local_search(problem, design, structure, nlo, nhi, min(local_s * time_budget_s,

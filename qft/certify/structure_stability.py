@@ -46,7 +46,7 @@ _SLACK = 1e-12
 
 
 def _parts(lo, hi):
-    """Ascending ``(R_lo, R_hi, I_lo, I_hi)`` coefficient arrays (``I`` divided by ``w``) of the family."""
+    """Ascending ``(R_lo, R_hi, I_lo, I_hi)`` coefficients, ``(4, n)`` (``I`` divided by ``w``) of the family."""
     a_lo, a_hi = lo[::-1], hi[::-1]                   # ascending powers
     n = a_lo.size
     k = np.arange(n)
@@ -58,40 +58,42 @@ def _parts(lo, hi):
     i_lo, i_hi = np.zeros(n), np.zeros(n)
     r_lo[even], r_hi[even] = t_lo[even], t_hi[even]
     i_lo[k[odd] - 1], i_hi[k[odd] - 1] = t_lo[odd], t_hi[odd]
-    return r_lo, r_hi, i_lo, i_hi
-
-
-def _bounds(f, w1, w2):
-    """Lower and upper bounds of the ascending polynomial ``f`` over each ``[w1, w2]`` (arrays, ``w1 >= 0``)."""
-    k = np.arange(f.size)
-    p1 = w1[:, None] ** k[None, :]
-    p2 = w2[:, None] ** k[None, :]
-    pos = f >= 0
-    lo = np.where(pos, f * p1, f * p2).sum(axis=1)
-    hi = np.where(pos, f * p2, f * p1).sum(axis=1)
-    pad = _SLACK * (np.abs(f) * p2).sum(axis=1) + 1e-300
-    return lo - pad, hi + pad
+    return np.stack([r_lo, r_hi, i_lo, i_hi])
 
 
 def _excluded(parts, w1, w2):
-    """Per interval: is 0 outside the value set at every ``w`` of ``[w1, w2]``?"""
-    r_lo, r_hi, i_lo, i_hi = parts
-    out = np.zeros(w1.size, dtype=bool)
-    lo, _ = _bounds(r_lo, w1, w2)
-    out |= lo > 0
-    _, hi = _bounds(r_hi, w1, w2)
-    out |= hi < 0
-    lo, _ = _bounds(i_lo, w1, w2)
-    out |= lo > 0
-    _, hi = _bounds(i_hi, w1, w2)
-    out |= hi < 0
-    return out
+    """Per interval: is 0 outside the value set at every ``w`` of ``[w1, w2]`` (``w1 >= 0``)?
+
+    ``parts``: the ``(4, n)`` ascending coefficients of ``R_lo, R_hi, I_lo, I_hi``, each bounded on
+    every interval by the monotone sums of the module docstring (``w^k`` increases on ``w >= 0``).
+    """
+    k = np.arange(parts.shape[1])
+    p1 = (w1[:, None] ** k[None, :])[:, None, :]       # (m, 1, n)
+    p2 = (w2[:, None] ** k[None, :])[:, None, :]
+    pos = parts >= 0                                    # (4, n)
+    a, b = parts * p1, parts * p2                       # (m, 4, n)
+    lo = np.where(pos, a, b).sum(axis=2)
+    hi = np.where(pos, b, a).sum(axis=2)
+    pad = _SLACK * np.abs(b).sum(axis=2) + 1e-300
+    return (lo[:, 0] - pad[:, 0] > 0) | (hi[:, 1] + pad[:, 1] < 0) | (lo[:, 2] - pad[:, 2] > 0) | \
+        (hi[:, 3] + pad[:, 3] < 0)
+
+
+_EDGES: dict = {}
+
+
+def _edges(start: int) -> np.ndarray:
+    """``[0, 1e-9, ..., 1]``: ``start`` geometric interval ends (cached), scaled by ``Omega``."""
+    e = _EDGES.get(start)
+    if e is None:
+        e = _EDGES[start] = np.r_[0.0, np.geomspace(1e-9, 1.0, start)]
+    return e
 
 
 def _holds_zero(parts, w) -> bool:
     """Is 0 (nearly) inside the value set at one of the frequencies ``w``?  (An early exit only, never a claim.)"""
-    v = [np.polynomial.polynomial.polyval(w, f) for f in parts]
-    return bool(np.any((v[0] <= 0) & (v[1] >= 0) & (v[2] <= 0) & (v[3] >= 0)))
+    v = (w[:, None] ** np.arange(parts.shape[1])[None, :]) @ parts.T        # (m, 4)
+    return bool(np.any((v[:, 0] <= 0) & (v[:, 1] >= 0) & (v[:, 2] <= 0) & (v[:, 3] >= 0)))
 
 
 def _omega_bound(parts, n):
@@ -144,7 +146,7 @@ def zero_exclusion_unstable(lo, hi, member_unstable, rounds: int = 8, start: int
     n = lo.size - 1
     parts = _parts(lo, hi)
     big = _omega_bound(parts, n)
-    edges = np.r_[0.0, np.geomspace(big * 1e-9, big, start)]
+    edges = big * _edges(start)
     w1, w2 = edges[:-1], edges[1:]
     for _ in range(rounds + 1):
         ok = _excluded(parts, w1, w2)
