@@ -61,7 +61,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
         As :func:`qft.bounds.spec_pieces` (segments ``freq * m + phase``).
     """
     from ._bounds_cells import ray_cells_flat
-    from .bounds import BLOCK_VALUES, _sparse_pieces, hull_vertices
+    from .bounds import hull_vertices
 
     n, G = P.shape
     m = psi.size
@@ -112,15 +112,52 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
     g = seg // m
     pair = (np.repeat(gi * n + ii, rep)) * H + hh[start[seg] + off]
-    a, c, K = a_p[pair], c_p[pair], K_p[pair]
-    ph = seg - g * m
-    if seg.size <= BLOCK_VALUES:
-        return _sparse_pieces(a, c, K, psi[ph], seg, G * m)
-    low, high, holes = np.zeros(G * m), np.full(G * m, np.inf), []
-    for j0 in range(0, seg.size, BLOCK_VALUES):      # max, min and union: blocking changes no endpoint
-        sl = slice(j0, j0 + BLOCK_VALUES)
-        lo_, hi_, h = _sparse_pieces(a[sl], c[sl], K[sl], psi[ph[sl]], seg[sl], G * m)
-        np.maximum(low, lo_, out=low)
-        np.minimum(high, hi_, out=high)
-        holes.append(h)
+    return _rows_pieces(a_p, c_p, K_p, pair, seg, seg - g * m, psi, G * m)
+
+
+def _rows_pieces(a_p, c_p, K_p, pair, seg, ph, psi, n_seg):
+    """:func:`qft.bounds._sparse_pieces` of rows that share per-pair coefficients: row ``j`` is pair ``pair[j]``.
+
+    The same case split and root formulas, with what depends on the pair only
+    (the class by the signs of ``a`` and ``c``, the hole threshold
+    ``-2 sqrt(a c)``) computed once per pair, and ``cos``/``sin`` of the phase
+    grid gathered per row (the dense engine's values).  Rows of the rare
+    classes (``a <= 0``) go through ``_sparse_pieces`` itself.
+    """
+    from .bounds import BLOCK_VALUES, _sparse_pieces
+
+    low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
+    holes = []
+    cos, sin = np.cos(psi), np.sin(psi)
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        # 1: a > 0, c > 0 (a hole where b < -2 sqrt(a c)); 2: a > 0, c <= 0 (a (0, x) piece); 3: the rest
+        # (a <= 0 or NaN: _sparse_pieces); 0: a > 0 with c NaN (nothing, as in _sparse_pieces)
+        cls = np.where(a_p > 0, np.where(c_p > 0, 1, np.where(c_p <= 0, 2, 0)), 3).astype(np.int8)
+        thr = np.where(cls == 1, -2.0 * np.sqrt(np.where(cls == 1, a_p * c_p, 0.0)), -np.inf)
+        for j0 in range(0, max(pair.size, 1), BLOCK_VALUES):
+            sl = slice(j0, j0 + BLOCK_VALUES)
+            pr, sg, pp = pair[sl], seg[sl], ph[sl]
+            Kp = K_p[pr]
+            b = 2.0 * (Kp.real * cos[pp] - Kp.imag * sin[pp])
+            h = np.flatnonzero(b < thr[pr])
+            if h.size:
+                bb, aa, cc = b[h], a_p[pr[h]], c_p[pr[h]]
+                q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
+                x1, x2 = q / aa, cc / q
+                holes.append((sg[h], np.minimum(x1, x2), np.maximum(x1, x2)))
+            cr = cls[pr]
+            two = np.flatnonzero(cr == 2)
+            if two.size:
+                bb, aa, cc = b[two], a_p[pr[two]], c_p[pr[two]]
+                q = -0.5 * (bb + np.copysign(np.sqrt(np.maximum(bb * bb - 4.0 * aa * cc, 0.0)), bb))
+                np.maximum.at(low, sg[two], np.nan_to_num(np.fmax(q / aa, cc / q), nan=0.0))
+            rest = np.flatnonzero(cr == 3)
+            if rest.size:
+                pr3 = pr[rest]
+                lo_, hi_, h3 = _sparse_pieces(a_p[pr3], c_p[pr3], K_p[pr3], psi[pp[rest]], sg[rest], n_seg)
+                np.maximum(low, lo_, out=low)
+                np.minimum(high, hi_, out=high)
+                holes.append(h3)
+    if not holes:
+        holes = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
     return low, high, tuple(np.concatenate(x) for x in zip(*holes))

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["assemble_dense"]
+__all__ = ["assemble_dense", "union_rows"]
 
 #: The dense layout is used while ``segments x (widest segment + 2)`` is at most this many times the
 #: number of intervals (plus the segments): a cost rule (a row-wise sort of mostly padding loses to one
@@ -79,25 +79,44 @@ def assemble_dense(low, high, holes):
     if n * (w + 2) > DENSE_FILL_FACTOR * (ph.size + n) or np.isnan(low).any() or np.isnan(high).any() \
             or (ph.size and lo.min() < 0):
         return None
-    width = w + 2
-    Lh = np.full((n, w + 1), np.inf)
-    Hh = np.full((n, w), np.inf)
+    L, H = layout(n, w, low, high)
     if ph.size:
         order = np.argsort(ph.astype(np.int16), kind="stable")      # radix sort: groups the segments
         ps = ph[order]
         slot = np.arange(ps.size) - (np.cumsum(counts) - counts)[ps]
-        Lh.ravel()[ps * (w + 1) + slot] = lo[order]
-        Hh.ravel()[ps * w + slot] = hi[order]
-    Lh[:, w] = high
-    Lh.sort(axis=1)
-    Hh.sort(axis=1)
-    L = np.empty((n, width))
+        L.ravel()[ps * (w + 2) + slot + 1] = lo[order]
+        H.ravel()[ps * (w + 2) + slot + 1] = hi[order]
+    return union_rows(L, H)
+
+
+def layout(n, w, low, high):
+    """``(L, H)``, ``(n, w + 2)`` each, ready for :func:`union_rows` once the holes are written.
+
+    ``L`` row: ``0``, ``w`` hole slots, ``high``; ``H`` row: ``low``, ``w`` hole
+    slots, ``inf``; empty slots are ``inf`` in both.  Hole ``j`` of a segment
+    goes to column ``1 + j`` of both (any slot will do).
+    """
+    L = np.full((n, w + 2), np.inf)
+    H = np.full((n, w + 2), np.inf)
     L[:, 0] = 0.0
-    L[:, 1:] = Lh
-    H = np.empty((n, width))
+    L[:, w + 1] = high
     H[:, 0] = low
-    H[:, 1:w + 1] = Hh
-    H[:, w + 1] = np.inf
+    return L, H
+
+
+def union_rows(L, H):
+    """The union per row of the intervals ``(L[:, j], H[:, j])`` laid out by :func:`layout`.
+
+    Each row holds the intervals ``(0, low)``, the holes, ``(high, inf)`` and
+    empty ``(inf, inf)`` padding.  The lower ends and the upper ends are
+    sorted in place, separately (``L[:, 0] = 0`` and ``H[:, -1] = inf`` are
+    already in place): the module docstring's lemma needs nothing more.
+    Returns ``(segment, lo, hi)`` as :func:`qft.bounds._assemble`.  No entry
+    may be NaN, no ``lo`` negative.
+    """
+    n, width = L.shape
+    L[:, 1:].sort(axis=1)
+    H[:, :-1].sort(axis=1)
     end = np.empty((n, width), dtype=bool)
     np.greater(L[:, 1:], H[:, :-1], out=end[:, :-1])
     end[:, -1] = True

@@ -1128,7 +1128,6 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
     psi = np.radians(phase_deg)
     m = psi.size
     tpl = templates if templates is not None else compute_templates(problem)
-    n_freqs = tpl.omega.size
     labels = tuple(s.label for s in problem.specs) + ("all",)
     parts, merged = [], []
     nbs: dict[str, np.ndarray | None] = {}
@@ -1152,13 +1151,24 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
         at = np.flatnonzero(spec.applies(tpl.omega))
         if at.size == 0:
             continue
-        low, high, (seg, lo, hi) = spec_pieces(spec.type, tpl.values[:, at], tpl.nominal[at],
-                                               spec.limit(tpl.omega[at]), psi, prune=prune,
-                                               neighbours=shared_neighbours(at) if prune else None)
-        # local frequency index -> global
-        glow, ghigh = np.zeros((n_freqs, m)), np.full((n_freqs, m), np.inf)
-        glow[at], ghigh[at] = low.reshape(at.size, m), high.reshape(at.size, m)
-        seg, lo, hi = _assemble(glow.ravel(), ghigh.ravel(), (at[seg // m] * m + seg % m, lo, hi))
+        P_at, P0_at, W_at = tpl.values[:, at], tpl.nominal[at], spec.limit(tpl.omega[at])
+        if not prune:                       # the reference engine: every row at every phase, one global sort
+            low, high, holes = spec_pieces(spec.type, P_at, P0_at, W_at, psi, prune=False)
+            seg, lo, hi = _assemble(low, high, holes)
+        elif spec.type != TRACKING and (P_at.shape[0] < DEEP_MIN_SITES or m < PRUNE_MIN_PHASES) \
+                and P_at.size * m <= BLOCK_VALUES:
+            # a small plant-wise template: the dense rows of the reference engine, unioned per segment
+            from ._bounds_small import plantwise_intervals
+
+            seg, lo, hi = plantwise_intervals(spec.type, P_at, P0_at, np.asarray(W_at, dtype=float), psi)
+        else:
+            from ._bounds_union import assemble_dense
+
+            pieces = spec_pieces(spec.type, P_at, P0_at, W_at, psi, prune=True,
+                                 neighbours=shared_neighbours(at))
+            dense = assemble_dense(*pieces)
+            seg, lo, hi = dense if dense is not None else _assemble(*pieces)
+        seg = at[seg // m] * m + seg % m                   # local frequency index -> global (order kept)
         merged.append((seg, lo, hi))
         parts.append((s_idx, seg // m, seg % m, lo, hi))
     if merged:

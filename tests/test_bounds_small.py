@@ -228,3 +228,46 @@ def test_pitch_default_engine_is_bitwise_the_unpruned_one():
         x, y = getattr(b0, f.name), getattr(b1, f.name)
         if isinstance(x, np.ndarray):
             np.testing.assert_array_equal(x, y)
+
+
+PLANTWISE = tuple(t for t in SPEC_TYPES if t != "tracking")
+
+
+@pytest.mark.parametrize("spec_type", PLANTWISE)
+def test_plantwise_intervals_bitwise_equal_to_the_reference_engine(spec_type):
+    # every row class: W < 1 and W = 1 give a <= 0 rows, small W rows with c <= 0, discs off the origin
+    from qft._bounds_small import plantwise_intervals
+
+    rng = np.random.default_rng(sum(map(ord, spec_type)) + 7)
+    psi = np.radians(phase_grid(2.0))
+    for n in (1, 5, 30):
+        P = np.stack([cloud(rng, n, c, s) for c, s in ((1.0, 0.3), (0.5 - 0.8j, 0.05), (-2.0 + 0.1j, 1.0),
+                                                       (3.0, 1e-3), (0.2j, 0.5))], axis=1)
+        P0 = P[0] * np.array([1.0, 1.1, 0.9 - 0.1j, 1.0, 2.0])
+        for W in (np.array([0.5, 1.0, 1.2, 3.0, 0.05]), np.array([2.0, 0.9, 1.0, 1.5, 1.2])):
+            got = plantwise_intervals(spec_type, P, P0, W, psi)
+            want = _assemble(*spec_pieces(spec_type, P, P0, W, psi, prune=False))
+            for x, y in zip(got, want):
+                assert x.dtype == y.dtype
+                np.testing.assert_array_equal(x, y)
+
+
+def test_rows_pieces_equals_sparse_pieces_on_every_row_class():
+    from qft._bounds_track import _rows_pieces
+    from qft.bounds import _sparse_pieces
+
+    rng = np.random.default_rng(41)
+    psi = np.radians(phase_grid(5.0))
+    m = psi.size
+    n_pairs, n_seg = 60, 3 * m
+    a_p = rng.choice([-1.0, 0.0, 1.0], n_pairs) * rng.random(n_pairs)
+    c_p = rng.choice([-1.0, 0.0, 1.0], n_pairs) * rng.random(n_pairs)
+    K_p = rng.standard_normal(n_pairs) + 1j * rng.standard_normal(n_pairs)
+    pair = rng.integers(0, n_pairs, 5000)
+    seg = rng.integers(0, n_seg, 5000)
+    ph = seg % m
+    got = _rows_pieces(a_p, c_p, K_p, pair, seg, ph, psi, n_seg)
+    want = _sparse_pieces(a_p[pair], c_p[pair], K_p[pair], psi[ph], seg, n_seg)
+    np.testing.assert_array_equal(got[0], want[0])
+    np.testing.assert_array_equal(got[1], want[1])
+    assert_same(_assemble(*got), _assemble(*want), rtol=1e-12)

@@ -1,0 +1,103 @@
+"""The plant-wise bound of a small template: every frequency and phase in one dense pass.
+
+For a spec ``|(A + B L0)/(C + D L0)| <= W`` each plant row gives the
+quadratic ``a l^2 + b l + c`` of :mod:`qft.bounds`.  The rows with ``a > 0``
+and ``c > 0`` (a disc of the ``L0`` plane off the origin) forbid a hole
+``lo < l < hi`` exactly where ``b < -2 sqrt(a c)``; these holes are most of a
+small family's bound (pitch stability: 41,774 of them on 3,610 segments).
+Here they are computed in the layout ``(frequency, phase, plant)`` and unioned
+per segment by two row-wise sorts (:func:`qft._bounds_union.union_rows`, the
+lemma in that module), instead of one global sort of all holes.  The other rows
+(``(0, x)`` and ``(y, inf)`` pieces) go through :func:`qft.bounds._pieces`
+unchanged.  Every endpoint comes from the formulas of :func:`qft.bounds._pieces`
+on the same numbers (``b = 2 (Re K cos psi - Im K sin psi)``, the same root
+expressions), and the union is exact, so the intervals are bit for bit those
+of ``_assemble(*spec_pieces(..., prune=False))`` (a test checks it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["plantwise_intervals"]
+
+#: The dense layout is used while ``segments x (plants + 2)`` is at most this many times the number of
+#: holes plus segments (each slot of the row-wise sorts is then mostly a hole, not padding); otherwise the
+#: holes are sorted globally.  A cost rule, not a size threshold.
+DENSE_FILL_FACTOR = 4
+
+
+def plantwise_intervals(spec_type, P, P0, W, psi):
+    """Exact forbidden intervals ``(segment, lo, hi)`` of a plant-wise spec on a phase grid.
+
+    Parameters
+    ----------
+    spec_type : str
+        A plant-wise spec type of :data:`qft.spectypes.SPEC_TABLE` (not tracking).
+    P : np.ndarray of complex, shape (n_plants, n_freqs)
+        Plant responses.
+    P0 : np.ndarray of complex, shape (n_freqs,)
+        The nominal plant's response per frequency.
+    W : np.ndarray of float, shape (n_freqs,)
+        The bound per frequency (a ratio).
+    psi : np.ndarray of float, shape (m,)
+        Phases of L0 in radians.
+
+    Returns
+    -------
+    segment, lo, hi : np.ndarray
+        Disjoint intervals ``lo < |L0| < hi`` (ratios), segment
+        ``freq * m + phase``, sorted by segment then ``lo``: those of
+        ``_assemble(*spec_pieces(spec_type, P, P0, W, psi, prune=False))``.
+
+    Example
+    -------
+    >>> seg, lo, hi = plantwise_intervals("stability", np.ones((1, 1), complex), np.ones(1, complex),
+    ...                                   np.array([1.2]), np.array([np.pi]))
+    >>> seg.tolist(), [round(float(x), 6) for x in (lo[0], hi[0])]
+    ([0], [0.545455, 6.0])
+    """
+    from ._bounds_union import layout, union_rows
+    from .bounds import _assemble, _pieces
+    from .spectypes import SPEC_TABLE
+
+    kind = SPEC_TABLE.get(spec_type)
+    if kind is None or kind.coefficients is None:
+        raise ValueError(f"unknown spec type {spec_type!r}")
+    n, G = P.shape
+    m = psi.size
+    r = P / P0[None, :]
+    # (G, n): frequency major, the order of spec_pieces' rows
+    A, B, C, D = (np.ascontiguousarray(np.broadcast_to(x, P.shape).T) for x in kind.coefficients(P, P0[None, :], r))
+    W2 = (np.asarray(W, dtype=float) ** 2)[:, None]
+    a = W2 * np.abs(D) ** 2 - np.abs(B) ** 2
+    c = W2 * np.abs(C) ** 2 - np.abs(A) ** 2
+    K = W2 * np.conj(C) * D - np.conj(A) * B
+    disc_rows = (a > 0) & (c > 0)
+    # the other rows: (0, x) and (y, inf) pieces, by the dense engine itself
+    g_o, i_o = np.nonzero(~disc_rows)
+    if g_o.size:
+        low, high, _ = _pieces(A[g_o, i_o], B[g_o, i_o], C[g_o, i_o], D[g_o, i_o], np.asarray(W, float)[g_o],
+                               psi, g_o, G)
+    else:
+        low, high = np.zeros(G * m), np.full(G * m, np.inf)
+    # the disc rows' holes, in the layout (G, m, n)
+    cos, sin = np.cos(psi), np.sin(psi)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        thr = np.where(disc_rows, -2.0 * np.sqrt(a * c), -np.inf)                    # (G, n)
+        b = 2.0 * (K.real[:, None, :] * cos[None, :, None] - K.imag[:, None, :] * sin[None, :, None])
+        idx = np.flatnonzero(b < thr[:, None, :])                                     # (g, phase, plant)
+        row = (idx // (m * n)) * n + idx % n
+        bb, aa, cc = b.ravel()[idx], a.ravel()[row], c.ravel()[row]
+        q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
+        x1, x2 = q / aa, cc / q
+        lo, hi = np.minimum(x1, x2), np.maximum(x1, x2)
+    n_seg = G * m
+    if n_seg * (n + 2) > DENSE_FILL_FACTOR * (idx.size + n_seg) or np.isnan(low).any() or np.isnan(high).any() \
+            or (idx.size and not lo.min() >= 0):
+        return _assemble(low, high, (idx // n, lo, hi))
+    L, H = layout(n_seg, n, low, high)
+    pos = idx + (idx // n) * 2 + 1                     # (segment, plant) -> column 1 + plant of a row of n + 2
+    L.ravel()[pos] = lo
+    H.ravel()[pos] = hi
+    return union_rows(L, H)
