@@ -313,3 +313,35 @@ def test_improper_controller_family_is_screened_and_agrees():
     for v in s:
         n_proven = int(v.method.split("; ")[-1].split(" of ")[0])
         assert n_proven + ax.SCREEN_WORST >= problem.plant.n_plants, v.method
+
+
+def test_taylor_shift_and_centered_bound_against_exact_arithmetic():
+    """The (coefficients, pieces) layout's Taylor shift against the exact shift (Fractions), and the centered
+    lower bound against the exact polynomial's values on its piece (never above the exact minimum)."""
+    rng = np.random.default_rng(11)
+    d, m = 9, 200
+    v = rng.standard_normal((m, d + 1)) * 2.0 ** rng.integers(-8, 8, size=(m, d + 1))
+    E = np.abs(v) * 2.0 ** -40
+    ta = rng.uniform(0.0, 0.9, m)
+    tb = ta + 10.0 ** rng.uniform(-6, -1, m)
+    c = 0.5 * ta + 0.5 * tb
+    T = ax._taylor_shift(v, c)
+    for i in range(0, m, 17):
+        exact = [sum(Fraction(float(v[i, k])) * math.comb(k, j) * Fraction(float(c[i])) ** (k - j)
+                     for k in range(j, d + 1)) for j in range(d + 1)]
+        # the docstring's bound: |T~_j - T*_j| <= gamma_{2d} T_j(|v|)
+        gamma = Fraction(2 * d, 2 ** 53 - 2 * d)
+        for j in range(d + 1):
+            mod = sum(abs(Fraction(float(v[i, k]))) * math.comb(k, j) * Fraction(float(c[i])) ** (k - j)
+                      for k in range(j, d + 1))
+            assert abs(Fraction(float(T[i, j])) - exact[j]) <= gamma * mod, (i, j)
+    lb = ax._centered_lower(v, E, ta, tb)
+    assert np.all(lb == ax._centered_lower_t(np.ascontiguousarray(v.T), np.ascontiguousarray(E.T), ta, tb))
+    for i in range(m):
+        # every exact polynomial within the error bounds E of v stays above lb on the piece: the
+        # float coefficients minus the error's value bound it from below
+        for x in np.linspace(ta[i], tb[i], 7):
+            xq = Fraction(float(x))
+            val = sum(Fraction(float(v[i, k])) * xq ** k for k in range(d + 1))
+            err = sum(Fraction(float(E[i, k])) * xq ** k for k in range(d + 1))
+            assert Fraction(float(lb[i])) <= val - err or not np.isfinite(lb[i]), i

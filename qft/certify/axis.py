@@ -903,22 +903,36 @@ def _powers(t: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
     replaced by 0 in ``lower`` and by ``2^-999`` in ``upper``, which bound the exact power from below
     and above (and keep subnormal numbers, slow in hardware, out of the sums).
     """
-    P = np.empty((t.size, d + 1))
-    P[:, 0] = 1.0
+    lo, up = _powers_t(t, d)
+    return lo.T, up.T
+
+
+def _powers_t(t: np.ndarray, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`_powers` laid out ``(d + 1, t.size)`` (each power one contiguous row; the same values)."""
+    P = np.empty((d + 1, t.size))
+    P[0] = 1.0
     with np.errstate(under="ignore"):
         for k in range(1, d + 1):
-            P[:, k] = np.maximum(P[:, k - 1], 2.0 ** -1000) * t if k > 1 else t
+            P[k] = np.maximum(P[k - 1], 2.0 ** -1000) * t if k > 1 else t
     tiny = P < 2.0 ** -1000
     return np.where(tiny, 0.0, P), np.where(tiny, 2.0 ** -999, P)
 
 
 def _taylor_shift(p: np.ndarray, c: np.ndarray) -> np.ndarray:
     """Coefficients (lowest first) of ``p(c + delta)`` in ``delta``, row-wise, by repeated synthetic division."""
-    a = p.copy()
-    d = a.shape[1] - 1
+    return _taylor_shift_t(np.ascontiguousarray(p.T), c).T
+
+
+def _taylor_shift_t(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """:func:`_taylor_shift` on coefficients laid out ``(..., d + 1, pieces)`` (the same operations per element).
+
+    Every leading index (e.g. the float coefficients and their error bounds stacked) is shifted at once.
+    """
+    a = a.copy()
+    d = a.shape[-2] - 1
     for i in range(d):
         for k in range(d - 1, i - 1, -1):
-            a[:, k] += c * a[:, k + 1]
+            a[..., k, :] += c * a[..., k + 1, :]
     return a
 
 
@@ -934,19 +948,29 @@ def _centered_lower(v: np.ndarray, E: np.ndarray, ta: np.ndarray, tb: np.ndarray
     sum's rounding is bounded as in :func:`_positive_on`.  Unlike the monotone split it converges
     where large terms of opposite signs cancel (a lightly damped mode at a high frequency).
     """
-    d = v.shape[1] - 1
+    return _centered_lower_t(np.ascontiguousarray(v.T), np.ascontiguousarray(E.T), ta, tb)
+
+
+def _centered_lower_t(vt: np.ndarray, Et: np.ndarray, ta: np.ndarray, tb: np.ndarray) -> np.ndarray:
+    """:func:`_centered_lower` on coefficients laid out ``(d + 1, pieces)``: the same bound, contiguous rows.
+
+    The two shifts (of ``v`` and of the error coefficients) run stacked, each element through the
+    same operations as one at a time; the sums over the powers run in another order than a row-wise
+    sum, which the rounding term ``rho`` covers for any order (as in :func:`_positive_on`).
+    """
+    d = vt.shape[0] - 1
     g = 2 * d * _U / (1 - 2 * d * _U)
     rho = 3 * (d + 2) * _U / (1 - 3 * (d + 2) * _U)
     with np.errstate(over="ignore", invalid="ignore", under="ignore"):
         c = 0.5 * ta + 0.5 * tb
         h = np.nextafter(np.maximum(c - ta, tb - c), np.inf)
-        T = _taylor_shift(v, c)
-        S = _taylor_shift(g * np.abs(v) + E, c) * ((1.0 + 1e-9) / (1.0 - g))
-        hp = _powers(np.minimum(h, 1.0), d)[1] if d else np.ones((v.shape[0], 1))
-        hp = np.where(h[:, None] <= 1.0, hp, np.inf)
-        rest = ((np.abs(T[:, 1:]) + S[:, 1:]) * hp[:, 1:]).sum(axis=1)
-        tot = np.abs(T[:, 0]) + S[:, 0] + rest
-        lb = T[:, 0] - S[:, 0] - rest - rho * tot - 2.0 ** -1070 * (d + 2) * (1.0 + tot)
+        TS = _taylor_shift_t(np.stack([vt, g * np.abs(vt) + Et]), c)
+        T, S = TS[0], TS[1] * ((1.0 + 1e-9) / (1.0 - g))
+        hp = _powers_t(np.minimum(h, 1.0), d)[1] if d else np.ones((1, vt.shape[1]))
+        hp = np.where(h[None, :] <= 1.0, hp, np.inf)
+        rest = ((np.abs(T[1:]) + S[1:]) * hp[1:]).sum(axis=0)
+        tot = np.abs(T[0]) + S[0] + rest
+        lb = T[0] - S[0] - rest - rho * tot - 2.0 ** -1070 * (d + 2) * (1.0 + tot)
     return np.where(np.isfinite(lb), lb, -np.inf)
 
 
@@ -1057,6 +1081,9 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_piec
         a_parts.append(cuts[:-1][bad_k])
         b_parts.append(cuts[1:][bad_k])
     r, sd, a, b = (np.concatenate(x) for x in (r_parts, sd_parts, a_parts, b_parts))
+    # (side, row) flattened to side * n + row, coefficients first: the refinement gathers columns
+    VT, EbT = (np.ascontiguousarray(X.reshape(2 * n, d + 1).T) for X in (V, Eb))
+    VpT, VmT, slackT = (np.ascontiguousarray(X.reshape(2 * n, d + 1).T) for X in (Vp, Vm, slack))
     keep = ~refuted[r]
     r, sd, a, b = r[keep], sd[keep], a[keep], b[keep]
     for _ in range(rounds):
@@ -1076,14 +1103,20 @@ def _positive_on(q: _FPoly, x_lo: float, x_hi: float, rounds: int = 14, max_piec
         neg = np.zeros(r.size, dtype=bool)
         for c in range(0, r.size, 65536):
             sl = slice(c, c + 65536)
-            vp, vm, sk = Vp[sd[sl], r[sl]], Vm[sd[sl], r[sl]], slack[sd[sl], r[sl]]
-            pa_lo, pa_up = _powers(a[sl], d)
-            _, pb_up = _powers(b[sl], d)
+            # the pieces' coefficients laid out (d + 1, pieces): every power one contiguous row
+            idx = sd[sl] * n + r[sl]
+            vp, vm, sk = VpT[:, idx], VmT[:, idx], slackT[:, idx]
+            pa_lo, pa_up = _powers_t(a[sl], d)
+            _, pb_up = _powers_t(b[sl], d)
             with np.errstate(over="ignore", invalid="ignore", under="ignore"):
-                lb = (vp * pa_lo).sum(axis=1) - (vm * pb_up).sum(axis=1) - (1.0 + 1e-9) * (sk * pb_up).sum(axis=1) \
+                lb = (vp * pa_lo).sum(axis=0) - (vm * pb_up).sum(axis=0) - (1.0 + 1e-9) * (sk * pb_up).sum(axis=0) \
                     - tau_row[r[sl]]
-                lb = np.fmax(lb, _centered_lower(V[sd[sl], r[sl]], Eb[sd[sl], r[sl]], a[sl], b[sl]))
-                ub = (vp * pa_up).sum(axis=1) - (vm * pa_lo).sum(axis=1) + (1.0 + 1e-9) * (sk * pa_up).sum(axis=1) \
+                # the centered form where the monotone bound did not prove the piece (max of two bounds)
+                weak = np.flatnonzero(~(lb > 0))
+                if weak.size:
+                    lb[weak] = np.fmax(lb[weak], _centered_lower_t(VT[:, idx[weak]], EbT[:, idx[weak]],
+                                                                   a[sl][weak], b[sl][weak]))
+                ub = (vp * pa_up).sum(axis=0) - (vm * pa_lo).sum(axis=0) + (1.0 + 1e-9) * (sk * pa_up).sum(axis=0) \
                     + tau_row[r[sl]]
             bad[sl] = ~(lb > 0)
             neg[sl] = (ub < 0) & (a[sl] > inner_lo[sd[sl]]) & (a[sl] < inner_hi[sd[sl]])
