@@ -209,8 +209,9 @@ def main(argv=None):
         f"gains): roll + pitch MSE {att(pq):.4g} deg^2 for QFT against {att(pa, True):.4g} deg^2 for ArduCopter over "
         f"the {pa.cases - pa.diverged} cases it keeps on the square ({pa.diverged} left), ratio "
         f"{att(pq) / att(pa, True):.3f}; the thesis reports {th_att:.3f} (QFT 80 % better): "
-        + ("reproduced." if att(pq) / att(pa, True) < 1 else "not reproduced on the cases ArduCopter keeps; "
-           "the QFT loop's advantage here is that it keeps every case on the square."),
+        + ("reproduced." if att(pq) / att(pa, True) < 1 else "not reproduced on the cases ArduCopter keeps"
+           + (f"; the QFT loop keeps {pq.cases - pq.diverged} of {pq.cases} cases on the square."
+              if pq.diverged < pa.diverged else ".")),
         f"- Attitude tracking under the tuned fuzzy controller (roll / pitch MSE {fz.mse_mean['roll_deg']:.4g} / "
         f"{fz.mse_mean['pitch_deg']:.4g} deg^2 against {f0.mse_mean['roll_deg']:.4g} / {f0.mse_mean['pitch_deg']:.4g} "
         "with the spec's scalings): the objective, like Table 5, weighs position only, so the tuner is free to make "
@@ -256,7 +257,14 @@ every number below comes from that run. Machine: 2 cores shared with other work;
 Every case flies its own square (its set point waits at the slow corners for that case only). Mean over
 the cases (worst case in brackets); positions m^2, angles deg^2 (eq. 22a). The thesis rows are the means
 of its five *experiments* (Tables 4 and 5; it reports no Z and, in Table 5, no attitude); ours are
-simulations of the family, so only ratios compare.
+simulations of the family, so only ratios compare. A case has left the square when its X, Y or Z
+MSE exceeds 100 m^2 (a case that falls away has left it too). ArduCopter's attitude loop flies with
+ArduCopter's mixer (attitude before throttle) and its rate integrators clamped at IMAX and frozen
+while the mixer limits (`qft/flight/mixer.py`, `docs/flight_stacks.md` §5), so under saturation
+it gives up thrust, not attitude: cases it loses fall away. Its input shaping's acceleration limit
+and the sqrt_controller beyond its linear region (which soften large attitude demands) are not
+modelled, nor any limit of the position cascade's climb rate or acceleration. The QFT attitude loop
+flies the vehicle's mixing matrix with each motor clamped (the thesis's model).
 
 {table}
 
