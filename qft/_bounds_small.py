@@ -26,6 +26,11 @@ __all__ = ["plantwise_intervals"]
 #: holes are sorted globally.  A cost rule, not a size threshold.
 DENSE_FILL_FACTOR = 4
 
+#: Frequencies are processed in chunks of about this many values per dense array (256 kB of float64): the
+#: temporaries then stay in the cache and in the allocator's free lists (large short-lived arrays cost a
+#: page fault per 4 kB each time the allocator hands them back to the system).
+CHUNK_VALUES = 32768
+
 
 def plantwise_intervals(spec_type, P, P0, W, psi):
     """Exact forbidden intervals ``(segment, lo, hi)`` of a plant-wise spec on a phase grid.
@@ -57,8 +62,7 @@ def plantwise_intervals(spec_type, P, P0, W, psi):
     >>> seg.tolist(), [round(float(x), 6) for x in (lo[0], hi[0])]
     ([0], [0.545455, 6.0])
     """
-    from ._bounds_union import layout, union_rows
-    from .bounds import _assemble, _pieces
+    from .bounds import _pieces
     from .spectypes import SPEC_TABLE
 
     kind = SPEC_TABLE.get(spec_type)
@@ -81,10 +85,25 @@ def plantwise_intervals(spec_type, P, P0, W, psi):
                                psi, g_o, G)
     else:
         low, high = np.zeros(G * m), np.full(G * m, np.inf)
-    # the disc rows' holes, in the layout (G, m, n)
+    # the disc rows' holes, in the layout (G, m, n), a few frequencies at a time
     cos, sin = np.cos(psi), np.sin(psi)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         thr = np.where(disc_rows, -2.0 * np.sqrt(a * c), -np.inf)                    # (G, n)
+    step = max(1, CHUNK_VALUES // (m * (n + 2)))
+    out = [_disc_chunk(K[g0:g0 + step], a[g0:g0 + step], c[g0:g0 + step], thr[g0:g0 + step], cos, sin,
+                       low[g0 * m:(g0 + step) * m], high[g0 * m:(g0 + step) * m], g0 * m)
+           for g0 in range(0, G, step)]
+    return tuple(np.concatenate(x) for x in zip(*out))
+
+
+def _disc_chunk(K, a, c, thr, cos, sin, low, high, seg0):
+    """The union of one chunk of frequencies: :func:`plantwise_intervals` on ``K, a, c, thr`` ``(g, n)``."""
+    from ._bounds_union import layout, union_rows
+    from .bounds import _assemble
+
+    G, n = K.shape
+    m = cos.size
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         b = 2.0 * (K.real[:, None, :] * cos[None, :, None] - K.imag[:, None, :] * sin[None, :, None])
         idx = np.flatnonzero(b < thr[:, None, :])                                     # (g, phase, plant)
         row = (idx // (m * n)) * n + idx % n
@@ -95,9 +114,11 @@ def plantwise_intervals(spec_type, P, P0, W, psi):
     n_seg = G * m
     if n_seg * (n + 2) > DENSE_FILL_FACTOR * (idx.size + n_seg) or np.isnan(low).any() or np.isnan(high).any() \
             or (idx.size and not lo.min() >= 0):
-        return _assemble(low, high, (idx // n, lo, hi))
-    L, H = layout(n_seg, n, low, high)
-    pos = idx + (idx // n) * 2 + 1                     # (segment, plant) -> column 1 + plant of a row of n + 2
-    L.ravel()[pos] = lo
-    H.ravel()[pos] = hi
-    return union_rows(L, H)
+        seg, lo, hi = _assemble(low, high, (idx // n, lo, hi))
+    else:
+        L, H = layout(n_seg, n, low, high)
+        pos = idx + (idx // n) * 2 + 1                 # (segment, plant) -> column 1 + plant of a row of n + 2
+        L.ravel()[pos] = lo
+        H.ravel()[pos] = hi
+        seg, lo, hi = union_rows(L, H)
+    return seg + seg0, lo, hi

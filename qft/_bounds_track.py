@@ -38,6 +38,10 @@ import numpy as np
 
 __all__ = ["tracking_pieces_small"]
 
+#: Rows per chunk of the evaluation (a few hundred kB per temporary array; see
+#: :data:`qft._bounds_small.CHUNK_VALUES`).
+CHUNK_ROWS = 16384
+
 
 def tracking_pieces_small(P, P0, W, psi, hulls=None):
     """``(low, high, holes)`` of the tracking spec on a phase grid, the rows of every frequency at once.
@@ -105,14 +109,29 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     a_p = (W2 * np.abs(Bv) ** 2 - np.abs(Bv) ** 2).ravel()
     c_p = (W2 * np.abs(kr) ** 2 - np.abs(ri) ** 2).ravel()
     K_p = (W2 * np.conj(kr) * Bv - np.conj(ri) * Bv).ravel()
-    # every Voronoi (i, phase) with every envelope k of its segment
-    seg_i = gi * m + pi
-    rep = cnt[seg_i]
-    seg = np.repeat(seg_i, rep)
-    off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
-    g = seg // m
-    pair = (np.repeat(gi * n + ii, rep)) * H + hh[start[seg] + off]
-    return _rows_pieces(a_p, c_p, K_p, pair, seg, seg - g * m, psi, G * m)
+    # every Voronoi (i, phase) with every envelope k of its segment, in chunks of about CHUNK_ROWS rows (the
+    # temporaries stay in the cache and the allocator's free lists); max, min and union combine the chunks
+    seg_v = gi * m + pi
+    rep_v = cnt[seg_v]
+    pair_v = (gi * n + ii) * H
+    ends = np.cumsum(rep_v)
+    cuts = np.r_[0, np.searchsorted(ends, np.arange(CHUNK_ROWS, int(ends[-1]) if ends.size else 0, CHUNK_ROWS)),
+                 seg_v.size]
+    low, high, holes = np.zeros(G * m), np.full(G * m, np.inf), []
+    for v0, v1 in zip(cuts[:-1], cuts[1:]):
+        if v1 <= v0:
+            continue
+        rep = rep_v[v0:v1]
+        seg = np.repeat(seg_v[v0:v1], rep)
+        off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
+        pair = np.repeat(pair_v[v0:v1], rep) + hh[start[seg] + off]
+        lo_, hi_, h = _rows_pieces(a_p, c_p, K_p, pair, seg, seg % m, psi, G * m)
+        np.maximum(low, lo_, out=low)
+        np.minimum(high, hi_, out=high)
+        holes.append(h)
+    if not holes:
+        holes = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
+    return low, high, tuple(np.concatenate(x) for x in zip(*holes))
 
 
 def _rows_pieces(a_p, c_p, K_p, pair, seg, ph, psi, n_seg):
