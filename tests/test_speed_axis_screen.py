@@ -345,3 +345,54 @@ def test_taylor_shift_and_centered_bound_against_exact_arithmetic():
             val = sum(Fraction(float(v[i, k])) * xq ** k for k in range(d + 1))
             err = sum(Fraction(float(E[i, k])) * xq ** k for k in range(d + 1))
             assert Fraction(float(lb[i])) <= val - err or not np.isfinite(lb[i]), i
+
+
+def _pitch5(points, gain):
+    """specs/pitch_5param.yaml with ``points`` per parameter and its passing controller's gain set to ``gain``
+    (realized with the spec's double-pole roll-off)."""
+    import dataclasses
+    import os
+
+    from conftest import SPECS
+
+    import qft
+    from qft.plant import Plant
+
+    problem, design = qft.load(os.path.join(SPECS, "pitch_5param.yaml"))
+    params = tuple(dataclasses.replace(q, points=points) for q in problem.plant.parameters)
+    problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params),
+                                  specs=tuple(s for s in problem.specs if s.type != "tracking"))
+    C = (f"{gain}*(s/10.332+1)*(s/2.1596+1)*(s/0.92396+1)/s*(s^2/453.44^2 + 2*5.569*s/453.44 + 1)"
+         "/(s^2/453.44^2 + 2*0.457*s/453.44 + 1)/(s/93.006+1)")
+    return problem, design.with_filters(controller=C)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("gain", [0.75, 0.62, 0.5986])
+def test_pitch_5param_like_family_fast_and_exact_agree(gain):
+    """3 points per parameter (244 plants): a loop failing |T| <= 1.2 by 2.2 dB (gain 0.75), one failing by
+    0.04 dB (0.62), the passing one (0.5986), realized and ideal (improper): the screened path gives the
+    verdicts, worst plant and worst frequency of the all-Sturm path, and says how a FAIL was obtained."""
+    problem, design = _pitch5(3, gain)
+    assert problem.plant.n_plants == 244 >= ax.SCREEN_MIN_PLANTS
+    for loop in (design.loop(), design.ideal_loop()):
+        s, e = _both(problem, loop)
+        _agree(s, e, margin_abs=1e-6)
+        for a, b in zip(s, e):
+            assert a.worst_plant == b.worst_plant
+            assert a.worst_omega == pytest.approx(b.worst_omega, rel=1e-6)
+            if not a.passed:
+                assert "FAIL confirmed exactly" in a.method and "least refined float margin" in a.method
+    realized = certify_whole_axis(problem, design.loop())
+    assert realized[0].passed == (gain < 0.6)
+
+
+def test_pitch_5param_corners_failing_loop_fast_and_exact_agree(monkeypatch):
+    """The 33 corner plants (2 points per parameter), screened (``SCREEN_MIN_PLANTS`` lowered) and all-Sturm:
+    the loop failing |T| <= 1.2 by 2.2 dB, realized: the same verdict, worst plant, frequency and margin."""
+    problem, design = _pitch5(2, 0.75)
+    monkeypatch.setattr(ax, "SCREEN_MIN_PLANTS", 16)
+    s, e = _both(problem, design.loop())
+    _agree(s, e, margin_abs=1e-6)
+    assert not s[0].passed and "FAIL confirmed exactly" in s[0].method and "float screen" not in e[0].method
+    assert s[0].worst_plant == e[0].worst_plant and s[0].worst_omega == pytest.approx(e[0].worst_omega, rel=1e-6)

@@ -1462,10 +1462,20 @@ def certify_whole_axis(problem, loop, specs=None, tracking_band: bool = True,
 
         kinds = _screen_tests(spec, screen, wparts)
         results, n_screened, n_refuted = _screened_results(kinds, tests_of, decide, x_lo, x_hi, x_grid, x_seeds)
-        note = (f"; {n_screened} of {len(kinds) * n_plants} tests proven by the error-bounded float screen, "
-                f"{len(results)} by Sturm")
-        if n_refuted:
-            note += f" ({n_refuted} shown negative by the screen)"
+        total = len(kinds) * n_plants
+        n_failed = sum(1 for r in results if not r["passed"])
+        if n_failed:
+            # a FAIL: say what was decided exactly and where the reported worst point comes from
+            note = (f"; FAIL confirmed exactly: {n_failed} of the {len(results)} tests decided by Sturm are violated; "
+                    f"those {len(results)} include the {min(SCREEN_WORST, total)} of lowest float margin over all "
+                    f"{total} tests (a float search per plant), and the worst point reported is the least refined "
+                    f"float margin among the violated ones; {n_screened} tests proven by the error-bounded float "
+                    f"screen, {n_refuted} shown negative by it, the other {total - n_screened - len(results)} not "
+                    f"decided exactly (the spec fails whatever they give)")
+        else:
+            note = f"; {n_screened} of {total} tests proven by the error-bounded float screen, {len(results)} by Sturm"
+            if n_refuted:
+                note += f" ({n_refuted} shown negative by the screen)"
         return results, note
 
     def x_of(omega):
