@@ -63,7 +63,7 @@ def _outcome(c) -> str:
     return f"inconclusive: no design, lower bound {c.lower_bound:.6g}, gap inf"
 
 
-def run(names, budget, posing, seed, pair=None, proof_points=120, whole_axis_decades=0.0):
+def run(names, budget, posing, seed, pair=None, proof_points=120, whole_axis_decades=0.0, max_parameters=None):
     from qft.certify.structure import certify_structure
     from qft.errors import QFTError
 
@@ -81,7 +81,8 @@ def run(names, budget, posing, seed, pair=None, proof_points=120, whole_axis_dec
         t = time.perf_counter()
         try:
             c = certify_structure(problem, design, time_budget_s=budget, posing=posing, seed=seed, pair=pair,
-                                  proof_points=proof_points, whole_axis_decades=whole_axis_decades)
+                                  proof_points=proof_points, whole_axis_decades=whole_axis_decades,
+                                  **({} if max_parameters is None else {"max_parameters": max_parameters}))
         except QFTError as exc:
             print(f"| {p.name} | {posing} | {n_par} | error: {str(exc)[:120]} | {p.qftbx_gain:.6g} | "
                   f"{time.perf_counter() - t:.1f} | - | - | - | - | {_load()} |", flush=True)
@@ -142,11 +143,14 @@ def main(argv=None):
     ap.add_argument("--whole-axis-decades", type=float, default=0.0,
                     help="opt-in rows beyond the dense grid (the claim is then about controllers meeting "
                          "the weight specs at every frequency)")
+    ap.add_argument("--max-parameters", type=int, default=None,
+                    help="lift the certified mode's parameter limit (an experiment: boxes grow exponentially)")
     args = ap.parse_args(argv)
     pair = None if args.pair is None else "auto" if args.pair == "auto" else tuple(int(v) for v in args.pair.split(","))
     if args.oracle:
         return oracle(args.names, pair, args.whole_axis_decades)
-    return run(args.names, args.budget, args.posing, args.seed, pair, args.proof_points, args.whole_axis_decades)
+    return run(args.names, args.budget, args.posing, args.seed, pair, args.proof_points, args.whole_axis_decades,
+               args.max_parameters)
 
 
 if __name__ == "__main__":

@@ -94,6 +94,12 @@ def test_too_many_parameters_are_refused():
     problem, design = parse(data)
     with pytest.raises(QFTError, match="at most 4"):
         certify_structure(problem, design, time_budget_s=2.0)
+    # lifted behind the option (an experiment): a sound answer, the lower bound below the design
+    c = certify_structure(problem, design, time_budget_s=2.0, posing="design-frequencies", max_parameters=5,
+                          search_share=0.5)
+    assert c.status in ("optimal", "inconclusive") and c.design is not None
+    assert all(s.bounds_passed for s in c.design.report.specs)            # at the design frequencies
+    assert c.lower_bound <= c.upper_bound * (1 + 1e-9)
 
 
 @pytest.mark.slow

@@ -152,3 +152,51 @@ def test_rows_beyond_the_grid_never_discard_a_controller_that_meets_the_specs(p_
             assert not box_excluded(problem, design, [p], k, "dense", whole_axis_decades=2.0)
             assert not box_excluded(problem, design, [p], k, "dense", rel=1e-3, whole_axis_decades=2.0)
     assert kept >= 3
+    c = certify_structure(problem, design, time_budget_s=3.0, posing="dense", whole_axis_decades=2.0)
+    assert c.design is not None and c.design.report.passed and c.design.report.evidence.whole_axis
+    assert c.lower_bound <= c.upper_bound * (1 + 1e-9) and c.status != "infeasible"
+
+
+def _complement_loop(lo, hi, k_lo, k_hi):
+    """The sweep the vectorized complement replaced (the reference: the same pieces)."""
+    out, cur, i, n = [], k_lo, 0, lo.size
+    while cur <= k_hi:
+        while i < n and lo[i] < cur and hi[i] <= cur:
+            i += 1
+        if i < n and lo[i] < cur:
+            reach = hi[i]
+            while i < n and lo[i] < reach:
+                reach = max(reach, hi[i])
+                i += 1
+            cur = reach
+            continue
+        nxt = lo[i] if i < n else math.inf
+        end = min(nxt, k_hi)
+        if end >= cur:
+            out.append((cur, end))
+        if i >= n or nxt > k_hi:
+            break
+        reach = hi[i]
+        while i < n and lo[i] < reach:
+            reach = max(reach, hi[i])
+            i += 1
+        cur = reach
+    return [(x, y) for x, y in out if y >= x]
+
+
+def test_the_allowed_gain_pieces_equal_the_reference_sweep():
+    from qft.certify.structure import _complement
+
+    rng = np.random.default_rng(5)
+    for trial in range(3000):
+        n = int(rng.integers(0, 12))
+        grid = trial % 2 == 0                      # integer ends: touching and equal ends, ties in lo
+        lo = rng.integers(-10, 10, n).astype(float) if grid else rng.uniform(-10, 10, n)
+        hi = lo + (rng.integers(1, 6, n) if grid else rng.exponential(2.0, n))
+        if n and rng.random() < 0.2:
+            lo[0], hi[int(rng.integers(n))] = -np.inf, np.inf
+        order = np.argsort(lo, kind="stable")
+        lo, hi = lo[order], hi[order]
+        k_lo, k_hi = sorted(rng.integers(-12, 12, 2).astype(float) if grid else rng.uniform(-12, 12, 2))
+        want = [(float(a), float(b)) for a, b in _complement_loop(lo, hi, k_lo, k_hi)]
+        assert _complement(lo, hi, k_lo, k_hi) == want

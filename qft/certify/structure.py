@@ -516,38 +516,28 @@ class _Constraints:
         hi = np.concatenate(hi_l)
         keep = hi > lo
         lo, hi = lo[keep], hi[keep]
-        order = np.argsort(lo)
-        lo, hi = lo[order], hi[order]
-        out = []
-        cur = k_lo
-        run_hi = np.maximum.accumulate(hi) if hi.size else hi
-        # sweep: the complement of the union of open intervals (lo, hi) within [k_lo, k_hi]
-        i = 0
-        n = lo.size
-        while cur <= k_hi:
-            # skip intervals ending before cur
-            while i < n and lo[i] < cur and hi[i] <= cur:
-                i += 1
-            if i < n and lo[i] < cur:           # cur is covered: jump past the covering chain
-                reach = hi[i]
-                while i < n and lo[i] < reach:
-                    reach = max(reach, hi[i])
-                    i += 1
-                cur = reach
-                continue
-            nxt = lo[i] if i < n else math.inf
-            end = min(nxt, k_hi)
-            if end >= cur:
-                out.append((cur, end))
-            if i >= n or nxt > k_hi:
-                break
-            reach = hi[i]
-            while i < n and lo[i] < reach:
-                reach = max(reach, hi[i])
-                i += 1
-            cur = reach
-        _ = run_hi
-        return [(x, y) for x, y in out if y >= x]
+        order = np.argsort(lo, kind="stable")
+        return _complement(lo[order], hi[order], k_lo, k_hi)
+
+
+def _complement(lo, hi, k_lo, k_hi) -> list[tuple[float, float]]:
+    """``[k_lo, k_hi]`` minus the union of the open intervals ``(lo_i, hi_i)`` (sorted by ``lo``, ``hi > lo``).
+
+    Closed pieces, ascending; two open intervals that only touch leave their common end (a one-point
+    piece).  An interval starts a new connected group when it begins at or after every earlier
+    interval's end (``lo_i >= max_{j<i} hi_j``): within a group the open intervals overlap, so their
+    union is the open interval from the group's first start to its largest end.
+    """
+    if lo.size == 0:
+        return [(k_lo, k_hi)] if k_hi >= k_lo else []
+    reach = np.r_[-np.inf, np.maximum.accumulate(hi)[:-1]]
+    start = lo >= reach
+    first = np.flatnonzero(start)
+    g_lo, g_hi = lo[first], np.maximum.reduceat(hi, first)
+    a = np.maximum(np.r_[k_lo, g_hi], k_lo)
+    b = np.minimum(np.r_[g_lo, k_hi], k_hi)
+    ok = b >= a
+    return [(float(x), float(y)) for x, y in zip(a[ok], b[ok])]
 
 
 # ----------------------------------------------------------------- stability (interval Routh)
@@ -1091,7 +1081,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                       stability_plants: int = 4, local_searches: tuple = (0.5, 0.7),
                       local_s: float = 0.08, relative_gain: bool = False,
                       cut_times: tuple = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8), pair=None,
-                      whole_axis_decades: float = 0.0) -> StructureCertificate:
+                      whole_axis_decades: float = 0.0,
+                      max_parameters: int = MAX_CERTIFIED_PARAMETERS) -> StructureCertificate:
     """Interval branch and bound over the structure's box: the best design and a certified lower bound.
 
     Parameters
@@ -1148,6 +1139,12 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         to the grid).  ``optimal`` then also needs the design's weight specs
         decided and passed on the whole axis by the checker.
 
+    max_parameters : int
+        Free parameters (with the gain) accepted; default
+        :data:`MAX_CERTIFIED_PARAMETERS`.  More is allowed (the proof is the
+        same) but the boxes needed grow exponentially with the dimension: an
+        experiment, not a supported mode.
+
     Returns
     -------
     StructureCertificate
@@ -1188,8 +1185,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
         raise QFTError("controller: the certified search needs elements with 'gain: auto'")
     free = structure.free
     n_par = len(free) + 1
-    if n_par > MAX_CERTIFIED_PARAMETERS:
-        raise QFTError(f"controller: the certified search takes at most {MAX_CERTIFIED_PARAMETERS} parameters "
+    if n_par > max_parameters:
+        raise QFTError(f"controller: the certified search takes at most {max_parameters} parameters "
                        f"with the gain; this structure has {n_par}")
     posing_name, dense, dense_tracking, dense_types = _posing_of(posing, True, True)
     if tracking_share is None:
@@ -1261,8 +1258,8 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                 variants.append(snap)
             for v in variants:
                 c = lower(v, v)
-                if math.isfinite(c):
-                    found.append((c, tuple(v)))
+                if math.isfinite(c) and c < best_cost - math.log10(1 + tolerance):
+                    found.append((c, tuple(v)))     # allowed, and able to beat the incumbent
         for _, v in sorted(found)[:keep]:
             try_point(point_x(np.array(v)))
 
