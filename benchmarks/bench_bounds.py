@@ -4,8 +4,12 @@ Run from the repository root:  python benchmarks/bench_bounds.py
 
 Prints, in one run:
 - the time of ``compute_bounds`` on the pitch spec (all specs, 1 deg phase
-  step: 10 frequencies x 361 phases x 3 specs), median of repeats, and of
-  the unpruned engine (``prune=False``) on the same work;
+  step: 10 frequencies x 361 phases x 3 specs, 37 plants), median of 41
+  repeats interleaved with the unpruned reference engine (``prune=False``:
+  every row at every phase, one global sort per spec) on the same work, both
+  as wall time and as process CPU time (``time.process_time``, less sensitive
+  to other processes on the machine), with the ratio and the check that both
+  give the same bounds bit for bit;
 - the time of the brute-force oracle (dense magnitude scan + bisection,
   tests/oracle.py) on the same work, measured on a sample of phases and
   scaled to all 361 (the full oracle run takes minutes), and the ratio;
@@ -42,6 +46,23 @@ def median_time(fn, repeats):
     return statistics.median(times)
 
 
+def interleaved(fns, repeats):
+    """Median wall and CPU seconds of each function, the functions alternated call by call."""
+    wall, cpu = [[] for _ in fns], [[] for _ in fns]
+    for _ in range(repeats):
+        for j, fn in enumerate(fns):
+            t, c = time.perf_counter(), time.process_time()
+            fn()
+            wall[j].append(time.perf_counter() - t)
+            cpu[j].append(time.process_time() - c)
+    return [(statistics.median(w), statistics.median(c)) for w, c in zip(wall, cpu)]
+
+
+def same_bounds(b0, b1) -> bool:
+    return all(np.array_equal(getattr(b0, k), getattr(b1, k))
+               for k in ("label_index", "omega_index", "phase_index", "lo_db", "hi_db"))
+
+
 def load() -> str:
     return subprocess.run(["uptime"], capture_output=True, text=True, check=False).stdout.strip()
 
@@ -51,9 +72,13 @@ def main():
     problem = qft.load_spec(os.path.join(ROOT, "specs", "pitch.yaml"))
     tpl = qft.compute_templates(problem)
     qft.compute_bounds(problem, 1.0, templates=tpl)  # warm-up
-    t_bounds = median_time(lambda: qft.compute_bounds(problem, 1.0, templates=tpl), 21)
+    qft.compute_bounds(problem, 1.0, templates=tpl, prune=False)
+    (t_bounds, c_bounds), (t_unpruned, c_unpruned) = interleaved(
+        [lambda: qft.compute_bounds(problem, 1.0, templates=tpl),
+         lambda: qft.compute_bounds(problem, 1.0, templates=tpl, prune=False)], 41)
+    identical = same_bounds(qft.compute_bounds(problem, 1.0, templates=tpl),
+                            qft.compute_bounds(problem, 1.0, templates=tpl, prune=False))
     t_with_templates = median_time(lambda: qft.compute_bounds(problem, 1.0), 11)
-    t_unpruned = median_time(lambda: qft.compute_bounds(problem, 1.0, templates=tpl, prune=False), 11)
 
     phases = np.linspace(-360, 0, 361)
     sample = phases[::36]          # 11 of 361 phases
@@ -71,18 +96,20 @@ def main():
     t_help = median_time(lambda: subprocess.run(cmd, capture_output=True, check=False), 7)
     t_python = median_time(lambda: subprocess.run([sys.executable, "-c", "pass"], check=True), 7)
 
-    n = 0
     b = qft.compute_bounds(problem, 1.0, templates=tpl)
     n = b.lo_db.size
     print("pitch spec: 37 plants x 10 frequencies x 361 phases x 3 specs (stability, tracking, input_disturbance)")
-    print(f"compute_bounds (templates given)     : {t_bounds * 1e3:8.2f} ms   ({n} forbidden intervals)")
+    print(f"compute_bounds (templates given)     : {t_bounds * 1e3:8.2f} ms   ({n} forbidden intervals); "
+          f"CPU {c_bounds * 1e3:.2f} ms")
+    print(f"compute_bounds(prune=False), same run: {t_unpruned * 1e3:8.2f} ms   (ratio default/unpruned "
+          f"{t_bounds / t_unpruned:.2f}); CPU {c_unpruned * 1e3:.2f} ms (ratio {c_bounds / c_unpruned:.2f}); "
+          f"bit-identical bounds: {identical}")
     print(f"compute_bounds (including templates) : {t_with_templates * 1e3:8.2f} ms")
-    print(f"compute_bounds(prune=False), same run: {t_unpruned * 1e3:8.2f} ms   (ratio pruned/unpruned "
-          f"{t_bounds / t_unpruned:.2f})")
     print(f"brute-force oracle, same work        : {t_oracle:8.2f} s    (measured on {sample.size} of 361 phases, scaled)")
     print(f"speed-up exact / oracle              : {t_oracle / t_bounds:8.0f} x")
     print(f"target <= {TARGET_BOUNDS_S * 1e3:.0f} ms                       : {'met' if t_bounds <= TARGET_BOUNDS_S else 'NOT met'}"
-          f" (ratio to target {t_bounds / TARGET_BOUNDS_S:.2f})")
+          f" (ratio to target {t_bounds / TARGET_BOUNDS_S:.2f}; by CPU time "
+          f"{'met' if c_bounds <= TARGET_BOUNDS_S else 'NOT met'}, ratio {c_bounds / TARGET_BOUNDS_S:.2f})")
     print(f"qft --help                           : {t_help * 1e3:8.1f} ms   (bare python start-up {t_python * 1e3:.1f} ms,"
           f" ratio {t_help / t_python:.2f}); target <= {TARGET_HELP_S * 1e3:.0f} ms: "
           f"{'met' if t_help <= TARGET_HELP_S else 'NOT met'}")

@@ -271,3 +271,24 @@ def test_rows_pieces_equals_sparse_pieces_on_every_row_class():
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
     assert_same(_assemble(*got), _assemble(*want), rtol=1e-12)
+
+
+@pytest.mark.parametrize("chunk", [1, 1000])
+def test_chunked_small_paths_equal_unchunked(monkeypatch, chunk):
+    # the chunks (frequencies of the plant-wise union, rows of tracking) combine by max, min and union
+    import qft._bounds_small as bs
+    import qft._bounds_track as bt
+
+    rng = np.random.default_rng(51)
+    psi = np.radians(phase_grid(4.0))
+    P = np.stack([cloud(rng, 20, c, s) for c, s in ((1.0, 0.3), (0.5 - 0.8j, 0.05), (-2.0 + 0.1j, 1.0))], axis=1)
+    W = np.array([1.2, 2.0, 1.05])
+    whole = [bs.plantwise_intervals("stability", P, P[0], W, psi),
+             _assemble(*bt.tracking_pieces_small(P, P[0], W, psi))]
+    monkeypatch.setattr(bs, "CHUNK_VALUES", chunk)
+    monkeypatch.setattr(bt, "CHUNK_ROWS", chunk)
+    parts = [bs.plantwise_intervals("stability", P, P[0], W, psi),
+             _assemble(*bt.tracking_pieces_small(P, P[0], W, psi))]
+    for a, b in zip(whole, parts):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
