@@ -83,7 +83,7 @@ class _Problem:
     """Everything precomputed for fast gain solving."""
 
     def __init__(self, problem, dense=True, dense_points=300, tracking_points=40, tracking_share=1.0,
-                 dense_tracking=True, spec_margin_db=0.0, realization=None, dense_types=None):
+                 dense_tracking=True, spec_margin_db=0.0, realization=None, dense_types=None, extra_omega=None):
         self.problem = problem
         self.realization = realization
         self.memo: dict = {}            # shape text -> [realized shape, its rational form]: each computed once
@@ -120,6 +120,13 @@ class _Problem:
                 elif omega.size > 1:
                     omega = np.union1d(omega, np.geomspace(omega.min(), omega.max(),
                                                            tracking_points if spec.type == "tracking" else 100))
+            if extra_omega and extra_omega.get(spec.label) is not None:
+                # frequencies where a candidate failed the checker (qft.shaping_cuts): enforced from now on
+                more = np.asarray(extra_omega[spec.label], dtype=float)
+                if spec.frequencies is not None:
+                    f = np.asarray(spec.frequencies, dtype=float)
+                    more = more[(more >= f.min()) & (more <= f.max())]
+                omega = np.union1d(omega, more)
             if self.measured:
                 omega = omega[(omega >= band_lo) & (omega <= band_hi)]
             if omega.size == 0:
@@ -359,7 +366,8 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
                      realization: Realization | None = None, _pre: _Problem | None = None,
                      coverage: list[float] | None = None,
                      gain_range: tuple[float, float] | None = None,
-                     depth: list[float] | None = None) -> list[tuple[float, float]]:
+                     depth: list[float] | None = None,
+                     forbidden: list | None = None) -> list[tuple[float, float]]:
     """Exact admissible gains ``k`` of ``k * shape`` (realized) as a list of intervals.
 
     Each spec's forbidden ``|L0|`` at the loop's own phase, at every
@@ -395,6 +403,10 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
         (widened by the margin, with the gain range's outside) is appended:
         0 when some gain is admissible, else how deep in dB (of the gain) the
         least-forbidden gain sits inside the interval that forbids it most.
+    forbidden : list, optional
+        When given, ``(lo, hi)`` arrays of every forbidden gain interval
+        (widened by the margin, the gain range's outside included) are
+        appended (for :func:`qft.shaping_grade.depth_over_db`).
 
     Returns
     -------
@@ -443,14 +455,14 @@ def admissible_gains(problem: Problem, shape_expr: Expression, margin_db: float 
     if gain_range is not None:
         starts, ends = np.maximum(starts, gain_range[0]), np.minimum(ends, gain_range[1])
     keep = (ends > starts) & (ends > 0)
+    if forbidden is not None or (depth is not None and not keep.any()):
+        flo, fhi = np.concatenate(los) / f, np.concatenate(his) * f
+        if gain_range is not None:
+            flo, fhi = np.r_[flo, 0.0, gain_range[1]], np.r_[fhi, gain_range[0], np.inf]
+        if forbidden is not None:
+            forbidden.append((flo, fhi))
     if depth is not None:
-        if keep.any():
-            depth.append(0.0)
-        else:
-            flo, fhi = np.concatenate(los) / f, np.concatenate(his) * f
-            if gain_range is not None:
-                flo, fhi = np.r_[flo, 0.0, gain_range[1]], np.r_[fhi, gain_range[0], np.inf]
-            depth.append(_forbidden_depth_db(flo, fhi))
+        depth.append(0.0 if keep.any() else _forbidden_depth_db(flo, fhi))
     return [(float(a), float(b)) for a, b in zip(starts[keep], ends[keep])]
 
 
@@ -630,8 +642,9 @@ def _realized_rational(pre, shape_expr):
     return hit[1]
 
 
-def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None, pieces_out=None, depth=None):
-    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage, depth=depth)
+def _solve_gain(pre, problem, shape_expr, margin_db, coverage=None, pieces_out=None, depth=None, forbidden=None):
+    pieces = admissible_gains(problem, shape_expr, margin_db, _pre=pre, coverage=coverage, depth=depth,
+                              forbidden=forbidden)
     if pieces_out is not None:
         pieces_out.extend(pieces)
     real = _realized_rational(pre, shape_expr)
@@ -656,6 +669,18 @@ POSINGS = ("design-frequencies", "stability-dense", "dense")
 
 class _BudgetSpentError(Exception):
     """Raised inside an objective when the search's share of the time budget is spent."""
+
+
+def default_tracking_share(design, posing_name):
+    """The share (in dB) of the tracking corridor the loop's spread may use when none is asked.
+
+    0.8 when a prefilter will be designed (room for a low-order prefilter), else 0.97 in the dense posing
+    (the loop's spread is judged on the checker's dense grid: 3 % of the corridor is kept as a margin, as
+    the weight margin does for the other specs) and 1 in the others.
+    """
+    designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
+                                                            and not design.prefilter_structure.is_fixed))
+    return 0.8 if designs_prefilter else (0.97 if posing_name == "dense" else 1.0)
 
 
 def _posing_of(posing, dense, dense_tracking):
@@ -802,6 +827,86 @@ def _stabilizing_pieces(pre, real, pieces, margin_db):
             if tests >= 8:
                 return None
     return None
+
+
+#: Grades of shapes without an admissible stabilizing gain (all above 1e3, below :data:`OVER_BUDGET`): a shape
+#: some gain of which stabilizes the search's plants is graded ``1e3 +`` its depth over those gains (dB);
+#: a shape no gain of which stabilizes them ``1e3 + UNSTABILIZABLE +`` its depth over every gain ``+`` a graded
+#: instability in [0, 1].
+UNSTABILIZABLE = 1.0
+
+
+def _grade_unsolved(p, shape, pieces, forbidden, m, hf_of):
+    """The objective of a shape whose quick gain solve found no admissible stabilizing gain.
+
+    The exact stabilizing gains of the search's plants (:func:`qft.shaping_grade.stabilizing_set`,
+    the nominal and 15 spread ones) first: an admissible piece meeting them gives candidate gains tested on every
+    plant (the least that stabilizes them all is the shape's gain: ``log10`` of its high-frequency
+    gain is returned).  Otherwise the shape is graded ``1e3 +`` the least depth (dB) of a stabilizing
+    gain inside the forbidden intervals (:func:`qft.shaping_grade.depth_over_db`): continuous,
+    never flat, and it does not reward shapes whose near-admissible gains destabilize the loop (when
+    some (spec, frequency) forbids every gain, :func:`infeasibility_db` over the stabilizing gains'
+    span instead).  With no stabilizing gain at all: ``1e3 +`` :data:`UNSTABILIZABLE` ``+`` the depth
+    over every gain (:func:`_forbidden_depth_db`) ``+`` the least instability
+    (:meth:`_Problem.instability`, in [0, 1]) over a few gains.
+    """
+    from .shaping_grade import depth_over_db, least_stabilizing, stabilizing_set
+
+    real = _realized_rational(p, shape)
+    allowed = stabilizing_set(p.Np, p.Dp, real.num, real.den, n_rows=16) if p.Np.shape[0] else [(0.0, math.inf)]
+    if allowed and pieces:
+        for n, k in enumerate(least_stabilizing(pieces, allowed, m)):
+            if n >= 8:
+                break
+            if p.stable(k * real.num, real.den):
+                return math.log10(hf_of(shape, k))
+    if allowed:
+        d_s, k_s = depth_over_db(forbidden[0], forbidden[1], allowed)
+        if math.isfinite(d_s):
+            # 0 here: an admissible gain stabilizes the sampled plants but not every plant
+            return 1e3 + max(d_s, 0.01)
+        # some (spec, frequency) forbids every gain: the sampled closed-loop measure, over the
+        # stabilizing gains' span
+        rng = _shape_gain_range(p, shape) or (0.0, math.inf)
+        rng = (max(rng[0], allowed[0][0]), min(rng[1], allowed[-1][1]))
+        if rng[1] > rng[0]:
+            v, _, _ = infeasibility_db(p, shape, rng)
+            return 1e3 + (v if v > 0 else 0.5)
+    # no gain stabilizes the plants (or one (spec, frequency) forbids every stabilizing gain): graded by the
+    # bounds over every gain, behind every shape some gain of which stabilizes, plus how unstable it is
+    d_all = _forbidden_depth_db(forbidden[0], forbidden[1])
+    if not math.isfinite(d_all):
+        v, _, _ = infeasibility_db(p, shape)
+        d_all = v if v > 0 else 0.5
+    gains = [10.0 ** e for e in range(-4, 7, 2)]
+    worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
+    return 1e3 + UNSTABILIZABLE + d_all + worst
+
+
+def _grade_unsolved_any_gain(p, shape, pieces, forbidden, m, hf_of):
+    """The objective of a shape without a quick admissible stabilizing gain, graded over every gain.
+
+    The least stabilizing gain of the admissible pieces from the exact crossing gains
+    (:func:`_stabilizing_pieces`) first; else ``1e3 +`` the forbidden depth over every gain
+    (:func:`_forbidden_depth_db`) when no gain is admissible, ``1e3 + 0.5 + 0.5 x`` the least instability
+    of the admissible gains when some are but none stabilizes, and :func:`infeasibility_db` when one
+    (spec, frequency) forbids every gain.
+    """
+    real = _realized_rational(p, shape)
+    if pieces:
+        k = _stabilizing_pieces(p, real, pieces, m)
+        if k is not None:
+            return math.log10(hf_of(shape, k))
+        gains = [a * 10 ** (m / 20) for a, _ in pieces[:3] if a > 0] + \
+            [math.sqrt(a * b) for a, b in pieces[:3] if a > 0 and math.isfinite(b)] + \
+            [2 * a for a, b in pieces[:1] if a > 0 and not math.isfinite(b)]
+        worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
+        return 1e3 + 0.5 + 0.5 * worst
+    d = _forbidden_depth_db(forbidden[0], forbidden[1])
+    if 0 < d < math.inf:
+        return 1e3 + d
+    v, _, _ = infeasibility_db(p, shape)
+    return 1e3 + (v if v > 0 else 0.5)
 
 
 def _corner_kind(kind, field):
@@ -962,7 +1067,9 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                       dense_tracking: bool = True, spec_margin_db: float = 0.2,
                       maxiter: int = 60, popsize: int = 12, progress: Callable[[float], Any] | None = None,
                       points: int = 1000, tracking_share: float | None = None,
-                      posing: str | None = None) -> ControllerDesign:
+                      posing: str | None = None, starts: list | None = None, extra_omega: dict | None = None,
+                      failures: list | None = None, coarse: bool | None = None,
+                      best_shapes: list | None = None, dense_points: int = 300) -> ControllerDesign:
     """Search the structure's free parameters for the least high-frequency gain.
 
     ``margin_db`` keeps the gain that far (dB of |L0|) inside its admissible
@@ -1067,16 +1174,22 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
     posing_name, dense, dense_tracking, dense_types = _posing_of(posing, dense, dense_tracking)
     free = structure.free
+    from .shaping_cuts import COARSE_MIN_PLANTS, design_coarse_to_fine
+
+    if coarse is None:
+        coarse = problem.plant.n_plants > COARSE_MIN_PLANTS and not problem.plant.has_measured
+    if coarse and free and posing_name in POSINGS:
+        return design_coarse_to_fine(problem, design, structure, time_budget_s=time_budget_s, seed=seed,
+                                     margin_db=margin_db, spec_margin_db=spec_margin_db, progress=progress,
+                                     points=points, tracking_share=tracking_share, posing=posing_name, t0=t0,
+                                     maxiter=maxiter, popsize=popsize)
     if tracking_share is None:
-        designs_prefilter = bool(design.prefilter_synthesis or (design.prefilter_structure is not None
-                                                                and not design.prefilter_structure.is_fixed))
-        # without a prefilter the loop's spread is judged on the checker's dense grid: in the dense
-        # posing keep 3 % of the corridor (in dB) as a margin, as the weight margin does for the others
-        tracking_share = 0.8 if designs_prefilter else (0.97 if posing_name == "dense" else 1.0)
+        tracking_share = default_tracking_share(design, posing_name)
 
     def make_pre(m_spec, dense=dense, dense_tracking=dense_tracking, dense_types=dense_types):
-        pre = _Problem(problem, dense, tracking_share=tracking_share, dense_tracking=dense_tracking,
-                       spec_margin_db=m_spec, realization=design.realization, dense_types=dense_types)
+        pre = _Problem(problem, dense, dense_points=dense_points, tracking_share=tracking_share,
+                       dense_tracking=dense_tracking, spec_margin_db=m_spec, realization=design.realization,
+                       dense_types=dense_types, extra_omega=extra_omega)
         if structure.gain_range != (0.0, math.inf):
             pre.gain_range = structure.gain_range
         if structure.hf_gain_range != (0.0, math.inf):
@@ -1106,6 +1219,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     for st_pre in stages:
         caches[id(st_pre)] = {}
     best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
+    feasible_seen: dict = {}                         # id(stage) -> a shape with an admissible stabilizing gain seen
 
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
     # the explanation's check when nothing passes); later candidates are verified only while a check
@@ -1142,31 +1256,20 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         shape = shape_of(x)
         m = margin_db if p is pre else 0.0
         pieces: list = []
-        depth: list = []
-        k = _solve_gain(p, problem, shape, m, pieces_out=pieces, depth=depth)
-        if k is None:
-            if pieces:
-                k = _stabilizing_pieces(p, _realized_rational(p, shape), pieces, m)
+        forb: list = []
+        k = _solve_gain(p, problem, shape, m, pieces_out=pieces, forbidden=forb)
         if k is not None:
             val = math.log10(hf_of(shape, k))
-        elif depth and 0 < depth[0] < math.inf:
-            # no admissible gain: how deep the least-forbidden gain is in its worst forbidden interval (dB,
-            # every plant and frequency of the posing)
-            val = 1e3 + depth[0]
-        elif pieces:
-            # bounds met at some gain but no stabilizing one: ranked behind shapes within half a dB of
-            # meeting the bounds, graded by how unstable the least unstable admissible gain leaves a sample of
-            # the plants (so that the search can move towards the stabilizing shapes)
-            real = _realized_rational(p, shape)
-            gains = [a * 10 ** (m / 20) for a, _ in pieces[:3] if a > 0] + \
-                [math.sqrt(a * b) for a, b in pieces[:3] if a > 0 and math.isfinite(b)] + \
-                [2 * a for a, b in pieces[:1] if a > 0 and not math.isfinite(b)]
-            worst = min((p.instability(g * real.num, real.den) for g in gains), default=1.0)
-            val = 1e3 + 0.5 + 0.5 * worst
+        elif feasible_seen.get(id(p)):
+            # a feasible shape is known: the cheaper grade over every gain (it ranks infeasible shapes behind
+            # it, and it is what the search was tuned with on problems with feasible starts)
+            val = _grade_unsolved_any_gain(p, shape, pieces, forb[0], m, hf_of)
         else:
-            # some (spec, frequency) forbids every gain: the sampled closed-loop measure grades it
-            v, _, _ = infeasibility_db(p, shape)
-            val = 1e3 + (v if v > 0 else 0.5)
+            # no feasible shape yet: the grade over the stabilizing gains (it does not reward shapes whose
+            # near-admissible gains destabilize the loop)
+            val = _grade_unsolved(p, shape, pieces, forb[0], m, hf_of)
+        if val < 1e3:
+            feasible_seen[id(p)] = True
         if val >= 1e3 and p is pre and val < best_infeasible[0]:
             best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
@@ -1191,7 +1294,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     n_starts = 0
     if free:
         d = len(free)
-        starts = classical_starts(structure, problem.frequencies)
+        warm = [clip(x) for x in (starts or [])]
+        starts = warm + classical_starts(structure, problem.frequencies)
         n_sobol = max(16, 8 * d)
         sob = _low_discrepancy(d, 1 << max(4, math.ceil(math.log2(n_sobol))), seed)
         starts += [lo_b + u * (hi_b - lo_b) for u in sob]
@@ -1301,6 +1405,14 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         # the best shape first, then the next best distinct ones (near the optimum the
         # admissible gain piece can be too narrow to survive a larger margin)
         candidates = [np.array(res_x)] + [np.array(k) for v, k in ranked[:60:3] if v < 1e3]
+        if best_shapes is not None:
+            kept: list = []
+            for _, k in ranked:
+                if all(np.max(np.abs(np.array(k) - q)) > 0.05 for q in kept):
+                    kept.append(np.array(k))
+                if len(kept) >= 8:
+                    break
+            best_shapes.extend(kept)
     else:
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
@@ -1309,12 +1421,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         best_val += math.log10(2.0)      # the search's copy holds fewer plants: its gains can be lower
     found = verify_candidates(problem, design, structure, pre_full, [clip(x) if free else x for x in candidates],
                               margin_db, posing_name, points, t0 + time_budget_s, check_s, best_val,
-                              hard_deadline=hard_deadline)
+                              hard_deadline=hard_deadline, failures=failures)
     if found.result is None and not found.cut and best_val is not None and best_val < 1e3:
         # every candidate's exact gain was far above the search's: verify the best few at any cost
         again = verify_candidates(problem, design, structure, pre_full,
                                   [clip(x) if free else x for x in candidates[:5]], margin_db, posing_name, points,
-                                  t0 + time_budget_s, check_s, None, hard_deadline=hard_deadline)
+                                  t0 + time_budget_s, check_s, None, hard_deadline=hard_deadline,
+                                  failures=failures)
         found = _Verified(again.result, again.cut, again.failed or found.failed)
     if found.cut:
         cut[0] = True
@@ -1462,7 +1575,7 @@ class _Verified:
 
 
 def verify_candidates(problem, design, structure, pre, candidates, margin_db, posing_name, points, deadline,
-                      check_s=0.0, best_val=None, hard_deadline=None) -> _Verified:
+                      check_s=0.0, best_val=None, hard_deadline=None, failures=None) -> _Verified:
     """The first candidate shape (log10 free values) whose least admissible gain passes the checker.
 
     Each candidate gets its exact least admissible stabilizing gain at the
@@ -1474,7 +1587,8 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
     seen); with ``hard_deadline`` every check is abandoned when it passes
     (:func:`_check_before`) and the result says the budget cut it.  The first
     check in a dense posing is the full one (no screen first: it is the one
-    the reserve was sized for).
+    the reserve was sized for).  ``failures``, when given, receives
+    ``(x, gain, report)`` of every refused candidate.
     """
     dense = posing_name != "design-frequencies"
     free = structure.free
@@ -1517,6 +1631,8 @@ def verify_candidates(problem, design, structure, pre, candidates, margin_db, po
                 return _Verified((x, k, m, expr, realized, report), False)
             check_s = max(check_s, time.perf_counter() - t_check)     # what the next one is expected to take
             failed = failed or (k, report)
+            if failures is not None:
+                failures.append((np.asarray(x, dtype=float), k, report))
     return _Verified(None, False, failed)
 
 
