@@ -31,6 +31,10 @@ DENSE_FILL_FACTOR = 4
 #: page fault per 4 kB each time the allocator hands them back to the system).
 CHUNK_VALUES = 32768
 
+#: Disc rows are evaluated only on the rays meeting their disc when those cover less than this fraction of
+#: the dense rows x phases (:func:`_sparse_candidates`).
+SPARSE_FRACTION = 0.25
+
 
 def plantwise_intervals(spec_type, P, P0, W, psi):
     """Exact forbidden intervals ``(segment, lo, hi)`` of a plant-wise spec on a phase grid.
@@ -90,24 +94,76 @@ def plantwise_intervals(spec_type, P, P0, W, psi):
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         thr = np.where(disc_rows, -2.0 * np.sqrt(a * c), -np.inf)                    # (G, n)
     step = max(1, CHUNK_VALUES // (m * (n + 2)))
-    out = [_disc_chunk(K[g0:g0 + step], a[g0:g0 + step], c[g0:g0 + step], thr[g0:g0 + step], cos, sin,
+    out = [_disc_chunk(K[g0:g0 + step], a[g0:g0 + step], c[g0:g0 + step], thr[g0:g0 + step], psi, cos, sin,
                        low[g0 * m:(g0 + step) * m], high[g0 * m:(g0 + step) * m], g0 * m)
            for g0 in range(0, G, step)]
     return tuple(np.concatenate(x) for x in zip(*out))
 
 
-def _disc_chunk(K, a, c, thr, cos, sin, low, high, seg0):
+def _sparse_candidates(K, a, c, thr, psi):
+    """``(row, phase)`` pairs whose ray meets the row's disc, or None when the dense evaluation is cheaper.
+
+    A disc row (``a > 0``, ``c > 0``, centre ``z = -conj(K)/a``, squared radius
+    ``R^2 = (|K|^2 - a c)/a^2``) has a hole on the ray at ``psi`` only if the
+    ray meets the open disc, i.e. within ``arg z +- asin(R/|z|)``:
+    :func:`qft.raycells.disc_rays` (widened by its margin, so a superset; the
+    exact test ``b < -2 sqrt(a c)`` is then applied to these pairs only).  Used
+    when those arcs cover less than a quarter of the dense ``rows x phases``
+    (a cost rule: the pairs cost a few gathers each, the dense array one
+    product per entry).
+    """
+    from .raycells import disc_rays
+
+    disc = np.flatnonzero(np.isfinite(thr.ravel()))
+    m = psi.size
+    if disc.size == 0:
+        return None
+    aa, cc, KK = a.ravel()[disc], c.ravel()[disc], K.ravel()[disc]
+    R2 = (np.abs(KK) ** 2 - aa * cc) / aa ** 2
+    z = -np.conj(KK) / aa
+    ok = np.isfinite(R2) & np.isfinite(z)
+    if not ok.all():
+        return None
+    half = np.where(np.abs(z) ** 2 > R2, np.arcsin(np.minimum(np.sqrt(np.maximum(R2, 0.0)) / np.abs(z), 1.0)),
+                    np.pi)
+    if (np.minimum(half / np.pi, 1.0).sum() * m + 2.0 * disc.size) >= SPARSE_FRACTION * thr.size * m:
+        return None
+    site, ph = disc_rays(z, np.maximum(R2, 0.0), psi)
+    return disc[site], ph
+
+
+def _disc_chunk(K, a, c, thr, psi, cos, sin, low, high, seg0):
     """The union of one chunk of frequencies: :func:`plantwise_intervals` on ``K, a, c, thr`` ``(g, n)``."""
     from ._bounds_union import layout, union_rows
     from .bounds import _assemble
 
     G, n = K.shape
     m = cos.size
+    if not np.isfinite(thr).any():                     # no disc rows here: only the (0, x), (y, inf) pieces
+        from .bounds import _merge
+
+        seg = np.arange(G * m)
+        seg, lo, hi = _merge(np.r_[seg, seg], np.r_[np.zeros(G * m), high], np.r_[low, np.full(G * m, np.inf)])
+        return seg + seg0, lo, hi
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        b = 2.0 * (K.real[:, None, :] * cos[None, :, None] - K.imag[:, None, :] * sin[None, :, None])
-        idx = np.flatnonzero(b < thr[:, None, :])                                     # (g, phase, plant)
-        row = (idx // (m * n)) * n + idx % n
-        bb, aa, cc = b.ravel()[idx], a.ravel()[row], c.ravel()[row]
+        sparse = _sparse_candidates(K, a, c, thr, psi)
+        if sparse is not None:
+            # few (row, phase) pairs can hold a hole: b on those only (the same value as in the dense array)
+            row, ph = sparse
+            g = row // n
+            Kr = K.ravel()[row]
+            b = 2.0 * (Kr.real * cos[ph] - Kr.imag * sin[ph])
+            h = np.flatnonzero(b < thr.ravel()[row])
+            row, ph, bb = row[h], ph[h], b[h]
+            idx = (g[h] * m + ph) * n + row % n
+            order = np.argsort(idx)
+            idx, row, bb = idx[order], row[order], bb[order]
+        else:
+            b = 2.0 * (K.real[:, None, :] * cos[None, :, None] - K.imag[:, None, :] * sin[None, :, None])
+            idx = np.flatnonzero(b < thr[:, None, :])                                     # (g, phase, plant)
+            row = (idx // (m * n)) * n + idx % n
+            bb = b.ravel()[idx]
+        aa, cc = a.ravel()[row], c.ravel()[row]
         q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
         x1, x2 = q / aa, cc / q
         lo, hi = np.minimum(x1, x2), np.maximum(x1, x2)

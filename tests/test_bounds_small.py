@@ -233,10 +233,16 @@ def test_pitch_default_engine_is_bitwise_the_unpruned_one():
 PLANTWISE = tuple(t for t in SPEC_TYPES if t != "tracking")
 
 
+@pytest.mark.parametrize("route", ["default", "dense", "sparse"])
 @pytest.mark.parametrize("spec_type", PLANTWISE)
-def test_plantwise_intervals_bitwise_equal_to_the_reference_engine(spec_type):
-    # every row class: W < 1 and W = 1 give a <= 0 rows, small W rows with c <= 0, discs off the origin
+def test_plantwise_intervals_bitwise_equal_to_the_reference_engine(monkeypatch, spec_type, route):
+    # every row class: W < 1 and W = 1 give a <= 0 rows, small W rows with c <= 0, discs off the origin;
+    # the disc rows on every phase (dense) or on the rays meeting their disc only (sparse)
+    import qft._bounds_small as bs
     from qft._bounds_small import plantwise_intervals
+
+    if route != "default":
+        monkeypatch.setattr(bs, "SPARSE_FRACTION", 0.0 if route == "dense" else 1e9)
 
     rng = np.random.default_rng(sum(map(ord, spec_type)) + 7)
     psi = np.radians(phase_grid(2.0))
