@@ -11,7 +11,7 @@ from qft.flight import batch, load_flight_spec, mixer
 from qft.flight.model import G
 from qft.flight.run import _exported_filters, fly_many
 from qft.stack.filters import integrator, parallel, series
-from qft.stack.stepper import FirmwareStepper, windup_step
+from qft.stack.stepper import FirmwareStepper, sqrt_controller, windup_step
 from qft.vehicle import Vehicle
 
 FLIGHT = os.path.join(SPECS, "quadrotor.yaml")
@@ -149,35 +149,52 @@ def test_the_split_integrator_equals_the_linear_error_path_while_no_limit_acts()
     assert np.max(np.abs(a.integral)) < w.imax          # the clamp never acted
 
 
-@pytest.fixture(scope="module")
-def weak():
-    # a vehicle whose motors give 1.25x the hover thrust: 25-degree steps saturate the mixer
+def _weak(thrust_ratio, amplitudes_deg, attitude):
     fl = copy.deepcopy(load_flight_spec(FLIGHT))
     fl["family"] = {"inertia_points": 2, "km_points": 1, "spread": 0.25}
     v = fl["vehicle"]
     hover = np.sqrt(v.mass_kg * G / (4 * v.kT))
     fl["vehicle"] = Vehicle.for_flight(v.mass_kg, v.arm_length_m, v.kT, v.kQ, v.Ixx, v.Iyy, v.Izz, v.km,
-                                       float(hover * np.sqrt(1.25)), v.frame)
-    fl["scenarios"]["step"] = {"amplitudes_deg": [25, 40], "t_step_s": 0.05, "duration_s": 0.5}
+                                       float(hover * np.sqrt(thrust_ratio)), v.frame)
+    fl["scenarios"]["step"] = {"amplitudes_deg": list(amplitudes_deg), "t_step_s": 0.05, "duration_s": 0.6}
+    fl["baseline"]["attitude"] = dict(fl["baseline"]["attitude"], **attitude)
     _, export = _exported_filters(fl["_design_path"], 400.0, "tustin")
     return fl, export
 
 
-def test_a_saturating_flight_is_the_same_in_the_reference_loop_and_both_kernels(weak, monkeypatch):
-    fl, export = weak
+@pytest.mark.parametrize("case", ["saturating", "shaped"])
+def test_large_steps_are_the_same_in_the_reference_loop_and_both_kernels(case, monkeypatch):
+    # saturating: motors with 1.25x the hover thrust and no acceleration limit (ATC_ACCEL_P_MAX 0), so
+    # the mixer limits and the integrators freeze; shaped: the default limit on 40 and 60 degree steps,
+    # the shaping and the angle P beyond their linear regions (the square-root branches)
+    if case == "saturating":
+        fl, export = _weak(1.25, (25, 40), {"ATC_ACCEL_P_MAX": 0.0})
+    else:
+        fl, export = _weak(1.1, (40, 60), {})
     runs = [("ardupilot", "fuzzy"), ("qft", "fuzzy")]
-    hits = []
-    real = mixer.ardupilot_mix_rows
+    hits, errors = [], []
+    real_mix = mixer.ardupilot_mix_rows
 
     def counting(*args):
-        out = real(*args)
+        out = real_mix(*args)
         hits.append(int(out[1].sum()))
         return out
-    import qft.flight.mixer as mod
-    monkeypatch.setattr(mod, "ardupilot_mix_rows", counting)
+    from qft.stack import stepper
+    real_sqrt = stepper.sqrt_controller
+
+    def spying(error, p, limit, dt):
+        if limit > 0:
+            errors.append(float(np.max(np.abs(error)) - limit / (p * p)))
+        return real_sqrt(error, p, limit, dt)
+    monkeypatch.setattr(mixer, "ardupilot_mix_rows", counting)
+    monkeypatch.setattr(stepper, "sqrt_controller", spying)
     ref = fly_many(fl, "step", export, runs, batched=False, state_every=1)
-    monkeypatch.setattr(mod, "ardupilot_mix_rows", real)
-    assert sum(hits) > 5                       # the limit acted on several ticks
+    monkeypatch.setattr(mixer, "ardupilot_mix_rows", real_mix)
+    monkeypatch.setattr(stepper, "sqrt_controller", real_sqrt)
+    if case == "saturating":
+        assert sum(hits) > 5                       # the limit acted on several ticks
+    else:
+        assert max(errors) > 0.1                   # the square-root branch ran
     kernels = [True] if batch.HAVE_NUMBA else []
     kernels.append(False)
     for use in kernels:
@@ -186,3 +203,48 @@ def test_a_saturating_flight_is_the_same_in_the_reference_loop_and_both_kernels(
         for run in runs:
             d = np.max(np.abs(ref[run][0]["state"] - new[run][0]["state"]))
             assert d <= 1e-9, (use, run, d)
+
+
+def test_sqrt_controller_hand_values_and_linear_region():
+    # p e inside limit/p^2; beyond it the rate that decelerates at `limit` to the linear region's edge
+    p, lim = 4.5, 9.6
+    ld = lim / p ** 2
+    e = np.array([0.0, 0.5 * ld, ld, 2 * ld, -3 * ld])
+    out = sqrt_controller(e, p, lim, 0.0)
+    np.testing.assert_allclose(out[:3], p * e[:3], rtol=1e-15)
+    # continuous at the edge, and v^2 = 2 lim (e - ld/2): the braking distance from v at `lim` plus ld/2
+    np.testing.assert_allclose(out[3] ** 2, 2 * lim * (2 * ld - ld / 2), rtol=1e-14)
+    np.testing.assert_allclose(out[4], -np.sqrt(2 * lim * (3 * ld - ld / 2)), rtol=1e-14)
+    # clamped to |e|/dt
+    assert sqrt_controller(np.array([1e-3]), 4.5, 9.6, 1.0)[0] == pytest.approx(1e-3, rel=1e-15)
+
+
+def test_the_shaping_equals_the_linear_shaper_in_its_linear_region():
+    from dataclasses import replace
+
+    from qft.stack.ardupilot import PARAMS, build_loop
+    from qft.stack.params import validate
+
+    loop = build_loop(validate(PARAMS, "pitch", {}, "t"), "pitch", "plus", 6.2, 0.26)
+    assert loop.controller.shaping is not None
+    lin = replace(loop, controller=replace(loop.controller, shaping=None, windup=None))
+    a, b = FirmwareStepper(loop, 2), FirmwareStepper(lin, 2)
+    rng = np.random.default_rng(1)
+    for k in range(600):
+        q = rng.normal(0, 0.02, 2)
+        for s in (a, b):
+            s.sample_gyro(q)
+            s.sample_gyro(q)
+        # a set point whose rate target changes by less than ATC_ACCEL_P_MAX dt (0.048 rad/s) a tick:
+        # a step of more than 0.0072 rad (0.41 deg) is already slew-limited by the firmware
+        ref = np.array([0.05, -0.03]) * np.sin(2 * np.pi * 0.5 * k * loop.dt)
+        th = rng.normal(0, 0.01, 2)
+        np.testing.assert_allclose(a.tick(ref, th), b.tick(ref, th), rtol=0, atol=1e-12)
+    # a step of 0.05 rad: the firmware ramps the rate target, the linear shaper jumps
+    a2, b2 = FirmwareStepper(loop, 1), FirmwareStepper(lin, 1)
+    for s in (a2, b2):
+        s.sample_gyro(np.zeros(1))
+    step = np.array([0.05])
+    ua, ub = [a2.tick(step, np.zeros(1))[0] for _ in range(2)], [b2.tick(step, np.zeros(1))[0] for _ in range(2)]
+    assert ua[0] == ub[0] == 0.0                    # the rate command reaches the PID one loop late
+    assert 0 < ua[1] < 0.5 * ub[1]

@@ -99,6 +99,10 @@ class AttitudeArrays:
         Attitude tick and raw gyro sample periods in RK4 steps (``gyro_every`` 0: no gyro filters).
     integ : ndarray, shape (n, 2, 2)
         The integrator's ``ki dt`` and IMAX per axis (0, 0: none).
+    shaping : ndarray, shape (n, 2, 6)
+        Per axis ``[on, tc, accel_max, angle_p, angle_accel, dt]`` of a
+        :class:`~qft.stack.firmware.Shaping` (``on`` 0: the SHAPER slot and ``ka``, linear); with one the
+        rate command is its square-root laws and SHAPER is not run.
     mixer : ndarray of int, shape (n,)
         1: ArduCopter's mixer (:mod:`qft.flight.mixer`, its limit flag read by the integrator);
         0: the vehicle's matrix, each motor clamped.
@@ -112,6 +116,7 @@ class AttitudeArrays:
     gyro_every: np.ndarray
     integ: np.ndarray
     mixer: np.ndarray
+    shaping: np.ndarray
 
     @property
     def n(self) -> int:
@@ -134,7 +139,8 @@ class AttitudeArrays:
                               np.concatenate([p.gains for p in parts]), np.concatenate([p.delay for p in parts]),
                               np.concatenate([p.att_every for p in parts]),
                               np.concatenate([p.gyro_every for p in parts]),
-                              np.concatenate([p.integ for p in parts]), np.concatenate([p.mixer for p in parts]))
+                              np.concatenate([p.integ for p in parts]), np.concatenate([p.mixer for p in parts]),
+                              np.concatenate([p.shaping for p in parts]))
 
 
 def _sections(sections: Sequence[tuple[np.ndarray, np.ndarray]]):
@@ -175,6 +181,7 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
 
     axes = []
     integ = np.zeros((2, 2))
+    shaping = np.zeros((2, 6))
     mixer = 0
     identity = (np.array([1.0]), np.array([1.0]))
     zero = (np.array([0.0]), np.array([1.0]))
@@ -190,6 +197,9 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
                      [identity if s.rest is None else (s.rest.b, s.rest.a)]]
             if c.windup is not None:
                 integ[i_ax] = c.windup.ki * s.loop.dt, c.windup.imax
+            sh = c.shaping
+            if sh is not None:
+                shaping[i_ax] = 1.0, sh.tc, sh.accel_max, sh.angle_p, sh.angle_accel, s.loop.dt
             axes.append((slots, (float(c.ka), float(c.ff), float(c.accel), float(s.loop.torque_per_unit_nm))))
         delay = int(att.axes["pitch"].loop.delay_samples)
         if int(att.axes["roll"].loop.delay_samples) != delay:
@@ -225,7 +235,8 @@ def attitude_arrays(att, n: int, dt: float) -> AttitudeArrays:
     return AttitudeArrays(np.broadcast_to(B, (n,) + B.shape).copy(), np.broadcast_to(A, (n,) + A.shape).copy(),
                           np.broadcast_to(gains, (n, 2, 4)).copy(), np.full(n, delay, dtype=np.int64),
                           np.full(n, att_every, dtype=np.int64), np.full(n, gyro_every, dtype=np.int64),
-                          np.broadcast_to(integ, (n, 2, 2)).copy(), np.full(n, mixer, dtype=np.int64))
+                          np.broadcast_to(integ, (n, 2, 2)).copy(), np.full(n, mixer, dtype=np.int64),
+                          np.broadcast_to(shaping, (n, 2, 6)).copy())
 
 
 # ---------------------------------------------------------------- the kernel, scalar form (compiled by numba)
@@ -310,7 +321,7 @@ def _deriv(p, x, omd, tx, ty, tz, fx, fy, fz, has_force, out, trig):
 
 def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                     dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                    states, scratch, integ, istate, limit, mixk, mixp, mixf, nsec, S, M):
+                    states, scratch, integ, istate, limit, mixk, mixp, mixf, shp, tht, wt, nsec, S, M):
     n = x.shape[0]
     h = 0.5 * dt
     d6 = dt / 6.0
@@ -343,7 +354,22 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
                     ref = roll_d[r] if ax == 0 else pitch_d[r]
                     g = gains[r, ax]
                     sp_ = _filt(b, a, z, r, ax, 2, ref, nsec, S, M)
-                    rr = _filt(b, a, z, r, ax, 3, sp_, nsec, S, M) - g[0] * xr[6 + ax]
+                    if shp[r, ax, 0] > 0.5:
+                        tc, acc, dtl = shp[r, ax, 1], shp[r, ax, 2], shp[r, ax, 5]
+                        if tc > 0.0:
+                            w = _sqrt_ctrl(sp_ - tht[r, ax], 1.0 / max(tc, 0.01), acc, dtl)
+                            if acc > 0.0:
+                                dv = acc * dtl
+                                w = min(max(w, wt[r, ax] - dv), wt[r, ax] + dv)
+                            wt[r, ax] = w
+                            tgt = tht[r, ax]
+                            tht[r, ax] = tgt + w * dtl
+                        else:
+                            tgt = sp_
+                            w = 0.0
+                        rr = _sqrt_ctrl(tgt - xr[6 + ax], shp[r, ax, 3], shp[r, ax, 4], dtl) + w
+                    else:
+                        rr = _filt(b, a, z, r, ax, 3, sp_, nsec, S, M) - g[0] * xr[6 + ax]
                     tf = _filt(b, a, z, r, ax, 4, rr, nsec, S, M)
                     e = _filt(b, a, z, r, ax, 5, tf - lat[r, ax, 0], nsec, S, M)
                     I = istate[r, ax]
@@ -413,6 +439,40 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
 
 # ---------------------------------------------------------------- the same kernel, vectorized over rows (numpy)
 
+def _sqrt_ctrl(error, p, limit, dt):
+    """:func:`qft.stack.stepper.sqrt_controller` for one value (the same operations)."""
+    if limit > 0.0:
+        ld = limit / (p * p)
+        if error > ld:
+            rate = math.sqrt(max(2.0 * limit * (error - ld / 2.0), 0.0))
+        elif error < -ld:
+            rate = -math.sqrt(max(2.0 * limit * (-error - ld / 2.0), 0.0))
+        else:
+            rate = error * p
+    else:
+        rate = error * p
+    if dt > 0.0:
+        bound = abs(error) / dt
+        rate = min(max(rate, -bound), bound)
+    return rate
+
+
+def _shaped_scalar(sp_, theta, sh, tht, wt, ax):
+    """The shaping's rate command for one row and axis (``tht``, ``wt`` the row's targets, updated)."""
+    tc, acc, dtl = sh[1], sh[2], sh[5]
+    if tc > 0.0:
+        w = _sqrt_ctrl(sp_ - tht[ax], 1.0 / max(tc, 0.01), acc, dtl)
+        if acc > 0.0:
+            dv = acc * dtl
+            w = min(max(w, wt[ax] - dv), wt[ax] + dv)
+        wt[ax] = w
+        tgt = tht[ax]
+        tht[ax] = tgt + w * dtl
+    else:
+        tgt, w = sp_, 0.0
+    return _sqrt_ctrl(tgt - theta, sh[3], sh[4], dtl) + w
+
+
 def _filt_rows(b, a, z, x):
     """:func:`_filt` for rows at once: ``b, a: (n, S, M + 1)``, ``z: (n, S, M)``, ``x: (n,)``."""
     M = z.shape[2]
@@ -459,7 +519,7 @@ def _deriv_rows(p, x, omd, d, f, has_force):
 
 def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp, b, a, z, gains, lat,
                   dline, dpos, delay, att_every, gyro_every, dist, force, has_force, rec_every, rec, state_every,
-                  states, scratch, integ, istate, limit, mixk, mixp, mixf):
+                  states, scratch, integ, istate, limit, mixk, mixp, mixf, shp, tht, wt):
     """:func:`advance` in numpy, vectorized over rows (the fallback without numba; same arguments)."""
     h, d6 = 0.5 * dt, dt / 6.0
     for k in range(k0, k1):
@@ -484,6 +544,12 @@ def advance_numpy(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, refp
                     return y
                 sp_ = run(SETPOINT, ref)
                 rr = run(SHAPER, sp_) - g[:, 0] * x[tk, 6 + ax]
+                on = shp[tk, ax, 0] > 0.5
+                if on.any():
+                    rr = rr.copy()
+                    for j in np.flatnonzero(on):       # the square-root laws, row by row (as the compiled kernel)
+                        r_ = tk[j]
+                        rr[j] = _shaped_scalar(sp_[j], x[r_, 6 + ax], shp[r_, ax], tht[r_], wt[r_], ax)
                 tf = run(TARGET, rr)
                 e = run(ERROR, tf - lat[tk, ax, 0])
                 I0 = istate[tk, ax]
@@ -625,6 +691,7 @@ _ap_mix = ardupilot_mix
 if _numba is not None:
     # the scalar helpers are rebound to their compiled forms, which the compiled kernel then calls
     _ap_mix = _numba.njit(cache=True, nogil=True, inline="always")(ardupilot_mix)
+    _sqrt_ctrl = _numba.njit(cache=True, nogil=True, inline="always")(_sqrt_ctrl)
     _filt = _numba.njit(cache=True, nogil=True, inline="always")(_filt)
     _deriv = _numba.njit(cache=True, nogil=True, inline="always")(_deriv)
     _sincos_step = _numba.njit(cache=True, nogil=True, inline="always")(_sincos_step)
@@ -680,7 +747,7 @@ class CompiledFuzzy:
 
 #: Arguments of the compiled kernel with the row on axis 0 (``rec`` has it on axis 1); the rest are shared.
 _ROW_ARGS = frozenset({3, 4, 5, 7, 8, 9, 10, 11, 12, 13, 14, 15, 16, 17, 18, 19, 20, 21, 28, 29, 30, 31, 32, 33,
-                       34, 35, 36})
+                       34, 35, 36, 37, 38, 39})
 _REC_ARG = 26
 
 
@@ -722,7 +789,8 @@ def advance(*args, threads: int = 1, nsec: np.ndarray | None = None) -> None:
     rec (15, n, n_rec), state_every, states (n, n_states, 16)`` (the whole state after every
     ``state_every``-th step; 0: none), ``scratch (n, 6, 16)`` (work space), ``integ (n, 2, 2)``,
     ``istate (n, 2)`` (the integrators), ``limit (n,)`` (the mixer's flag), ``mixk (n,)``, ``mixp (n, 8)``,
-    ``mixf (n, 4, 3)`` (:func:`qft.flight.mixer.mixer_parameters`).  The compiled scalar
+    ``mixf (n, 4, 3)`` (:func:`qft.flight.mixer.mixer_parameters`), ``shp (n, 2, 6)``, ``tht, wt (n, 2)``
+    (:attr:`AttitudeArrays.shaping` and its targets).  The compiled scalar
     loops when numba runs, else :func:`advance_numpy`.  ``threads > 1`` splits the rows between
     that many threads (the compiled kernel releases the GIL; every row's arithmetic is unchanged).
     ``nsec``: :func:`active_sections` of ``b, a`` (computed, reordering them, when not given; a run
@@ -850,6 +918,7 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
     mixp, mixf = np.ascontiguousarray(mixp), np.ascontiguousarray(mixf)
     istate = np.zeros((n, 2))
     limit = np.zeros(n)
+    tht, wt = np.zeros((n, 2)), np.zeros((n, 2))
     x = np.zeros((n, 16))
     x[:, 2] = sc0.get("altitude_m", 5.0)
     x[:, 12:16] = np.sqrt(par[:, 0] * G / (4 * par[:, 2]))[:, None]
@@ -892,7 +961,7 @@ def run_batched(groups: Sequence[Group], progress: Callable[[float], None] | Non
         advance(k0, k1, dt, x, *args_fixed, U, omd, roll_d, pitch_d, refp, b_att, a_att, z, atts.gains, lat,
                 dline, dpos, atts.delay, atts.att_every, atts.gyro_every, dist, force, wind is not None, rec_every,
                 rec, int(state_every), states, scratch, atts.integ, istate, limit, atts.mixer, mixp, mixf,
-                threads=threads, nsec=nsec)
+                atts.shaping, tht, wt, threads=threads, nsec=nsec)
         if progress and k1 > next_progress:
             progress(k0 / steps)
             next_progress = (k1 // progress_every + 1) * progress_every

@@ -30,11 +30,15 @@ Every element cites the file it models (commits in ``docs/flight_stacks.md``):
 In the flight simulation only (the frequency-domain analyses are linear):
 the integrator clamped at IMAX and frozen while the mixer's limit flag of the
 previous output is set (``AC_PID::update_i``; :class:`qft.stack.firmware.Windup`),
-and ArduCopter's mixer, attitude before throttle (:mod:`qft.flight.mixer`).
+ArduCopter's mixer, attitude before throttle (:mod:`qft.flight.mixer`), and the
+input shaping and angle P as square-root laws with ATC_ACCEL_x_MAX
+(:class:`qft.stack.firmware.Shaping`; not the Euler-axis conversion of the limits).
 
-Not modelled (state where the linear model holds): the sqrt_controller and
-input-shaping acceleration limits (linear for errors below 0.47 rad and
-shaper steps below 0.43 rad), SMAX slew limiting (off by default), PDMX,
+Not modelled in the linear model (state where it holds): the sqrt_controller and
+input-shaping acceleration limits (linear for errors below 0.47 rad, shaper
+errors below 0.43 rad, and set-point steps below 0.0072 rad: the rate
+target's slew limit ATC_ACCEL_P_MAX dt is 0.048 rad/s a tick at 400 Hz).
+Not modelled at all: SMAX slew limiting (off by default), PDMX,
 the EKF (the angle is taken as exact), compute and ESC latency.
 """
 
@@ -43,7 +47,7 @@ from __future__ import annotations
 import math
 
 from .filters import Filter, difference, gain, integrator, lowpass1p, lowpass2p, parallel, series, unit_delay
-from .firmware import FirmwareLoop, GyroPath, RateController, Windup
+from .firmware import FirmwareLoop, GyroPath, RateController, Shaping, Windup
 from .params import Param
 from .thrust import motors_gain
 
@@ -69,6 +73,8 @@ PARAMS: tuple[Param, ...] = (
     Param("ATC_RAT_{A}_SMAX", 0.0, 0.0, 200.0, "", _AC, "slew limiter (0 = off; the linear model needs 0)",
           values=(0.0,)),
     Param("ATC_RATE_FF_ENAB", 1.0, 0.0, 1.0, "", _ATC, "rate feed-forward and input shaping", values=(0.0, 1.0)),
+    Param("ATC_ACCEL_{A1}_MAX", 110000.0, 0.0, 180000.0, "cdeg/s^2", _ATC,
+          "acceleration limit of input shaping and the angle P (flight simulation; 0 = off)"),
     Param("ATC_INPUT_TC", 0.15, 0.0, 1.0, "s", _ATC, "input-shaping time constant (the setpoint prefilter)",
           designable=True),
     Param("INS_GYRO_FILTER", 20.0, 0.0, 256.0, "Hz", _INS, "gyro low-pass (2 poles) at the raw rate; 0 = off"),
@@ -136,10 +142,15 @@ def build_loop(values: dict, axis: str, frame: str, max_thrust_n: float, arm_len
         shaper = parallel(series(gain(ka, dt), theta_t), w_t, label="ATC_INPUT_TC shaping")
     else:
         shaper = gain(ka, dt)
+    # in flight, the shaping and the angle P are the square-root laws with the acceleration limit
+    acc = math.radians(v[f"ATC_ACCEL_{a[0]}_MAX"] / 100.0)
+    ang_acc = min(max(acc / 2.0, math.radians(40.0)), math.radians(720.0)) if acc > 0 else 0.0
+    shaping = Shaping(tc if v["ATC_RATE_FF_ENAB"] >= 0.5 else 0.0, acc, ka, ang_acc)
     gyro = GyroPath(1.0 / fs_raw, (lowpass2p(v["INS_GYRO_FILTER"], fs_raw, "INS_GYRO_FILTER"),))
     expo = v.get("MOT_THST_EXPO", 0.65)
     g, thrust_text = motors_gain(expo, motors, "MOT_THST_EXPO")
-    return FirmwareLoop("ardupilot", gyro, RateController(dt, ka, shaper, target, error_path, ff=ff, windup=windup),
+    return FirmwareLoop("ardupilot", gyro, RateController(dt, ka, shaper, target, error_path, ff=ff, windup=windup,
+                                                                           shaping=shaping),
                         g * torque_per_unit_nm(frame, max_thrust_n, arm_length_m), 0, prefilter, dict(v),
                         (RELEASE, "angle P in the sqrt_controller's linear region (|error| <= 0.47 rad)",
                          "attitude estimate exact; compute and ESC latency not modelled", thrust_text))

@@ -54,7 +54,7 @@ if TYPE_CHECKING:
     from ..expr import Expression
     from ..plant import Plant
 
-__all__ = ["GyroPath", "RateController", "Windup", "FirmwareLoop", "STABILITY_TOL"]
+__all__ = ["GyroPath", "RateController", "Windup", "Shaping", "FirmwareLoop", "STABILITY_TOL"]
 
 #: a closed-loop pole counts as stable when ``|z| < 1 - STABILITY_TOL`` (eigenvalue noise ~1e-12)
 STABILITY_TOL = 1e-9
@@ -130,6 +130,46 @@ class Windup:
 
 
 @dataclass(frozen=True)
+class Shaping:
+    """ArduCopter's setpoint path and angle P as it runs them in flight: square-root laws, acceleration limits.
+
+    ``AC_AttitudeControl::input_shaping_angle`` and ``update_ang_vel_target_from_att_error``
+    (libraries/AC_AttitudeControl/AC_AttitudeControl.cpp; ``sqrt_controller`` in
+    libraries/AP_Math/control.cpp), per tick of period ``dt``, with ``theta_t``, ``w_t`` the
+    attitude and rate targets::
+
+        w_t     = clamp(sqrt_controller(theta_r - theta_t, 1/max(tc, 0.01), accel_max, dt),
+                        w_t - accel_max dt, w_t + accel_max dt)
+        command = sqrt_controller(theta_t - theta, angle_p, angle_accel, dt) + w_t
+        theta_t = theta_t + w_t dt
+
+    (``tc`` 0: no shaping, ``theta_t = theta_r`` and ``w_t = 0``; ``accel_max`` 0: no limits.)  In its
+    linear region it is :attr:`RateController.shaper` and ``ka`` exactly (to rounding): errors below
+    ``accel_max tc^2`` and ``2 angle_accel/angle_p^2``, and a rate target that changes by less than
+    ``accel_max dt`` a tick (with the defaults at 400 Hz a set-point step above 0.0072 rad is already
+    slew-limited: the firmware ramps what the linear model steps).  Not modelled:
+    the conversion of the body-axis limits to Euler axes (``euler_accel_limit``, which lowers the
+    pitch limit at large roll).
+
+    Attributes
+    ----------
+    tc : float
+        ATC_INPUT_TC (s).
+    accel_max : float
+        ATC_ACCEL_{P,R}_MAX (rad/s^2).
+    angle_p : float
+        ATC_ANG_{PIT,RLL}_P (1/s).
+    angle_accel : float
+        The angle P's limit ``constrain(accel_max/2, 40 deg/s^2, 720 deg/s^2)`` (rad/s^2; 0 without limits).
+    """
+
+    tc: float
+    accel_max: float
+    angle_p: float
+    angle_accel: float
+
+
+@dataclass(frozen=True)
 class RateController:
     """The cascade at period ``dt``: rate command, rate-target path, error path, feed-forwards.
 
@@ -145,7 +185,9 @@ class RateController:
     block's states once (so the firmware's single integrator is one state).
     ``windup`` (optional) splits the integrator out of ``error_path`` for the
     flight simulation, which clamps and freezes it as the firmware does
-    (:class:`Windup`); the frequency-domain analyses use ``error_path``.
+    (:class:`Windup`), and ``shaping`` (optional) gives the setpoint path and the angle P's
+    non-linear laws (:class:`Shaping`); the frequency-domain analyses use ``error_path``,
+    ``shaper`` and ``ka``.
     """
 
     dt: float
@@ -156,6 +198,7 @@ class RateController:
     ff: float = 0.0
     accel: float = 0.0
     windup: Windup | None = None
+    shaping: Shaping | None = None
 
     def channels(self, omega) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """``(K_r, K_theta, K_q, K_a)`` at ``omega``: ``u = K_r theta_r + K_theta theta + K_q q_f + K_a a_f``."""

@@ -1,7 +1,7 @@
 """Firmware parameters: names, shipped defaults, documented ranges and the source each is read from.
 
 One :class:`Param` per firmware parameter the loop model depends on.  Names
-are the firmware's own, for one attitude axis (``{A}`` is ``PIT``/``RLL`` in
+are the firmware's own, for one attitude axis (``{A}`` is ``PIT``/``RLL``, ``{A1}`` ``P``/``R`` in
 ArduPilot, ``{P}`` is ``PITCH``/``ROLL`` in PX4, ``{PR}`` is ``PR``/``RR``).
 Sources are the files the values were read from, listed with the commits in
 ``docs/flight_stacks.md`` (the stored copies are not tagged: which release
@@ -57,7 +57,7 @@ def resolve(template: str, axis: str) -> str:
     """A parameter name for ``axis`` (``pitch`` or ``roll``)."""
     pitch = axis == "pitch"
     return (template.replace("{A}", "PIT" if pitch else "RLL").replace("{PR}", "PR" if pitch else "RR")
-            .replace("{P}", "PITCH" if pitch else "ROLL"))
+            .replace("{P}", "PITCH" if pitch else "ROLL").replace("{A1}", "P" if pitch else "R"))
 
 
 def validate(table: tuple[Param, ...], axis: str, overrides: dict, where: str) -> dict:

@@ -15,7 +15,31 @@ import numpy as np
 from .filters import Filter, gain, series
 from .firmware import FirmwareLoop
 
-__all__ = ["FilterBank", "FirmwareStepper", "windup_step"]
+__all__ = ["FilterBank", "FirmwareStepper", "sqrt_controller", "windup_step"]
+
+
+def sqrt_controller(error: np.ndarray, p: float, limit: float, dt: float) -> np.ndarray:
+    """ArduPilot's ``sqrt_controller`` (libraries/AP_Math/control.cpp): ``p error`` near 0, a square root beyond.
+
+    Beyond ``limit/p^2`` the rate is ``sqrt(2 limit (|error| - limit/(2 p^2)))`` (the deceleration
+    ``limit``); then clamped to ``|error|/dt``.  ``limit`` 0: linear.
+
+    Example
+    -------
+    >>> sqrt_controller(np.array([0.1, 1.0, -1.0]), 4.5, 9.6, 0.0025).round(4).tolist()
+    [0.45, 3.8274, -3.8274]
+    """
+    e = np.asarray(error, dtype=float)
+    if limit > 0.0:
+        ld = limit / (p * p)
+        rate = np.where(e > ld, np.sqrt(np.maximum(2.0 * limit * (e - ld / 2.0), 0.0)),
+                        np.where(e < -ld, -np.sqrt(np.maximum(2.0 * limit * (-e - ld / 2.0), 0.0)), e * p))
+    else:
+        rate = e * p
+    if dt > 0.0:
+        bound = np.abs(e) / dt
+        rate = np.minimum(np.maximum(rate, -bound), bound)
+    return rate
 
 
 def windup_step(integral: np.ndarray, error: np.ndarray, ki_dt: float, imax: float,
@@ -96,6 +120,8 @@ class FirmwareStepper:
             self.error = FilterBank(w.error_filter, n)
             self.rest = FilterBank(w.rest, n)
         self.integral = np.zeros(n)
+        self.theta_t = np.zeros(n)        # the shaping's attitude and rate targets (Shaping)
+        self.w_t = np.zeros(n)
         self.q_f = np.zeros(n)
         self.a_f = np.zeros(n)
         self.delayed = [np.zeros(n) for _ in range(loop.delay_samples)]
@@ -115,6 +141,21 @@ class FirmwareStepper:
         if self.accel is not None:
             self.a_f = self.accel.step(q)
 
+    def _shaped(self, sh, ref: np.ndarray, theta: np.ndarray) -> np.ndarray:
+        """The rate command by :class:`~qft.stack.firmware.Shaping`'s laws (and the targets advanced)."""
+        dt = self.loop.dt
+        if sh.tc > 0.0:
+            w = sqrt_controller(ref - self.theta_t, 1.0 / max(sh.tc, 0.01), sh.accel_max, dt)
+            if sh.accel_max > 0.0:
+                dv = sh.accel_max * dt
+                w = np.minimum(np.maximum(w, self.w_t - dv), self.w_t + dv)
+            self.w_t = w
+            target = self.theta_t
+            self.theta_t = target + w * dt
+        else:
+            target, w = ref, np.zeros_like(ref)
+        return sqrt_controller(target - theta, sh.angle_p, sh.angle_accel, dt) + w
+
     def tick(self, theta_ref: np.ndarray, theta: np.ndarray, limit: np.ndarray | None = None) -> np.ndarray:
         """One loop tick: torque (N m) from the setpoint and the angle (rad) and the latched gyro outputs.
 
@@ -125,7 +166,11 @@ class FirmwareStepper:
         ref = np.asarray(theta_ref, dtype=float)
         if self.setpoint is not None:
             ref = self.setpoint.step(ref)
-        r = self.shaper.step(ref) - c.ka * np.asarray(theta, dtype=float)
+        sh = c.shaping
+        if sh is None:
+            r = self.shaper.step(ref) - c.ka * np.asarray(theta, dtype=float)
+        else:
+            r = self._shaped(sh, ref, np.asarray(theta, dtype=float))
         t_f = self.target.step(r)
         e = self.error.step(t_f - self.q_f)
         w = c.windup

@@ -126,8 +126,9 @@ verification:
         passed: false
         controller: ardupilot firmware loop at 400 Hz (ATC_ANG_PIT_P=6, ATC_RAT_PIT_P=0.171102, ATC_RAT_PIT_I=0.146658,
           ATC_RAT_PIT_D=0.0244431, ATC_RAT_PIT_FF=0, ATC_RAT_PIT_IMAX=0.5, ATC_RAT_PIT_FLTT=47.7465, ATC_RAT_PIT_FLTE=0,
-          ATC_RAT_PIT_FLTD=47.7465, ATC_RAT_PIT_SMAX=0, ATC_RATE_FF_ENAB=1, ATC_INPUT_TC=0.15, INS_GYRO_FILTER=20,
-          INS_GYRO_RATE=0, INS_HNTCH_ENABLE=0, SCHED_LOOP_RATE=400, MOT_BAT_VOLT_MAX=0, MOT_THST_EXPO=0.65)
+          ATC_RAT_PIT_FLTD=47.7465, ATC_RAT_PIT_SMAX=0, ATC_RATE_FF_ENAB=1, ATC_ACCEL_P_MAX=110000, ATC_INPUT_TC=0.15,
+          INS_GYRO_FILTER=20, INS_GYRO_RATE=0, INS_HNTCH_ENABLE=0, SCHED_LOOP_RATE=400, MOT_BAT_VOLT_MAX=0,
+          MOT_THST_EXPO=0.65)
         specs:
           stability:
             passed: false
@@ -157,6 +158,7 @@ verification:
         ATC_RAT_RLL_FLTD: 47.7464829275686
         ATC_RAT_RLL_SMAX: 0.0
         ATC_RATE_FF_ENAB: 1.0
+        ATC_ACCEL_R_MAX: 110000.0
         ATC_INPUT_TC: 0.15
         INS_GYRO_FILTER: 20.0
         INS_GYRO_RATE: 0.0
@@ -174,6 +176,7 @@ verification:
         ATC_RAT_PIT_FLTE: 0.0
         ATC_RAT_PIT_FLTD: 47.7464829275686
         ATC_RAT_PIT_SMAX: 0.0
+        ATC_ACCEL_P_MAX: 110000.0
     px4:
       check:
         passed: false
