@@ -117,6 +117,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     ends = np.cumsum(rep_v)
     cuts = np.r_[0, np.searchsorted(ends, np.arange(CHUNK_ROWS, int(ends[-1]) if ends.size else 0, CHUNK_ROWS)),
                  seg_v.size]
+    tab = _pair_table(a_p, c_p, K_p)
     low, high, holes = np.zeros(G * m), np.full(G * m, np.inf), []
     for v0, v1 in zip(cuts[:-1], cuts[1:]):
         if v1 <= v0:
@@ -125,7 +126,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
         seg = np.repeat(seg_v[v0:v1], rep)
         off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
         pair = np.repeat(pair_v[v0:v1], rep) + hh[start[seg] + off]
-        lo_, hi_, h = _rows_pieces(a_p, c_p, K_p, pair, seg, seg % m, psi, G * m)
+        lo_, hi_, h = _rows_pieces(tab, pair, seg, seg % m, psi, G * m)
         np.maximum(low, lo_, out=low)
         np.minimum(high, hi_, out=high)
         holes.append(h)
@@ -134,46 +135,56 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     return low, high, tuple(np.concatenate(x) for x in zip(*holes))
 
 
-def _rows_pieces(a_p, c_p, K_p, pair, seg, ph, psi, n_seg):
-    """:func:`qft.bounds._sparse_pieces` of rows that share per-pair coefficients: row ``j`` is pair ``pair[j]``.
-
-    The same case split and root formulas, with what depends on the pair only
-    (the class by the signs of ``a`` and ``c``, the hole threshold
-    ``-2 sqrt(a c)``) computed once per pair, and ``cos``/``sin`` of the phase
-    grid gathered per row (the dense engine's values).  Rows of the rare
-    classes (``a <= 0``) go through ``_sparse_pieces`` itself.
-    """
-    from .bounds import BLOCK_VALUES, _sparse_pieces
-
-    low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
-    holes = []
-    cos, sin = np.cos(psi), np.sin(psi)
+def _pair_table(a_p, c_p, K_p):
+    """What the rows of :func:`_rows_pieces` need that depends on the pair only."""
     with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         # 1: a > 0, c > 0 (a hole where b < -2 sqrt(a c)); 2: a > 0, c <= 0 (a (0, x) piece); 3: the rest
         # (a <= 0 or NaN: _sparse_pieces); 0: a > 0 with c NaN (nothing, as in _sparse_pieces)
         cls = np.where(a_p > 0, np.where(c_p > 0, 1, np.where(c_p <= 0, 2, 0)), 3).astype(np.int8)
         thr = np.where(cls == 1, -2.0 * np.sqrt(np.where(cls == 1, a_p * c_p, 0.0)), -np.inf)
-        for j0 in range(0, max(pair.size, 1), BLOCK_VALUES):
-            sl = slice(j0, j0 + BLOCK_VALUES)
-            pr, sg, pp = pair[sl], seg[sl], ph[sl]
-            Kp = K_p[pr]
-            b = 2.0 * (Kp.real * cos[pp] - Kp.imag * sin[pp])
-            h = np.flatnonzero(b < thr[pr])
-            if h.size:
-                bb, aa, cc = b[h], a_p[pr[h]], c_p[pr[h]]
-                q = 0.5 * (np.sqrt(bb * bb - 4.0 * aa * cc) - bb)      # b < 0: no cancellation
-                x1, x2 = q / aa, cc / q
-                holes.append((sg[h], np.minimum(x1, x2), np.maximum(x1, x2)))
-            cr = cls[pr]
-            two = np.flatnonzero(cr == 2)
+        four_ac = 4.0 * a_p * c_p                   # the same product, in the same order, as per row
+    return dict(a=a_p, c=c_p, K=K_p, Kr=np.ascontiguousarray(K_p.real), Ki=np.ascontiguousarray(K_p.imag),
+                cls=cls, thr=thr, four_ac=four_ac, two=cls == 2, has_two=bool((cls == 2).any()),
+                has_rest=bool((cls == 3).any()))
+
+
+def _rows_pieces(tab, pair, seg, ph, psi, n_seg):
+    """:func:`qft.bounds._sparse_pieces` of rows that share per-pair coefficients: row ``j`` is pair ``pair[j]``.
+
+    The same case split and root formulas, with what depends on the pair only
+    (:func:`_pair_table`: the class by the signs of ``a`` and ``c``, the hole
+    threshold ``-2 sqrt(a c)``, ``4 a c``) computed once per pair, and
+    ``cos``/``sin`` of the phase grid gathered per row (the dense engine's
+    values).  Rows of the rare classes (``a <= 0``) go through
+    ``_sparse_pieces`` itself.
+    """
+    from .bounds import _sparse_pieces
+
+    low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
+    holes = []
+    cos, sin = np.cos(psi), np.sin(psi)
+    a_p, c_p = tab["a"], tab["c"]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        b = 2.0 * (tab["Kr"][pair] * cos[ph] - tab["Ki"][pair] * sin[ph])
+        h = np.flatnonzero(b < tab["thr"][pair])
+        if h.size:
+            ph_ = pair[h]
+            bb, aa, cc = b[h], a_p[ph_], c_p[ph_]
+            q = 0.5 * (np.sqrt(bb * bb - tab["four_ac"][ph_]) - bb)      # b < 0: no cancellation
+            x1, x2 = q / aa, cc / q
+            holes.append((seg[h], np.minimum(x1, x2), np.maximum(x1, x2)))
+        if tab["has_two"]:
+            two = np.flatnonzero(tab["two"][pair])
             if two.size:
-                bb, aa, cc = b[two], a_p[pr[two]], c_p[pr[two]]
-                q = -0.5 * (bb + np.copysign(np.sqrt(np.maximum(bb * bb - 4.0 * aa * cc, 0.0)), bb))
-                np.maximum.at(low, sg[two], np.nan_to_num(np.fmax(q / aa, cc / q), nan=0.0))
-            rest = np.flatnonzero(cr == 3)
+                pt = pair[two]
+                bb, aa, cc = b[two], a_p[pt], c_p[pt]
+                q = -0.5 * (bb + np.copysign(np.sqrt(np.maximum(bb * bb - tab["four_ac"][pt], 0.0)), bb))
+                np.maximum.at(low, seg[two], np.nan_to_num(np.fmax(q / aa, cc / q), nan=0.0))
+        if tab["has_rest"]:
+            rest = np.flatnonzero(tab["cls"][pair] == 3)
             if rest.size:
-                pr3 = pr[rest]
-                lo_, hi_, h3 = _sparse_pieces(a_p[pr3], c_p[pr3], K_p[pr3], psi[pp[rest]], sg[rest], n_seg)
+                pr3 = pair[rest]
+                lo_, hi_, h3 = _sparse_pieces(a_p[pr3], c_p[pr3], tab["K"][pr3], psi[ph[rest]], seg[rest], n_seg)
                 np.maximum(low, lo_, out=low)
                 np.minimum(high, hi_, out=high)
                 holes.append(h3)

@@ -259,7 +259,7 @@ def test_plantwise_intervals_bitwise_equal_to_the_reference_engine(monkeypatch, 
 
 
 def test_rows_pieces_equals_sparse_pieces_on_every_row_class():
-    from qft._bounds_track import _rows_pieces
+    from qft._bounds_track import _pair_table, _rows_pieces
     from qft.bounds import _sparse_pieces
 
     rng = np.random.default_rng(41)
@@ -272,7 +272,7 @@ def test_rows_pieces_equals_sparse_pieces_on_every_row_class():
     pair = rng.integers(0, n_pairs, 5000)
     seg = rng.integers(0, n_seg, 5000)
     ph = seg % m
-    got = _rows_pieces(a_p, c_p, K_p, pair, seg, ph, psi, n_seg)
+    got = _rows_pieces(_pair_table(a_p, c_p, K_p), pair, seg, ph, psi, n_seg)
     want = _sparse_pieces(a_p[pair], c_p[pair], K_p[pair], psi[ph], seg, n_seg)
     np.testing.assert_array_equal(got[0], want[0])
     np.testing.assert_array_equal(got[1], want[1])
