@@ -1,6 +1,6 @@
 """Benchmark: templates, bounds and the check at 37 ... 10^4 plants, against the naive paths.
 
-Run from the repository root:  python benchmarks/bench_scale.py [--quick]
+Run from the repository root:  python benchmarks/bench_scale.py [--quick] [--baseline]
 
 The pitch problem (specs/pitch_handshaped.yaml: its plant, specs and design)
 with the parameter grid refined to n x n points (+ the nominal): 37, 401,
@@ -30,6 +30,16 @@ resident memory.  Columns (s):
 - axis exact: the same with every test by Sturm (``SCREEN_MIN_PLANTS`` raised),
   up to 401 plants, checked to give the same verdicts;
 - full check: ``check_design`` with everything (dense, whole axis, guidance).
+
+Then a second table: specs/pitch_5param.yaml with the richer controller that passes it (three zeros,
+a second-order lead and a real pole: ``RICH`` below), as ``qft check`` runs it: the realized loop (the
+spec's double-pole roll-off) and the ideal, improper one (which fails the dense tracking spread).
+Columns: the spec's load (with the plant validation), the old validation (the per-plant rational walk
+over every plant, the previous path, same run), and per loop the dense part
+(``check_design(whole_axis=False)``), the whole-axis certificate and the full ``check_design``; with
+``--baseline`` also the whole-axis certificate of the session-19 module (``git show
+caa97d6:qft/certify/axis.py``, the previous path: about a minute for the ideal loop at load 1, whose
+float screen proved none of its tests), checked to give the same verdicts.
 
 The machine's ``uptime`` load is printed before and after the table.
 """
@@ -128,6 +138,68 @@ print(json.dumps(out))
 '''
 
 
+RICH = ("0.5986*(s/10.332+1)*(s/2.1596+1)*(s/0.92396+1)/s*(s^2/453.44^2 + 2*5.569*s/453.44 + 1)"
+        "/(s^2/453.44^2 + 2*0.457*s/453.44 + 1)/(s/93.006+1)")
+
+CHILD_RICH = r"""
+import importlib.util, json, subprocess, sys, time
+sys.path.insert(0, ROOT)
+import qft
+import qft.check as qc
+import qft.certify.axis as ax
+import qft.expr as qe
+
+path, controller, baseline = sys.argv[1], sys.argv[2], sys.argv[3] == "1"
+out = {}
+t = time.perf_counter(); problem, design = qft.load(path); out["load"] = time.perf_counter() - t
+plant = problem.plant
+qe._RATIONAL_CACHE.clear()
+t = time.perf_counter()
+for i in range(plant.n_plants):
+    plant.rational(i)
+out["validate_old"] = time.perf_counter() - t
+design = design.with_filters(controller=controller)
+old = None
+if baseline:
+    src = subprocess.run(["git", "show", "caa97d6:qft/certify/axis.py"], capture_output=True, text=True, cwd=ROOT,
+                         check=True).stdout
+    spec = importlib.util.spec_from_loader("qft.certify._axis_s19", loader=None)
+    old = importlib.util.module_from_spec(spec)
+    old.__package__ = "qft.certify"
+    sys.modules[spec.name] = old
+    exec(compile(src, "axis_s19.py", "exec"), old.__dict__)
+qc.check_design(problem, design.loop(), whole_axis=False)              # warm-up
+for name, loop in (("realized", design.loop()), ("ideal", design.ideal_loop())):
+    r = {}
+    t = time.perf_counter(); rep = qc.check_design(problem, loop, whole_axis=False); r["dense"] = time.perf_counter() - t
+    r["dense_passed"] = bool(rep.passed)
+    t = time.perf_counter()
+    v = ax.certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
+    r["axis"] = time.perf_counter() - t
+    r["axis"] , r["axis_verdicts"] = r["axis"], [(x.label, x.passed, x.certified) for x in v]
+    if old is not None:
+        t = time.perf_counter()
+        v0 = old.certify_whole_axis(problem, loop, max_spread_pairs=qc.CHECK_SPREAD_PAIRS)
+        r["axis_old"] = time.perf_counter() - t
+        r["axis_same"] = all((a.passed, a.equality, a.certified, a.worst_plant) == (b.passed, b.equality, b.certified,
+                                                                                   b.worst_plant)
+                             for a, b in zip(v, v0))
+    t = time.perf_counter(); rep = qc.check_design(problem, loop); r["full"] = time.perf_counter() - t
+    r["passed"] = bool(rep.passed)
+    out[name] = r
+print(json.dumps(out))
+"""
+
+
+def run_rich(baseline):
+    code = "ROOT = " + repr(ROOT) + "\n" + CHILD_RICH
+    res = subprocess.run([sys.executable, "-c", code, os.path.join(ROOT, "specs", "pitch_5param.yaml"), RICH,
+                          str(int(baseline))], capture_output=True, text=True, cwd=ROOT, check=False)
+    if res.returncode != 0:
+        return {"error": res.stderr.strip().splitlines()[-1] if res.stderr.strip() else f"exit {res.returncode}"}
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
 def run(path, points, naive_check, axis):
     code = "ROOT = " + repr(ROOT) + "\n" + CHILD
     res = subprocess.run([sys.executable, "-c", code, path, str(points), str(int(naive_check)), str(int(axis))],
@@ -179,6 +251,25 @@ def main():
               f"{fmt(r.get('full_check'))} | {r['rss_mb']:.0f} MB |")
     print("targets: bounds 37 plants <= 10 ms, 2501 <= 0.3 s, 10001 <= 1 s; dense check 10^4 <= 1 s; "
           "whole axis 10^4 <= 3 s; guidance at 10^4 about 1 s; peak memory 10^4 <= 1 GB")
+    print("uptime between:", load())
+    r = run_rich("--baseline" in sys.argv)
+    print()
+    print("pitch_5param (7777 plants) with the richer controller C = " + RICH)
+    if "error" in r:
+        print(f"error: {r['error']}")
+    else:
+        print(f"spec load with validation {fmt(r['load'])}; the old validation (per-plant walk) alone "
+              f"{fmt(r['validate_old'])}")
+        print("| loop | dense check | dense verdict | whole axis | whole axis (session 19) | same | full check_design | "
+              "verdict |")
+        print("|---|---|---|---|---|---|---|---|")
+        for name in ("realized", "ideal"):
+            x = r[name]
+            print(f"| {name} | {fmt(x['dense'])} | {'PASS' if x['dense_passed'] else 'FAIL'} | {fmt(x['axis'])} | "
+                  f"{fmt(x.get('axis_old'))} | {x.get('axis_same', '-')} | {fmt(x['full'])} | "
+                  f"{'PASS' if x['passed'] else 'FAIL'} |")
+        print("(qft check runs both loops: the realized one's verdict is the design's, the ideal one's the "
+              "roll-off cost)")
     print("uptime after:", load())
 
 

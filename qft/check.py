@@ -317,7 +317,7 @@ def _shared_bases(problem, loop, points, decades):
         grid = _spec_grid(problem, spec, points, decades)
         key = grid.tobytes()
         groups.setdefault(key, (grid, []))[1].append((spec, False))
-        if spec.type == TRACKING:
+        if spec.type == TRACKING and loop.has_prefilter:
             groups[key][1].append((spec, True))
     step = max(1, DENSE_BLOCK_VALUES // max(n, 1))
     out = {}
@@ -325,6 +325,8 @@ def _shared_bases(problem, loop, points, decades):
         res = _columns_jobs(br, loop, [(s, sp, False) for s, sp in jobs], grid, step)
         for (s, sp), r in zip(jobs, res):
             out[(s.label, sp)] = r
+            if s.type == TRACKING and not loop.has_prefilter:
+                out[(s.label, True)] = r          # without a prefilter both are the spread: one computation
     return out
 
 
@@ -634,7 +636,8 @@ def check_design(problem, design, points: int = 1000, decades: float = 1.0, whol
             used = loop.has_prefilter
             kind = "prefilter envelope TL <= |F T| <= TU" if used \
                 else "spread max|T|/min|T| <= |TU|/|TL| (no prefilter given)"
-            sp = _dense_worst(problem, mprob, mrows, loop, spec, grid, True, bases)
+            # without a prefilter the tracking spec is judged on the spread itself: the same computation
+            sp = _dense_worst(problem, mprob, mrows, loop, spec, grid, True, bases) if used else w
             spread = Spread(sp["value"], sp["limit"], -sp["violation_db"], sp["omega"],
                             sp["violation_db"] <= EQUALITY_TOL_DB)
         needed, hint = (None, None) if w["violation_db"] <= EQUALITY_TOL_DB else \

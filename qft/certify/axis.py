@@ -1306,6 +1306,8 @@ def _screened_results(kinds, exact_tests, decide, x_lo: float, x_hi: float, x_gr
         if not failed:
             # every refutation was contradicted by the exact test: the FAIL the refutations promised is
             # not there, so the tests the screen did not prove are all decided exactly, as without them
+            # (the screen first finishes the proofs it stopped at the refutation: fewer exact tests)
+            P = np.stack([_positive_on(q, x_lo, x_hi)[0] for q, _, _, _ in kinds], axis=1)
             for t in order:
                 if int(t) not in done and not P.ravel()[t]:
                     done.add(int(t))
