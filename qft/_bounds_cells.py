@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .raycells import _arc_pairs, _wrap
+from .raycells import ANGLE_MARGIN_RAD, _arc_pairs, _wrap
 
-__all__ = ["ray_cells_flat"]
+__all__ = ["ray_cells_flat", "ray_cell_intervals"]
 
 
 def _cell_arcs_batch(groups):
@@ -146,3 +146,41 @@ def ray_cells_flat(groups, psi):
     site, phase = _arc_pairs(mid, half, full, psi)
     group = np.searchsorted(offset, site, side="right") - 1
     return group, site - offset[group], phase
+
+
+def ray_cell_intervals(groups, psi):
+    """The pairs of :func:`ray_cells_flat` as runs of phases: ``(group, site, start, stop), order``.
+
+    Site ``site`` of ``group`` meets the rays ``psi[order[start:stop]]`` of
+    each of its runs (one or two per site, the second where its arc wraps
+    past angle 0; all of ``range(m)`` for a site kept at every phase), with
+    ``order`` the phases sorted by angle mod 2 pi: the runs of
+    :func:`qft.raycells._arc_pairs`, by the same searches, not expanded.
+
+    Example
+    -------
+    >>> z = np.array([10 + 0.1 * (x + 1j * y) for x in range(-2, 3) for y in range(-2, 3)])
+    >>> (g, s, a, b), order = ray_cell_intervals([(z, np.zeros(25))], np.array([0.5]))
+    >>> int((b - a).sum())
+    7
+    """
+    psi = np.asarray(psi, dtype=float)
+    groups = [(np.asarray(z, dtype=complex), np.asarray(r2, dtype=float)) for z, r2 in groups]
+    mid, half, full, offset = _cell_arcs_batch(groups)
+    m = psi.size
+    pm = psi % (2.0 * np.pi)
+    order = np.argsort(pm, kind="stable")
+    ps = pm[order]
+    idx = np.flatnonzero((half >= 0) & ~full)
+    lo = (mid[idx] - half[idx] - ANGLE_MARGIN_RAD) % (2.0 * np.pi)
+    hi = lo + (2.0 * half[idx] + 2.0 * ANGLE_MARGIN_RAD)
+    s1, e1 = np.searchsorted(ps, lo, "left"), np.searchsorted(ps, np.minimum(hi, 2.0 * np.pi), "right")
+    e2 = np.where(hi > 2.0 * np.pi, np.searchsorted(ps, hi - 2.0 * np.pi, "right"), 0)
+    fidx = np.flatnonzero(full)
+    site = np.concatenate([idx, idx, fidx])
+    start = np.concatenate([s1, np.zeros_like(e2), np.zeros(fidx.size, dtype=np.intp)])
+    stop = np.concatenate([np.maximum(e1, s1), e2, np.full(fidx.size, m, dtype=np.intp)])
+    run = stop > start
+    site, start, stop = site[run], start[run], stop[run]
+    group = np.searchsorted(offset, site, side="right") - 1
+    return (group, site - offset[group], start, stop), order

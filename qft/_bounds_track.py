@@ -20,6 +20,10 @@ dozen numpy calls per frequency on small arrays.  Here:
   :mod:`qft.raycells` (a degenerate diagram keeps every ``k`` at every
   phase), so the kept ``k`` include every maximizer; extra ``k`` only add
   pairs whose forbidden set lies inside the bound.
+- each cell meets the rays of one or two runs of consecutive phases (sorted by
+  angle), so the rows of a pair ``(i, k)`` are the phases of the overlap of
+  ``i``'s runs with ``k``'s runs: the same rows as joining the two lists of
+  ``(site, phase)`` by phase, without expanding either;
 - the coefficients ``a, c, K`` depend on the pair ``(i, k)`` and the
   frequency, not on the phase: they are computed once per pair, by the same
   formulas as :func:`qft.bounds.spec_coefficients`, and gathered per row;
@@ -64,7 +68,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     low, high, holes
         As :func:`qft.bounds.spec_pieces` (segments ``freq * m + phase``).
     """
-    from ._bounds_cells import ray_cells_flat
+    from ._bounds_cells import ray_cell_intervals
     from .bounds import hull_vertices
 
     n, G = P.shape
@@ -84,23 +88,33 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
         z = -Q[k, g]
         t = z.mean()
         far.append((2.0 * t - z, 2.0 * np.abs(z - t) ** 2))
-    # with the Voronoi cells of the (distinct) sites -q met by each ray, one batch of diagrams
-    ga, sa, pa = ray_cells_flat([(-Q[f, g], np.zeros(f.size)) for g, f in enumerate(firsts)] + far, psi)
+    # with the Voronoi cells of the (distinct) sites -q met by each ray, one batch of diagrams, as runs of
+    # phases (positions in the phases sorted by angle)
+    (ga, sa, ra, rb), order = ray_cell_intervals(
+        [(-Q[f, g], np.zeros(f.size)) for g, f in enumerate(firsts)] + far, psi)
     vor = ga < G
-    gi, site, pi = ga[vor], sa[vor], pa[vor]
-    gk, hh, pk = ga[~vor] - G, sa[~vor], pa[~vor]
     fpad = np.zeros((G, max(f.size for f in firsts)), dtype=np.intp)
     for g, f in enumerate(firsts):
         fpad[g, :f.size] = f
-    ii = fpad[gi, site]
+    gv, iv, av, bv = ga[vor], fpad[ga[vor], sa[vor]], ra[vor], rb[vor]          # Voronoi runs: plant i
+    gf, hf, af, bf = ga[~vor] - G, sa[~vor], ra[~vor], rb[~vor]                  # farthest runs: hull slot
     sizes = np.array([k.size for k in ks])
     H = int(sizes.max())
     kpad = np.array([np.r_[k, np.full(H - k.size, k[0])] for k in ks], dtype=np.intp)   # (G, H)
-    seg_e = gk * m + pk
-    order = np.argsort(seg_e.astype(np.int16) if G * m <= np.iinfo(np.int16).max else seg_e, kind="stable")
-    seg_e, hh = seg_e[order], hh[order]                                                  # segment major
-    cnt = np.bincount(seg_e, minlength=G * m)
-    start = np.cumsum(cnt) - cnt
+    # every Voronoi run with every farthest run of its frequency: the overlap of two runs of sorted
+    # positions is a run; its phases are those where i may be nearest and k farthest, the rows (i, k, phase)
+    fo = np.argsort(gf, kind="stable")
+    gf, hf, af, bf = gf[fo], hf[fo], af[fo], bf[fo]
+    nf = np.bincount(gf, minlength=G)
+    f0 = np.cumsum(nf) - nf
+    rep = nf[gv]
+    vj = np.repeat(np.arange(gv.size), rep)
+    fj = np.repeat(f0[gv], rep) + np.arange(vj.size) - np.repeat(np.cumsum(rep) - rep, rep)
+    o_a, o_b = np.maximum(av[vj], af[fj]), np.minimum(bv[vj], bf[fj])
+    live = np.flatnonzero(o_b > o_a)
+    vj, fj, o_a, o_b = vj[live], fj[live], o_a[live], o_b[live]
+    run_pair = (gv[vj] * n + iv[vj]) * H + hf[fj]
+    run_seg0 = gv[vj] * m
     # the coefficients of every pair (g, i, k), k over the hull vertices: they do not depend on the phase
     ri = R.T[:, :, None]                                                # (G, n, 1)
     kr = np.take_along_axis(R.T, kpad, axis=1)[:, None, :]             # (G, 1, H)
@@ -109,24 +123,22 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
     a_p = (W2 * np.abs(Bv) ** 2 - np.abs(Bv) ** 2).ravel()
     c_p = (W2 * np.abs(kr) ** 2 - np.abs(ri) ** 2).ravel()
     K_p = (W2 * np.conj(kr) * Bv - np.conj(ri) * Bv).ravel()
-    # every Voronoi (i, phase) with every envelope k of its segment, in chunks of about CHUNK_ROWS rows (the
-    # temporaries stay in the cache and the allocator's free lists); max, min and union combine the chunks
-    seg_v = gi * m + pi
-    rep_v = cnt[seg_v]
-    pair_v = (gi * n + ii) * H
-    ends = np.cumsum(rep_v)
+    # the rows of every run, in chunks of about CHUNK_ROWS rows (the temporaries stay in the cache and the
+    # allocator's free lists); max, min and union combine the chunks
+    length = o_b - o_a
+    ends = np.cumsum(length)
     cuts = np.r_[0, np.searchsorted(ends, np.arange(CHUNK_ROWS, int(ends[-1]) if ends.size else 0, CHUNK_ROWS)),
-                 seg_v.size]
+                 length.size]
     tab = _pair_table(a_p, c_p, K_p)
     low, high, holes = np.zeros(G * m), np.full(G * m, np.inf), []
     for v0, v1 in zip(cuts[:-1], cuts[1:]):
         if v1 <= v0:
             continue
-        rep = rep_v[v0:v1]
-        seg = np.repeat(seg_v[v0:v1], rep)
-        off = np.arange(seg.size) - np.repeat(np.cumsum(rep) - rep, rep)
-        pair = np.repeat(pair_v[v0:v1], rep) + hh[start[seg] + off]
-        lo_, hi_, h = _rows_pieces(tab, pair, seg, seg % m, psi, G * m)
+        rep = length[v0:v1]
+        pair = np.repeat(run_pair[v0:v1], rep)
+        ph = order[np.repeat(o_a[v0:v1], rep) + np.arange(pair.size) - np.repeat(np.cumsum(rep) - rep, rep)]
+        seg = np.repeat(run_seg0[v0:v1], rep) + ph
+        lo_, hi_, h = _rows_pieces(tab, pair, seg, ph, psi, G * m)
         np.maximum(low, lo_, out=low)
         np.minimum(high, hi_, out=high)
         holes.append(h)
