@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from oracle import brute_force_intervals
 
-from qft._bounds_cells import ray_cells_flat
+from qft._bounds_cells import ray_cell_intervals, ray_cells_flat
 from qft._bounds_track import tracking_pieces_small
 from qft._bounds_union import assemble_dense
 from qft.bounds import _assemble, _pieces, compute_bounds, hull_vertices, phase_grid, spec_pieces
@@ -57,6 +57,20 @@ def test_ray_cells_flat_equals_ray_cells_many():
             want = set(zip(site.tolist(), phase.tolist()))
             got = set(zip(s[g == gi].tolist(), p[g == gi].tolist()))
             assert got == want
+
+
+def test_ray_cell_intervals_expand_to_the_same_pairs():
+    rng = np.random.default_rng(14)
+    for step in (1.0, 2.0, 7.5):
+        psi = np.radians(phase_grid(step))
+        for _ in range(10):
+            groups = random_groups(rng, int(rng.integers(1, 6)))
+            g, s, p = ray_cells_flat(groups, psi)
+            (g2, s2, a, b), order = ray_cell_intervals(groups, psi)
+            rep = b - a
+            pos = np.repeat(a, rep) + np.arange(rep.sum()) - np.repeat(np.cumsum(rep) - rep, rep)
+            got = sorted(zip(np.repeat(g2, rep).tolist(), np.repeat(s2, rep).tolist(), order[pos].tolist()))
+            assert got == sorted(zip(g.tolist(), s.tolist(), p.tolist()))
 
 
 def test_ray_cells_flat_keeps_every_sampled_owner():
