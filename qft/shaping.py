@@ -883,6 +883,37 @@ def _grade_unsolved(p, shape, pieces, forbidden, m, hf_of):
     return 1e3 + UNSTABILIZABLE + d_all + worst
 
 
+#: Decades of high-frequency gain charged per dB that a closed admissible window below a shape's gain is from
+#: opening (:func:`_window_surrogate`).
+WINDOW_DB_WEIGHT = 1.0
+
+
+def _window_surrogate(p, shape, k1, forbidden, hf_of, weight=WINDOW_DB_WEIGHT):
+    """A lower objective for a shape whose admissible gain ``k1`` sits above a nearly open window.
+
+    QFT optima often sit on admissible gain windows a thousandth of a dB wide, on a thin ridge of the
+    shape space: off the ridge the window closes and the least admissible gain jumps to the next piece,
+    so the objective is discontinuous there and a search never finds the ridge.  Below ``k1`` every gain
+    is forbidden; the depth (dB) of the bottom of the envelope's lowest valley below ``k1``, over the
+    gains that stabilize the search's plants (:func:`qft.shaping_grade.nearest_window_below`), is how
+    far that window is from opening.  Returns ``log10(hf(k_w)) + weight * depth`` (inf when there is
+    no such gain): continuous where the window closes (the depth goes to 0 as the window's own value
+    is reached), so the search can follow the ridge.  A guide only: candidates are ranked and verified
+    by their true gains.
+    """
+    from .shaping_grade import nearest_window_below, stabilizing_set
+
+    real = _realized_rational(p, shape)
+    allowed = stabilizing_set(p.Np, p.Dp, real.num, real.den, n_rows=16) if p.Np.shape[0] else [(0.0, math.inf)]
+    below = [(a, min(b, k1)) for a, b in allowed if a < k1]
+    if not below:
+        return math.inf
+    d, kw = nearest_window_below(forbidden[0], forbidden[1], below, k1)
+    if not (0 < d < math.inf) or not kw > 0:
+        return math.inf
+    return math.log10(hf_of(shape, kw)) + weight * d
+
+
 def _grade_unsolved_any_gain(p, shape, pieces, forbidden, m, hf_of):
     """The objective of a shape without a quick admissible stabilizing gain, graded over every gain.
 
@@ -989,7 +1020,7 @@ def classical_starts(structure, omegas, ratios=(3.0, 10.0, 30.0)) -> list[np.nda
 WHOLE_AXIS_FACTOR = 2.2
 
 
-def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap_s=math.inf):
+def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap_s=math.inf, controller=None):
     """Seconds one full check of a loop of this structure should take.
 
     A warm-up check of two plants (it pays the one-off imports and caches, which
@@ -1000,14 +1031,17 @@ def _check_time_estimate(problem, structure, design, points, sizes=(16, 64), cap
     larger sample's time; times :data:`WHOLE_AXIS_FACTOR` for the whole-axis
     step.  Each check is abandoned after ``cap_s`` (:func:`_check_before`): the
     estimate is then ``cap_s``.  A guide for the reserve: the verification's
-    checks are themselves abandoned at the hard deadline.
+    checks are themselves abandoned at the hard deadline.  ``controller``
+    (the ideal controller, an expression) is the loop timed; default the
+    structure at the geometric middles of its ranges and unit gain.
     """
     from dataclasses import replace
 
     n = problem.plant.n_plants
     free = structure.free
     try:
-        mid = structure.expression(tuple(math.sqrt(f.lo * f.hi) for _, _, f in free), 1.0) if free else \
+        mid = controller if controller is not None else \
+            structure.expression(tuple(math.sqrt(f.lo * f.hi) for _, _, f in free), 1.0) if free else \
             structure.expression((), 1.0)
         loop = ContinuousLoop(_realize(design.realization, mid))
 
@@ -1069,7 +1103,8 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                       points: int = 1000, tracking_share: float | None = None,
                       posing: str | None = None, starts: list | None = None, extra_omega: dict | None = None,
                       failures: list | None = None, coarse: bool | None = None,
-                      best_shapes: list | None = None, dense_points: int = 300) -> ControllerDesign:
+                      best_shapes: list | None = None, dense_points: int = 300,
+                      window_weight: float | None = None) -> ControllerDesign:
     """Search the structure's free parameters for the least high-frequency gain.
 
     ``margin_db`` keeps the gain that far (dB of |L0|) inside its admissible
@@ -1174,6 +1209,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                            "'gain: auto' (and free parameters {free: [lo, hi]})")
     posing_name, dense, dense_tracking, dense_types = _posing_of(posing, dense, dense_tracking)
     free = structure.free
+    window_weight = WINDOW_DB_WEIGHT if window_weight is None else float(window_weight)
     from .shaping_cuts import COARSE_MIN_PLANTS, design_coarse_to_fine
 
     if coarse is None:
@@ -1220,6 +1256,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         caches[id(st_pre)] = {}
     best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
     feasible_seen: dict = {}                         # id(stage) -> a shape with an admissible stabilizing gain seen
+    true_vals: dict = {id(p): {} for p in [pre, pre_relaxed, *stages]}   # key -> true value where a surrogate ranks it
 
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
     # the explanation's check when nothing passes); later candidates are verified only while a check
@@ -1228,8 +1265,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     # the first candidate's check (one full check; a screen without the whole-axis step in the
     # design-frequencies posing), with slack for the estimate's error; the verification is abandoned at
     # the hard deadline (the budget plus most of the allowed overrun, max(2 %, 0.5 s))
-    reserve_s = min(0.6 * time_budget_s, max(0.05 * time_budget_s, (2.0 if dense else 1.2) * check_s + 0.3))
-    search_end = t0 + time_budget_s - reserve_s
+    def reserve_of(c_s):
+        return min(0.6 * time_budget_s, max(0.05 * time_budget_s, (2.0 if dense else 1.2) * c_s + 0.3))
+
+    search_end = t0 + time_budget_s - reserve_of(check_s)
+    # the estimate above times a loop of mid-range values, often unstable (whose check can be several times
+    # slower than a candidate's); it is measured again once, on the first feasible shape at its gain
+    timed_again = [not free]
     hard_deadline = t0 + time_budget_s + max(0.02 * time_budget_s, 0.5) - 0.05
 
     def clip(x):
@@ -1244,6 +1286,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
 
     def evaluate(x, p=pre, strict=True):
         """log10 of the least verified-admissible hf gain, or 1e3 + the graded infeasibility in dB."""
+        nonlocal search_end, check_s
         x = clip(x)
         key = tuple(np.round(x, 12))
         cache = caches[id(p)]
@@ -1260,6 +1303,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         k = _solve_gain(p, problem, shape, m, pieces_out=pieces, forbidden=forb)
         if k is not None:
             val = math.log10(hf_of(shape, k))
+            if window_weight > 0:
+                # a closed admissible window below the shape's gain, nearly open: the search is drawn to it
+                # (the true value is kept for the candidates' ranking)
+                sv = _window_surrogate(p, shape, k, forb[0], hf_of, window_weight)
+                if sv < val:
+                    true_vals[id(p)][key] = val
+                    val = sv
         elif feasible_seen.get(id(p)):
             # a feasible shape is known: the cheaper grade over every gain (it ranks infeasible shapes behind
             # it, and it is what the search was tuned with on problems with feasible starts)
@@ -1270,6 +1320,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
             val = _grade_unsolved(p, shape, pieces, forb[0], m, hf_of)
         if val < 1e3:
             feasible_seen[id(p)] = True
+            if not timed_again[0] and k is not None:
+                timed_again[0] = True
+                c_new = _check_time_estimate(problem, structure, design, points, cap_s=0.08 * time_budget_s,
+                                             controller=structure.expression(tuple(10 ** x), k))
+                if c_new > 0:
+                    check_s = c_new
+                    search_end = t0 + time_budget_s - reserve_of(check_s)
         if val >= 1e3 and p is pre and val < best_infeasible[0]:
             best_infeasible[0], best_infeasible[1] = val, x
         cache[key] = val
@@ -1401,7 +1458,10 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 except _BudgetSpentError:
                     break
                 report_progress()
-        ranked = sorted(((v, k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
+        tv = true_vals[id(pre)]
+        ranked = sorted(((tv.get(k, v), k) for k, v in caches[id(pre)].items()), key=lambda t: t[0])
+        if ranked and tv.get(tuple(np.round(clip(res_x), 12))) is not None:
+            res_x = np.array(ranked[0][1])      # the best shape's window is closed: the best true value first
         # the best shape first, then the next best distinct ones (near the optimum the
         # admissible gain piece can be too narrow to survive a larger margin)
         candidates = [np.array(res_x)] + [np.array(k) for v, k in ranked[:60:3] if v < 1e3]
@@ -1416,7 +1476,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     else:
         candidates = [np.zeros(0)]
     # verify with the full checker, raising the margin if a peak slips between grid points
-    best_val = min(caches[id(pre)].values()) if caches[id(pre)] else None
+    best_val = min(true_vals[id(pre)].get(k, v) for k, v in caches[id(pre)].items()) if caches[id(pre)] else None
     if best_val is not None and pre is not pre_full:
         best_val += math.log10(2.0)      # the search's copy holds fewer plants: its gains can be lower
     found = verify_candidates(problem, design, structure, pre_full, [clip(x) if free else x for x in candidates],

@@ -169,3 +169,90 @@ def least_stabilizing(pieces, allowed, margin_db):
                 k = math.sqrt(lo * hi) if math.isfinite(hi) else 2 * lo
             out.append(k)
     return sorted(out)
+
+
+def envelope_db(lo, hi, ks):
+    """``max_i`` the depth (dB of the gain) of each gain of ``ks`` inside the forbidden intervals ``(lo_i, hi_i)``.
+
+    The envelope whose least value :func:`depth_over_db` finds; 0 where a gain is outside every interval.
+
+    Example
+    -------
+    >>> [round(float(v), 4) for v in envelope_db(np.array([1.0]), np.array([100.0]), np.array([0.5, 10.0, 50.0]))]
+    [0.0, 20.0, 6.0206]
+    """
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    keep = hi > lo
+    lo, hi = lo[keep], hi[keep]
+    x = np.log(np.atleast_1d(np.asarray(ks, dtype=float)))[:, None]
+    if lo.size == 0:
+        return np.zeros(x.shape[0])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        d = np.minimum(x - np.log(lo)[None, :], np.log(hi)[None, :] - x)
+    return 20 / math.log(10) * np.maximum(d, 0.0).max(axis=1)
+
+
+def nearest_window_below(lo, hi, allowed, k1, n_grid=400):
+    """The least-forbidden gain below ``k1`` that is not on the slope down to ``k1``: ``(depth_db, k)``.
+
+    ``k1`` is the least admissible gain, so every allowed gain below it is forbidden and the envelope
+    (:func:`envelope_db`) falls to 0 at ``k1``.  A closed admissible window shows as a valley of the
+    envelope below ``k1``: the least envelope value below the first local maximum met going down from
+    ``k1`` (a grid of ``n_grid`` points per allowed interval, refined by golden-section search around
+    the best grid point).  ``(inf, nan)`` when there is no such valley.
+
+    Example
+    -------
+    Forbidden ``(0, 1.5)``, ``(1, 4.2)`` and ``(4, 10)``, ``k1 = 10``: two closed windows, at
+    ``k = sqrt(1.5)`` (``20 log10(1.5)/2 = 1.76`` dB deep) and at ``k = sqrt(4 * 4.2)``
+    (``20 log10(4.2/4)/2 = 0.2119`` dB deep); the slope from ``k1`` down to the peak at ``sqrt(40)``
+    does not count:
+
+    >>> lo, hi = np.array([0.0, 1.0, 4.0]), np.array([1.5, 4.2, 10.0])
+    >>> d, k = nearest_window_below(lo, hi, [(0.0, math.inf)], 10.0)
+    >>> round(d, 4), round(k, 4)
+    (0.2119, 4.0988)
+    """
+    best, best_k = math.inf, math.nan
+    top = math.log(k1)
+    for a, b in allowed:
+        la = math.log(a) if a > 0 else top - 10 * math.log(10)
+        lb = min(math.log(b) if math.isfinite(b) else top, top)
+        if not lb > la:
+            continue
+        xs = np.linspace(la, lb, n_grid)
+        env = envelope_db(lo, hi, np.exp(xs))
+        # from the top down: past the slope that falls to k1 (the envelope rises going down), to its first peak
+        j = xs.size - 1
+        if lb >= top - 1e-12:
+            while j > 0 and env[j - 1] >= env[j]:
+                j -= 1
+        if j <= 1:
+            continue
+        # every grid valley that may hide the least value (the envelope has slope 20/ln(10) dB per unit of
+        # log k, so a valley's bottom is at most half a step times that below its best grid point)
+        e = env[:j]
+        step_db = 20 / math.log(10) * float(xs[1] - xs[0])
+        interior = np.r_[True, e[1:-1] <= e[:-2], True] & np.r_[True, e[1:-1] <= e[2:], True] if e.size > 2 \
+            else np.ones(e.size, dtype=bool)
+        cand = np.flatnonzero(interior & (e <= e.min() + step_db))
+        cand = cand[np.argsort(e[cand])][:12]
+        v, x_best = math.inf, math.nan
+        g = (math.sqrt(5) - 1) / 2
+        for i in cand:
+            u, w = xs[max(i - 1, 0)], xs[min(i + 1, j - 1)]
+            vi, xi = float(e[i]), float(xs[i])
+            for _ in range(40):
+                c, f = w - g * (w - u), u + g * (w - u)
+                vc, vf = envelope_db(lo, hi, np.exp([c, f]))
+                if min(vc, vf) < vi:
+                    vi, xi = (float(vc), c) if vc < vf else (float(vf), f)
+                if vc < vf:
+                    w = f
+                else:
+                    u = c
+            if vi < v:
+                v, x_best = vi, xi
+        if v < best:
+            best, best_k = v, math.exp(x_best)
+    return best, best_k

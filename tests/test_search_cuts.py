@@ -186,3 +186,67 @@ def test_coarse_to_fine_finds_a_design_the_whole_family_passes():
     assert again.passed
     frees = [f for _, _, f in design.controller_structure.free]
     assert all(f.lo <= v <= f.hi for f, v in zip(frees, d.free_values))
+
+
+def test_nearest_window_below_matches_a_brute_force_envelope():
+    from qft.shaping_grade import envelope_db, nearest_window_below
+
+    rng = np.random.default_rng(5)
+    for _ in range(20):
+        # a chain of overlapping forbidden intervals up to k1 = 1 (closed windows between them), the top one a
+        # decade wide (so that the slope down to k1 ends at one clear peak on any grid)
+        ends = np.r_[np.sort(np.exp(rng.uniform(-6, -2.5, 6))), 1.0]
+        lo = np.r_[0.0, ends[:-1] * np.exp(-rng.uniform(0.0, 0.05, 6))]
+        hi = ends.copy()
+        hi[:-1] *= np.exp(rng.uniform(0.0, 0.05, 6))       # each overlaps the next: every gain below 1 is forbidden
+        lo[-1] = min(lo[-1], 0.1)
+        k1 = float(hi[-1])
+        d, k = nearest_window_below(lo, hi, [(0.0, math.inf)], k1)
+        ks = np.geomspace(k1 * 1e-10, k1, 400001)
+        env = envelope_db(lo, hi, ks)
+        # brute force: the slope from k1 down to its first peak is excluded
+        j = ks.size - 1
+        while j > 0 and env[j - 1] >= env[j]:
+            j -= 1
+        assert d == pytest.approx(env[:j].min(), abs=2e-3)
+        assert 0 < k < ks[j]
+
+
+def test_the_window_surrogate_is_continuous_where_a_thin_window_closes():
+    # a two-piece admissible set whose lower piece closes when a free parameter moves: the surrogate of the
+    # closed side tends to the open side's value (QFTbx's maglev-upper-extended shape, design frequencies)
+    import qft
+    import qft.shaping as sh
+
+    problem, design = qft.load("benchmarks/literature/maglev-upper-extended.yaml")
+    st = design.controller_structure
+    pre = sh._Problem(problem, False, realization=design.realization)
+    pre.hf_range = st.hf_gain_range
+    base = np.array([19.663123779296875, 3.18379638671875, 257.819921875, 0.01])
+
+    def values(f):
+        v = base.copy()
+        v[1] *= f
+        shape = st.expression(tuple(v), 1.0)
+        real = sh._realized_rational(pre, shape)
+
+        def hf(_, k):
+            return k * abs(float(real.num[0] / real.den[0]))
+
+        pieces: list = []
+        forb: list = []
+        k = sh._solve_gain(pre, problem, shape, 0.0, pieces_out=pieces, forbidden=forb)
+        return math.log10(hf(shape, k)), sh._window_surrogate(pre, shape, k, forb[0], hf), len(pieces)
+
+    true_open, _, n_open = values(1.0)
+    assert n_open == 2 and 10 ** true_open == pytest.approx(38.4827, rel=1e-4)
+    # find where the lower piece closes (bisection on the factor), then compare both sides
+    a, b = 1.0, 1.05
+    assert values(b)[2] == 1
+    for _ in range(30):
+        m = 0.5 * (a + b)
+        a, b = (m, b) if values(m)[2] == 2 else (a, m)
+    v_open, _, _ = values(a)
+    v_closed, s_closed, _ = values(b)
+    assert v_closed - v_open > 0.2             # the true objective jumps by more than 1.5x
+    assert abs(s_closed - v_open) < 0.01       # the surrogate does not
