@@ -260,11 +260,12 @@ of its five *experiments* (Tables 4 and 5; it reports no Z and, in Table 5, no a
 simulations of the family, so only ratios compare. A case has left the square when its X, Y or Z
 MSE exceeds 100 m^2 (a case that falls away has left it too). ArduCopter's attitude loop flies with
 ArduCopter's mixer (attitude before throttle) and its rate integrators clamped at IMAX and frozen
-while the mixer limits (`qft/flight/mixer.py`, `docs/flight_stacks.md` §5), so under saturation
-it gives up thrust, not attitude: cases it loses fall away. Its input shaping's acceleration limit
-and the sqrt_controller beyond its linear region (which soften large attitude demands) are not
-modelled, nor any limit of the position cascade's climb rate or acceleration. The QFT attitude loop
-flies the vehicle's mixing matrix with each motor clamped (the thesis's model).
+while the mixer limits, and its input shaping and angle P as square-root laws with the
+acceleration limit ATC_ACCEL_x_MAX (`qft/flight/mixer.py`, `qft.stack.firmware.Shaping`,
+`docs/flight_stacks.md` §5): under saturation it gives up thrust, not attitude, so cases it loses
+fall away. Not modelled: the Euler-axis conversion of the acceleration limits, and any limit of the
+position cascade's climb rate or acceleration. The QFT attitude loop flies the vehicle's mixing
+matrix with each motor clamped (the thesis's model).
 
 {table}
 
