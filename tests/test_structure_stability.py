@@ -200,3 +200,19 @@ def test_the_allowed_gain_pieces_equal_the_reference_sweep():
         k_lo, k_hi = sorted(rng.integers(-12, 12, 2).astype(float) if grid else rng.uniform(-12, 12, 2))
         want = [(float(a), float(b)) for a, b in _complement_loop(lo, hi, k_lo, k_hi)]
         assert _complement(lo, hi, k_lo, k_hi) == want
+
+
+def test_the_window_middle_is_a_design_only_when_the_checker_passes_it():
+    from qft.certify.structure import _setup, _window_middle
+
+    problem, design = parse(_resonance(1000))
+    st = design.controller_structure
+    bounder = _setup(problem, design, st, "dense", 120, 4, whole_axis_decades=2.0)[0]
+    d = _window_middle(problem, design, st, bounder, np.log10([500.0]), "dense", 1000, math.inf, 0.0)
+    assert d is not None and d.report.passed
+    k0 = math.exp(bounder.least_gain(np.log10([500.0]), np.log10([500.0]), [(math.log(100), math.log(1e4))]))
+    assert d.gain >= k0 * (1 - 1e-9)                      # inside the window the rows allow, above its start
+    # p = 20: the rows allow gains (the dense grid reaches 10 rad/s) but the resonance at sqrt(k p) fails
+    plain = _setup(problem, design, st, "dense", 120, 4)[0]
+    assert math.isfinite(plain.lower(np.log10([20.0]), np.log10([20.0])))    # the grid's rows allow it
+    assert _window_middle(problem, design, st, plain, np.log10([20.0]), "dense", 1000, math.inf, 0.0) is None

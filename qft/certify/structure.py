@@ -1039,6 +1039,39 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
 
 
 
+def _window_middle(problem, design, structure, bounder, x, posing_name, points, deadline, t0):
+    """The controller at shape ``x`` (log10 free values) with the middle gain of its first allowed window, if it passes.
+
+    The window: the first gain piece the rows allow at the point whose start the stability test does not
+    discard (:meth:`_Bounder.least_gain`), ended by the piece's end (or 0.1 decade above its start when
+    unbounded).  Only a design the full checker passes in the posing is returned (the rows only guide).
+    """
+    from ..loop import ContinuousLoop, high_frequency_gain
+    from ..shaping import ControllerDesign, _acceptable, _check_before, _mode_text
+
+    cons = bounder.cons
+    m_lo, m_hi, p_lo, p_hi = bounder.enc.polar(x, x)
+    ln10 = math.log(10)
+    pieces = cons.gain_pieces(m_lo + cons.logmag_p0, m_hi + cons.logmag_p0, p_lo + cons.phase_p0,
+                              p_hi + cons.phase_p0, bounder.k_lo * ln10, bounder.k_hi * ln10)
+    pieces = [(a, b) for a, b in pieces if math.isfinite(a)]
+    k0 = bounder.least_gain(x, x, pieces) if pieces else None
+    if k0 is None:
+        return None
+    end = next((b for a, b in pieces if a <= k0 <= b), k0)
+    end = min(end, k0 + 0.1 * ln10)
+    k = math.exp(0.5 * (k0 + end))
+    expr = structure.expression(tuple(10 ** np.asarray(x)), k)
+    realized = design.realization.apply(expr) if design.realization is not None else expr
+    report = _check_before(problem, ContinuousLoop(realized), points, deadline)
+    if report is None or not report.passed or not _acceptable(report, posing_name):
+        return None
+    hf, rd = high_frequency_gain(realized)
+    return ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr, realized, hf,
+                            rd, report, 0, time.perf_counter() - t0, _mode_text(posing_name), 0.0, posing_name, 0.0,
+                            False, 0)
+
+
 def _weight_specs_whole_axis(report) -> bool:
     """Every weight spec of a check report decided and passed on the whole axis (its whole-axis certificate)."""
     return all(r.whole_axis is not None and r.whole_axis.certified and r.whole_axis.passed
@@ -1232,6 +1265,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
 
     # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
     cand: list = []
+    allowed: list = []                  # (lower bound, x) of sampled points the B&B's own point test allows
     tried: set = set()
 
     def try_centre(blo, bhi):
@@ -1260,8 +1294,9 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                 c = lower(v, v)
                 if math.isfinite(c) and c < best_cost - math.log10(1 + tolerance):
                     found.append((c, tuple(v)))     # allowed, and able to beat the incumbent
-        for _, v in sorted(found)[:keep]:
+        for c, v in sorted(found)[:keep]:
             try_point(point_x(np.array(v)))
+            allowed.append((c, tuple(point_x(np.array(v)))))
 
     def try_point(x):
         key = tuple(np.round(x, 4))
@@ -1292,7 +1327,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     local_at = [t0 + f * time_budget_s for f in local_searches]
     while heap and boxes < max_boxes:
         now = time.perf_counter()
-        pending = any(c < best_cost - 1e-9 for c, _ in cand)
+        pending = any(c < best_cost - 1e-9 for c, _ in cand) or (best is None and bool(allowed))
         if now > deadline - (reserve if pending else max(0.02 * time_budget_s, 0.25)):
             break
         if cut_at and now >= cut_at[0] and certified and heap:
@@ -1403,6 +1438,17 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                                         realized, hf, rd, report, boxes, time.perf_counter() - t0,
                                         _mode_text(posing_name), m, posing_name, margin_db, False, 0)
                 best_cost = math.log10(abs(hf))
+    if best is None and allowed and bounder.pair is None and posing_name != "design-frequencies" and \
+            margin_db == 0 and gain_margin_db == 0:
+        # no design: the exact least gain fails between grid points, or the search's grid finds no gain (a
+        # narrow window, e.g. 0.02 decades): the middle of the gain window the rows allow at the cheapest
+        # allowed points, checked by the full checker
+        for x in [np.array(v) for _, v in sorted(allowed)[:2]]:
+            d_mid = _window_middle(problem, design, structure, bounder, x, posing_name, points,
+                                   t0 + time_budget_s + max(0.02 * time_budget_s, 0.5) - 0.1, t0)
+            if d_mid is not None:
+                best, best_cost = d_mid, math.log10(abs(d_mid.hf_gain))
+                break
     lb_open = min((h[0] for h in heap), default=math.inf)
     lb_log = min(lb_open, best_cost)
     lower_bound = 0.0 if not math.isfinite(lb_log) and not heap and best is None else \
