@@ -468,8 +468,13 @@ def _stable_rows(P: np.ndarray, rel_tol: float = 1e-9) -> np.ndarray:
     return out
 
 
-def _stabilizing_gains_rows(N: np.ndarray, D: np.ndarray) -> list[Interval]:
+def _stabilizing_gains_rows(N: np.ndarray, D: np.ndarray, within: Interval | None = None) -> list[Interval]:
     """The gains ``k > 0`` for which every row ``D + k N`` is Hurwitz (rows: the family's loops).
+
+    ``within=(lo, hi)``: only the pieces whose closure meets ``[lo, hi]`` are tested (the others count as
+    stable), so the set returned is exact on ``[lo, hi]`` and may be larger outside it: its
+    intersection with any set inside ``[lo, hi]`` is the full computation's (:func:`admissible_gain`
+    intersects it with the design-frequency set, inside that set's hull).
 
     Proof sketch.  For one plant, the roots of ``D + k N`` depend
     continuously on ``k`` while the degree stays; a root can move between
@@ -500,6 +505,10 @@ def _stabilizing_gains_rows(N: np.ndarray, D: np.ndarray) -> list[Interval]:
     edges = np.c_[np.zeros(n_rows), cuts, np.full(n_rows, np.inf)]
     lo_e, hi_e = edges[:, :-1], edges[:, 1:]
     real = np.isfinite(lo_e)                            # padding pieces (inf, inf) are not pieces
+    if within is not None:
+        # a piece apart from [lo, hi] (closures disjoint) changes nothing there: an unstable piece's
+        # closure that misses [lo, hi] removes no point of it
+        real &= (lo_e <= within[1]) & (hi_e >= within[0])
     own = np.nonzero(real)[0]
     a, b = lo_e[real], hi_e[real]
     with np.errstate(invalid="ignore"):
@@ -660,7 +669,10 @@ def admissible_gain(problem, loop) -> GainSet:
         N = np.c_[np.zeros((rows, width - N.shape[1])), N]
         D = np.c_[np.zeros((rows, width - D.shape[1])), D]
         df = design_frequency_gains(problem, loop)
-        return GainSet(tuple(intersect_intervals(df, _stabilizing_gains_rows(N, D))))
+        if not df:
+            return GainSet(())                      # empty whatever the stabilizing set
+        # the stabilizing set matters only inside df's hull: the pieces apart from it are not tested
+        return GainSet(tuple(intersect_intervals(df, _stabilizing_gains_rows(N, D, (df[0][0], df[-1][1])))))
     rationals = [problem.plant.rational(i) for i in range(problem.plant.n_plants)]
     if C.delay > 0 or any(r.delay > 0 for r in rationals):
         return GainSet(None, "a dead time in the loop: the stabilizing gain set is not computed exactly")

@@ -270,3 +270,39 @@ def test_admissible_gain_is_reported_above_a_thousand_plants():
     assert problem.plant.n_plants > 1000
     assert d["admissible_gain"] is not None, d
     assert rep.passed and any(a <= 1.0 <= (math.inf if b is None else b) for a, b in d["admissible_gain"])
+
+
+def test_stabilizing_gains_within_a_window_equal_the_full_set_there():
+    """Restricting the tested pieces to those meeting [lo, hi] (the admissible gain's design-frequency hull):
+    the same set inside [lo, hi] as testing every piece, windows placed on and between crossing gains;
+    and the pitch_5param corner family's admissible gain equals the full set intersected with its
+    design-frequency set (also for gains that leave it empty or far from 1)."""
+    import dataclasses
+
+    from qft.batchrational import polymul_rows
+    from qft.guidance import _stabilizing_gains_rows, design_frequency_gains
+    from qft.plant import Plant
+
+    problem, design = qft.load(os.path.join(SPECS, "pitch_5param.yaml"))
+    params = tuple(dataclasses.replace(q, points=2) for q in problem.plant.parameters)
+    problem = dataclasses.replace(problem, plant=Plant.from_parameters(problem.plant.expression, params))
+    C0 = ("(s/10.332+1)*(s/2.1596+1)*(s/0.92396+1)/s*(s^2/453.44^2 + 2*5.569*s/453.44 + 1)"
+          "/(s^2/453.44^2 + 2*0.457*s/453.44 + 1)/(s/93.006+1)")
+    br = problem.plant.batch_rational()
+    for gain in ("0.5986", "0.05", "3.0"):
+        loop = design.with_filters(controller=f"{gain}*{C0}").loop()
+        C = loop.controller.rational()
+        n = br.num.shape[0]
+        N = polymul_rows(np.broadcast_to(C.num, (n, C.num.size)), br.num)
+        D = polymul_rows(np.broadcast_to(C.den, (n, C.den.size)), br.den)
+        N = np.c_[np.zeros((n, D.shape[1] - N.shape[1])), N]
+        full = _stabilizing_gains_rows(N, D)
+        edges = sorted({e for iv in full for e in iv if 0 < e < math.inf})
+        assert edges                                   # the family has crossing gains to place windows on
+        windows = [(edges[0], edges[-1]), (edges[0] * 0.9, edges[0] * 1.1), (0.0, edges[0] / 2),
+                   (edges[-1] * 2, math.inf), (edges[0], edges[0])]
+        for w in windows:
+            part = _stabilizing_gains_rows(N, D, w)
+            assert intersect_intervals(part, [w]) == intersect_intervals(full, [w]), (gain, w)
+        df = design_frequency_gains(problem, loop)
+        assert admissible_gain(problem, loop).intervals == tuple(intersect_intervals(df, full))
