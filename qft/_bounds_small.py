@@ -93,6 +93,10 @@ def plantwise_intervals(spec_type, P, P0, W, psi):
     cos, sin = np.cos(psi), np.sin(psi)
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
         thr = np.where(disc_rows, -2.0 * np.sqrt(a * c), -np.inf)                    # (G, n)
+    with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
+        sparse = _sparse_candidates(K, a, c, thr, psi)
+    if sparse is not None:                             # few candidate pairs: one pass over every frequency
+        return _disc_chunk(K, a, c, thr, psi, cos, sin, low, high, 0, sparse)
     step = max(1, CHUNK_VALUES // (m * (n + 2)))
     out = [_disc_chunk(K[g0:g0 + step], a[g0:g0 + step], c[g0:g0 + step], thr[g0:g0 + step], psi, cos, sin,
                        low[g0 * m:(g0 + step) * m], high[g0 * m:(g0 + step) * m], g0 * m)
@@ -132,8 +136,11 @@ def _sparse_candidates(K, a, c, thr, psi):
     return disc[site], ph
 
 
-def _disc_chunk(K, a, c, thr, psi, cos, sin, low, high, seg0):
-    """The union of one chunk of frequencies: :func:`plantwise_intervals` on ``K, a, c, thr`` ``(g, n)``."""
+def _disc_chunk(K, a, c, thr, psi, cos, sin, low, high, seg0, sparse=None):
+    """The union of one chunk of frequencies: :func:`plantwise_intervals` on ``K, a, c, thr`` ``(g, n)``.
+
+    ``sparse``: the chunk's :func:`_sparse_candidates` when already known.
+    """
     from ._bounds_union import layout, union_rows
     from .bounds import _assemble
 
@@ -146,7 +153,8 @@ def _disc_chunk(K, a, c, thr, psi, cos, sin, low, high, seg0):
         seg, lo, hi = _merge(np.r_[seg, seg], np.r_[np.zeros(G * m), high], np.r_[low, np.full(G * m, np.inf)])
         return seg + seg0, lo, hi
     with np.errstate(invalid="ignore", divide="ignore", over="ignore"):
-        sparse = _sparse_candidates(K, a, c, thr, psi)
+        if sparse is None:
+            sparse = _sparse_candidates(K, a, c, thr, psi)
         if sparse is not None:
             # few (row, phase) pairs can hold a hole: b on those only (the same value as in the dense array)
             row, ph = sparse
