@@ -26,10 +26,11 @@ __all__ = ["plantwise_intervals"]
 #: holes are sorted globally.  A cost rule, not a size threshold.
 DENSE_FILL_FACTOR = 4
 
-#: Frequencies are processed in chunks of about this many values per dense array (256 kB of float64): the
-#: temporaries then stay in the cache and in the allocator's free lists (large short-lived arrays cost a
-#: page fault per 4 kB each time the allocator hands them back to the system).
-CHUNK_VALUES = 32768
+#: Frequencies are processed in chunks of about this many values per dense array (128 kB of float64, the
+#: usual allocator threshold for serving an array from its heap): the temporaries then stay in the cache and
+#: in the allocator's free lists (large short-lived arrays cost a page fault per 4 kB each time the
+#: allocator hands them back to the system).  A cost rule on memory, not on the problem.
+CHUNK_VALUES = 16384
 
 #: Disc rows are evaluated only on the rays meeting their disc when those cover less than this fraction of
 #: the dense rows x phases (:func:`_sparse_candidates`).
