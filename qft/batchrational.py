@@ -257,8 +257,8 @@ def rows_to_validate(expression: _e.Expression, values: np.ndarray, names: tuple
     all rows, which changes no value).  For every coefficient both computed values lie within
     ``gamma_depth M`` of the exact one (``M`` the same computation on moduli; Higham, lemma 3.1, any
     summation order) as long as no product leaves the normal range.  A row is returned when any
-    coefficient of any subexpression is not clearly nonzero (``M > 0`` and ``|v| <= 4 gamma M``) or
-    lies outside ``[2^-500, 2^500]``: on the other rows both walks have the same zero pattern (so the
+    coefficient of any subexpression or input is not clearly nonzero (``M > 0`` and ``|v| <= 4 gamma M``)
+    or lies outside ``[2^-500, 2^500]``: on the other rows both walks have the same zero pattern (so the
     same degrees, trims and divisions by zero), each coefficient within a factor 1/4 of the exact one
     and every product normal and finite.  Constants (one coefficient) that the walk folds (``exp``,
     powers of constants, exponents) are bit for bit the scalar walk's, or the function declines
@@ -287,6 +287,8 @@ def rows_to_validate(expression: _e.Expression, values: np.ndarray, names: tuple
 
     def leaf(v):
         v = np.asarray(v, dtype=float)[:, None]
+        a = np.abs(v[:, 0])
+        bad[...] |= (a != 0) & ~((a >= _SMALL) & (a <= _LARGE))    # an input whose products could leave the range
         return _Node(v, None, 0, np.ones((n, 1)), None, 0, True)
 
     def check(node):
