@@ -1098,9 +1098,14 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
         Precomputed templates at the design frequencies.
     prune : bool
         Evaluate each plant only on the phases where it can matter (default;
-        see :func:`spec_pieces`).  False evaluates every plant (tracking: every
-        plant against every hull vertex on the upper envelope) at every phase:
-        the same bounds, the baseline of ``benchmarks/bench_scale.py``.
+        see :func:`spec_pieces`; below :data:`DEEP_MIN_SITES` plants a
+        plant-wise spec is unioned per segment by
+        :func:`qft._bounds_small.plantwise_intervals` and tracking is built for
+        every frequency at once by :func:`qft._bounds_track.tracking_pieces_small`).
+        False evaluates every plant (tracking: every plant against every hull
+        vertex on the upper envelope) at every phase and unions with one
+        global sort: the same bounds, the reference engine of the tests and the
+        baseline of ``benchmarks/bench_scale.py`` and ``bench_bounds.py``.
 
     Returns
     -------
