@@ -895,6 +895,13 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
 #: Phase grids shorter than this skip the pruning (a diagram per frequency costs more than it saves there).
 PRUNE_MIN_PHASES = 16
 
+#: Plant-wise templates with fewer plants take the dense path (:func:`qft._bounds_small.plantwise_intervals`:
+#: every plant at every phase, unioned per segment) even when pruning is asked for: its work grows like
+#: plants x phases, the pruned path's like its diagrams plus the pairs kept, and in the same runs (1 deg grid)
+#: the dense path was 1.2 to 3 times faster at 81 and 197 plants (flexible_mode, pitch refined), even at 401
+#: and 1.3 times slower at 625 (toolbox_ex2).  Both give the same bounds (tests).
+DENSE_PLANTWISE_MAX_PLANTS = 256
+
 #: Templates with at least this many distinct points drop their deep sites
 #: (:func:`_pruned_pieces`); smaller ones skip that test (it costs more than it saves).
 DEEP_MIN_SITES = 64
@@ -1160,7 +1167,7 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
         if not prune:                       # the reference engine: every row at every phase, one global sort
             low, high, holes = spec_pieces(spec.type, P_at, P0_at, W_at, psi, prune=False)
             seg, lo, hi = _assemble(low, high, holes)
-        elif spec.type != TRACKING and (P_at.shape[0] < DEEP_MIN_SITES or m < PRUNE_MIN_PHASES) \
+        elif spec.type != TRACKING and (P_at.shape[0] < DENSE_PLANTWISE_MAX_PLANTS or m < PRUNE_MIN_PHASES) \
                 and P_at.size * m <= BLOCK_VALUES:
             # a small plant-wise template: the dense rows of the reference engine, unioned per segment
             from ._bounds_small import plantwise_intervals
