@@ -45,6 +45,12 @@ DENSE_FILL_FACTOR = 4
 def assemble_dense(low, high, holes):
     """:func:`qft.bounds._assemble` by row-wise sorts: the same intervals, or None when not worth it.
 
+    The general entry point of :func:`union_rows` (holes in any order, slots
+    found by a radix sort of the segments).  The engine itself fills the
+    layout directly (:func:`qft._bounds_small.plantwise_intervals`, where a
+    hole's slot is its plant); for the scattered holes of tracking one global
+    sort measured faster, so this is used by the tests of the lemma.
+
     Parameters
     ----------
     low, high : np.ndarray of float, shape (n_seg,)

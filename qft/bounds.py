@@ -1174,12 +1174,8 @@ def compute_bounds(problem: Problem, phase_step_deg: float = 1.0, templates: Tem
 
             seg, lo, hi = plantwise_intervals(spec.type, P_at, P0_at, np.asarray(W_at, dtype=float), psi)
         else:
-            from ._bounds_union import assemble_dense
-
-            pieces = spec_pieces(spec.type, P_at, P0_at, W_at, psi, prune=True,
-                                 neighbours=shared_neighbours(at))
-            dense = assemble_dense(*pieces)
-            seg, lo, hi = dense if dense is not None else _assemble(*pieces)
+            seg, lo, hi = _assemble(*spec_pieces(spec.type, P_at, P0_at, W_at, psi, prune=True,
+                                                 neighbours=shared_neighbours(at)))
         seg = at[seg // m] * m + seg % m                   # local frequency index -> global (order kept)
         merged.append((seg, lo, hi))
         parts.append((s_idx, seg // m, seg % m, lo, hi))
