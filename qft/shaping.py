@@ -10,7 +10,10 @@ stabilizes every plant is exact for that shape; an outer global search
 shape with the least high-frequency gain.  Bounds are enforced at the design
 frequencies and, in the default ``dense`` mode, also on a grid reaching a
 decade beyond them for every spec but tracking, so that the design passes
-the dense check between design frequencies.
+the dense check between design frequencies.  Families of thousands of
+plants are searched coarse-to-fine on a reduced family with cuts
+(:mod:`qft.shaping_cuts`); shapes without an admissible stabilizing gain
+are graded by :mod:`qft.shaping_grade`.
 
 Prefilter: with the loop fixed, ``F`` (unit DC gain elements) is chosen to
 put ``|F T|`` of every plant as centred as possible in the tracking corridor
@@ -1114,14 +1117,23 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
 
     The search: every shape gets its exact least admissible stabilizing gain
     (:func:`admissible_gains`, the exact crossing gains when the quick
-    stability test fails); a shape with none is graded by
-    :func:`infeasibility_db` (the dB by which its best gain misses the
-    enforced bounds), never a flat penalty.  Starting shapes are classical
+    stability test fails).  A shape with none is graded, never by a flat
+    penalty: until some shape is feasible, by the least depth (dB) of a gain
+    that stabilizes the search's plants inside the forbidden gain intervals
+    (:func:`_grade_unsolved`: shapes whose near-admissible gains destabilize
+    the loop are not rewarded); afterwards by the depth over every gain
+    (:func:`_grade_unsolved_any_gain`).  A feasible shape whose admissible
+    window below its gain is closed by a few hundredths of a dB is ranked by
+    :func:`_window_surrogate` (QFT optima often sit on windows 0.001 dB wide,
+    on thin ridges of the shape space), its true gain kept for the
+    candidates.  Starting shapes are classical
     constructions (:func:`classical_starts`) and low-discrepancy points; differential
     evolution starts from the best of them; then Nelder-Mead on the
     log-parameters refines the best distinct shapes, with continuation
     (margins relaxed to 0 until the shape is feasible, then the asked
-    margins).  The time budget covers search and verification.
+    margins).  The time budget covers search and verification.  A family of
+    more than :data:`qft.shaping_cuts.COARSE_MIN_PLANTS` plants is searched
+    coarse-to-fine (:func:`qft.shaping_cuts.design_coarse_to_fine`).
 
     Returns a :class:`ControllerDesign` whose controller passes
     :func:`qft.check.check_design` in the posing's sense, or raises
