@@ -3,13 +3,17 @@
 :func:`qft.raycells.ray_cells_many` calls :func:`qft.raycells._hull_rows` once
 per diagram, a few dozen numpy calls on arrays of a few dozen facets each:
 with ten diagrams of 37 sites that overhead is most of its time.  Here each
-diagram still gets its own Qhull call on exactly the lifted points of
-``_hull_rows`` (the same translation, scale and lift, computed the same way),
+diagram still gets its own Qhull call on the lifted points of ``_hull_rows``
+(the same translation to the centroid, scale and lift, computed for all
+diagrams at once: sums by ``reduceat``, so the centroid may differ in its last
+bits, a different similarity transform for conditioning, the same diagram),
 and everything after it (cell vertices, unbounded edges, per-site arcs, the
 origin's cell) runs once on the facets of all diagrams together.  Every step
-is elementwise per facet or per site, or a min/max over one site's rows, so
-the arcs, and hence the ``(site, phase)`` pairs, are those of
-``ray_cells_many`` (a test compares them).
+is elementwise per facet or per site, or a min/max over one site's rows in
+the same order, so the ``(site, phase)`` pairs are those of
+``ray_cells_many`` (a test compares them on random diagrams) and keep its
+soundness argument (every owner of a point of the ray is kept; the margins
+of :mod:`qft.raycells` cover rounding).
 """
 
 from __future__ import annotations
