@@ -45,6 +45,13 @@ controller:
   # (found on the corners) passes `qft design specs/pitch_5param.yaml --controller ...` on all
   # 7777 plants (margins +0.00 dB stability and tracking, +0.68 dB input disturbance, no
   # prefilter). The requirements (specs, weights, frequencies, ranges) are unchanged.
+  # --auto (coarse-to-fine since session 20: reduced family of 105 hull-vertex and corner plants,
+  # cuts, full check on all 7777) still finds no design in 60 s. In the default posing this
+  # controller's shape has no admissible stabilizing gain: the search keeps the loop's spread
+  # within 80 % of the corridor (in dB) when a prefilter is synthesized, and at 400 rad/s the
+  # plant spread alone (22.64 dB) exceeds it (17.8 dB): its stabilizing gains sit 14.3 dB deep in
+  # the forbidden ones. With the whole corridor and the 0.2 dB weight margin, 1.0 dB deep; with
+  # the whole corridor and no margins it admits the gains [0.5973, 0.6092] (0.17 dB wide).
   - notch: {wn: {free: [100, 1000]}, zeta_zero: {free: [0.1, 10]}, zeta_pole: {free: [0.05, 1]}}
   - real_pole: {free: [10, 1000]}
 prefilter:
