@@ -26,6 +26,10 @@ passes the result.
    lower bound and gap (or its proof of infeasibility).  ``--structure`` adds a
    richer structure (a complex zero pair in place of two real zeros, or an extra
    lead) in both posings and reports whether it lowers the gain.
+
+4. ``--five-param [--budget S] [--seed N]``: ``specs/pitch_5param.yaml`` (7777 plants, issue 12 part 5)
+   in the default posing, searched coarse-to-fine (``qft.shaping_cuts``; target: a design within 60 s):
+   the outcome, the time and the load.
 """
 
 from __future__ import annotations
@@ -196,9 +200,35 @@ def _richer(spec_path, problem):
     return label, parse(data, source=str(spec_path))
 
 
+def five_param(argv):
+    """``specs/pitch_5param.yaml`` auto design, coarse-to-fine (see the module docstring)."""
+    import argparse
+
+    from qft.errors import DesignNotFoundError
+
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--five-param", action="store_true")
+    ap.add_argument("--budget", type=float, default=60.0)
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args(argv)
+    loaded = qft.load(os.path.join(ROOT, "specs", "pitch_5param.yaml"))
+    print(f"load: {os.getloadavg()[0]:.2f}; budget {args.budget:g} s; {loaded[0].plant.n_plants} plants")
+    t = time.perf_counter()
+    try:
+        d = design_controller(*loaded, time_budget_s=args.budget, seed=args.seed)
+        print(f"design: K_hf = {d.hf_gain:.6g}, full check {'PASS' if d.report.passed else 'FAIL'}, "
+              f"{d.evaluations} shapes, {time.perf_counter() - t:.1f} s (target <= 60 s)")
+    except DesignNotFoundError as exc:
+        print(f"no design in {time.perf_counter() - t:.1f} s: {exc}")
+    print(f"load after: {os.getloadavg()[0]:.2f}")
+    return 0
+
+
 def main():
     if "--literature" in sys.argv:
         return literature(sys.argv[1:])
+    if "--five-param" in sys.argv:
+        return five_param(sys.argv[1:])
     pitch = qft.load(os.path.join(ROOT, "specs", "pitch_search.yaml"))
     d, el = run("pitch, PIDD^2 + roll-off at 300 rad/s", pitch, time_budget_s=30.0, seed=1)
     wf = pitch[1].realization.wf_rad_s
