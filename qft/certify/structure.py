@@ -1266,6 +1266,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
     cand: list = []
     allowed: list = []                  # (lower bound, x) of sampled points the B&B's own point test allows
+    sample_s = [0.0]                    # time spent on their exact least gains
     tried: set = set()
 
     def try_centre(blo, bhi):
@@ -1295,8 +1296,11 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
                 if math.isfinite(c) and c < best_cost - math.log10(1 + tolerance):
                     found.append((c, tuple(v)))     # allowed, and able to beat the incumbent
         for c, v in sorted(found)[:keep]:
-            try_point(point_x(np.array(v)))
             allowed.append((c, tuple(point_x(np.array(v)))))
+            if sample_s[0] <= 0.1 * time_budget_s:        # each exact least gain: 0.1-1 s on a large family
+                ts = time.perf_counter()
+                try_point(point_x(np.array(v)))
+                sample_s[0] += time.perf_counter() - ts
 
     def try_point(x):
         key = tuple(np.round(x, 4))
@@ -1339,9 +1343,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             if free:
                 # candidates near the open box of least lower bound (widened 4x in log, clipped)
                 mid, half = 0.5 * (clo + chi), np.maximum(2.0 * (chi - clo), 0.05)
-                tc = time.perf_counter()
                 sample_points(np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1]), 12)
-                centre_s[0] += time.perf_counter() - tc
             xc = 0.5 * (clo + chi)
             lb_c = lower(xc, xc)
             for _ in range(12):                 # the centre, else sampled points of the box: one the rows allow
@@ -1373,9 +1375,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             lb_l, _, llo, lhi = heap[0]
             mid, half = 0.5 * (llo + lhi), np.maximum(2.0 * (lhi - llo), 0.05)
             nlo, nhi = np.maximum(mid - half, lo0[:-1]), np.minimum(mid + half, hi0[:-1])
-            tc = time.perf_counter()
             sample_points(nlo, nhi, 24)
-            centre_s[0] += time.perf_counter() - tc
             xb = to_x(nlo, nhi)
             nlo, nhi = xb if xb is not None else (bounder.shape_box[0], bounder.shape_box[1])
             found_local = _local_search(problem, design, structure, nlo, nhi, min(local_s * time_budget_s,

@@ -110,8 +110,8 @@ def _omega_bound(parts, n):
     return max(1.0, float(np.sqrt(rest / lead)) * (1 + 1e-9) + 1e-9)
 
 
-def zero_exclusion_unstable(lo, hi, member_unstable, rounds: int = 8, start: int = 128,
-                            max_intervals: int = 2048) -> bool:
+def zero_exclusion_unstable(lo, hi, member_unstable, rounds: int = 5, start: int = 128,
+                            max_intervals: int = 1024) -> bool:
     """Is every real polynomial with coefficients in ``[lo, hi]`` (descending) proved to have a right-half-plane root?
 
     ``member_unstable(c)``: a proof that the single polynomial ``c``
