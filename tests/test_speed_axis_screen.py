@@ -396,3 +396,28 @@ def test_pitch_5param_corners_failing_loop_fast_and_exact_agree(monkeypatch):
     _agree(s, e, margin_abs=1e-6)
     assert not s[0].passed and "FAIL confirmed exactly" in s[0].method and "float screen" not in e[0].method
     assert s[0].worst_plant == e[0].worst_plant and s[0].worst_omega == pytest.approx(e[0].worst_omega, rel=1e-6)
+
+
+def test_a_cancelled_coefficient_whose_modulus_underflows_in_a_product_is_not_a_structural_zero():
+    # review finding: B's x^1 coefficient is fl(a b) - fl(c d) = 0 in float but 2^-704 exactly, with a
+    # modulus of about 2^-599; in B * B the moduli's product underflows to 0, so the column looked
+    # structurally zero, the degree dropped, and q = P - B^2 (negative at large x) was "proven"
+    from fractions import Fraction
+
+    from qft.certify import axis as ax
+
+    two = 2.0
+    a = b = two ** -300 * (1 + two ** -52)
+    c, d, p = two ** -300 * (1 + two ** -51), two ** -300, two ** 300
+    X = ax._FPoly.exact([[p, a]]) * ax._FPoly.exact([[b]])
+    Y = ax._FPoly.exact([[-p, -c]]) * ax._FPoly.exact([[d]])
+    B = X + Y + ax._FPoly.exact([[1.0]])
+    P0 = float(B.v[0, 0]) ** 2 * 2.0
+    q = ax._FPoly.exact([[P0, 1.0, 0.0]]) - B * B
+    proven, _ = ax._positive_on(q, 0.0, np.inf)
+    assert not proven[0]
+    # the oracle: exact arithmetic says q < 0 at x = 2^1500
+    Fa, Fb, Fc, Fd, Fp = map(Fraction, (a, b, c, d, p))
+    B0, B1 = Fp * Fb - Fp * Fd + 1, Fa * Fb - Fc * Fd
+    x = Fraction(2) ** 1500
+    assert (Fraction(P0) - B0 ** 2) + (1 - 2 * B0 * B1) * x - B1 ** 2 * x * x < 0

@@ -814,6 +814,11 @@ class _FPoly:
         with np.errstate(invalid="ignore", over="ignore"):
             small = (np.where(a.v != 0, np.abs(a.v), np.inf).min(axis=1)
                      * np.where(b.v != 0, np.abs(b.v), np.inf).min(axis=1)) < _TINY
+            # the moduli too: a coefficient that cancelled to 0 in float but not exactly keeps a tiny
+            # M, and a product of two such M's may underflow to 0, which would then read as a
+            # structural zero (review finding: a false positivity proof at x -> inf)
+            small |= (np.where(a.M != 0, a.M, np.inf).min(axis=1)
+                      * np.where(b.M != 0, b.M, np.inf).min(axis=1)) < _TINY
         return _FPoly(v, M, a.depth + b.depth + la, a.unsafe | b.unsafe | small)
 
     def _combine(self, o, sign):
