@@ -1268,6 +1268,7 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         caches[id(st_pre)] = {}
     best_infeasible: list = [math.inf, None]         # least violation seen, and its shape
     feasible_seen: dict = {}                         # id(stage) -> a shape with an admissible stabilizing gain seen
+    stab_grade = [False]                             # set when no start is feasible (see evaluate)
     true_vals: dict = {id(p): {} for p in [pre, pre_relaxed, *stages]}   # key -> true value where a surrogate ranks it
 
     # the verification's share of the budget: a fifth (the first candidate's screen and full check, and
@@ -1322,13 +1323,13 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
                 if sv < val:
                     true_vals[id(p)][key] = val
                     val = sv
-        elif feasible_seen.get(id(p)):
-            # a feasible shape is known: the cheaper grade over every gain (it ranks infeasible shapes behind
-            # it, and it is what the search was tuned with on problems with feasible starts)
+        elif feasible_seen.get(id(p)) or not stab_grade[0]:
+            # a feasible shape is known, or the starts are being graded: the cheaper grade over every gain
+            # (what the search was tuned with on problems with feasible starts)
             val = _grade_unsolved_any_gain(p, shape, pieces, forb[0], m, hf_of)
         else:
-            # no feasible shape yet: the grade over the stabilizing gains (it does not reward shapes whose
-            # near-admissible gains destabilize the loop)
+            # no start was feasible and no shape since: the grade over the stabilizing gains (it does not
+            # reward shapes whose near-admissible gains destabilize the loop)
             val = _grade_unsolved(p, shape, pieces, forb[0], m, hf_of)
         if val < 1e3:
             feasible_seen[id(p)] = True
@@ -1380,6 +1381,11 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
         except _BudgetSpentError:
             pass
         rest = starts[n_starts:]
+        if scored and not any(v < 1e3 for v, _ in scored):
+            # no start has an admissible stabilizing gain: from now on the shapes without one are graded over
+            # the stabilizing gains; the starts are graded again when the search returns to them
+            stab_grade[0] = True
+            caches[id(pre)] = {}
         if stages and left() > 0 and not any(v < 1e3 for v, _ in scored):
             # no start meets the target's bounds: continuation from the cheaper posings
             cont = _continuation_starts(stages, starts, evaluate, caches, bounds, clip, left, seed, popsize,
