@@ -1118,11 +1118,11 @@ def design_controller(problem: Problem, design: Design, structure: Structure | N
     The search: every shape gets its exact least admissible stabilizing gain
     (:func:`admissible_gains`, the exact crossing gains when the quick
     stability test fails).  A shape with none is graded, never by a flat
-    penalty: until some shape is feasible, by the least depth (dB) of a gain
-    that stabilizes the search's plants inside the forbidden gain intervals
-    (:func:`_grade_unsolved`: shapes whose near-admissible gains destabilize
-    the loop are not rewarded); afterwards by the depth over every gain
-    (:func:`_grade_unsolved_any_gain`).  A feasible shape whose admissible
+    penalty: by the depth over every gain (:func:`_grade_unsolved_any_gain`),
+    and, when no starting shape is feasible, until some shape is, by the
+    least depth (dB) of a gain that stabilizes the search's plants inside the
+    forbidden gain intervals (:func:`_grade_unsolved`: shapes whose
+    near-admissible gains destabilize the loop are not rewarded).  A feasible shape whose admissible
     window below its gain is closed by a few hundredths of a dB is ranked by
     :func:`_window_surrogate` (QFT optima often sit on windows 0.001 dB wide,
     on thin ridges of the shape space), its true gain kept for the
