@@ -1265,6 +1265,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
 
     # candidate shapes from box centres: their least admissible stabilizing gain, verified at the end
     cand: list = []
+    cand_s: list = []                   # candidates from sampled points: verified after the box centres
     allowed: list = []                  # (lower bound, x) of sampled points the B&B's own point test allows
     sample_s = [0.0]                    # time spent on their exact least gains
     tried: set = set()
@@ -1299,10 +1300,11 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             allowed.append((c, tuple(point_x(np.array(v)))))
             if sample_s[0] <= 0.1 * time_budget_s:        # each exact least gain: 0.1-1 s on a large family
                 ts = time.perf_counter()
-                try_point(point_x(np.array(v)))
+                try_point(point_x(np.array(v)), cand_s)
                 sample_s[0] += time.perf_counter() - ts
 
-    def try_point(x):
+    def try_point(x, into=None):
+        into = cand if into is None else into
         key = tuple(np.round(x, 4))
         if key in tried or not free:
             return
@@ -1314,7 +1316,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             k = _stabilizing_pieces(pre, _realized_rational(pre, shape), pieces, gain_margin_db) if pieces else None
         if k is not None:
             real = _realized_rational(pre, shape)
-            cand.append((math.log10(k * abs(float(real.num[0] / real.den[0]))), tuple(x)))
+            into.append((math.log10(k * abs(float(real.num[0] / real.den[0]))), tuple(x)))
 
     slo, shi = lo0[:-1], hi0[:-1]                       # the shape box; the gain is solved per box
     lb0 = lower(slo, shi)
@@ -1331,7 +1333,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     local_at = [t0 + f * time_budget_s for f in local_searches]
     while heap and boxes < max_boxes:
         now = time.perf_counter()
-        pending = any(c < best_cost - 1e-9 for c, _ in cand) or (best is None and bool(allowed))
+        pending = any(c < best_cost - 1e-9 for c, _ in cand + cand_s) or (best is None and bool(allowed))
         if now > deadline - (reserve if pending else max(0.02 * time_budget_s, 0.25)):
             break
         if cut_at and now >= cut_at[0] and certified and heap:
@@ -1430,6 +1432,22 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     if better:
         found = verify_candidates(problem, design, structure, pre, better, gain_margin_db, posing_name, points,
                                   deadline, 0.0, None)
+        if found.result is not None:
+            x, k, m, expr, realized, report = found.result
+            hf, rd = high_frequency_gain(realized)
+            if math.log10(abs(hf)) < best_cost:
+                best = ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
+                                        realized, hf, rd, report, boxes, time.perf_counter() - t0,
+                                        _mode_text(posing_name), m, posing_name, margin_db, False, 0)
+                best_cost = math.log10(abs(hf))
+    # then the sampled points' candidates that beat the incumbent, within the budget (each check abandoned
+    # at the budget's allowance)
+    cand_s.sort()
+    better_s = [np.array(x) for c, x in cand_s if c < best_cost - 1e-9][:3]
+    hard = t0 + time_budget_s + max(0.02 * time_budget_s, 0.5) - 0.1
+    if better_s and time.perf_counter() < hard - 0.5:
+        found = verify_candidates(problem, design, structure, pre, better_s, gain_margin_db, posing_name, points,
+                                  hard, 0.0, None, hard_deadline=hard)
         if found.result is not None:
             x, k, m, expr, realized, report = found.result
             hf, rd = high_frequency_gain(realized)
