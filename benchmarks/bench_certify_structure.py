@@ -119,9 +119,13 @@ def oracle(names, pair=None, whole_axis_decades=0.0):
         ex = box_excluded(problem, design, values, gain, "design-frequencies", rel=0.0, pair=pair)
         ex6 = box_excluded(problem, design, values, gain, "design-frequencies", rel=1e-6, pair=pair)
         # where QFTbx's design passes the full check, the dense posing must keep it too
-        passed = check_design(problem, ContinuousLoop(Expression.parse(controller_text(p.qftbx_controller)))).passed
+        rep = check_design(problem, ContinuousLoop(Expression.parse(controller_text(p.qftbx_controller))))
+        passed = rep.passed
+        # with whole-axis rows the claim covers controllers that also meet the specs at every frequency:
+        # only those must be kept (a PASS on the dense grid alone may be discarded)
+        keep = passed and (whole_axis_decades <= 0 or rep.evidence.whole_axis)
         exd = box_excluded(problem, design, values, gain, "dense", pair=pair,
-                           whole_axis_decades=whole_axis_decades) if passed else None
+                           whole_axis_decades=whole_axis_decades) if keep else None
         bad += ex or ex6 or bool(exd)
         dense = "-" if exd is None else ("EXCLUDED: UNSOUND" if exd else "no")
         print(f"| {p.name} | {p.qftbx_gain:.6g} | {'EXCLUDED: UNSOUND' if ex else 'no'} | "

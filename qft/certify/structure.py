@@ -1004,7 +1004,11 @@ def box_excluded(problem, design, values, gain, posing: str = "design-frequencie
     ``rel`` (0: the point itself).  ``True`` claims that no controller of the
     box passes the checker in ``posing``; for a controller that passes, it
     must be ``False`` (the soundness oracle of the tests and of
-    ``benchmarks/bench_certify_structure.py --oracle``).  ``pair``: the
+    ``benchmarks/bench_certify_structure.py --oracle``).  With
+    ``whole_axis_decades > 0`` the claim is narrower: no controller of the box
+    passes the checker **and** meets every weight spec at every frequency (a
+    controller that passes on the dense grid only, its whole-axis
+    certificate undecided, may be discarded).  ``pair``: the
     ratio coordinates of :func:`certify_structure` (the box then holds the
     point box, ``log10 z/p`` widened by both sides).
 
