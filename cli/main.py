@@ -445,6 +445,11 @@ def _fraction_callback(bar):
               help="With --auto: the multi-start search, or interval branch and bound (at most 4 free "
                    "parameters with the gain; the only mode that may prove no controller exists).")
 @click.option("--certified", "certified", is_flag=True, help="With --auto: the same as --search certified.")
+@click.option("--whole-axis-decades", "whole_axis_decades", type=float, default=0.0, show_default=True,
+              callback=_finite("--whole-axis-decades", 0.0, 6.0),
+              help="With --search certified: also judge the weight specs this many decades beyond the dense "
+                   "grid (a proof then says no controller passes the check and meets every weight spec at "
+                   "every frequency).")
 @click.option("--time", "time_check", is_flag=True,
               help="Also validate in the time domain (step envelope, disturbance step) into OUT/time.")
 @click.option("--tracking-share", type=float, default=None, callback=_finite("--tracking-share", 0.0, 1.0, True),
@@ -455,7 +460,8 @@ def _fraction_callback(bar):
 @xlim_option
 @ylim_option
 def design(spec, out, controller, prefilter, phase_step, points, svg, time_budget, auto, seed, df_only,
-           posing, margin_db, gain_margin_db, search, certified, time_check, tracking_share, charts, xlim, ylim):
+           posing, margin_db, gain_margin_db, search, certified, whole_axis_decades, time_check, tracking_share, charts,
+           xlim, ylim):
     """Templates, bounds, Nichols chart and check into OUT, with a summary.
 
     With --auto, first find the controller of least high-frequency gain for
@@ -472,6 +478,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
         raise click.UsageError(f"--design-frequencies-only contradicts --posing {posing}")
     posing = "design-frequencies" if df_only else (posing or "dense")
     search = "certified" if certified else search
+    if whole_axis_decades > 0 and search != "certified":
+        raise click.UsageError("--whole-axis-decades: only with --search certified")
     problem, des = _load(spec, controller, prefilter)
     if not auto:
         des.require_loop()
@@ -483,7 +491,8 @@ def design(spec, out, controller, prefilter, phase_step, points, svg, time_budge
             with _progress_bar(1000, "qft design --auto") as bar:
                 auto_result = auto_design(problem, des, time_budget or 30.0, seed, posing != "design-frequencies",
                                           points, tracking_share, progress=_fraction_callback(bar), posing=posing,
-                                          margin_db=margin_db, gain_margin_db=gain_margin_db, search=search)
+                                          margin_db=margin_db, gain_margin_db=gain_margin_db, search=search,
+                                          whole_axis_decades=whole_axis_decades)
             des = auto_result.design
             _say("\n".join(auto_result.lines))
             time_budget = None

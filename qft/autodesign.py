@@ -33,7 +33,8 @@ class AutoDesign:
 def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int = 0, dense: bool = True,
                 points: int = 1000, tracking_share: float | None = None,
                 progress: Callable[[float], None] | None = None, posing: str | None = None,
-                margin_db: float = 0.2, gain_margin_db: float = 0.05, search: str = "global") -> AutoDesign:
+                margin_db: float = 0.2, gain_margin_db: float = 0.05, search: str = "global",
+                whole_axis_decades: float = 0.0) -> AutoDesign:
     """Design the controller of least high-frequency gain for ``design``'s structure, then its prefilter.
 
     Parameters
@@ -65,6 +66,10 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
         ``global`` (the multi-start search) or ``certified`` (interval branch
         and bound, :func:`qft.certify.structure.certify_structure`, at most 4
         free parameters with the gain).
+    whole_axis_decades : float
+        Certified search only: rows for the weight specs this many decades beyond the checker's dense
+        grid (:func:`qft.certify.structure.certify_structure`); a proof then claims that no controller
+        passes the check *and* meets every weight spec at every frequency.
 
     Returns
     -------
@@ -90,7 +95,7 @@ def auto_design(problem, design: Design, time_budget_s: float = 30.0, seed: int 
                             "the gain element itself (of: gain)")
         cert = certify_structure(problem, design, time_budget_s=c_budget, posing=posing, margin_db=margin_db,
                                  gain_margin_db=gain_margin_db, tracking_share=tracking_share, points=points,
-                                 progress=progress)
+                                 progress=progress, whole_axis_decades=whole_axis_decades)
         cd = cert.require_design()
     else:
         cd = design_controller(problem, design, time_budget_s=c_budget, seed=seed, progress=progress,

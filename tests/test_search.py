@@ -139,6 +139,8 @@ def _spec(tmp_path, data, name="s.yaml"):
     (["--posing", "everywhere"], "--posing"),
     (["--search", "exhaustive"], "--search"),
     (["--design-frequencies-only", "--posing", "dense"], "--design-frequencies-only"),
+    (["--whole-axis-decades", "-1", "--certified"], "--whole-axis-decades"),
+    (["--whole-axis-decades", "2"], "--whole-axis-decades"),          # only with the certified search
 ])
 def test_cli_bad_options_exit_2_naming_the_option(tmp_path, extra, option):
     res = CliRunner().invoke(cli, ["design", _spec(tmp_path, LEAD), "--auto", "--out", str(tmp_path / "o"), *extra])
@@ -168,3 +170,16 @@ def test_cli_no_design_exits_1_with_the_worst_violation(tmp_path):
     assert "least worst bound violation" in res.output and "output_disturbance by" in res.output
     assert "rad/s" in res.output
     assert "no controller of this structure exists" not in res.output
+
+
+def test_cli_whole_axis_decades_reaches_the_certified_search(tmp_path):
+    import json
+
+    out = tmp_path / "o"
+    res = CliRunner().invoke(cli, ["design", _spec(tmp_path, LEAD), "--auto", "--certified", "--whole-axis-decades",
+                                   "1", "--time-budget", "4", "--out", str(out)])
+    assert res.exit_code in (0, 1), res.output
+    assert "beyond the checker's dense grid" in res.output
+    if res.exit_code == 0:
+        cert = json.loads((out / "summary.json").read_text())["auto"]["certified"]
+        assert cert["whole_axis_rows"] is True
