@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .raycells import ANGLE_MARGIN_RAD, _arc_pairs, _wrap
+from .raycells import ANGLE_MARGIN_RAD, _arc_pairs, _site_arcs
 
 __all__ = ["ray_cells_flat", "ray_cell_intervals"]
 
@@ -116,18 +116,7 @@ def _cell_arcs_batch(groups):
     r_max[nz] = np.maximum.reduceat(np.abs(r2_all), starts)
     tol = p_min + 2e-14 * (z_max ** 2 + r_max + 1e-300)             # ~100 roundings
     full |= ug[gid] & (p0 <= tol[gid])
-    order = np.argsort(site, kind="stable")
-    site, ang, near = site[order], ang[order], near[order]
-    first = np.flatnonzero(np.r_[True, site[1:] != site[:-1]])
-    owners = site[first]
-    ref = ang[first]
-    rel = _wrap(ang - np.repeat(ref, np.diff(np.r_[first, site.size])))
-    lo = np.minimum.reduceat(rel, first)
-    hi = np.maximum.reduceat(rel, first)
-    touch = np.logical_or.reduceat(near, first)
-    mid[owners] = ref + 0.5 * (lo + hi)
-    half[owners] = 0.5 * (hi - lo)
-    full[owners] |= touch | (hi - lo >= np.pi - 1e-6)
+    _site_arcs(site, ang, near, mid, half, full)
     return mid, half, full, offset
 
 

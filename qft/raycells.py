@@ -114,20 +114,28 @@ def _cell_arcs(groups):
         full[offset[gi]:offset[gi + 1]] |= p0 <= p0.min() + 2e-14 * (np.abs(z).max() ** 2 + np.abs(r2).max()
                                                                     + 1e-300)     # ~100 roundings
     if sites:
-        site, ang, near = np.concatenate(sites), np.concatenate(angs), np.concatenate(nears)
-        order = np.argsort(site, kind="stable")
-        site, ang, near = site[order], ang[order], near[order]
-        first = np.flatnonzero(np.r_[True, site[1:] != site[:-1]])
-        owners = site[first]
-        ref = ang[first]
-        rel = _wrap(ang - np.repeat(ref, np.diff(np.r_[first, site.size])))
-        lo = np.minimum.reduceat(rel, first)
-        hi = np.maximum.reduceat(rel, first)
-        touch = np.logical_or.reduceat(near, first)
-        mid[owners] = ref + 0.5 * (lo + hi)
-        half[owners] = 0.5 * (hi - lo)
-        full[owners] |= touch | (hi - lo >= np.pi - 1e-6)
+        _site_arcs(np.concatenate(sites), np.concatenate(angs), np.concatenate(nears), mid, half, full)
     return mid, half, full, offset
+
+
+def _site_arcs(site, ang, near, mid, half, full) -> None:
+    """Per site, the arc of directions its cell's points span (``mid`` +- ``half``; ``full``: every direction).
+
+    ``site, ang, near``: one entry per point of a cell (its site, its direction, and whether it
+    touches the origin); written into ``mid, half, full`` at the sites that have points.
+    """
+    order = np.argsort(site, kind="stable")
+    site, ang, near = site[order], ang[order], near[order]
+    first = np.flatnonzero(np.r_[True, site[1:] != site[:-1]])
+    owners = site[first]
+    ref = ang[first]
+    rel = _wrap(ang - np.repeat(ref, np.diff(np.r_[first, site.size])))
+    lo = np.minimum.reduceat(rel, first)
+    hi = np.maximum.reduceat(rel, first)
+    touch = np.logical_or.reduceat(near, first)
+    mid[owners] = ref + 0.5 * (lo + hi)
+    half[owners] = 0.5 * (hi - lo)
+    full[owners] |= touch | (hi - lo >= np.pi - 1e-6)
 
 
 def ray_cells_many(groups, psi):

@@ -1430,20 +1430,25 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
             if math.isfinite(lbn):
                 heapq.heappush(heap, (lbn, counter, nlo, nhi))
                 counter += 1
+    def adopt(found, best, best_cost):
+        """A verified candidate becomes the incumbent when its high-frequency gain is lower."""
+        if found.result is not None:
+            x, k, m, expr, realized, report = found.result
+            hf, rd = high_frequency_gain(realized)
+            if math.log10(abs(hf)) < best_cost:
+                return (ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
+                                         realized, hf, rd, report, boxes, time.perf_counter() - t0,
+                                         _mode_text(posing_name), m, posing_name, margin_db, False, 0),
+                        math.log10(abs(hf)))
+        return best, best_cost
+
     # verify the cheapest box-centre candidates that beat the incumbent
     cand.sort()
     better = [np.array(x) for c, x in cand if c < best_cost - 1e-9][:5]
     if better:
         found = verify_candidates(problem, design, structure, pre, better, gain_margin_db, posing_name, points,
                                   deadline, 0.0, None)
-        if found.result is not None:
-            x, k, m, expr, realized, report = found.result
-            hf, rd = high_frequency_gain(realized)
-            if math.log10(abs(hf)) < best_cost:
-                best = ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
-                                        realized, hf, rd, report, boxes, time.perf_counter() - t0,
-                                        _mode_text(posing_name), m, posing_name, margin_db, False, 0)
-                best_cost = math.log10(abs(hf))
+        best, best_cost = adopt(found, best, best_cost)
     # then the sampled points' candidates that beat the incumbent, within the budget (each check abandoned
     # at the budget's allowance)
     cand_s.sort()
@@ -1452,14 +1457,7 @@ def certify_structure(problem, design, structure=None, time_budget_s: float = 30
     if better_s and time.perf_counter() < hard - 0.5:
         found = verify_candidates(problem, design, structure, pre, better_s, gain_margin_db, posing_name, points,
                                   hard, 0.0, None, hard_deadline=hard)
-        if found.result is not None:
-            x, k, m, expr, realized, report = found.result
-            hf, rd = high_frequency_gain(realized)
-            if math.log10(abs(hf)) < best_cost:
-                best = ControllerDesign(structure, tuple(float(v) for v in 10 ** np.asarray(x)), float(k), expr,
-                                        realized, hf, rd, report, boxes, time.perf_counter() - t0,
-                                        _mode_text(posing_name), m, posing_name, margin_db, False, 0)
-                best_cost = math.log10(abs(hf))
+        best, best_cost = adopt(found, best, best_cost)
     if best is None and allowed and bounder.pair is None and posing_name != "design-frequencies" and \
             margin_db == 0 and gain_margin_db == 0:
         # no design: the exact least gain fails between grid points, or the search's grid finds no gain (a
