@@ -69,7 +69,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
         As :func:`qft.bounds.spec_pieces` (segments ``freq * m + phase``).
     """
     from ._bounds_cells import ray_cell_intervals
-    from .bounds import hull_vertices
+    from .bounds import _cat_holes, hull_vertices
 
     n, G = P.shape
     m = psi.size
@@ -142,9 +142,7 @@ def tracking_pieces_small(P, P0, W, psi, hulls=None):
         np.maximum(low, lo_, out=low)
         np.minimum(high, hi_, out=high)
         holes.append(h)
-    if not holes:
-        holes = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
-    return low, high, tuple(np.concatenate(x) for x in zip(*holes))
+    return low, high, _cat_holes(holes)
 
 
 def _pair_table(a_p, c_p, K_p):
@@ -170,7 +168,7 @@ def _rows_pieces(tab, pair, seg, ph, psi, n_seg):
     values).  Rows of the rare classes (``a <= 0``) go through
     ``_sparse_pieces`` itself.
     """
-    from .bounds import _sparse_pieces
+    from .bounds import _cat_holes, _sparse_pieces
 
     low, high = np.zeros(n_seg), np.full(n_seg, np.inf)
     holes = []
@@ -200,6 +198,4 @@ def _rows_pieces(tab, pair, seg, ph, psi, n_seg):
                 np.maximum(low, lo_, out=low)
                 np.minimum(high, hi_, out=high)
                 holes.append(h3)
-    if not holes:
-        holes = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
-    return low, high, tuple(np.concatenate(x) for x in zip(*holes))
+    return low, high, _cat_holes(holes)

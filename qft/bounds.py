@@ -616,6 +616,13 @@ def _own_phase_pieces(spec_type, P, P0, W, psi, hulls):
     return low, high, holes
 
 
+def _cat_holes(holes):
+    """``(segment, lo, hi)`` hole arrays of several evaluations, one after the other (none: empty arrays)."""
+    if not holes:
+        return np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0)
+    return tuple(np.concatenate(x) for x in zip(*holes))
+
+
 def _sparse_pieces(a, c, K, psi, seg, n_seg):
     """:func:`_pieces` for rows that each carry their own phase and segment (1-D arrays).
 
@@ -727,9 +734,7 @@ def _pruned_pieces(spec_type, P, P0, W, psi, hulls, neighbours=None):
             np.maximum(lo_, l1, out=lo_)
             np.minimum(hi_, h1, out=hi_)
             hs.append(h)
-        if not hs:
-            hs = [(np.zeros(0, dtype=np.intp), np.zeros(0), np.zeros(0))]
-        return lo_, hi_, tuple(np.concatenate(x) for x in zip(*hs))
+        return lo_, hi_, _cat_holes(hs)
 
     def gaps(pieces):
         """Bounded gaps ``(phase, lo, hi)`` of the union, ``hi < inf``, and a point inside each."""

@@ -128,20 +128,26 @@ def depth_over_db(lo, hi, allowed, n_grid=128):
         if v[i] < best:
             best, best_x = float(v[i]), float(xs[i])
         if v[i] > 0 and xs.size > 2:
-            u, w = xs[max(i - 1, 0)], xs[min(i + 1, xs.size - 1)]
-            g = (math.sqrt(5) - 1) / 2
-            for _ in range(24):
-                c, e = w - g * (w - u), u + g * (w - u)
-                vc, ve = env(np.array([c, e]))
-                if min(vc, ve) < best:
-                    best, best_x = (float(vc), c) if vc < ve else (float(ve), e)
-                if vc < ve:
-                    w = e
-                else:
-                    u = c
+            best, best_x = _golden(env, xs[max(i - 1, 0)], xs[min(i + 1, xs.size - 1)], best, best_x, 24)
     if not math.isfinite(best_x):
         return math.inf, math.nan
     return 20 / math.log(10) * best, math.exp(best_x)
+
+
+def _golden(f, u, w, best, best_x, iterations):
+    """Golden-section search of ``f`` (two points at a time) on ``[u, w]``: the least ``(value, x)`` seen,
+    starting from ``(best, best_x)``."""
+    g = (math.sqrt(5) - 1) / 2
+    for _ in range(iterations):
+        c, e = w - g * (w - u), u + g * (w - u)
+        vc, ve = f(np.array([c, e]))
+        if min(vc, ve) < best:
+            best, best_x = (float(vc), c) if vc < ve else (float(ve), e)
+        if vc < ve:
+            w = e
+        else:
+            u = c
+    return best, best_x
 
 
 def least_stabilizing(pieces, allowed, margin_db):
@@ -238,19 +244,9 @@ def nearest_window_below(lo, hi, allowed, k1, n_grid=400):
         cand = np.flatnonzero(interior & (e <= e.min() + step_db))
         cand = cand[np.argsort(e[cand])][:12]
         v, x_best = math.inf, math.nan
-        g = (math.sqrt(5) - 1) / 2
         for i in cand:
-            u, w = xs[max(i - 1, 0)], xs[min(i + 1, j - 1)]
-            vi, xi = float(e[i]), float(xs[i])
-            for _ in range(40):
-                c, f = w - g * (w - u), u + g * (w - u)
-                vc, vf = envelope_db(lo, hi, np.exp([c, f]))
-                if min(vc, vf) < vi:
-                    vi, xi = (float(vc), c) if vc < vf else (float(vf), f)
-                if vc < vf:
-                    w = f
-                else:
-                    u = c
+            vi, xi = _golden(lambda x: envelope_db(lo, hi, np.exp(x)), xs[max(i - 1, 0)], xs[min(i + 1, j - 1)],
+                             float(e[i]), float(xs[i]), 40)
             if vi < v:
                 v, x_best = vi, xi
         if v < best:

@@ -355,19 +355,7 @@ def _advance_scalar(k0, k1, dt, x, par, Minv, wmax2, U, omd, roll_d, pitch_d, re
                     g = gains[r, ax]
                     sp_ = _filt(b, a, z, r, ax, 2, ref, nsec, S, M)
                     if shp[r, ax, 0] > 0.5:
-                        tc, acc, dtl = shp[r, ax, 1], shp[r, ax, 2], shp[r, ax, 5]
-                        if tc > 0.0:
-                            w = _sqrt_ctrl(sp_ - tht[r, ax], 1.0 / max(tc, 0.01), acc, dtl)
-                            if acc > 0.0:
-                                dv = acc * dtl
-                                w = min(max(w, wt[r, ax] - dv), wt[r, ax] + dv)
-                            wt[r, ax] = w
-                            tgt = tht[r, ax]
-                            tht[r, ax] = tgt + w * dtl
-                        else:
-                            tgt = sp_
-                            w = 0.0
-                        rr = _sqrt_ctrl(tgt - xr[6 + ax], shp[r, ax, 3], shp[r, ax, 4], dtl) + w
+                        rr = _shaped_scalar(sp_, xr[6 + ax], shp[r, ax], tht[r], wt[r], ax)
                     else:
                         rr = _filt(b, a, z, r, ax, 3, sp_, nsec, S, M) - g[0] * xr[6 + ax]
                     tf = _filt(b, a, z, r, ax, 4, rr, nsec, S, M)
@@ -458,7 +446,11 @@ def _sqrt_ctrl(error, p, limit, dt):
 
 
 def _shaped_scalar(sp_, theta, sh, tht, wt, ax):
-    """The shaping's rate command for one row and axis (``tht``, ``wt`` the row's targets, updated)."""
+    """The shaping's rate command for one row and axis (``tht``, ``wt`` the row's targets, updated).
+
+    Both kernels run it (compiled in the scalar one); :meth:`qft.stack.stepper.FirmwareStepper._shaped`
+    is the reference loop's form of the same laws.
+    """
     tc, acc, dtl = sh[1], sh[2], sh[5]
     if tc > 0.0:
         w = _sqrt_ctrl(sp_ - tht[ax], 1.0 / max(tc, 0.01), acc, dtl)
@@ -692,6 +684,7 @@ if _numba is not None:
     # the scalar helpers are rebound to their compiled forms, which the compiled kernel then calls
     _ap_mix = _numba.njit(cache=True, nogil=True, inline="always")(ardupilot_mix)
     _sqrt_ctrl = _numba.njit(cache=True, nogil=True, inline="always")(_sqrt_ctrl)
+    _shaped_scalar = _numba.njit(cache=True, nogil=True, inline="always")(_shaped_scalar)
     _filt = _numba.njit(cache=True, nogil=True, inline="always")(_filt)
     _deriv = _numba.njit(cache=True, nogil=True, inline="always")(_deriv)
     _sincos_step = _numba.njit(cache=True, nogil=True, inline="always")(_sincos_step)
